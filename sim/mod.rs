@@ -1,0 +1,1 @@
+//! Simulator: truth, sensor error models writing real wire formats, simulated autopilot.

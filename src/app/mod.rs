@@ -1,0 +1,1 @@
+//! The live application: configuration, tasks, recorder.

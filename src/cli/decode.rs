@@ -1,0 +1,10 @@
+//! `reckon decode` (not yet implemented).
+
+use std::process::ExitCode;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {}
+
+pub fn main(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("`reckon decode` is not implemented yet")
+}

@@ -1,0 +1,10 @@
+//! `reckon sim` (not yet implemented).
+
+use std::process::ExitCode;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {}
+
+pub fn main(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("`reckon sim` is not implemented yet")
+}

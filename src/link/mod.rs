@@ -1,0 +1,1 @@
+//! MAVLink link: inbound decoding, outbound encoders, the project dialect.

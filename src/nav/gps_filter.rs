@@ -1,0 +1,1 @@
+//! gps_filter

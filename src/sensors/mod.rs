@@ -1,0 +1,1 @@
+//! Sensor protocol decoders (sans-IO) and serial/network input.
