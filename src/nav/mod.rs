@@ -10,5 +10,8 @@ pub mod navigator;
 pub mod rls;
 pub mod surfacing;
 
-pub use navigator::{NavConfig, NavEvent, NavSolution, Navigator};
+pub use navigator::{
+    CalibrationConfig, CalibrationState, NavConfig, NavConfigError, NavEvent, NavSolution, Navigator,
+    SurfacingConfig,
+};
 pub use surfacing::SurfaceState;
