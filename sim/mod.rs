@@ -1,1 +1,33 @@
-//! Simulator: truth, sensor error models writing real wire formats, simulated autopilot.
+//! Simulator: ground truth, sensor error models writing the real wire
+//! formats, and the fast in-process run behind `reckon sim`.
+//!
+//! * [`scenario`]: the TOML scenario format (mission, environment, sensors).
+//! * [`truth`]: the vehicle on the WGS-84 ellipsoid, integrated with
+//!   geodesic direct steps (independent of the dead-reckoning code).
+//! * [`simulator`]: [`Simulator`] — truth + sensor models, stepped by the
+//!   caller with [`Simulator::step_until`]; returns byte chunks per serial
+//!   [`Port`] and autopilot samples, in time order. Deterministic per seed.
+//! * [`wire`]: byte-exact emitters (`wrz`, PD6, `$HEHDT`, `$HETHS`, `$GNGGA`).
+//! * [`decode`]: bytes → samples for the fast run.
+//! * [`run`]: the fast run (two navigators fed identical samples), scoring
+//!   against truth, the Table-1 report, Monte Carlo.
+//! * [`plot`]: SVG plots like the paper's Fig. 4–7.
+//!
+//! Conventions: NED navigation frame, FRD body frame, headings in degrees
+//! clockwise from true north, time in µs of simulated time. β follows the
+//! paper's eq. 5: the navigator computes the course as gyro heading + β, so
+//! the DVL measures `R(−β)·(v_true_frd / k)`.
+
+pub mod decode;
+pub mod plot;
+pub mod run;
+pub mod scenario;
+pub mod simulator;
+pub mod truth;
+pub mod wire;
+// pub mod autopilot; // added by the link engineer (branch `link`)
+
+// pub use run::{run, MonteCarloReport, RunResult, SimReport};
+pub use scenario::{Scenario, ScenarioError};
+pub use simulator::{Emission, Output, Port, Simulator, Step};
+pub use truth::TruthState;

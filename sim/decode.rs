@@ -1,0 +1,243 @@
+//! Bytes → samples for the fast run: the one place where the simulator's
+//! wire output is turned back into navigator [`Input`]s.
+//!
+//! This is a small stand-in for the real sans-IO parsers of `crate::sensors`
+//! (branch `sensors`), with the same shape (`push(bytes, receive_time_us)`):
+//! swap the body of [`PortDecoder`] for `crate::sensors::build_decoder` once
+//! they are merged. It checks every checksum, so an emitter bug shows up as
+//! missing samples.
+
+use super::simulator::Port;
+use super::wire::{crc8_wl, nmea_checksum};
+use crate::sample::{DvlSample, GpsSample, HeadingSample, Input};
+
+/// A decoder for one simulated serial port.
+pub struct PortDecoder {
+    port: Port,
+    line: Vec<u8>,
+    pd6_bs: Option<DvlSample>,
+    /// Lines rejected (bad checksum, malformed).
+    pub rejected: u64,
+}
+
+impl PortDecoder {
+    pub fn new(port: Port) -> PortDecoder {
+        PortDecoder {
+            port,
+            line: Vec::new(),
+            pd6_bs: None,
+            rejected: 0,
+        }
+    }
+
+    pub fn port(&self) -> Port {
+        self.port
+    }
+
+    /// Feed bytes received at `receive_time_us`; returns the completed samples.
+    pub fn push(&mut self, bytes: &[u8], receive_time_us: u64) -> Vec<Input> {
+        let mut out = Vec::new();
+        for &b in bytes {
+            if b == b'\n' || b == b'\r' {
+                if !self.line.is_empty() {
+                    let line = std::mem::take(&mut self.line);
+                    match std::str::from_utf8(&line) {
+                        Ok(l) => {
+                            if let Some(i) = self.parse(l, receive_time_us) {
+                                out.push(i);
+                            }
+                        }
+                        Err(_) => self.rejected += 1,
+                    }
+                }
+            } else if self.line.len() < 512 {
+                self.line.push(b);
+            } else {
+                self.line.clear();
+                self.rejected += 1;
+            }
+        }
+        out
+    }
+
+    fn parse(&mut self, l: &str, t: u64) -> Option<Input> {
+        let r = if l.starts_with("wr") {
+            self.wl(l, t)
+        } else if l.starts_with(':') {
+            self.pd6(l, t)
+        } else if l.starts_with('$') {
+            self.nmea(l, t)
+        } else {
+            None
+        };
+        if r.is_none()
+            && !l.starts_with(":SA")
+            && !l.starts_with(":TS")
+            && !l.starts_with(":BI")
+            && !l.starts_with(":BS")
+        {
+            self.rejected += 1;
+        }
+        r
+    }
+
+    fn wl(&mut self, l: &str, t: u64) -> Option<Input> {
+        let (body, cs) = l.rsplit_once('*')?;
+        if u8::from_str_radix(cs, 16).ok()? != crc8_wl(body.as_bytes()) {
+            return None;
+        }
+        let f: Vec<&str> = body.split(',').collect();
+        if f[0] != "wrz" || f.len() != 12 {
+            return None;
+        }
+        let n = |i: usize| f[i].parse::<f64>().ok();
+        let cov: Vec<f64> = f[7].split(';').filter_map(|x| x.parse().ok()).collect();
+        Some(Input::Dvl(DvlSample {
+            time_us: t,
+            velocity_frd_m_s: [n(1)?, n(2)?, n(3)?],
+            valid: f[4] == "y",
+            fom_m_s: n(6),
+            covariance_frd: (cov.len() == 9).then(|| {
+                let mut c = [0.0; 9];
+                c.copy_from_slice(&cov);
+                c
+            }),
+            altitude_m: n(5),
+            device_time_of_validity_us: f[8].parse().ok(),
+        }))
+    }
+
+    fn pd6(&mut self, l: &str, t: u64) -> Option<Input> {
+        let f: Vec<&str> = l.split(',').map(str::trim).collect();
+        match f[0] {
+            ":BS" if f.len() == 5 => {
+                let n = |i: usize| f[i].parse::<f64>().ok();
+                let (tr, lo, no) = (n(1)?, n(2)?, n(3)?);
+                let valid = f[4] == "A" && tr > -32768.0 && lo > -32768.0;
+                self.pd6_bs = Some(DvlSample {
+                    time_us: t,
+                    velocity_frd_m_s: if valid {
+                        [lo / 1000.0, tr / 1000.0, -no / 1000.0]
+                    } else {
+                        [0.0; 3]
+                    },
+                    valid,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: None,
+                    device_time_of_validity_us: None,
+                });
+                None
+            }
+            ":BD" if f.len() == 6 => {
+                let mut s = self.pd6_bs.take()?;
+                let range: f64 = f[4].parse().ok()?;
+                s.altitude_m = (range > 0.0).then_some(range);
+                s.time_us = t;
+                Some(Input::Dvl(s))
+            }
+            _ => None,
+        }
+    }
+
+    fn nmea(&mut self, l: &str, t: u64) -> Option<Input> {
+        let (body, cs) = l[1..].rsplit_once('*')?;
+        if u8::from_str_radix(cs, 16).ok()? != nmea_checksum(body.as_bytes()) {
+            return None;
+        }
+        let f: Vec<&str> = body.split(',').collect();
+        if f[0].len() != 5 {
+            return None;
+        }
+        match &f[0][2..] {
+            "HDT" | "THS" if f.len() >= 3 => {
+                let h: f64 = f[1].parse().ok()?;
+                let valid = &f[0][2..] == "HDT" || f[2] != "V";
+                Some(Input::Heading(HeadingSample {
+                    time_us: t,
+                    heading_deg: h,
+                    roll_deg: None,
+                    pitch_deg: None,
+                    valid,
+                }))
+            }
+            "GGA" if f.len() >= 10 => {
+                let q: u8 = f[6].parse().ok()?;
+                if q == 0 {
+                    return None;
+                }
+                let dm = |s: &str, deg_digits: usize| -> Option<f64> {
+                    let d: f64 = s.get(..deg_digits)?.parse().ok()?;
+                    let m: f64 = s.get(deg_digits..)?.parse().ok()?;
+                    Some(d + m / 60.0)
+                };
+                let mut lat = dm(f[2], 2)?;
+                if f[3] == "S" {
+                    lat = -lat;
+                }
+                let mut lon = dm(f[4], 3)?;
+                if f[5] == "W" {
+                    lon = -lon;
+                }
+                let fix_type = match q {
+                    2 => 4,
+                    4 => 6,
+                    5 => 5,
+                    6 => 0,
+                    _ => 3,
+                };
+                Some(Input::Gps(GpsSample {
+                    time_us: t,
+                    lat_deg: lat,
+                    lon_deg: lon,
+                    alt_m: f[9].parse().unwrap_or(0.0),
+                    fix_type,
+                    h_acc_m: None,
+                    hdop: f[8].parse().ok(),
+                    satellites: f[7].parse().ok(),
+                }))
+            }
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decodes_verified_vectors_split_anywhere() {
+        let mut d = PortDecoder::new(Port::Dvl);
+        let line = b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50\n";
+        assert!(d.push(&line[..20], 1).is_empty());
+        let out = d.push(&line[20..], 2);
+        match out.as_slice() {
+            [Input::Dvl(s)] => {
+                assert_eq!(s.time_us, 2);
+                assert_eq!(s.velocity_frd_m_s, [0.12, -0.4, 2.0]);
+                assert!(s.valid);
+                assert_eq!(s.altitude_m, Some(1.3));
+            }
+            o => panic!("{o:?}"),
+        }
+        assert!(d.push(b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*51\n", 3).is_empty());
+        assert_eq!(d.rejected, 1);
+        let mut h = PortDecoder::new(Port::Heading);
+        let out = h.push(b"$HETHS,191.75,A*16\r\n$HEHDT,116.581,T*25\r\n", 5);
+        assert_eq!(out.len(), 2);
+        let mut g = PortDecoder::new(Port::Gnss);
+        let out = g.push(
+            b"$GNGGA,001043.00,4404.14036,N,12118.85961,W,1,12,0.98,1113.0,M,-21.3,M,,*47\r\n",
+            9,
+        );
+        match out.as_slice() {
+            [Input::Gps(s)] => {
+                assert!((s.lat_deg - (44.0 + 4.14036 / 60.0)).abs() < 1e-12);
+                assert!((s.lon_deg + 121.0 + 18.85961 / 60.0).abs() < 1e-12);
+                assert_eq!(s.satellites, Some(12));
+            }
+            o => panic!("{o:?}"),
+        }
+    }
+}

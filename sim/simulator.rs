@@ -1,0 +1,741 @@
+//! The simulator: truth plus sensor error models, stepped by the caller.
+//!
+//! [`Simulator::step_until`] advances simulated time and returns, in time
+//! order, what the world emitted up to then: serial byte chunks per port
+//! (DVL, heading, serial GNSS) exactly as the devices write them, and the
+//! samples an autopilot would forward over MAVLink (GPS, depth, UTC).
+//! It never reads a clock; the same scenario and seed give the same bytes.
+
+use super::scenario::{DvlFormat, GpsOutput, HeadingErrors, HeadingFormat, Scenario};
+use super::truth::{interpolate, Truth, TruthState};
+use super::wire;
+use crate::geo::{wrap_360, GeoPoint};
+use crate::sample::{DepthSample, GpsSample, Input, UtcSample};
+use geographiclib_rs::{DirectGeodesic, Geodesic};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Exp, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// A simulated serial port.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Port {
+    /// The DVL (`wrz` or PD6).
+    Dvl,
+    /// The heading sensor (`$HEHDT` / `$HETHS`).
+    Heading,
+    /// A serial NMEA GNSS (`$GNGGA`), only with `gps.output = "nmea"`.
+    Gnss,
+}
+
+/// What the world emitted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Output {
+    /// Bytes written by a device on a serial port.
+    Serial { port: Port, bytes: Vec<u8> },
+    /// A sample the autopilot forwards (GPS, depth, UTC): in a loopback run
+    /// these become MAVLink messages.
+    Autopilot(Input),
+}
+
+/// One emission with the simulated time at which it leaves the device (µs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Emission {
+    pub time_us: u64,
+    pub output: Output,
+}
+
+/// The result of one [`Simulator::step_until`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    /// Everything emitted in (previous time, time], in time order.
+    pub emissions: Vec<Emission>,
+    /// The truth at the requested time.
+    pub truth: TruthState,
+    /// True when the vehicle's GPS antenna is out of the water.
+    pub at_surface: bool,
+    /// The latest GPS fix while it is current (None submerged / no fix).
+    pub gps_fix: Option<GpsSample>,
+}
+
+/// Error-free values behind one DVL ping (for tests of the error model).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DvlTruthRecord {
+    pub time_us: u64,
+    pub true_velocity_frd_m_s: [f64; 3],
+    pub measured_velocity_frd_m_s: [f64; 3],
+    pub valid: bool,
+    pub outlier: bool,
+}
+
+/// Error-free value behind one heading report.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HeadingTruthRecord {
+    pub time_us: u64,
+    pub true_heading_deg: f64,
+    pub reported_heading_deg: f64,
+}
+
+fn gauss(rng: &mut ChaCha8Rng) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+fn exp_time_s(rng: &mut ChaCha8Rng, rate_per_hour: f64) -> f64 {
+    if rate_per_hour <= 0.0 {
+        f64::INFINITY
+    } else {
+        Exp::new(rate_per_hour / 3600.0)
+            .map(|d| d.sample(rng))
+            .unwrap_or(f64::INFINITY)
+    }
+}
+
+fn period_us(rate_hz: f64) -> u64 {
+    (1e6 / rate_hz).round().max(1.0) as u64
+}
+
+/// Body FRD velocity over ground from the truth (heading, speed, current).
+fn true_velocity_frd(t: &TruthState, current_ne: [f64; 2]) -> [f64; 3] {
+    let h = t.heading_deg.to_radians();
+    let (s, c) = h.sin_cos();
+    let vn = t.speed_through_water_m_s * c + current_ne[0];
+    let ve = t.speed_through_water_m_s * s + current_ne[1];
+    [vn * c + ve * s, -vn * s + ve * c, t.velocity_ned_m_s[2]]
+}
+
+struct DvlModel {
+    rng: ChaCha8Rng,
+    next_us: u64,
+    period_us: u64,
+    burst_until_us: u64,
+    next_burst_us: u64,
+    last_good_us: u64,
+    last_emit_us: Option<u64>,
+}
+
+struct HeadingModel {
+    rng: ChaCha8Rng,
+    next_us: u64,
+    period_us: u64,
+    errors: HeadingErrors,
+    random_walk_deg: f64,
+}
+
+struct GpsModel {
+    rng: ChaCha8Rng,
+    next_us: u64,
+    period_us: u64,
+    gm_ne_m: [f64; 2],
+    surfaced_since_us: Option<u64>,
+    outage_until_us: u64,
+    next_outage_us: u64,
+    multipath_until_us: u64,
+    multipath_ne_m: [f64; 2],
+    last_fix: Option<GpsSample>,
+}
+
+struct DepthModel {
+    rng: ChaCha8Rng,
+    next_us: u64,
+    period_us: u64,
+    next_utc_us: u64,
+    utc_period_us: u64,
+}
+
+/// The simulated world.
+pub struct Simulator {
+    scenario: Scenario,
+    seed: u64,
+    truth: Truth,
+    prev: TruthState,
+    geod: Geodesic,
+    unix_start_us: u64,
+    dvl: DvlModel,
+    heading: HeadingModel,
+    gps: GpsModel,
+    depth: DepthModel,
+    pending: Vec<(u64, u64, Output)>,
+    seq: u64,
+    now_us: u64,
+    history: Option<Vec<TruthState>>,
+    dvl_records: Option<Vec<DvlTruthRecord>>,
+    heading_records: Option<Vec<HeadingTruthRecord>>,
+}
+
+impl Simulator {
+    /// A simulator for `scenario` with `seed` (the scenario is assumed validated;
+    /// [`Scenario::load`] and [`Scenario::from_toml`] validate).
+    pub fn new(scenario: &Scenario, seed: u64) -> Simulator {
+        let stream = |n: u64| {
+            let mut r = ChaCha8Rng::seed_from_u64(seed);
+            r.set_stream(n);
+            r
+        };
+        let mut dvl_rng = stream(1);
+        let next_burst_s = exp_time_s(&mut dvl_rng, scenario.dvl.burst_rate_per_hour);
+        let mut gps_rng = stream(3);
+        let g = &scenario.gps;
+        let gm_ne_m = [
+            g.sigma_m * gauss(&mut gps_rng),
+            g.sigma_m * gauss(&mut gps_rng),
+        ];
+        let next_outage_s = exp_time_s(&mut gps_rng, g.outage_rate_per_hour);
+        let mut heading_rng = stream(2);
+        let errors = scenario.heading.errors();
+        let _ = &mut heading_rng;
+        let truth = Truth::new(scenario);
+        let prev = *truth.state();
+        let to_us = |s: f64| {
+            if s.is_finite() {
+                (s * 1e6) as u64
+            } else {
+                u64::MAX
+            }
+        };
+        Simulator {
+            seed,
+            geod: Geodesic::wgs84(),
+            unix_start_us: (scenario.start.unix_time_s * 1e6).round() as u64,
+            dvl: DvlModel {
+                rng: dvl_rng,
+                next_us: 0,
+                period_us: period_us(scenario.dvl.rate_hz),
+                burst_until_us: 0,
+                next_burst_us: to_us(next_burst_s),
+                last_good_us: 0,
+                last_emit_us: None,
+            },
+            heading: HeadingModel {
+                rng: heading_rng,
+                next_us: 3_000,
+                period_us: period_us(scenario.heading.rate_hz),
+                errors,
+                random_walk_deg: 0.0,
+            },
+            gps: GpsModel {
+                rng: gps_rng,
+                next_us: 7_000,
+                period_us: period_us(g.rate_hz),
+                gm_ne_m,
+                surfaced_since_us: None,
+                outage_until_us: 0,
+                next_outage_us: to_us(next_outage_s),
+                multipath_until_us: 0,
+                multipath_ne_m: [0.0; 2],
+                last_fix: None,
+            },
+            depth: DepthModel {
+                rng: stream(4),
+                next_us: 11_000,
+                period_us: period_us(scenario.depth.rate_hz),
+                next_utc_us: 13_000,
+                utc_period_us: period_us(scenario.depth.utc_rate_hz),
+            },
+            truth,
+            prev,
+            pending: Vec::new(),
+            seq: 0,
+            now_us: 0,
+            history: None,
+            dvl_records: None,
+            heading_records: None,
+            scenario: scenario.clone(),
+        }
+    }
+
+    /// Keep every truth state (one per truth step) for scoring and plots.
+    pub fn record_truth(&mut self) {
+        if self.history.is_none() {
+            self.history = Some(vec![*self.truth.state()]);
+        }
+    }
+
+    /// Keep the error-free value behind every DVL ping and heading report.
+    pub fn record_sensor_truth(&mut self) {
+        self.dvl_records.get_or_insert_with(Vec::new);
+        self.heading_records.get_or_insert_with(Vec::new);
+    }
+
+    pub fn truth_history(&self) -> &[TruthState] {
+        self.history.as_deref().unwrap_or(&[])
+    }
+    pub fn dvl_records(&self) -> &[DvlTruthRecord] {
+        self.dvl_records.as_deref().unwrap_or(&[])
+    }
+    pub fn heading_records(&self) -> &[HeadingTruthRecord] {
+        self.heading_records.as_deref().unwrap_or(&[])
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Simulated time reached so far (µs).
+    pub fn time_us(&self) -> u64 {
+        self.now_us
+    }
+    /// Simulated UTC at simulated time `time_us` (Unix µs).
+    pub fn unix_time_us(&self, time_us: u64) -> u64 {
+        self.unix_start_us + time_us
+    }
+    /// True when the mission is over and every emission has been returned.
+    pub fn is_finished(&self) -> bool {
+        self.truth.state().finished
+            && self.pending.is_empty()
+            && self.now_us >= self.truth.state().time_us
+    }
+
+    /// The truth at the latest truth step.
+    pub fn truth(&self) -> &TruthState {
+        self.truth.state()
+    }
+
+    /// Run until the mission ends; returns every emission in time order.
+    pub fn run_to_end(&mut self) -> Vec<Emission> {
+        let mut out = Vec::new();
+        while !self.is_finished() {
+            let t = self.now_us + 10_000_000;
+            out.extend(self.step_until(t).emissions);
+        }
+        out
+    }
+
+    /// Advance simulated time to `time_us` and return what was emitted since
+    /// the previous call. Times earlier than the current time return nothing.
+    pub fn step_until(&mut self, time_us: u64) -> Step {
+        while self.truth.state().time_us < time_us
+            && !(self.truth.state().finished && self.truth.state().time_us >= time_us)
+        {
+            if self.truth.state().finished {
+                break;
+            }
+            self.prev = *self.truth.state();
+            self.truth.step();
+            let cur = *self.truth.state();
+            if let Some(h) = self.history.as_mut() {
+                h.push(cur);
+            }
+            self.sample_sensors(&cur);
+        }
+        // After the mission has finished the sensors fall silent.
+        let end = time_us.max(self.now_us);
+        self.now_us = end;
+        self.pending.sort_by_key(|(t, s, _)| (*t, *s));
+        let n = self.pending.partition_point(|(t, _, _)| *t <= end);
+        let emissions = self
+            .pending
+            .drain(..n)
+            .map(|(time_us, _, output)| Emission { time_us, output })
+            .collect();
+        let cur = *self.truth.state();
+        let truth = if end <= cur.time_us {
+            interpolate(&self.prev, &cur, end)
+        } else {
+            TruthState {
+                time_us: end,
+                ..cur
+            }
+        };
+        let at_surface = truth.depth_m <= self.scenario.gps.antenna_depth_m;
+        let gps_fix = self.gps.last_fix.filter(|f| {
+            at_surface && f.time_us + 2 * self.gps.period_us >= end && f.time_us <= end
+        });
+        Step {
+            emissions,
+            truth,
+            at_surface,
+            gps_fix,
+        }
+    }
+
+    fn push(&mut self, time_us: u64, output: Output) {
+        self.pending.push((time_us, self.seq, output));
+        self.seq += 1;
+    }
+
+    fn sample_sensors(&mut self, cur: &TruthState) {
+        let prev = self.prev;
+        while self.dvl.next_us <= cur.time_us {
+            let t = self.dvl.next_us;
+            self.dvl.next_us += self.dvl.period_us;
+            let s = interpolate(&prev, cur, t);
+            self.dvl_ping(&s);
+        }
+        while self.heading.next_us <= cur.time_us {
+            let t = self.heading.next_us;
+            self.heading.next_us += self.heading.period_us;
+            let s = interpolate(&prev, cur, t);
+            self.heading_report(&s);
+        }
+        while self.gps.next_us <= cur.time_us {
+            let t = self.gps.next_us;
+            self.gps.next_us += self.gps.period_us;
+            let s = interpolate(&prev, cur, t);
+            self.gps_epoch(&s);
+        }
+        while self.depth.next_us <= cur.time_us {
+            let t = self.depth.next_us;
+            self.depth.next_us += self.depth.period_us;
+            let s = interpolate(&prev, cur, t);
+            let c = &self.scenario.depth;
+            let d = s.depth_m + c.bias_m + c.noise_sigma_m * gauss(&mut self.depth.rng);
+            self.push(
+                t,
+                Output::Autopilot(Input::Depth(DepthSample {
+                    time_us: t,
+                    depth_m: d,
+                })),
+            );
+        }
+        while self.depth.next_utc_us <= cur.time_us {
+            let t = self.depth.next_utc_us;
+            self.depth.next_utc_us += self.depth.utc_period_us;
+            let unix = self.unix_time_us(t);
+            self.push(
+                t,
+                Output::Autopilot(Input::Utc(UtcSample {
+                    time_us: t,
+                    unix_time_us: unix,
+                })),
+            );
+        }
+    }
+
+    fn dvl_ping(&mut self, s: &TruthState) {
+        let c = self.scenario.dvl.clone();
+        let t = s.time_us;
+        let m = &mut self.dvl;
+        while t >= m.next_burst_us {
+            let len_s = m.rng.gen_range(c.burst_min_s..=c.burst_max_s);
+            m.burst_until_us = m.next_burst_us + (len_s * 1e6) as u64;
+            let gap = exp_time_s(&mut m.rng, c.burst_rate_per_hour);
+            m.next_burst_us = if gap.is_finite() {
+                m.burst_until_us + (gap * 1e6) as u64
+            } else {
+                u64::MAX
+            };
+        }
+        let altitude = self.scenario.environment.water_depth_m - s.depth_m;
+        let drop: f64 = m.rng.gen();
+        let valid = altitude <= c.max_altitude_m
+            && t >= m.burst_until_us
+            && drop >= c.ping_dropout_probability;
+        let v_true = true_velocity_frd(s, self.truth.current_ne_m_s());
+        // measured = R(−β)·(v_true / k) + noise
+        let (sb, cb) = c.beta_deg.to_radians().sin_cos();
+        let x = v_true[0] / c.k;
+        let y = v_true[1] / c.k;
+        let mut v = [x * cb + y * sb, -x * sb + y * cb, v_true[2] / c.k];
+        for vi in v.iter_mut() {
+            *vi += c.noise_sigma_m_s * gauss(&mut m.rng);
+        }
+        let outlier_draw: f64 = m.rng.gen();
+        let outlier = valid && outlier_draw < c.outlier_probability;
+        if outlier {
+            for vi in v.iter_mut().take(2) {
+                *vi += c.outlier_sigma_m_s * gauss(&mut m.rng);
+            }
+        }
+        if valid {
+            m.last_good_us = t;
+        }
+        let emit_us = t + (c.latency_ms * 1000.0).round() as u64;
+        let since_ms = m.last_emit_us.map(|p| (t - p) as f64 * 1e-3).unwrap_or(0.0);
+        m.last_emit_us = Some(t);
+        let since_good_s = (t - m.last_good_us) as f64 * 1e-6;
+        if let Some(r) = self.dvl_records.as_mut() {
+            r.push(DvlTruthRecord {
+                time_us: t,
+                true_velocity_frd_m_s: v_true,
+                measured_velocity_frd_m_s: v,
+                valid,
+                outlier,
+            });
+        }
+        let bytes = match c.format {
+            DvlFormat::Wrz => {
+                let sig = c.noise_sigma_m_s.max(0.001);
+                let var = sig * sig;
+                wire::wrz(&wire::WrzReport {
+                    velocity_frd_m_s: if valid { v } else { [0.0; 3] },
+                    valid,
+                    altitude_m: if valid { altitude } else { -1.0 },
+                    fom_m_s: if valid { sig } else { 2.707 },
+                    covariance: if valid {
+                        [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var]
+                    } else {
+                        [0.0; 9]
+                    },
+                    time_of_validity_unix_us: self.unix_start_us + t,
+                    time_of_transmission_unix_us: self.unix_start_us + emit_us,
+                    time_since_last_ms: since_ms,
+                    status: 0,
+                })
+            }
+            DvlFormat::Pd6 => {
+                let unix_s = (self.unix_start_us + t) as f64 * 1e-6;
+                wire::pd6(&wire::Pd6Report {
+                    velocity_frd_m_s: valid.then_some(v),
+                    heading_deg: wrap_360(s.heading_deg),
+                    pitch_deg: 0.0,
+                    roll_deg: 0.0,
+                    depth_m: s.depth_m,
+                    range_m: if valid { altitude } else { 0.0 },
+                    seconds_since_good: since_good_s,
+                    utc: utc_fields(unix_s),
+                })
+            }
+        };
+        self.push(
+            emit_us,
+            Output::Serial {
+                port: Port::Dvl,
+                bytes,
+            },
+        );
+    }
+
+    fn heading_report(&mut self, s: &TruthState) {
+        let c = &self.scenario.heading;
+        let m = &mut self.heading;
+        let e = m.errors;
+        let dt_h = m.period_us as f64 * 1e-6 / 3600.0;
+        m.random_walk_deg += e.random_walk_deg_per_sqrt_h * dt_h.sqrt() * gauss(&mut m.rng);
+        let psi = s.heading_deg.to_radians();
+        let deviation = e.a1_deg * (psi + e.phi1_deg.to_radians()).sin()
+            + e.a2_deg * (2.0 * psi + e.phi2_deg.to_radians()).sin();
+        let h = wrap_360(
+            s.heading_deg
+                + e.bias_deg
+                + m.random_walk_deg
+                + deviation
+                + e.white_sigma_deg * gauss(&mut m.rng),
+        );
+        // Round to what the sentence carries so the record matches the bytes.
+        let bytes = match c.format {
+            HeadingFormat::Hdt => wire::hdt(&c.talker, h),
+            HeadingFormat::Ths => wire::ths(&c.talker, h, 'A'),
+        };
+        if let Some(r) = self.heading_records.as_mut() {
+            r.push(HeadingTruthRecord {
+                time_us: s.time_us,
+                true_heading_deg: s.heading_deg,
+                reported_heading_deg: h,
+            });
+        }
+        self.push(
+            s.time_us,
+            Output::Serial {
+                port: Port::Heading,
+                bytes,
+            },
+        );
+    }
+
+    fn gps_epoch(&mut self, s: &TruthState) {
+        let c = self.scenario.gps.clone();
+        let t = s.time_us;
+        let m = &mut self.gps;
+        // Gauss–Markov error runs all the time (the constellation does not wait).
+        let dt = m.period_us as f64 * 1e-6;
+        let phi = (-dt / c.tau_s).exp();
+        let q = c.sigma_m * (1.0 - phi * phi).sqrt();
+        for x in m.gm_ne_m.iter_mut() {
+            *x = phi * *x + q * gauss(&mut m.rng);
+        }
+        let surfaced = s.depth_m <= c.antenna_depth_m;
+        if !surfaced {
+            m.surfaced_since_us = None;
+            m.last_fix = None;
+            return;
+        }
+        let since = *m.surfaced_since_us.get_or_insert(t);
+        while t >= m.next_outage_us {
+            let len = m.rng.gen_range(c.outage_min_s..=c.outage_max_s);
+            m.outage_until_us = m.next_outage_us + (len * 1e6) as u64;
+            let gap = exp_time_s(&mut m.rng, c.outage_rate_per_hour);
+            m.next_outage_us = if gap.is_finite() {
+                m.outage_until_us + (gap * 1e6) as u64
+            } else {
+                u64::MAX
+            };
+        }
+        if (t - since) as f64 * 1e-6 < c.time_to_fix_s || t < m.outage_until_us {
+            m.last_fix = None;
+            if c.output == GpsOutput::Nmea {
+                let bytes = wire::gga(
+                    "GN",
+                    &wire::GgaReport {
+                        utc_s_of_day: ((self.unix_start_us + t) as f64 * 1e-6).rem_euclid(86_400.0),
+                        lat_deg: 0.0,
+                        lon_deg: 0.0,
+                        quality: 0,
+                        satellites: 0,
+                        hdop: 99.0,
+                        alt_m: 0.0,
+                        geoid_sep_m: 0.0,
+                    },
+                );
+                self.push(
+                    t,
+                    Output::Serial {
+                        port: Port::Gnss,
+                        bytes,
+                    },
+                );
+            }
+            return;
+        }
+        let u: f64 = m.rng.gen();
+        if t >= m.multipath_until_us && u < c.multipath_probability {
+            let az: f64 = m.rng.gen_range(0.0..std::f64::consts::TAU);
+            m.multipath_ne_m = [c.multipath_jump_m * az.cos(), c.multipath_jump_m * az.sin()];
+            m.multipath_until_us = t + (c.multipath_duration_s * 1e6) as u64;
+        }
+        let mut en = [
+            m.gm_ne_m[0] + c.white_sigma_m * gauss(&mut m.rng),
+            m.gm_ne_m[1] + c.white_sigma_m * gauss(&mut m.rng),
+        ];
+        if t < m.multipath_until_us {
+            en[0] += m.multipath_ne_m[0];
+            en[1] += m.multipath_ne_m[1];
+        }
+        let d = (en[0] * en[0] + en[1] * en[1]).sqrt();
+        let (lat, lon) = if d > 0.0 {
+            self.geod
+                .direct(s.lat_deg, s.lon_deg, en[1].atan2(en[0]).to_degrees(), d)
+        } else {
+            (s.lat_deg, s.lon_deg)
+        };
+        let fix = GpsSample {
+            time_us: t,
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_m: 0.0,
+            fix_type: c.fix_type,
+            h_acc_m: Some((c.sigma_m * c.sigma_m + c.white_sigma_m * c.white_sigma_m).sqrt()),
+            hdop: Some(c.hdop),
+            satellites: Some(c.satellites),
+        };
+        m.last_fix = Some(fix);
+        match c.output {
+            GpsOutput::Mavlink => self.push(t, Output::Autopilot(Input::Gps(fix))),
+            GpsOutput::Nmea => {
+                let quality = match c.fix_type {
+                    0 | 1 => 0,
+                    4 => 2,
+                    5 => 5,
+                    6 => 4,
+                    _ => 1,
+                };
+                let bytes = wire::gga(
+                    "GN",
+                    &wire::GgaReport {
+                        utc_s_of_day: ((self.unix_start_us + t) as f64 * 1e-6).rem_euclid(86_400.0),
+                        lat_deg: lat,
+                        lon_deg: lon,
+                        quality,
+                        satellites: c.satellites,
+                        hdop: c.hdop,
+                        alt_m: 0.0,
+                        geoid_sep_m: 0.0,
+                    },
+                );
+                self.push(
+                    t,
+                    Output::Serial {
+                        port: Port::Gnss,
+                        bytes,
+                    },
+                );
+            }
+        }
+    }
+}
+
+/// (year, month, day, hour, minute, second, hundredths) of a Unix time.
+pub fn utc_fields(unix_s: f64) -> (u32, u32, u32, u32, u32, u32, u32) {
+    let days = (unix_s / 86_400.0).floor() as i64;
+    let sod = unix_s - days as f64 * 86_400.0;
+    // Civil from days (Howard Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if mo <= 2 { y + 1 } else { y };
+    let hh = (sod / 3600.0).floor();
+    let mi = ((sod - hh * 3600.0) / 60.0).floor();
+    let ss = sod - hh * 3600.0 - mi * 60.0;
+    let sec = ss.floor();
+    let cs = ((ss - sec) * 100.0).floor();
+    (
+        y as u32, mo as u32, d as u32, hh as u32, mi as u32, sec as u32, cs as u32,
+    )
+}
+
+/// The geodetic position of a truth state.
+pub fn truth_point(t: &TruthState) -> GeoPoint {
+    t.position()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_fields_known_date() {
+        // 2026-01-01T00:00:00Z
+        assert_eq!(utc_fields(1_767_225_600.0), (2026, 1, 1, 0, 0, 0, 0));
+        // 2017-01-10T00:10:43.50Z
+        assert_eq!(utc_fields(1_484_007_043.5), (2017, 1, 10, 0, 10, 43, 50));
+    }
+
+    #[test]
+    fn same_seed_same_bytes_other_seed_other_bytes() {
+        let s = Scenario::load("lake").unwrap();
+        let run = |seed| {
+            let mut sim = Simulator::new(&s, seed);
+            sim.step_until(120_000_000).emissions
+        };
+        let a = run(7);
+        assert_eq!(a, run(7));
+        assert_ne!(a, run(8));
+        assert!(a.windows(2).all(|w| w[0].time_us <= w[1].time_us));
+    }
+
+    #[test]
+    fn step_until_returns_emissions_up_to_the_time_only() {
+        let s = Scenario::load("lake").unwrap();
+        let mut sim = Simulator::new(&s, 1);
+        let a = sim.step_until(5_000_000);
+        assert!(a.emissions.iter().all(|e| e.time_us <= 5_000_000));
+        assert_eq!(a.truth.time_us, 5_000_000);
+        let b = sim.step_until(6_000_000);
+        assert!(b
+            .emissions
+            .iter()
+            .all(|e| e.time_us > 5_000_000 && e.time_us <= 6_000_000));
+        let dvl = b
+            .emissions
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e.output,
+                    Output::Serial {
+                        port: Port::Dvl,
+                        ..
+                    }
+                )
+            })
+            .count() as f64;
+        assert!((dvl - s.dvl.rate_hz).abs() <= 1.0, "{dvl}");
+    }
+}

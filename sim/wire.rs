@@ -1,0 +1,337 @@
+//! Byte-exact emitters for the real wire formats the simulated sensors speak.
+//!
+//! Every function returns the bytes a device would send for one report,
+//! line end included. Formats follow `docs/sensors.md`:
+//! * Water Linked `wrz` (CRC-8 poly 0x07, init 0, lower-case hex);
+//! * Teledyne RDI PD6 (`:SA`, `:TS`, `:BI`, `:BS`, `:BD`, no checksum, `\r\n`);
+//! * NMEA 0183 `$HEHDT`, `$HETHS`, `$GNGGA` (XOR checksum, upper-case hex, `\r\n`).
+
+/// CRC-8, polynomial 0x07, init 0x00, no reflection, no final xor
+/// (the Water Linked checksum; check value of "123456789" is 0xF4).
+pub fn crc8_wl(bytes: &[u8]) -> u8 {
+    let mut crc: u8 = 0;
+    for &b in bytes {
+        crc ^= b;
+        for _ in 0..8 {
+            crc = if crc & 0x80 != 0 {
+                (crc << 1) ^ 0x07
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
+}
+
+/// NMEA 0183 checksum: XOR of every byte between `$` and `*`.
+pub fn nmea_checksum(body: &[u8]) -> u8 {
+    body.iter().fold(0u8, |a, &b| a ^ b)
+}
+
+/// Wrap a Water Linked report body (`wrz,...`, no `*`) with its checksum and `\n`.
+pub fn wl_line(body: &str) -> Vec<u8> {
+    format!("{body}*{:02x}\n", crc8_wl(body.as_bytes())).into_bytes()
+}
+
+/// Wrap an NMEA body (between `$` and `*`) into a full sentence with `\r\n`.
+pub fn nmea_line(body: &str) -> Vec<u8> {
+    format!("${body}*{:02X}\r\n", nmea_checksum(body.as_bytes())).into_bytes()
+}
+
+/// One Water Linked velocity report (`wrz`, protocol ≥ 2.3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WrzReport {
+    /// Velocity, DVL frame x fwd, y right, z down (m/s).
+    pub velocity_frd_m_s: [f64; 3],
+    pub valid: bool,
+    /// Altitude above the seabed (m); −1 when unknown.
+    pub altitude_m: f64,
+    pub fom_m_s: f64,
+    /// Row-major 3×3 covariance (m²/s²).
+    pub covariance: [f64; 9],
+    pub time_of_validity_unix_us: u64,
+    pub time_of_transmission_unix_us: u64,
+    /// Milliseconds since the previous report.
+    pub time_since_last_ms: f64,
+    pub status: u8,
+}
+
+/// Format a number like C's `%g` with 6 significant digits is too loose for
+/// the covariance; Water Linked prints short forms (`1e-07`, `0`, `1.4`).
+fn fmt_cov(x: f64) -> String {
+    if x == 0.0 {
+        return "0".to_string();
+    }
+    let a = x.abs();
+    if (1e-4..1e5).contains(&a) {
+        let s = format!("{x:.6}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    } else {
+        // C-style exponent with at least two digits: 1e-07, 1e+09.
+        let s = format!("{x:.3e}");
+        let (mant, exp) = s.split_once('e').unwrap_or((&s, "0"));
+        let mant = mant.trim_end_matches('0').trim_end_matches('.');
+        let exp: i32 = exp.parse().unwrap_or(0);
+        let sign = if exp < 0 { '-' } else { '+' };
+        format!("{mant}e{sign}{:02}", exp.abs())
+    }
+}
+
+/// The `wrz` line for one report.
+pub fn wrz(r: &WrzReport) -> Vec<u8> {
+    let cov: Vec<String> = r.covariance.iter().map(|&c| fmt_cov(c)).collect();
+    let body = format!(
+        "wrz,{:.3},{:.3},{:.3},{},{:.2},{:.3},{},{},{},{:.2},{}",
+        r.velocity_frd_m_s[0],
+        r.velocity_frd_m_s[1],
+        r.velocity_frd_m_s[2],
+        if r.valid { 'y' } else { 'n' },
+        r.altitude_m,
+        r.fom_m_s,
+        cov.join(";"),
+        r.time_of_validity_unix_us,
+        r.time_of_transmission_unix_us,
+        r.time_since_last_ms,
+        r.status
+    );
+    wl_line(&body)
+}
+
+/// One PD6 ensemble's worth of content.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pd6Report {
+    /// Velocity FRD (m/s); `None` when bottom lock is lost.
+    pub velocity_frd_m_s: Option<[f64; 3]>,
+    pub heading_deg: f64,
+    pub pitch_deg: f64,
+    pub roll_deg: f64,
+    /// Transducer depth (m).
+    pub depth_m: f64,
+    /// Range to the bottom (m), 0 when unknown.
+    pub range_m: f64,
+    /// Seconds since the last good bottom track.
+    pub seconds_since_good: f64,
+    /// UTC as (year, month, day, hour, minute, second, hundredths).
+    pub utc: (u32, u32, u32, u32, u32, u32, u32),
+}
+
+fn pd6_vel(v_mm_s: Option<i32>) -> String {
+    match v_mm_s {
+        Some(v) => format!("{:>6}", format!("{:+}", v.clamp(-32767, 32767))),
+        None => "-32768".to_string(),
+    }
+}
+
+/// The PD6 lines of one ensemble: `:SA`, `:TS`, `:BI`, `:BS`, `:BD`.
+/// Ship frame `:BS` is T = starboard, L = forward, N = up (mm/s); the
+/// instrument frame `:BI` is emitted for an instrument aligned with the ship
+/// (X = starboard, Y = forward, Z = up, error velocity 0).
+pub fn pd6(r: &Pd6Report) -> Vec<u8> {
+    let (yy, mo, dd, hh, mi, ss, cs) = r.utc;
+    let mut s = String::new();
+    s.push_str(&format!(
+        ":SA,{:+06.2},{:+06.2},{:06.2}\r\n",
+        r.pitch_deg, r.roll_deg, r.heading_deg
+    ));
+    s.push_str(&format!(
+        ":TS,{:02}{:02}{:02}{:02}{:02}{:02}{:02},35.0,+10.0,{:6.1},1500.0,  0\r\n",
+        yy % 100,
+        mo,
+        dd,
+        hh,
+        mi,
+        ss,
+        cs,
+        r.depth_m
+    ));
+    let mm = r.velocity_frd_m_s.map(|v| {
+        [
+            (v[1] * 1000.0).round() as i32,
+            (v[0] * 1000.0).round() as i32,
+            (-v[2] * 1000.0).round() as i32,
+        ]
+    });
+    let flag = if mm.is_some() { 'A' } else { 'V' };
+    let t = pd6_vel(mm.map(|m| m[0]));
+    let l = pd6_vel(mm.map(|m| m[1]));
+    let n = pd6_vel(mm.map(|m| m[2]));
+    let e = pd6_vel(mm.map(|_| 0));
+    s.push_str(&format!(":BI,{t},{l},{n},{e},{flag}\r\n"));
+    s.push_str(&format!(":BS,{t},{l},{n},{flag}\r\n"));
+    s.push_str(&format!(
+        ":BD,{:>10},{:>10},{:>10},{:7.2},{:6.2}\r\n",
+        "+0.00", "+0.00", "+0.00", r.range_m, r.seconds_since_good
+    ));
+    s.into_bytes()
+}
+
+/// `$--HDT,deg,T` (talker e.g. `HE`).
+pub fn hdt(talker: &str, heading_deg: f64) -> Vec<u8> {
+    nmea_line(&format!("{talker}HDT,{heading_deg:.3},T"))
+}
+
+/// `$--THS,deg,mode` (mode `A` autonomous, `V` invalid, `S` simulator, …).
+pub fn ths(talker: &str, heading_deg: f64, mode: char) -> Vec<u8> {
+    nmea_line(&format!("{talker}THS,{heading_deg:.2},{mode}"))
+}
+
+/// One GGA fix.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GgaReport {
+    /// UTC time of day (s).
+    pub utc_s_of_day: f64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// 0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float.
+    pub quality: u8,
+    pub satellites: u8,
+    pub hdop: f64,
+    pub alt_m: f64,
+    pub geoid_sep_m: f64,
+}
+
+/// `$GNGGA` (talker configurable).
+pub fn gga(talker: &str, r: &GgaReport) -> Vec<u8> {
+    let t = r.utc_s_of_day.rem_euclid(86_400.0);
+    let hh = (t / 3600.0).floor();
+    let mm = ((t - hh * 3600.0) / 60.0).floor();
+    let ss = t - hh * 3600.0 - mm * 60.0;
+    let lat = r.lat_deg.abs();
+    let lat_d = lat.floor();
+    let lat_m = (lat - lat_d) * 60.0;
+    let lon = r.lon_deg.abs();
+    let lon_d = lon.floor();
+    let lon_m = (lon - lon_d) * 60.0;
+    let body = if r.quality == 0 {
+        format!(
+            "{talker}GGA,{:02}{:02}{:05.2},,,,,0,{:02},,,,,,,",
+            hh as u32, mm as u32, ss, r.satellites
+        )
+    } else {
+        format!(
+            "{talker}GGA,{:02}{:02}{:05.2},{:02}{:08.5},{},{:03}{:08.5},{},{},{:02},{:.2},{:.1},M,{:.1},M,,",
+            hh as u32,
+            mm as u32,
+            ss,
+            lat_d as u32,
+            lat_m,
+            if r.lat_deg >= 0.0 { 'N' } else { 'S' },
+            lon_d as u32,
+            lon_m,
+            if r.lon_deg >= 0.0 { 'E' } else { 'W' },
+            r.quality,
+            r.satellites,
+            r.hdop,
+            r.alt_m,
+            r.geoid_sep_m
+        )
+    };
+    nmea_line(&body)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(v: Vec<u8>) -> String {
+        String::from_utf8(v).unwrap()
+    }
+
+    #[test]
+    fn crc8_check_value() {
+        assert_eq!(crc8_wl(b"123456789"), 0xF4);
+    }
+
+    #[test]
+    fn crc8_reproduces_verified_vectors() {
+        for line in [
+            "wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50",
+            "wru,0,0.070,1.10,-40,-95*9c",
+            "wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d2",
+            "wrx,1164.94,0.000,0.000,0.000,2.707,-1.00,n,1*39",
+            "wcv*fe",
+            "wcp,3*74",
+        ] {
+            let (body, cs) = line.split_once('*').unwrap();
+            assert_eq!(format!("{:02x}", crc8_wl(body.as_bytes())), cs, "{line}");
+        }
+    }
+
+    #[test]
+    fn wrz_reproduces_the_verified_vector() {
+        let r = WrzReport {
+            velocity_frd_m_s: [0.12, -0.4, 2.0],
+            valid: true,
+            altitude_m: 1.3,
+            fom_m_s: 1.855,
+            covariance: [1e-7, 0.0, 1.4, 0.0, 1.2, 0.0, 0.2, 0.0, 1e9],
+            time_of_validity_unix_us: 7,
+            time_of_transmission_unix_us: 14,
+            time_since_last_ms: 123.0,
+            status: 1,
+        };
+        assert_eq!(
+            s(wrz(&r)),
+            "wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50\n"
+        );
+    }
+
+    #[test]
+    fn nmea_reproduces_verified_vectors() {
+        assert_eq!(s(hdt("HE", 116.581)), "$HEHDT,116.581,T*25\r\n");
+        assert_eq!(s(ths("HE", 191.75, 'A')), "$HETHS,191.75,A*16\r\n");
+        for line in [
+            "$GPHDT,274.07,T*03",
+            "$GNGGA,001043.00,4404.14036,N,12118.85961,W,1,12,0.98,1113.0,M,-21.3,M,,*47",
+            "$HEROT,0.0,A*2B",
+        ] {
+            let (body, cs) = line[1..].split_once('*').unwrap();
+            assert_eq!(format!("{:02X}", nmea_checksum(body.as_bytes())), cs);
+        }
+    }
+
+    #[test]
+    fn gga_reproduces_the_verified_vector() {
+        let r = GgaReport {
+            utc_s_of_day: 43.0 + 60.0 * 10.0,
+            lat_deg: 44.0 + 4.14036 / 60.0,
+            lon_deg: -(121.0 + 18.85961 / 60.0),
+            quality: 1,
+            satellites: 12,
+            hdop: 0.98,
+            alt_m: 1113.0,
+            geoid_sep_m: -21.3,
+        };
+        assert_eq!(
+            s(gga("GN", &r)),
+            "$GNGGA,001043.00,4404.14036,N,12118.85961,W,1,12,0.98,1113.0,M,-21.3,M,,*47\r\n"
+        );
+    }
+
+    #[test]
+    fn pd6_fields_are_fixed_width_and_signed() {
+        let r = Pd6Report {
+            velocity_frd_m_s: Some([0.5, 0.1, 0.02]),
+            heading_deg: 12.5,
+            pitch_deg: -1.0,
+            roll_deg: 0.5,
+            depth_m: 3.2,
+            range_m: 10.5,
+            seconds_since_good: 0.0,
+            utc: (2026, 12, 12, 22, 15, 3, 40),
+        };
+        let out = s(pd6(&r));
+        let lines: Vec<&str> = out.split("\r\n").collect();
+        assert_eq!(lines[0], ":SA,-01.00,+00.50,012.50");
+        assert!(lines[1].starts_with(":TS,26121222150340,"));
+        assert_eq!(lines[2], ":BI,  +100,  +500,   -20,    +0,A");
+        assert_eq!(lines[3], ":BS,  +100,  +500,   -20,A");
+        assert!(lines[4].starts_with(":BD,"));
+        let lost = s(pd6(&Pd6Report {
+            velocity_frd_m_s: None,
+            ..r
+        }));
+        assert!(lost.contains(":BS,-32768,-32768,-32768,V\r\n"));
+    }
+}
