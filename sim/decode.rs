@@ -61,8 +61,9 @@ impl PortDecoder {
     }
 
     fn parse(&mut self, l: &str, t: u64) -> Option<Input> {
+        // Outer None: rejected line; inner None: accepted, no sample.
         let r = if l.starts_with("wr") {
-            self.wl(l, t)
+            self.wl(l, t).map(Some)
         } else if l.starts_with(':') {
             self.pd6(l, t)
         } else if l.starts_with('$') {
@@ -70,15 +71,10 @@ impl PortDecoder {
         } else {
             None
         };
-        if r.is_none()
-            && !l.starts_with(":SA")
-            && !l.starts_with(":TS")
-            && !l.starts_with(":BI")
-            && !l.starts_with(":BS")
-        {
+        if r.is_none() {
             self.rejected += 1;
         }
-        r
+        r.flatten()
     }
 
     fn wl(&mut self, l: &str, t: u64) -> Option<Input> {
@@ -107,7 +103,7 @@ impl PortDecoder {
         }))
     }
 
-    fn pd6(&mut self, l: &str, t: u64) -> Option<Input> {
+    fn pd6(&mut self, l: &str, t: u64) -> Option<Option<Input>> {
         let f: Vec<&str> = l.split(',').map(str::trim).collect();
         match f[0] {
             ":BS" if f.len() == 5 => {
@@ -127,20 +123,21 @@ impl PortDecoder {
                     altitude_m: None,
                     device_time_of_validity_us: None,
                 });
-                None
+                Some(None)
             }
             ":BD" if f.len() == 6 => {
                 let mut s = self.pd6_bs.take()?;
                 let range: f64 = f[4].parse().ok()?;
                 s.altitude_m = (range > 0.0).then_some(range);
                 s.time_us = t;
-                Some(Input::Dvl(s))
+                Some(Some(Input::Dvl(s)))
             }
+            ":SA" | ":TS" | ":BI" => Some(None),
             _ => None,
         }
     }
 
-    fn nmea(&mut self, l: &str, t: u64) -> Option<Input> {
+    fn nmea(&mut self, l: &str, t: u64) -> Option<Option<Input>> {
         let (body, cs) = l[1..].rsplit_once('*')?;
         if u8::from_str_radix(cs, 16).ok()? != nmea_checksum(body.as_bytes()) {
             return None;
@@ -153,18 +150,18 @@ impl PortDecoder {
             "HDT" | "THS" if f.len() >= 3 => {
                 let h: f64 = f[1].parse().ok()?;
                 let valid = &f[0][2..] == "HDT" || f[2] != "V";
-                Some(Input::Heading(HeadingSample {
+                Some(Some(Input::Heading(HeadingSample {
                     time_us: t,
                     heading_deg: h,
                     roll_deg: None,
                     pitch_deg: None,
                     valid,
-                }))
+                })))
             }
             "GGA" if f.len() >= 10 => {
                 let q: u8 = f[6].parse().ok()?;
                 if q == 0 {
-                    return None;
+                    return Some(None);
                 }
                 let dm = |s: &str, deg_digits: usize| -> Option<f64> {
                     let d: f64 = s.get(..deg_digits)?.parse().ok()?;
@@ -186,7 +183,7 @@ impl PortDecoder {
                     6 => 0,
                     _ => 3,
                 };
-                Some(Input::Gps(GpsSample {
+                Some(Some(Input::Gps(GpsSample {
                     time_us: t,
                     lat_deg: lat,
                     lon_deg: lon,
@@ -195,7 +192,7 @@ impl PortDecoder {
                     h_acc_m: None,
                     hdop: f[8].parse().ok(),
                     satellites: f[7].parse().ok(),
-                }))
+                })))
             }
             _ => None,
         }

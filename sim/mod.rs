@@ -27,7 +27,7 @@ pub mod truth;
 pub mod wire;
 // pub mod autopilot; // added by the link engineer (branch `link`)
 
-// pub use run::{run, MonteCarloReport, RunResult, SimReport};
+pub use run::{monte_carlo, run, MonteCarloReport, RunError, RunResult, SimReport};
 pub use scenario::{Scenario, ScenarioError};
 pub use simulator::{Emission, Output, Port, Simulator, Step};
 pub use truth::TruthState;

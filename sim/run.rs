@@ -1,1 +1,724 @@
+//! The fast run: the simulator owns time, sensor bytes go through the
+//! decoders, the samples feed two navigators (uncalibrated: k = 1, β = 0,
+//! calibration off; calibrated: calibration on), and the result is scored
+//! against truth out of sample.
+//!
+//! Scoring: the scored dive is the last dive (or `scoring.dive`). The
+//! calibration in use when it starts was learnt only on earlier surface legs
+//! and dives. Errors are geodesic distances between a navigator's solution
+//! and the truth at the solution's time of validity, taken at the end of the
+//! dive (the last solution before the truth resurfaces) and at the dive's
+//! farthest point from its start (the paper's "target point"). Relative
+//! error = error / distance travelled over ground on the dive up to that point.
 
+use super::decode::PortDecoder;
+use super::scenario::Scenario;
+use super::simulator::{Output, Port, Simulator};
+use super::truth::{interpolate, TruthState};
+use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::{CalibrationState, NavConfig, NavConfigError, NavEvent, Navigator};
+use crate::sample::Input;
+use serde::{Deserialize, Serialize};
+
+/// Why a run could not be scored.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    NavConfig(#[from] NavConfigError),
+    #[error("scenario {scenario}: {reason}")]
+    NotScorable { scenario: String, reason: String },
+}
+
+/// One navigator solution, reduced to what scoring and plots need.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Fix {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub k: f64,
+    pub beta_deg: f64,
+}
+
+impl Fix {
+    pub fn position(&self) -> GeoPoint {
+        GeoPoint::from_degrees(self.lat_deg, self.lon_deg)
+    }
+}
+
+/// A calibration event of the calibrated navigator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationRecord {
+    pub time_us: u64,
+    pub estimate: CalibrationState,
+    pub adopted: bool,
+    pub reason: String,
+}
+
+/// Everything a fast run produced.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    pub scenario: Scenario,
+    pub seed: u64,
+    /// Truth at every truth step.
+    pub truth: Vec<TruthState>,
+    pub uncalibrated: Vec<Fix>,
+    pub calibrated: Vec<Fix>,
+    pub calibration_events: Vec<CalibrationRecord>,
+    /// The calibrated navigator's calibration in use, after each change.
+    pub calibration_in_use: Vec<(u64, CalibrationState)>,
+    pub origin_resets: u32,
+    pub counts: SampleCounts,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SampleCounts {
+    pub dvl: u64,
+    pub dvl_invalid: u64,
+    pub heading: u64,
+    pub gps: u64,
+    pub depth: u64,
+    pub utc: u64,
+    pub rejected_lines: u64,
+    pub warnings: u64,
+}
+
+/// Errors of one navigator on the scored dive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Score {
+    /// At the end of the scored dive (m).
+    pub terminal_error_m: f64,
+    /// terminal_error_m / distance travelled on the dive (fraction).
+    pub relative_error: f64,
+    /// At the dive's farthest point from its start (m).
+    pub target_error_m: f64,
+    /// target_error_m / distance travelled up to the target point (fraction).
+    pub target_relative_error: f64,
+    /// Largest error during the dive (m).
+    pub max_error_m: f64,
+}
+
+/// The Table-1 report of one run (also the `--json` output).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimReport {
+    pub scenario: String,
+    pub seed: u64,
+    /// Distance travelled over ground on the scored dive (m).
+    pub distance_m: f64,
+    /// Distance travelled up to the target point (m).
+    pub target_distance_m: f64,
+    /// Net displacement from the dive start to the target point (m).
+    pub target_net_m: f64,
+    pub uncalibrated: Score,
+    pub calibrated: Score,
+    pub k_true: f64,
+    pub k_est: f64,
+    pub k_sigma: f64,
+    pub beta_true_deg: f64,
+    pub beta_est_deg: f64,
+    pub beta_sigma_deg: f64,
+    /// Baselines the calibration in use was learnt from.
+    pub calibration_baselines: u32,
+    /// 1-based index of the scored dive, and the number of dives.
+    pub scored_dive: usize,
+    pub dives: usize,
+    pub dive_start_s: f64,
+    pub dive_end_s: f64,
+    /// Net displacement of the longest dive before the scored one (m).
+    pub calibration_dive_net_m: f64,
+    /// Constant heading bias of the sensor (deg): the identified β absorbs −bias.
+    pub heading_bias_deg: f64,
+    pub counts: SampleCounts,
+}
+
+fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
+    let mut cal = s.nav.clone();
+    cal.calibration.enabled = true;
+    let mut unc = s.nav.clone();
+    unc.calibration.enabled = false;
+    unc.calibration.k = 1.0;
+    unc.calibration.beta_deg = 0.0;
+    (unc, cal)
+}
+
+/// Run a scenario in-process, as fast as the CPU allows.
+pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
+    let (unc_cfg, cal_cfg) = nav_configs(scenario);
+    let mut unc = Navigator::new(unc_cfg)?;
+    let mut cal = Navigator::new(cal_cfg)?;
+    let mut sim = Simulator::new(scenario, seed);
+    sim.record_truth();
+    let mut decoders = [
+        PortDecoder::new(Port::Dvl),
+        PortDecoder::new(Port::Heading),
+        PortDecoder::new(Port::Gnss),
+    ];
+    let mut res = RunResult {
+        scenario: scenario.clone(),
+        seed,
+        truth: Vec::new(),
+        uncalibrated: Vec::new(),
+        calibrated: Vec::new(),
+        calibration_events: Vec::new(),
+        calibration_in_use: vec![(0, cal.calibration())],
+        origin_resets: 0,
+        counts: SampleCounts::default(),
+    };
+    let mut inputs: Vec<Input> = Vec::new();
+    let mut t_us = 0u64;
+    while !sim.is_finished() {
+        t_us += 10_000_000;
+        let step = sim.step_until(t_us);
+        for e in step.emissions {
+            match e.output {
+                Output::Serial { port, bytes } => {
+                    let d = decoders
+                        .iter_mut()
+                        .find(|d| d.port() == port)
+                        .expect("a decoder per port");
+                    inputs.extend(d.push(&bytes, e.time_us));
+                }
+                Output::Autopilot(i) => inputs.push(i),
+            }
+            for input in inputs.drain(..) {
+                count(&mut res.counts, &input);
+                for ev in unc.push(&input) {
+                    match ev {
+                        NavEvent::Solution(s) => res.uncalibrated.push(fix(&s)),
+                        NavEvent::Warning { .. } => res.counts.warnings += 1,
+                        _ => {}
+                    }
+                }
+                let mut changed = false;
+                for ev in cal.push(&input) {
+                    match ev {
+                        NavEvent::Solution(s) => res.calibrated.push(fix(&s)),
+                        NavEvent::Calibration {
+                            time_us,
+                            estimate,
+                            adopted,
+                            reason,
+                        } => {
+                            changed = true;
+                            res.calibration_events.push(CalibrationRecord {
+                                time_us,
+                                estimate,
+                                adopted,
+                                reason,
+                            });
+                        }
+                        NavEvent::OriginReset { .. } => res.origin_resets += 1,
+                        NavEvent::Warning { .. } => res.counts.warnings += 1,
+                        NavEvent::SurfaceState { .. } => changed = true,
+                    }
+                }
+                if changed {
+                    let c = cal.calibration();
+                    if res
+                        .calibration_in_use
+                        .last()
+                        .map(|(_, l)| *l != c)
+                        .unwrap_or(true)
+                    {
+                        res.calibration_in_use.push((input.time_us(), c));
+                    }
+                }
+            }
+        }
+    }
+    res.counts.rejected_lines = decoders.iter().map(|d| d.rejected).sum();
+    res.truth = sim.truth_history().to_vec();
+    Ok(res)
+}
+
+fn fix(s: &crate::nav::NavSolution) -> Fix {
+    Fix {
+        time_us: s.time_us,
+        lat_deg: s.lat_deg,
+        lon_deg: s.lon_deg,
+        k: s.k,
+        beta_deg: s.beta_deg,
+    }
+}
+
+fn count(c: &mut SampleCounts, i: &Input) {
+    match i {
+        Input::Dvl(d) => {
+            c.dvl += 1;
+            if !d.valid {
+                c.dvl_invalid += 1;
+            }
+        }
+        Input::Heading(_) => c.heading += 1,
+        Input::Gps(_) => c.gps += 1,
+        Input::Depth(_) => c.depth += 1,
+        Input::Utc(_) => c.utc += 1,
+    }
+}
+
+/// The truth at any time (linear interpolation between truth steps).
+pub fn truth_at(truth: &[TruthState], time_us: u64) -> TruthState {
+    let i = truth.partition_point(|s| s.time_us <= time_us);
+    if i == 0 {
+        return truth[0];
+    }
+    if i >= truth.len() {
+        return truth[truth.len() - 1];
+    }
+    interpolate(&truth[i - 1], &truth[i], time_us)
+}
+
+/// Dives found on the truth: (index of the first submerged state, index of
+/// the first state back at the surface, or the last index).
+pub fn dives(truth: &[TruthState], surface_depth_m: f64) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for (i, s) in truth.iter().enumerate() {
+        let under = s.depth_m > surface_depth_m;
+        match (under, start) {
+            (true, None) => start = Some(i),
+            (false, Some(a)) => {
+                out.push((a, i));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(a) = start {
+        out.push((a, truth.len() - 1));
+    }
+    out
+}
+
+/// Error of a navigator track against truth along the scored dive:
+/// (distance travelled on the dive, error) per solution.
+pub fn error_series(
+    truth: &[TruthState],
+    track: &[Fix],
+    t0_us: u64,
+    t1_us: u64,
+) -> Vec<(u64, f64, f64)> {
+    let e = Ellipsoid::WGS84;
+    let d0 = truth_at(truth, t0_us).distance_m;
+    let a = track.partition_point(|f| f.time_us < t0_us);
+    let b = track.partition_point(|f| f.time_us <= t1_us);
+    track[a..b]
+        .iter()
+        .map(|f| {
+            let tr = truth_at(truth, f.time_us);
+            (
+                f.time_us,
+                tr.distance_m - d0,
+                e.distance_m(f.position(), tr.position()),
+            )
+        })
+        .collect()
+}
+
+fn score_track(
+    name: &str,
+    scenario: &str,
+    truth: &[TruthState],
+    track: &[Fix],
+    t0: u64,
+    t1: u64,
+    t_target: u64,
+) -> Result<Score, RunError> {
+    let e = Ellipsoid::WGS84;
+    let not = |reason: String| RunError::NotScorable {
+        scenario: scenario.to_string(),
+        reason,
+    };
+    let d0 = truth_at(truth, t0).distance_m;
+    let a = track.partition_point(|f| f.time_us < t0);
+    let b = track.partition_point(|f| f.time_us <= t1);
+    if b <= a {
+        return Err(not(format!(
+            "the {name} navigator produced no solution during the scored dive ({:.0}–{:.0} s)",
+            t0 as f64 * 1e-6,
+            t1 as f64 * 1e-6
+        )));
+    }
+    let err = |f: &Fix| {
+        let tr = truth_at(truth, f.time_us);
+        (
+            e.distance_m(f.position(), tr.position()),
+            tr.distance_m - d0,
+        )
+    };
+    let last = &track[b - 1];
+    let (term_err, term_dist) = err(last);
+    let bt = track.partition_point(|f| f.time_us <= t_target);
+    let tgt = if bt > a { &track[bt - 1] } else { &track[a] };
+    let (tgt_err, tgt_dist) = err(tgt);
+    let max_error_m = track[a..b].iter().map(|f| err(f).0).fold(0.0, f64::max);
+    Ok(Score {
+        terminal_error_m: term_err,
+        relative_error: term_err / term_dist.max(1e-9),
+        target_error_m: tgt_err,
+        target_relative_error: tgt_err / tgt_dist.max(1e-9),
+        max_error_m,
+    })
+}
+
+/// The scored dive: (start time, resurfacing time, target-point time, index, count).
+pub fn scored_dive(r: &RunResult) -> Result<(u64, u64, u64, usize, usize), RunError> {
+    let not = |reason: String| RunError::NotScorable {
+        scenario: r.scenario.name.clone(),
+        reason,
+    };
+    let ds = dives(&r.truth, r.scenario.scoring.surface_depth_m);
+    if ds.is_empty() {
+        return Err(not("the mission has no dive".into()));
+    }
+    let idx = r.scenario.scoring.dive.unwrap_or(ds.len());
+    if idx > ds.len() {
+        return Err(not(format!(
+            "scoring.dive = {idx} but the mission has {} dives",
+            ds.len()
+        )));
+    }
+    let (a, b) = ds[idx - 1];
+    let e = Ellipsoid::WGS84;
+    let p0 = r.truth[a].position();
+    let far = (a..=b)
+        .step_by(10)
+        .chain(std::iter::once(b))
+        .max_by(|&i, &j| {
+            e.distance_m(p0, r.truth[i].position())
+                .total_cmp(&e.distance_m(p0, r.truth[j].position()))
+        })
+        .unwrap_or(b);
+    Ok((
+        r.truth[a].time_us,
+        r.truth[b].time_us,
+        r.truth[far].time_us,
+        idx,
+        ds.len(),
+    ))
+}
+
+impl RunResult {
+    /// Score the run (Table 1).
+    pub fn report(&self) -> Result<SimReport, RunError> {
+        let (t0, t1, tt, idx, n) = scored_dive(self)?;
+        let name = &self.scenario.name;
+        let unc = score_track(
+            "uncalibrated",
+            name,
+            &self.truth,
+            &self.uncalibrated,
+            t0,
+            t1,
+            tt,
+        )?;
+        let calib = score_track(
+            "calibrated",
+            name,
+            &self.truth,
+            &self.calibrated,
+            t0,
+            t1,
+            tt,
+        )?;
+        let in_use = self
+            .calibration_in_use
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= t0)
+            .map(|(_, c)| *c)
+            .unwrap_or(self.calibration_in_use[0].1);
+        let e = Ellipsoid::WGS84;
+        let d0 = truth_at(&self.truth, t0);
+        let ds = dives(&self.truth, self.scenario.scoring.surface_depth_m);
+        let calibration_dive_net_m = ds[..idx - 1]
+            .iter()
+            .map(|&(a, b)| e.distance_m(self.truth[a].position(), self.truth[b].position()))
+            .fold(0.0, f64::max);
+        let tgt = truth_at(&self.truth, tt);
+        Ok(SimReport {
+            scenario: name.clone(),
+            seed: self.seed,
+            distance_m: truth_at(&self.truth, t1).distance_m - d0.distance_m,
+            target_distance_m: tgt.distance_m - d0.distance_m,
+            target_net_m: e.distance_m(d0.position(), tgt.position()),
+            uncalibrated: unc,
+            calibrated: calib,
+            k_true: self.scenario.dvl.k,
+            k_est: in_use.k,
+            k_sigma: in_use.k_sigma,
+            beta_true_deg: self.scenario.dvl.beta_deg,
+            beta_est_deg: in_use.beta_deg,
+            beta_sigma_deg: in_use.beta_sigma_deg,
+            calibration_baselines: in_use.baselines,
+            scored_dive: idx,
+            dives: n,
+            dive_start_s: t0 as f64 * 1e-6,
+            dive_end_s: t1 as f64 * 1e-6,
+            calibration_dive_net_m,
+            heading_bias_deg: self.scenario.heading.errors().bias_deg,
+            counts: self.counts,
+        })
+    }
+}
+
+impl SimReport {
+    /// The paper's Table 1, as text.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        s.push_str(&format!(
+            "reckon sim — scenario `{}`, seed {}\nscored dive {} of {}: {:.0}–{:.0} s, {:.1} m travelled (target point at {:.1} m, {:.1} m from the dive start)\n\n",
+            self.scenario,
+            self.seed,
+            self.scored_dive,
+            self.dives,
+            self.dive_start_s,
+            self.dive_end_s,
+            self.distance_m,
+            self.target_distance_m,
+            self.target_net_m
+        ));
+        s.push_str("| dead reckoning | end: abs. error | end: rel. | target point: abs. error | target point: rel. |\n");
+        s.push_str("|---|---|---|---|---|\n");
+        for (name, sc) in [
+            ("before calibration", &self.uncalibrated),
+            ("after calibration", &self.calibrated),
+        ] {
+            s.push_str(&format!(
+                "| {name} | {:.2} m | {:.2} % | {:.2} m | {:.2} % |\n",
+                sc.terminal_error_m,
+                100.0 * sc.relative_error,
+                sc.target_error_m,
+                100.0 * sc.target_relative_error
+            ));
+        }
+        s.push_str(&format!(
+            "\nk: true {:.4}, identified {:.4} ± {:.4}\nβ: true {:.3}°, identified {:.3}° ± {:.3}° (heading bias {:+.3}° is absorbed as −bias)\ncalibration learnt before the dive from {} baseline(s); longest earlier dive {:.0} m net\n",
+            self.k_true,
+            self.k_est,
+            self.k_sigma,
+            self.beta_true_deg,
+            self.beta_est_deg,
+            self.beta_sigma_deg,
+            self.heading_bias_deg,
+            self.calibration_baselines,
+            self.calibration_dive_net_m
+        ));
+        s
+    }
+}
+
+/// Percentile (linear interpolation between order statistics), p in [0, 100].
+pub fn percentile(values: &[f64], p: f64) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let x = (p / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
+    let i = x.floor() as usize;
+    let j = (i + 1).min(v.len() - 1);
+    v[i] + (x - i as f64) * (v[j] - v[i])
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)
+    } else {
+        f64::NAN
+    };
+    (m, var.sqrt())
+}
+
+/// Terminal error statistics over the Monte-Carlo runs (% of distance travelled).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    pub cep50_pct: f64,
+    pub r95_pct: f64,
+    pub mean_pct: f64,
+    pub target_cep50_pct: f64,
+    pub target_r95_pct: f64,
+}
+
+/// `reckon sim --monte-carlo N`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MonteCarloReport {
+    pub scenario: String,
+    pub first_seed: u64,
+    pub runs: usize,
+    pub failed: usize,
+    pub uncalibrated: ErrorStats,
+    pub calibrated: ErrorStats,
+    pub k_true: f64,
+    pub k_mean: f64,
+    pub k_std: f64,
+    pub beta_true_deg: f64,
+    pub beta_mean_deg: f64,
+    pub beta_std_deg: f64,
+    /// Mean σ the navigator reported for its estimates.
+    pub k_sigma_reported_mean: f64,
+    pub beta_sigma_reported_mean_deg: f64,
+    /// GPS σ per axis (Gauss–Markov part) and the calibration baseline's net length.
+    pub gps_sigma_m: f64,
+    pub baseline_net_m: f64,
+    /// Two-fix bound √2·σ_GPS / L_net (σ_k/k, and σ_β in rad).
+    pub bound: f64,
+    /// Observed spread over the bound: (std(k)/k) / bound and std(β) [rad] / bound.
+    pub k_efficiency_ratio: f64,
+    pub beta_efficiency_ratio: f64,
+}
+
+/// Run `runs` seeds starting at `first_seed` and summarise.
+pub fn monte_carlo(
+    scenario: &Scenario,
+    first_seed: u64,
+    runs: usize,
+    mut progress: impl FnMut(usize),
+) -> Result<(MonteCarloReport, Vec<SimReport>), RunError> {
+    let mut reports = Vec::new();
+    let mut failed = 0;
+    for i in 0..runs {
+        match run(scenario, first_seed + i as u64).and_then(|r| r.report()) {
+            Ok(r) => reports.push(r),
+            Err(RunError::NavConfig(e)) => return Err(RunError::NavConfig(e)),
+            Err(_) => failed += 1,
+        }
+        progress(i + 1);
+    }
+    if reports.is_empty() {
+        return Err(RunError::NotScorable {
+            scenario: scenario.name.clone(),
+            reason: format!("none of the {runs} runs could be scored"),
+        });
+    }
+    let stats = |f: &dyn Fn(&SimReport) -> &Score| {
+        let rel: Vec<f64> = reports
+            .iter()
+            .map(|r| 100.0 * f(r).relative_error)
+            .collect();
+        let tgt: Vec<f64> = reports
+            .iter()
+            .map(|r| 100.0 * f(r).target_relative_error)
+            .collect();
+        ErrorStats {
+            cep50_pct: percentile(&rel, 50.0),
+            r95_pct: percentile(&rel, 95.0),
+            mean_pct: mean_std(&rel).0,
+            target_cep50_pct: percentile(&tgt, 50.0),
+            target_r95_pct: percentile(&tgt, 95.0),
+        }
+    };
+    let ks: Vec<f64> = reports.iter().map(|r| r.k_est).collect();
+    let bs: Vec<f64> = reports.iter().map(|r| r.beta_est_deg).collect();
+    let (k_mean, k_std) = mean_std(&ks);
+    let (beta_mean_deg, beta_std_deg) = mean_std(&bs);
+    let baseline_net_m = mean_std(
+        &reports
+            .iter()
+            .map(|r| r.calibration_dive_net_m)
+            .collect::<Vec<_>>(),
+    )
+    .0;
+    let gps_sigma_m = scenario.gps.sigma_m;
+    let bound = std::f64::consts::SQRT_2 * gps_sigma_m / baseline_net_m;
+    let k_true = scenario.dvl.k;
+    Ok((
+        MonteCarloReport {
+            scenario: scenario.name.clone(),
+            first_seed,
+            runs,
+            failed,
+            uncalibrated: stats(&|r| &r.uncalibrated),
+            calibrated: stats(&|r| &r.calibrated),
+            k_true,
+            k_mean,
+            k_std,
+            beta_true_deg: scenario.dvl.beta_deg,
+            beta_mean_deg,
+            beta_std_deg,
+            k_sigma_reported_mean: mean_std(&reports.iter().map(|r| r.k_sigma).collect::<Vec<_>>())
+                .0,
+            beta_sigma_reported_mean_deg: mean_std(
+                &reports.iter().map(|r| r.beta_sigma_deg).collect::<Vec<_>>(),
+            )
+            .0,
+            gps_sigma_m,
+            baseline_net_m,
+            bound,
+            k_efficiency_ratio: (k_std / k_true) / bound,
+            beta_efficiency_ratio: beta_std_deg.to_radians() / bound,
+        },
+        reports,
+    ))
+}
+
+impl MonteCarloReport {
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "reckon sim --monte-carlo — scenario `{}`, {} runs (seeds {}–{}), {} not scorable\n\n",
+            self.scenario,
+            self.runs,
+            self.first_seed,
+            self.first_seed + self.runs as u64 - 1,
+            self.failed
+        );
+        s.push_str("| dead reckoning | end CEP50 | end R95 | end mean | target CEP50 | target R95 |\n|---|---|---|---|---|---|\n");
+        for (n, e) in [
+            ("before calibration", &self.uncalibrated),
+            ("after calibration", &self.calibrated),
+        ] {
+            s.push_str(&format!(
+                "| {n} | {:.3} % | {:.3} % | {:.3} % | {:.3} % | {:.3} % |\n",
+                e.cep50_pct, e.r95_pct, e.mean_pct, e.target_cep50_pct, e.target_r95_pct
+            ));
+        }
+        s.push_str(&format!(
+            "\nk: true {:.4}, mean estimate {:.5}, spread σ {:.5} (σ_k/k = {:.5}; navigator's σ {:.5})\nβ: true {:.3}°, mean estimate {:.4}°, spread σ {:.4}° (navigator's σ {:.4}°)\ntwo-fix bound √2·σ_GPS/L_net = √2·{:.2} m / {:.0} m = {:.5} ({:.4}°)\nefficiency (observed spread / bound): k {:.2}, β {:.2}\n",
+            self.k_true,
+            self.k_mean,
+            self.k_std,
+            self.k_std / self.k_true,
+            self.k_sigma_reported_mean,
+            self.beta_true_deg,
+            self.beta_mean_deg,
+            self.beta_std_deg,
+            self.beta_sigma_reported_mean_deg,
+            self.gps_sigma_m,
+            self.baseline_net_m,
+            self.bound,
+            self.bound.to_degrees(),
+            self.k_efficiency_ratio,
+            self.beta_efficiency_ratio
+        ));
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles() {
+        let v = [5.0, 1.0, 3.0, 2.0, 4.0];
+        assert_eq!(percentile(&v, 50.0), 3.0);
+        assert_eq!(percentile(&v, 0.0), 1.0);
+        assert_eq!(percentile(&v, 100.0), 5.0);
+        assert!((percentile(&v, 95.0) - 4.8).abs() < 1e-12);
+    }
+
+    #[test]
+    fn dives_are_found_on_the_truth() {
+        let s = Scenario::load("lake").unwrap();
+        let mut sim = Simulator::new(&s, 1);
+        sim.record_truth();
+        sim.run_to_end();
+        let ds = dives(sim.truth_history(), 0.5);
+        assert_eq!(ds.len(), 2);
+        let h = sim.truth_history();
+        let (a, b) = ds[1];
+        let d = h[b].distance_m - h[a].distance_m;
+        assert!((d - 2400.0).abs() < 60.0, "{d}");
+    }
+}

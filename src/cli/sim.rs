@@ -1,10 +1,104 @@
-//! `reckon sim` (not yet implemented).
+//! `reckon sim`: run a simulated mission in-process and print the paper's
+//! Table 1 (dead-reckoning error before and after calibration, k and β true
+//! versus identified). A thin shell over [`crate::sim`].
 
+use crate::sim::{self, Scenario};
+use anyhow::Context;
+use std::io::Write;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// Built-in scenario name (lake, lake-5km, lake-2800m, lawnmower, ahrs) or a scenario TOML file.
+    #[arg(long, default_value = sim::scenario::DEFAULT_SCENARIO)]
+    pub scenario: String,
+    /// Random seed (default: the scenario's `seed`). With --monte-carlo, the first seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Write the result as JSON to FILE (`-` for stdout; the table then goes to stderr).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<String>,
+    /// Write SVG plots like the paper's Fig. 4–7 into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+    /// Run N seeds and print CEP50 / R95 of the terminal error and the calibration's efficiency.
+    #[arg(long, value_name = "N")]
+    pub monte_carlo: Option<usize>,
+    /// List the built-in scenarios and exit.
+    #[arg(long)]
+    pub list: bool,
+    /// Print the scenario's TOML (a starting point for your own) and exit.
+    #[arg(long)]
+    pub print_scenario: bool,
+}
 
-pub fn main(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`reckon sim` is not implemented yet")
+fn emit_json(target: &str, value: &serde_json::Value) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    if target == "-" {
+        std::io::stdout().write_all(text.as_bytes())?;
+    } else {
+        std::fs::write(target, text).with_context(|| format!("writing {target}"))?;
+    }
+    Ok(())
+}
+
+pub fn main(args: Args) -> anyhow::Result<ExitCode> {
+    if args.list {
+        for (name, text) in sim::scenario::BUILT_IN {
+            let s = Scenario::from_toml(text, name)?;
+            println!("{name:12} {}", s.description);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let scenario = Scenario::load(&args.scenario)?;
+    if args.print_scenario {
+        match sim::scenario::BUILT_IN
+            .iter()
+            .find(|(n, _)| *n == args.scenario)
+        {
+            Some((_, text)) => print!("{text}"),
+            None => print!("{}", std::fs::read_to_string(&args.scenario)?),
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let seed = args.seed.unwrap_or(scenario.seed);
+    let json_to_stdout = args.json.as_deref() == Some("-");
+    let print_table = |t: String| {
+        if json_to_stdout {
+            eprint!("{t}");
+        } else {
+            print!("{t}");
+        }
+    };
+    if let Some(n) = args.monte_carlo {
+        anyhow::ensure!(n >= 2, "--monte-carlo needs at least 2 runs");
+        tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
+        let (mc, reports) = sim::monte_carlo(&scenario, seed, n, |i| {
+            if i % 10 == 0 {
+                tracing::info!(done = i, of = n, "monte carlo progress");
+            }
+        })?;
+        print_table(mc.table());
+        if let Some(target) = &args.json {
+            let mut v = serde_json::to_value(&mc)?;
+            v["reports"] = serde_json::to_value(&reports)?;
+            emit_json(target, &v)?;
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    tracing::info!(scenario = %scenario.name, seed, "simulating");
+    let result = sim::run(&scenario, seed)?;
+    let report = result.report()?;
+    print_table(report.table());
+    if let Some(dir) = &args.plot {
+        let files = sim::plot::write_plots(&result, dir)?;
+        for f in files {
+            tracing::info!(file = %f.display(), "plot written");
+        }
+    }
+    if let Some(target) = &args.json {
+        emit_json(target, &serde_json::to_value(&report)?)?;
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,537 @@
+//! Evidence for the simulator: its sensors carry the configured errors, its
+//! truth is independent of the estimator, a seed repeats bit for bit, and in
+//! closed loop the calibrated dead reckoning beats the uncalibrated one.
+
+use reckon::geo::{wrap_180, Ellipsoid, GeoPoint};
+use reckon::sample::Input;
+use reckon::sim::decode::PortDecoder;
+use reckon::sim::run::{dives, truth_at};
+use reckon::sim::{Output, Port, Scenario, Simulator};
+
+/// Decode every serial emission of a simulator run back into samples.
+fn decoded(sim: &mut Simulator) -> Vec<Input> {
+    let mut decs = [
+        PortDecoder::new(Port::Dvl),
+        PortDecoder::new(Port::Heading),
+        PortDecoder::new(Port::Gnss),
+    ];
+    let mut out = Vec::new();
+    for e in sim.run_to_end() {
+        match e.output {
+            Output::Serial { port, bytes } => {
+                let d = decs.iter_mut().find(|d| d.port() == port).unwrap();
+                out.extend(d.push(&bytes, e.time_us));
+            }
+            Output::Autopilot(i) => out.push(i),
+        }
+    }
+    for d in &decs {
+        assert_eq!(
+            d.rejected,
+            0,
+            "{:?}: the decoder rejected emitted lines",
+            d.port()
+        );
+    }
+    out
+}
+
+fn clean_lake() -> Scenario {
+    let mut s = Scenario::load("lake").unwrap();
+    s.dvl.ping_dropout_probability = 0.0;
+    s.dvl.burst_rate_per_hour = 0.0;
+    s.dvl.outlier_probability = 0.0;
+    s
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    (
+        m,
+        (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1.0)).sqrt(),
+    )
+}
+
+#[test]
+fn dvl_bytes_carry_the_configured_scale_misalignment_and_noise() {
+    for format in ["wrz", "pd6"] {
+        let mut s = clean_lake();
+        s.dvl.format = if format == "wrz" {
+            reckon::sim::scenario::DvlFormat::Wrz
+        } else {
+            reckon::sim::scenario::DvlFormat::Pd6
+        };
+        s.dvl.k = 1.04;
+        s.dvl.beta_deg = -3.0;
+        s.dvl.noise_sigma_m_s = 0.02;
+        let mut sim = Simulator::new(&s, 11);
+        sim.record_sensor_truth();
+        let inputs = decoded(&mut sim);
+        let dvl: Vec<_> = inputs
+            .iter()
+            .filter_map(|i| match i {
+                Input::Dvl(d) => Some(*d),
+                _ => None,
+            })
+            .collect();
+        let rec = sim.dvl_records();
+        assert_eq!(dvl.len(), rec.len());
+        let (mut ratio, mut angle, mut resid) = (Vec::new(), Vec::new(), Vec::new());
+        let (sb, cb) = s.dvl.beta_deg.to_radians().sin_cos();
+        for (d, r) in dvl.iter().zip(rec) {
+            assert!(d.valid);
+            // Receive time = time of validity + latency.
+            assert_eq!(d.time_us, r.time_us + (s.dvl.latency_ms * 1000.0) as u64);
+            let [tx, ty, _] = r.true_velocity_frd_m_s;
+            let [mx, my, _] = d.velocity_frd_m_s;
+            let ts = tx.hypot(ty);
+            if ts > 1.0 {
+                ratio.push(mx.hypot(my) / ts);
+                angle.push(wrap_180((my.atan2(mx) - ty.atan2(tx)).to_degrees()));
+            }
+            let ex = (tx * cb + ty * sb) / s.dvl.k;
+            resid.push(mx - ex);
+        }
+        let (rm, _) = mean_std(&ratio);
+        let (am, _) = mean_std(&angle);
+        let (_, rs) = mean_std(&resid);
+        assert!(
+            (rm - 1.0 / s.dvl.k).abs() < 1e-3,
+            "{format}: speed ratio {rm} vs 1/k {}",
+            1.0 / s.dvl.k
+        );
+        // measured = R(−β)·v: the measured direction is the true one minus β.
+        assert!(
+            (am + s.dvl.beta_deg).abs() < 0.05,
+            "{format}: angle {am} vs −β"
+        );
+        assert!(
+            (rs / s.dvl.noise_sigma_m_s - 1.0).abs() < 0.1,
+            "{format}: noise {rs}"
+        );
+    }
+}
+
+#[test]
+fn dvl_dropouts_bursts_and_altitude_limit() {
+    let mut s = clean_lake();
+    s.dvl.ping_dropout_probability = 0.05;
+    let mut sim = Simulator::new(&s, 3);
+    let n = decoded(&mut sim);
+    let (all, bad) = n.iter().fold((0, 0), |(a, b), i| match i {
+        Input::Dvl(d) => (a + 1, b + usize::from(!d.valid)),
+        _ => (a, b),
+    });
+    let f = bad as f64 / all as f64;
+    assert!((f - 0.05).abs() < 0.01, "dropout fraction {f}");
+
+    let mut s = clean_lake();
+    s.dvl.burst_rate_per_hour = 6.0;
+    s.dvl.burst_min_s = 20.0;
+    s.dvl.burst_max_s = 20.0;
+    let mut sim = Simulator::new(&s, 5);
+    sim.record_sensor_truth();
+    decoded(&mut sim);
+    // Bursts come as runs of 20 s of invalid pings.
+    let rec = sim.dvl_records();
+    let mut runs = Vec::new();
+    let mut len = 0;
+    for r in rec {
+        if !r.valid {
+            len += 1;
+        } else if len > 0 {
+            runs.push(len);
+            len = 0;
+        }
+    }
+    assert!(!runs.is_empty());
+    let expect = (20.0 * s.dvl.rate_hz) as i64;
+    assert!(
+        runs.iter().all(|&l| (l as i64 - expect).abs() <= 1),
+        "{runs:?}"
+    );
+
+    let mut s = clean_lake();
+    s.environment.water_depth_m = 20.0;
+    s.dvl.max_altitude_m = 17.0;
+    let mut sim = Simulator::new(&s, 5);
+    let inputs = decoded(&mut sim);
+    for i in &inputs {
+        if let Input::Dvl(d) = i {
+            if let Some(a) = d.altitude_m.filter(|_| d.valid) {
+                assert!(a <= 17.0);
+            }
+        }
+    }
+    // At the surface the altitude is 20 m > 17 m: no lock there.
+    assert!(inputs
+        .iter()
+        .any(|i| matches!(i, Input::Dvl(d) if !d.valid)));
+}
+
+fn heading_errors(s: &Scenario, seed: u64) -> (Vec<f64>, Vec<f64>) {
+    let mut sim = Simulator::new(s, seed);
+    sim.record_truth();
+    let inputs = decoded(&mut sim);
+    let truth = sim.truth_history().to_vec();
+    let mut err = Vec::new();
+    let mut psi = Vec::new();
+    for i in &inputs {
+        if let Input::Heading(h) = i {
+            let t = truth_at(&truth, h.time_us);
+            err.push(wrap_180(h.heading_deg - t.heading_deg));
+            psi.push(t.heading_deg);
+        }
+    }
+    (err, psi)
+}
+
+#[test]
+fn fog_heading_carries_its_bias_and_noise() {
+    let mut s = clean_lake();
+    s.heading.bias_deg = Some(0.04);
+    s.heading.random_walk_deg_per_sqrt_h = Some(0.0);
+    let (err, _) = heading_errors(&s, 21);
+    let (m, sd) = mean_std(&err);
+    assert!((m - 0.04).abs() < 0.003, "mean heading error {m}");
+    assert!((sd - 0.05).abs() < 0.006, "heading noise {sd}");
+}
+
+#[test]
+fn ahrs_heading_carries_bias_and_heading_dependent_deviation() {
+    let s = Scenario::load("ahrs").unwrap();
+    let e = s.heading.errors();
+    assert!(e.a1_deg > 0.5 && e.white_sigma_deg >= 0.4);
+    let (err, psi) = heading_errors(&s, 22);
+    let resid: Vec<f64> = err
+        .iter()
+        .zip(&psi)
+        .map(|(x, p)| {
+            let r = p.to_radians();
+            x - e.a1_deg * (r + e.phi1_deg.to_radians()).sin()
+                - e.a2_deg * (2.0 * r + e.phi2_deg.to_radians()).sin()
+        })
+        .collect();
+    let (m, sd) = mean_std(&resid);
+    // Bias plus a slow random walk of 0.1°/√h over ≈ 50 min.
+    assert!((m - e.bias_deg).abs() < 0.15, "{m}");
+    assert!(
+        sd < e.white_sigma_deg + 0.15 && sd > e.white_sigma_deg - 0.05,
+        "{sd}"
+    );
+    // Without the deviation model the error would spread much more.
+    let (_, sd_raw) = mean_std(&err);
+    assert!(sd_raw > sd + 0.1, "{sd_raw} vs {sd}");
+}
+
+#[test]
+fn gps_only_at_the_surface_with_gauss_markov_error() {
+    let text = r#"
+name = "gps"
+[start]
+lat_deg = 45.0
+lon_deg = 7.0
+[gps]
+sigma_m = 2.0
+tau_s = 120.0
+white_sigma_m = 0.0
+time_to_fix_s = 10.0
+[[mission]]
+type = "surface"
+duration_s = 12000.0
+[[mission]]
+type = "dive"
+depth_m = 3.0
+[[mission]]
+type = "straight"
+heading_deg = 0.0
+distance_m = 300.0
+"#;
+    let s = Scenario::from_toml(text, "gps").unwrap();
+    let mut sim = Simulator::new(&s, 31);
+    sim.record_truth();
+    let inputs = decoded(&mut sim);
+    let truth = sim.truth_history().to_vec();
+    let e = Ellipsoid::WGS84;
+    let mut n_err = Vec::new();
+    for i in &inputs {
+        if let Input::Gps(g) = i {
+            let t = truth_at(&truth, g.time_us);
+            assert!(t.depth_m <= s.gps.antenna_depth_m, "a fix while submerged");
+            assert!(g.time_us >= 10_000_000, "a fix before the time to fix");
+            assert_eq!(g.fix_type, 3);
+            let (n, _) = e
+                .local_ne_m(t.position(), GeoPoint::from_degrees(g.lat_deg, g.lon_deg))
+                .unwrap();
+            n_err.push(n);
+        }
+    }
+    let (m, sd) = mean_std(&n_err);
+    assert!(
+        m.abs() < 0.8 && (sd - 2.0).abs() < 0.35,
+        "north error mean {m} σ {sd}"
+    );
+    // First-order Gauss–Markov: correlation at lag τ ≈ e^-1.
+    let lag = 120;
+    let c: f64 = n_err
+        .windows(lag + 1)
+        .map(|w| (w[0] - m) * (w[lag] - m))
+        .sum::<f64>()
+        / (n_err.len() - lag) as f64;
+    let rho = c / (sd * sd);
+    assert!(
+        (rho - (-1.0f64).exp()).abs() < 0.15,
+        "autocorrelation at τ: {rho}"
+    );
+}
+
+#[test]
+fn serial_gnss_emits_gga_that_decodes_to_fixes() {
+    let mut s = clean_lake();
+    s.gps.output = reckon::sim::scenario::GpsOutput::Nmea;
+    let mut sim = Simulator::new(&s, 1);
+    let mut gnss_lines = 0;
+    let mut d = PortDecoder::new(Port::Gnss);
+    let mut fixes = 0;
+    for e in sim.run_to_end() {
+        match e.output {
+            Output::Serial {
+                port: Port::Gnss,
+                bytes,
+            } => {
+                assert!(bytes.starts_with(b"$GNGGA,"));
+                gnss_lines += 1;
+                fixes += d.push(&bytes, e.time_us).len();
+            }
+            Output::Autopilot(Input::Gps(_)) => panic!("GPS must go to the serial port"),
+            _ => {}
+        }
+    }
+    assert_eq!(d.rejected, 0);
+    assert!(fixes > 100 && gnss_lines > fixes);
+}
+
+/// Dead reckoning with the *true* k and β (eq. 5, forward Euler in a local
+/// north/east frame) from the decoded bytes must land on the truth: this
+/// ties the sign conventions of the DVL model to the paper's equation, and
+/// uses an integrator that shares nothing with the truth's geodesic steps.
+#[test]
+fn eq5_with_the_true_k_and_beta_recovers_the_truth() {
+    let s = clean_lake();
+    let mut sim = Simulator::new(&s, 41);
+    sim.record_truth();
+    let inputs = decoded(&mut sim);
+    let truth = sim.truth_history().to_vec();
+    let (a, b) = *dives(&truth, 0.5).last().unwrap();
+    let (t0, t1) = (truth[a].time_us, truth[b].time_us);
+    let latency_us = (s.dvl.latency_ms * 1000.0) as u64;
+    let bias = s.heading.errors().bias_deg;
+    let e = Ellipsoid::WGS84;
+    let origin = truth_at(&truth, t0).position();
+    let (mut n, mut east) = (0.0, 0.0);
+    let mut heading: Option<f64> = None;
+    let mut last: Option<(u64, [f64; 2])> = None;
+    let mut end_t = t0;
+    for i in &inputs {
+        match i {
+            Input::Heading(h) => heading = Some(h.heading_deg),
+            Input::Dvl(d) if d.valid => {
+                let t = d.time_us - latency_us;
+                if t < t0 || t > t1 {
+                    continue;
+                }
+                let Some(hd) = heading else { continue };
+                if let Some((tp, v)) = last {
+                    let dt = (t - tp) as f64 * 1e-6;
+                    n += v[0] * dt;
+                    east += v[1] * dt;
+                }
+                // eq. 5: course = H + β (the known heading bias removed).
+                let h = (hd - bias + s.dvl.beta_deg).to_radians();
+                let [x, y, _] = d.velocity_frd_m_s;
+                let vn = s.dvl.k * (x * h.cos() - y * h.sin());
+                let ve = s.dvl.k * (x * h.sin() + y * h.cos());
+                last = Some((t, [vn, ve]));
+                end_t = t;
+            }
+            _ => {}
+        }
+    }
+    let tr = truth_at(&truth, end_t);
+    let (tn, te) = e.local_ne_m(origin, tr.position()).unwrap();
+    let err = (tn - n).hypot(te - east);
+    let dist = tr.distance_m - truth_at(&truth, t0).distance_m;
+    assert!(dist > 2000.0);
+    assert!(
+        err / dist < 1e-3,
+        "eq. 5 with the true k, β: {err:.2} m over {dist:.0} m"
+    );
+    // The uncorrected solution is off by several per cent.
+    let raw = {
+        let (mut n2, mut e2) = (0.0, 0.0);
+        let mut heading = None;
+        let mut last: Option<(u64, [f64; 2])> = None;
+        for i in &inputs {
+            match i {
+                Input::Heading(h) => heading = Some(h.heading_deg),
+                Input::Dvl(d) if d.valid => {
+                    let t = d.time_us - latency_us;
+                    if t < t0 || t > end_t {
+                        continue;
+                    }
+                    let Some(hd) = heading else { continue };
+                    if let Some((tp, v)) = last {
+                        let dt = (t - tp) as f64 * 1e-6;
+                        n2 += v[0] * dt;
+                        e2 += v[1] * dt;
+                    }
+                    let h: f64 = hd.to_radians();
+                    let [x, y, _] = d.velocity_frd_m_s;
+                    last = Some((t, [x * h.cos() - y * h.sin(), x * h.sin() + y * h.cos()]));
+                }
+                _ => {}
+            }
+        }
+        (tn - n2).hypot(te - e2)
+    };
+    assert!(raw / dist > 0.02, "uncorrected {raw}");
+}
+
+#[test]
+fn truth_does_not_depend_on_the_estimator_or_the_sensors() {
+    let s = Scenario::load("lake").unwrap();
+    let mut a = Simulator::new(&s, 1);
+    a.record_truth();
+    a.run_to_end();
+    // Different seed, different sensor errors, different wire format: same truth.
+    let mut s2 = s.clone();
+    s2.dvl.k = 1.05;
+    s2.dvl.beta_deg = -4.0;
+    s2.dvl.format = reckon::sim::scenario::DvlFormat::Pd6;
+    s2.heading.class = reckon::sim::scenario::HeadingClass::Ahrs;
+    s2.gps.sigma_m = 10.0;
+    let mut b = Simulator::new(&s2, 99);
+    b.record_truth();
+    b.run_to_end();
+    assert_eq!(a.truth_history(), b.truth_history());
+    // The fast run (with both navigators) sees exactly that truth too.
+    let r = reckon::sim::run(&s, 1).unwrap();
+    assert_eq!(r.truth.as_slice(), a.truth_history());
+}
+
+#[test]
+fn a_seed_repeats_bit_for_bit() {
+    let s = Scenario::load("lake").unwrap();
+    let bytes = |seed| {
+        let mut sim = Simulator::new(&s, seed);
+        sim.run_to_end()
+    };
+    assert_eq!(bytes(5), bytes(5));
+    assert_ne!(bytes(5), bytes(6));
+}
+
+// ---- closed loop: needs the lead's navigator (branch main) ----
+
+#[test]
+fn same_seed_gives_identical_json() {
+    let s = Scenario::load("lake").unwrap();
+    let json = |seed| {
+        let r = reckon::sim::run(&s, seed).unwrap().report().unwrap();
+        serde_json::to_string(&r).unwrap()
+    };
+    let a = json(3);
+    assert_eq!(a, json(3));
+    assert_ne!(a, json(4));
+}
+
+#[test]
+fn closed_loop_calibration_removes_most_of_the_error() {
+    let s = Scenario::load("lake").unwrap();
+    let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
+    eprintln!("{}", r.table());
+    assert!(r.uncalibrated.target_relative_error > 0.02, "{r:?}");
+    assert!(r.calibrated.target_relative_error < 0.01, "{r:?}");
+    assert!(r.calibrated.target_error_m < 0.25 * r.uncalibrated.target_error_m);
+    assert!(r.calibrated.terminal_error_m < r.uncalibrated.terminal_error_m);
+    assert!(
+        (r.k_est - r.k_true).abs() < 0.01,
+        "k {} vs {}",
+        r.k_est,
+        r.k_true
+    );
+    assert!(
+        (r.beta_est_deg - r.beta_true_deg).abs() < 0.5,
+        "β {} vs {}",
+        r.beta_est_deg,
+        r.beta_true_deg
+    );
+}
+
+#[test]
+fn cli_writes_the_json_contract() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("r.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .args(["sim", "--seed", "2", "--json"])
+        .arg(&json)
+        .arg("--plot")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8(out.stdout).unwrap();
+    assert!(table.contains("before calibration") && table.contains("after calibration"));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["scenario"], "lake");
+    assert_eq!(v["seed"], 2);
+    for key in [
+        "distance_m",
+        "k_true",
+        "k_est",
+        "k_sigma",
+        "beta_true_deg",
+        "beta_est_deg",
+        "beta_sigma_deg",
+    ] {
+        assert!(v[key].is_number(), "{key}");
+    }
+    for nav in ["uncalibrated", "calibrated"] {
+        assert!(v[nav]["terminal_error_m"].is_number());
+        let rel = v[nav]["relative_error"].as_f64().unwrap();
+        assert!(rel > 0.0 && rel < 1.0, "relative_error is a fraction");
+    }
+    for f in [
+        "fig4_track_before.svg",
+        "fig5_error_before.svg",
+        "fig6_track_after.svg",
+        "fig7_error_after.svg",
+    ] {
+        let svg = std::fs::read_to_string(dir.path().join(f)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("polyline"), "{f}");
+    }
+}
+
+#[test]
+fn cli_refuses_a_bad_scenario_file_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.toml");
+    let text = Scenario::load("lake").unwrap();
+    let mut toml_text = toml::to_string(&text).unwrap();
+    toml_text = toml_text.replacen("[dvl]\n", "[dvl]\nscale_factor = 0.9\n", 1);
+    std::fs::write(&p, toml_text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .args(["sim", "--scenario"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("scale_factor"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
