@@ -172,7 +172,11 @@ impl Ellipsoid {
     /// approximation (radii at the mid-latitude). Over 10 km its error
     /// against the geodesic is below a few centimetres (tested).
     pub fn local_ne_m(&self, origin: GeoPoint, p: GeoPoint) -> Result<(f64, f64), GeoError> {
-        self.dlatlon_to_ne(origin.lat_rad, p.lat_rad - origin.lat_rad, p.lon_rad - origin.lon_rad)
+        self.dlatlon_to_ne(
+            origin.lat_rad,
+            p.lat_rad - origin.lat_rad,
+            p.lon_rad - origin.lon_rad,
+        )
     }
 
     fn geodesic(&self) -> Geodesic {

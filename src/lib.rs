@@ -4,12 +4,12 @@
 //! timestamped [`sample`]s by every way of running: the live bridge
 //! ([`app`]), the fast simulator ([`sim`]) and the replay of a log.
 
+pub mod app;
+pub mod cli;
 pub mod geo;
+pub mod link;
 pub mod nav;
 pub mod sample;
 pub mod sensors;
-pub mod link;
-pub mod app;
-pub mod cli;
 #[path = "../sim/mod.rs"]
 pub mod sim;

@@ -5,7 +5,11 @@ use reckon::cli;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "reckon", version, about = "Calibrated DVL dead reckoning for ArduSub / PX4")]
+#[command(
+    name = "reckon",
+    version,
+    about = "Calibrated DVL dead reckoning for ArduSub / PX4"
+)]
 struct Cli {
     /// Log filter (tracing EnvFilter syntax), e.g. `info`, `reckon=debug`.
     #[arg(long, global = true, default_value = "info", env = "RECKON_LOG")]

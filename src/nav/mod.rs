@@ -11,7 +11,7 @@ pub mod rls;
 pub mod surfacing;
 
 pub use navigator::{
-    CalibrationConfig, CalibrationState, NavConfig, NavConfigError, NavEvent, NavSolution, Navigator,
-    SurfacingConfig,
+    CalibrationConfig, CalibrationMethod, CalibrationState, NavConfig, NavConfigError, NavEvent,
+    NavSolution, Navigator, SurfacingConfig,
 };
 pub use surfacing::SurfaceState;
