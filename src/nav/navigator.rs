@@ -1134,8 +1134,10 @@ mod tests {
         cfg.calibration.k = f64::NAN;
         let e = Navigator::new(cfg).err().unwrap();
         assert_eq!(e.key, "calibration.k");
-        let mut cfg = NavConfig::default();
-        cfg.gps_forgetting_factor = 1.5;
+        let cfg = NavConfig {
+            gps_forgetting_factor: 1.5,
+            ..NavConfig::default()
+        };
         assert!(Navigator::new(cfg)
             .err()
             .unwrap()

@@ -219,7 +219,7 @@ mod tests {
         }
         let mut bad = fix(4.0);
         bad.satellites = Some(3);
-        assert_eq!(m.on_fix(&bad).1, false);
+        assert!(!m.on_fix(&bad).1);
         // Dwell restarts at 5 s: good only at 10 s.
         for i in 5..10 {
             assert!(!m.on_fix(&fix(i as f64)).1);
