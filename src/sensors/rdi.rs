@@ -1,0 +1,595 @@
+//! Teledyne RDI PD6 (ASCII) and PD0 (binary ensembles).
+//!
+//! * PD6 `:BS,±T,±L,±N,S` (ship frame, mm/s, vehicle motion):
+//!   x = L/1000, y = T/1000, z = −N/1000. The sample is held until the
+//!   ensemble's `:BD` (which gives the range to the bottom, used as
+//!   altitude) or the next ensemble starts. Invalid: −32768 or status `V`.
+//! * PD0 bottom track is the **seabed's** motion relative to the
+//!   instrument: negated. Ship (and instrument) coordinates
+//!   (stbd, fwd, up): x = −v1/1000, y = −v0/1000, z = +v2/1000. Earth
+//!   coordinates (E, N, U) are rotated into the body with the variable
+//!   leader's heading (level assumption). Beam coordinates are unsupported.
+
+use super::line::{LineDecoder, LineParser};
+use super::{dvl, num, wrap_deg, Decoded, Decoder, Reject, Rejects, Report, MAX_LINE};
+use crate::sample::DvlSample;
+use serde::{Deserialize, Serialize};
+
+// ---------------------------------------------------------------- PD6
+
+/// PD6 line parser.
+#[derive(Debug, Clone, Default)]
+pub struct Pd6Parser {
+    pending: Option<DvlSample>,
+}
+
+pub type Pd6Decoder = LineDecoder<Pd6Parser>;
+
+pub fn pd6_decoder() -> Pd6Decoder {
+    LineDecoder::new(Pd6Parser::default(), MAX_LINE)
+}
+
+const PD6_BAD: f64 = -32768.0;
+
+fn pd6_status(f: &str) -> Result<bool, Reject> {
+    match f.trim() {
+        "A" => Ok(true),
+        "V" => Ok(false),
+        _ => Err(Reject::Malformed),
+    }
+}
+
+/// Three velocity components (mm/s) and a status; `valid` false on −32768 or V.
+fn pd6_velocity(f: &[&str]) -> Result<([f64; 3], bool), Reject> {
+    if f.len() < 5 {
+        return Err(Reject::Malformed);
+    }
+    let v = [num(f[1])?, num(f[2])?, num(f[3])?];
+    let ok = pd6_status(f[4])? && v.iter().all(|x| *x != PD6_BAD);
+    Ok((v, ok))
+}
+
+impl LineParser for Pd6Parser {
+    fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
+        if line.first() != Some(&b':') {
+            return Err(Reject::UnknownSentence);
+        }
+        let line = std::str::from_utf8(line).map_err(|_| Reject::Malformed)?;
+        let f: Vec<&str> = line.trim_end().split(',').collect();
+        let id = f.first().copied().unwrap_or("");
+        // A new ensemble (or another :BS) ends the previous one.
+        if matches!(id, ":SA" | ":TS" | ":WI" | ":BI" | ":BS") {
+            if let Some(p) = self.pending.take() {
+                out.push(Decoded::Dvl(p));
+            }
+        }
+        match id {
+            ":SA" => {
+                if f.len() < 4 {
+                    return Err(Reject::Malformed);
+                }
+                out.push(Decoded::Other(Report::Attitude {
+                    time_us: t,
+                    pitch_deg: Some(num(f[1])?),
+                    roll_deg: Some(num(f[2])?),
+                    heading_deg: Some(wrap_deg(num(f[3])?)),
+                }));
+            }
+            ":TS" => {
+                if f.len() < 7 {
+                    return Err(Reject::Malformed);
+                }
+                out.push(Decoded::Other(Report::Environment {
+                    time_us: t,
+                    salinity_ppt: Some(num(f[2])?),
+                    temperature_c: Some(num(f[3])?),
+                    depth_m: Some(num(f[4])?),
+                    sound_speed_m_s: Some(num(f[5])?),
+                }));
+            }
+            ":BS" => {
+                let ([t_, l, n], ok) = pd6_velocity(&f)?;
+                let v = if ok {
+                    [l / 1000.0, t_ / 1000.0, -n / 1000.0]
+                } else {
+                    [0.0; 3]
+                };
+                self.pending = Some(dvl(t, v, ok));
+            }
+            ":WS" => {
+                let ([t_, l, n], ok) = pd6_velocity(&f)?;
+                let v = if ok {
+                    [l / 1000.0, t_ / 1000.0, -n / 1000.0]
+                } else {
+                    [0.0; 3]
+                };
+                out.push(Decoded::Other(Report::WaterTrack(dvl(t, v, ok))));
+            }
+            ":BI" | ":WI" => {
+                // Instrument frame (X, Y, Z, error): checked, not used (the
+                // ship frame :BS is the navigation sample).
+                if f.len() < 6 {
+                    return Err(Reject::Malformed);
+                }
+                for x in &f[1..5] {
+                    num(x)?;
+                }
+                pd6_status(f[5])?;
+            }
+            ":BE" | ":WE" => {
+                // Earth frame (E, N, U): checked, not used.
+                pd6_velocity(&f)?;
+            }
+            ":BD" | ":WD" => {
+                if f.len() < 6 {
+                    return Err(Reject::Malformed);
+                }
+                for x in &f[1..4] {
+                    num(x)?;
+                }
+                let range = num(f[4])?;
+                num(f[5])?;
+                if id == ":BD" {
+                    if let Some(mut p) = self.pending.take() {
+                        if range > 0.0 {
+                            p.altitude_m = Some(range);
+                        }
+                        out.push(Decoded::Dvl(p));
+                    }
+                }
+            }
+            _ => return Err(Reject::UnknownSentence),
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, out: &mut Vec<Decoded>) {
+        if let Some(p) = self.pending.take() {
+            out.push(Decoded::Dvl(p));
+        }
+    }
+}
+
+// ---------------------------------------------------------------- PD0
+
+/// PD0 coordinate frames (fixed leader byte 25, bits 4:3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Pd0Coordinates {
+    Beam,
+    Instrument,
+    Ship,
+    Earth,
+}
+
+/// PD0 options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Pd0Config {
+    /// Frame assumed for bottom-track velocities until a fixed leader says.
+    pub assumed_coordinates: Pd0Coordinates,
+}
+
+impl Default for Pd0Config {
+    fn default() -> Self {
+        Self {
+            assumed_coordinates: Pd0Coordinates::Ship,
+        }
+    }
+}
+
+/// More data types than this in a header is taken for garbage (real
+/// ensembles have fewer than a dozen).
+const PD0_MAX_DATA_TYPES: usize = 32;
+
+/// Largest buffered input: one maximal ensemble plus checksum.
+const PD0_MAX: usize = 65_535 + 2;
+
+/// PD0 decoder: finds `7F 7F`, trusts the length, checks the byte-sum
+/// checksum, resumes one byte later on failure.
+#[derive(Debug, Clone)]
+pub struct Pd0Decoder {
+    config: Pd0Config,
+    coordinates: Pd0Coordinates,
+    buf: Vec<u8>,
+    rejects: Rejects,
+    skipped_bytes: u64,
+    last_time_us: u64,
+}
+
+fn u16_at(b: &[u8], i: usize) -> Option<u16> {
+    Some(u16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?]))
+}
+
+fn i16_at(b: &[u8], i: usize) -> Option<i16> {
+    Some(i16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?]))
+}
+
+/// Byte sum mod 65536.
+pub fn pd0_checksum(bytes: &[u8]) -> u16 {
+    bytes
+        .iter()
+        .fold(0u16, |a, b| a.wrapping_add(u16::from(*b)))
+}
+
+impl Pd0Decoder {
+    pub fn new(config: Pd0Config) -> Self {
+        Self {
+            coordinates: config.assumed_coordinates,
+            config,
+            buf: Vec::new(),
+            rejects: Rejects::default(),
+            skipped_bytes: 0,
+            last_time_us: 0,
+        }
+    }
+
+    /// Bytes skipped while looking for `7F 7F` (garbage and resyncs).
+    pub fn skipped_bytes(&self) -> u64 {
+        self.skipped_bytes
+    }
+
+    pub fn config(&self) -> &Pd0Config {
+        &self.config
+    }
+
+    /// Decode one checksum-verified ensemble.
+    fn ensemble(&mut self, e: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
+        let ndt = usize::from(*e.get(5).ok_or(Reject::Malformed)?);
+        let mut bt: Option<&[u8]> = None;
+        let mut heading_deg = None;
+        for k in 0..ndt {
+            let off = usize::from(u16_at(e, 6 + 2 * k).ok_or(Reject::Malformed)?);
+            let id = u16_at(e, off).ok_or(Reject::Malformed)?;
+            let block = e.get(off..).ok_or(Reject::Malformed)?;
+            match id {
+                0x0000 => {
+                    let cm = *block.get(25).ok_or(Reject::Malformed)?;
+                    self.coordinates = match (cm >> 3) & 3 {
+                        0 => Pd0Coordinates::Beam,
+                        1 => Pd0Coordinates::Instrument,
+                        2 => Pd0Coordinates::Ship,
+                        _ => Pd0Coordinates::Earth,
+                    };
+                }
+                0x0080 => {
+                    let raw = |i| u16_at(block, i).ok_or(Reject::Malformed);
+                    let sraw = |i| i16_at(block, i).ok_or(Reject::Malformed);
+                    let h = f64::from(raw(18)?) / 100.0;
+                    heading_deg = Some(wrap_deg(h));
+                    out.push(Decoded::Other(Report::Attitude {
+                        time_us: t,
+                        heading_deg,
+                        pitch_deg: Some(f64::from(sraw(20)?) / 100.0),
+                        roll_deg: Some(f64::from(sraw(22)?) / 100.0),
+                    }));
+                    out.push(Decoded::Other(Report::Environment {
+                        time_us: t,
+                        temperature_c: Some(f64::from(sraw(26)?) / 100.0),
+                        depth_m: Some(f64::from(raw(16)?) / 10.0),
+                        sound_speed_m_s: Some(f64::from(raw(14)?)),
+                        salinity_ppt: block.get(24).map(|s| f64::from(*s)),
+                    }));
+                }
+                0x0600 => bt = Some(block),
+                _ => {}
+            }
+        }
+        let Some(bt) = bt else { return Ok(()) };
+        let vel = |i: usize| i16_at(bt, 24 + 2 * i).ok_or(Reject::Malformed);
+        let v = [vel(0)?, vel(1)?, vel(2)?];
+        vel(3)?; // error velocity: may be −32768 in a 3-beam solution
+        let valid_raw = v.iter().all(|x| *x != i16::MIN);
+        let mm = |x: i16| f64::from(x) / 1000.0;
+        let (velocity, valid) = if !valid_raw {
+            ([0.0; 3], false)
+        } else {
+            match self.coordinates {
+                Pd0Coordinates::Ship | Pd0Coordinates::Instrument => {
+                    ([-mm(v[1]), -mm(v[0]), mm(v[2])], true)
+                }
+                Pd0Coordinates::Earth => {
+                    let h = heading_deg.ok_or(Reject::Unsupported)?;
+                    let (n, e_, d) = (-mm(v[1]), -mm(v[0]), mm(v[2]));
+                    let (s, c) = h.to_radians().sin_cos();
+                    ([n * c + e_ * s, -n * s + e_ * c, d], true)
+                }
+                Pd0Coordinates::Beam => return Err(Reject::Unsupported),
+            }
+        };
+        let mut sample = dvl(t, velocity, valid);
+        let mut sum = 0.0;
+        let mut count = 0u32;
+        for i in 0..4 {
+            let low = u32::from(u16_at(bt, 16 + 2 * i).ok_or(Reject::Malformed)?);
+            let high = bt.get(77 + i).map_or(0, |b| u32::from(*b));
+            let cm = low | (high << 16);
+            if cm > 0 {
+                sum += f64::from(cm) / 100.0;
+                count += 1;
+            }
+        }
+        if count > 0 {
+            sample.altitude_m = Some(sum / f64::from(count));
+        }
+        out.push(Decoded::Dvl(sample));
+        Ok(())
+    }
+}
+
+impl Decoder for Pd0Decoder {
+    fn push_into(&mut self, bytes: &[u8], t: u64, out: &mut Vec<Decoded>) {
+        self.last_time_us = t;
+        let mut input = bytes;
+        while !input.is_empty() {
+            // Bound the buffer: never more than one maximal ensemble.
+            let room = PD0_MAX.saturating_sub(self.buf.len()).max(1);
+            let take = room.min(input.len());
+            self.buf.extend_from_slice(&input[..take]);
+            input = &input[take..];
+            self.process(t, out, false);
+            if self.buf.len() >= PD0_MAX {
+                // Cannot happen after process() (a full ensemble is always
+                // consumed or skipped), but keep memory bounded regardless.
+                self.buf.remove(0);
+                self.skipped_bytes += 1;
+            }
+        }
+    }
+
+    /// End of stream: an ensemble still waiting for its bytes never comes;
+    /// skip its header byte by byte and decode whatever follows it.
+    fn flush(&mut self, out: &mut Vec<Decoded>) {
+        self.process(self.last_time_us, out, true);
+    }
+
+    fn rejects(&self) -> Rejects {
+        self.rejects
+    }
+}
+
+impl Pd0Decoder {
+    /// Decode what the buffer holds. At `eof`, a header still waiting for
+    /// bytes is skipped instead of waited for.
+    fn process(&mut self, t: u64, out: &mut Vec<Decoded>, eof: bool) {
+        let buf = std::mem::take(&mut self.buf);
+        let mut start = 0usize;
+        loop {
+            let hay = &buf[start..];
+            let found = memchr::memmem::find(hay, &[0x7F, 0x7F]);
+            let Some(i) = found else {
+                // Keep a trailing 7F: it may start a header.
+                let keep = usize::from(!eof && hay.last() == Some(&0x7F));
+                let skip = hay.len() - keep;
+                self.skipped_bytes += skip as u64;
+                start += skip;
+                break;
+            };
+            self.skipped_bytes += i as u64;
+            start += i;
+            let h = &buf[start..];
+            if h.len() < 6 {
+                if eof {
+                    start += 1;
+                    self.skipped_bytes += 1;
+                    continue;
+                }
+                break;
+            }
+            let n = usize::from(u16_at(h, 2).unwrap_or(0));
+            let ndt = usize::from(h[5]);
+            if ndt == 0 || ndt > PD0_MAX_DATA_TYPES || n < 6 + 2 * ndt {
+                self.rejects.count(Reject::Malformed);
+                start += 1;
+                self.skipped_bytes += 1;
+                continue;
+            }
+            // Check the offsets received so far (before waiting for more).
+            let offsets_ok = (0..ndt).all(|k| {
+                u16_at(h, 6 + 2 * k).map_or(true, |o| {
+                    usize::from(o) + 2 <= n && usize::from(o) >= 6 + 2 * ndt
+                })
+            });
+            if !offsets_ok {
+                self.rejects.count(Reject::Malformed);
+                start += 1;
+                self.skipped_bytes += 1;
+                continue;
+            }
+            if h.len() < n + 2 {
+                if eof {
+                    start += 1;
+                    self.skipped_bytes += 1;
+                    continue;
+                }
+                break;
+            }
+            let stored = u16_at(h, n).unwrap_or(0);
+            if pd0_checksum(&h[..n]) != stored {
+                self.rejects.count(Reject::BadChecksum);
+                start += 1;
+                self.skipped_bytes += 1;
+                continue;
+            }
+            if let Err(r) = self.ensemble(&h[..n], t, out) {
+                self.rejects.count(r);
+            }
+            start += n + 2;
+        }
+        let mut buf = buf;
+        buf.drain(..start);
+        self.buf = buf;
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// The synthetic ensemble of docs/sensors.md (header + bottom track).
+    pub(crate) fn spec_ensemble() -> Vec<u8> {
+        const HEX: &str =
+            "7F 7F 59 00 00 01 08 00 00 06 01 00 00 00 00 00 00 05 E8 03 00 00 00 00 \
+            BA 04 A6 04 B5 04 B0 04 9C FF 0C FE 14 00 03 00 00 00 00 00 00 00 00 00 64 64 64 64";
+        let mut e: Vec<u8> = HEX
+            .split_whitespace()
+            .map(|h| u8::from_str_radix(h, 16).unwrap())
+            .collect();
+        assert_eq!(e.len(), 52);
+        e.extend([0u8; 37]);
+        e.extend([0x78, 0x09]);
+        e
+    }
+
+    /// An ensemble with a fixed leader (coordinate byte), a variable leader
+    /// (heading) and a bottom track with velocities `v` (mm/s, seabed).
+    pub(crate) fn ensemble(coord_bits: u8, heading_cdeg: u16, v: [i16; 4]) -> Vec<u8> {
+        let fixed_len = 59;
+        let var_len = 65;
+        let bt_len = 81;
+        let hdr = 6 + 2 * 3;
+        let n = hdr + fixed_len + var_len + bt_len;
+        let mut e = vec![0u8; n];
+        e[0] = 0x7F;
+        e[1] = 0x7F;
+        e[2..4].copy_from_slice(&(n as u16).to_le_bytes());
+        e[5] = 3;
+        let offs = [hdr, hdr + fixed_len, hdr + fixed_len + var_len];
+        for (k, o) in offs.iter().enumerate() {
+            e[6 + 2 * k..8 + 2 * k].copy_from_slice(&(*o as u16).to_le_bytes());
+        }
+        e[offs[0] + 25] = coord_bits << 3;
+        e[offs[1]..offs[1] + 2].copy_from_slice(&0x0080u16.to_le_bytes());
+        e[offs[1] + 18..offs[1] + 20].copy_from_slice(&heading_cdeg.to_le_bytes());
+        e[offs[1] + 14..offs[1] + 16].copy_from_slice(&1500u16.to_le_bytes());
+        let b = offs[2];
+        e[b..b + 2].copy_from_slice(&0x0600u16.to_le_bytes());
+        for i in 0..4 {
+            e[b + 16 + 2 * i..b + 18 + 2 * i].copy_from_slice(&1000u16.to_le_bytes());
+            e[b + 24 + 2 * i..b + 26 + 2 * i].copy_from_slice(&v[i].to_le_bytes());
+        }
+        let cs = pd0_checksum(&e);
+        e.extend(cs.to_le_bytes());
+        e
+    }
+
+    fn dvls(out: &[Decoded]) -> Vec<DvlSample> {
+        out.iter()
+            .filter_map(|d| match d {
+                Decoded::Dvl(s) => Some(*s),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn close(a: [f64; 3], b: [f64; 3]) {
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-9, "{a:?} != {b:?}");
+        }
+    }
+
+    #[test]
+    fn spec_vector_decodes_to_frd_with_negation() {
+        let e = spec_ensemble();
+        assert_eq!(pd0_checksum(&e[..0x59]), 0x0978);
+        let mut d = Pd0Decoder::new(Pd0Config::default());
+        let out = d.push(&e, 77);
+        let s = dvls(&out);
+        assert_eq!(s.len(), 1, "{:?}", d.rejects());
+        close(s[0].velocity_frd_m_s, [0.5, 0.1, 0.02]);
+        assert!(s[0].valid);
+        assert_eq!(s[0].time_us, 77);
+        // ranges 0x4BA.. cm ≈ 12 m
+        let alt = s[0].altitude_m.unwrap();
+        assert!((alt - (0x4BA + 0x4A6 + 0x4B5 + 0x4B0) as f64 / 400.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn garbage_bad_checksum_resync_and_splits() {
+        let good = spec_ensemble();
+        let mut bad = good.clone();
+        bad[30] ^= 0x01;
+        let mut stream = vec![0x00, 0x7F, 0x12, 0x7F];
+        stream.extend(&bad);
+        stream.extend(&good);
+        stream.extend([0x7F, 0x7F, 0x03]);
+        stream.extend(&good);
+        for cut in (0..stream.len()).step_by(7) {
+            let mut d = Pd0Decoder::new(Pd0Config::default());
+            let mut out = d.push(&stream[..cut], 0);
+            out.extend(d.push(&stream[cut..], 1));
+            assert_eq!(dvls(&out).len(), 2, "cut {cut}");
+            assert!(d.rejects().bad_checksum >= 1);
+        }
+    }
+
+    #[test]
+    fn bogus_length_waits_then_flush_recovers() {
+        let mut stream = vec![0x7F, 0x7F, 0xFF, 0xF0, 0x00, 0x01, 0x08, 0x00];
+        stream.extend(spec_ensemble());
+        let mut d = Pd0Decoder::new(Pd0Config::default());
+        let mut out = d.push(&stream, 0);
+        assert!(dvls(&out).is_empty()); // trusting N: waits for 61 KB
+        d.flush(&mut out);
+        assert_eq!(dvls(&out).len(), 1);
+    }
+
+    #[test]
+    fn coordinate_modes() {
+        // Ship coordinates from the fixed leader.
+        let mut d = Pd0Decoder::new(Pd0Config::default());
+        let s = dvls(&d.push(&ensemble(2, 0, [-100, -500, 20, 0]), 0));
+        close(s[0].velocity_frd_m_s, [0.5, 0.1, 0.02]);
+        // Earth: seabed moves south (N = −1000) => vehicle moves north at 1 m/s;
+        // heading 90° (east) => north is to port.
+        let s = dvls(&d.push(&ensemble(3, 9000, [0, -1000, 0, 0]), 0));
+        close(s[0].velocity_frd_m_s, [0.0, -1.0, 0.0]);
+        // Beam: unsupported, counted.
+        let s = dvls(&d.push(&ensemble(0, 0, [1, 2, 3, 4]), 0));
+        assert!(s.is_empty());
+        assert_eq!(d.rejects().unsupported, 1);
+        // Lost bottom: −32768.
+        let s = dvls(&d.push(&ensemble(2, 0, [i16::MIN, i16::MIN, i16::MIN, i16::MIN]), 0));
+        assert!(!s[0].valid);
+        // 3-beam solution: error velocity missing, still valid.
+        let s = dvls(&d.push(&ensemble(2, 0, [10, 20, 30, i16::MIN]), 0));
+        assert!(s[0].valid);
+    }
+
+    fn pd6(input: &str) -> (Vec<Decoded>, Rejects) {
+        let mut d = pd6_decoder();
+        let mut out = d.push(input.as_bytes(), 5);
+        d.flush(&mut out);
+        (out, d.rejects())
+    }
+
+    #[test]
+    fn pd6_bs_sign_and_bd_altitude() {
+        let input = ":SA, -2.31, +1.45, 123.45\r\n\
+                     :TS,09010112345678,35.0,+12.5,  10.0,1500.0,  0\r\n\
+                     :BI,    +0,    +0,    +0,-32768,A\r\n\
+                     :BS,  +100,  +500,   -20,A\r\n\
+                     :BE,  +100,  +500,   -20,A\r\n\
+                     :BD,     +0.00,     +0.00,     +0.00,  12.34,  0.00\r\n";
+        let (out, r) = pd6(input);
+        assert_eq!(r.total(), 0, "{r:?}");
+        let s = dvls(&out);
+        assert_eq!(s.len(), 1);
+        // T stbd +100, L fwd +500, N up −20 => FRD (0.5, 0.1, 0.02)
+        close(s[0].velocity_frd_m_s, [0.5, 0.1, 0.02]);
+        assert_eq!(s[0].altitude_m, Some(12.34));
+        assert!(s[0].valid);
+        assert!(out.iter().any(|d| matches!(d, Decoded::Other(Report::Attitude { heading_deg: Some(h), .. }) if *h == 123.45)));
+    }
+
+    #[test]
+    fn pd6_invalid_and_unterminated_ensembles() {
+        let (out, r) = pd6(":BS,-32768,-32768,-32768,V\r\n:BS,+1,+2,+3,A\r\n:XX,1\r\n:BS,1,2\r\n");
+        let s = dvls(&out);
+        assert_eq!(s.len(), 2);
+        assert!(!s[0].valid);
+        assert!(s[1].valid);
+        close(s[1].velocity_frd_m_s, [0.002, 0.001, -0.003]);
+        assert_eq!((r.unknown_sentence, r.malformed), (1, 1));
+    }
+}

@@ -1,0 +1,1 @@
+//! Water Linked TCP JSON input.
