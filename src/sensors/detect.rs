@@ -163,6 +163,10 @@ impl Decoder for AutoDecoder {
             None => add(self.ascii.rejects(), self.pd0.rejects()),
         }
     }
+
+    fn detected_format(&self) -> Option<Format> {
+        self.detected()
+    }
 }
 
 #[cfg(test)]

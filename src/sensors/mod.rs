@@ -246,6 +246,11 @@ pub trait Decoder: Send {
 
     /// Reject counters so far.
     fn rejects(&self) -> Rejects;
+
+    /// For the auto-detecting decoder: the format it locked onto.
+    fn detected_format(&self) -> Option<Format> {
+        None
+    }
 }
 
 /// The wire formats, as named on the command line and in the configuration.
@@ -335,6 +340,10 @@ impl Decoder for MountedDecoder {
 
     fn rejects(&self) -> Rejects {
         self.inner.rejects()
+    }
+
+    fn detected_format(&self) -> Option<Format> {
+        self.inner.detected_format()
     }
 }
 
