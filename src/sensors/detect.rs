@@ -113,7 +113,7 @@ impl AutoDecoder {
     }
 }
 
-fn add(a: Rejects, b: Rejects) -> Rejects {
+pub(crate) fn add(a: Rejects, b: Rejects) -> Rejects {
     Rejects {
         bad_checksum: a.bad_checksum + b.bad_checksum,
         malformed: a.malformed + b.malformed,
