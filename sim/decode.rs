@@ -1,18 +1,74 @@
 //! Bytes → samples for the fast run: the one place where the simulator's
 //! wire output is turned back into navigator [`Input`]s.
 //!
-//! This is a small stand-in for the real sans-IO parsers of `crate::sensors`
-//! (branch `sensors`), with the same shape (`push(bytes, receive_time_us)`):
-//! swap the body of [`PortDecoder`] for `crate::sensors::build_decoder` once
-//! they are merged. It checks every checksum, so an emitter bug shows up as
-//! missing samples.
+//! [`PortDecoder`] runs the real sans-IO parsers of [`crate::sensors`]
+//! (`build_decoder(format).push(bytes, receive_time_us)`), so a fast run
+//! exercises exactly the code that reads the devices at sea.
+//! [`ReferenceDecoder`] is a small independent decoder of the formats the
+//! simulator emits (every checksum checked); tests use it to cross-check the
+//! emitters and the real parsers against each other.
 
+use super::scenario::{DvlFormat, Scenario};
 use super::simulator::Port;
 use super::wire::{crc8_wl, nmea_checksum};
 use crate::sample::{DvlSample, GpsSample, HeadingSample, Input};
+use crate::sensors::{build_decoder, Decoded, Decoder, DecoderOptions, Format};
 
-/// A decoder for one simulated serial port.
+/// The wire format the simulator speaks on a port.
+pub fn port_format(scenario: &Scenario, port: Port) -> Format {
+    match port {
+        Port::Dvl => match scenario.dvl.format {
+            DvlFormat::Wrz => Format::WlSerial,
+            DvlFormat::Pd6 => Format::Pd6,
+        },
+        Port::Heading | Port::Gnss => Format::Nmea,
+    }
+}
+
+/// The real decoder for one simulated serial port.
 pub struct PortDecoder {
+    port: Port,
+    inner: Box<dyn Decoder>,
+    items: Vec<Decoded>,
+}
+
+impl PortDecoder {
+    pub fn new(scenario: &Scenario, port: Port) -> PortDecoder {
+        PortDecoder {
+            port,
+            inner: build_decoder(port_format(scenario, port), &DecoderOptions::default()),
+            items: Vec::new(),
+        }
+    }
+
+    pub fn port(&self) -> Port {
+        self.port
+    }
+
+    /// Lines or frames the parser rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.inner.rejects().total()
+    }
+
+    /// Feed bytes received at `receive_time_us`; returns the completed samples.
+    pub fn push(&mut self, bytes: &[u8], receive_time_us: u64) -> Vec<Input> {
+        self.items.clear();
+        self.inner
+            .push_into(bytes, receive_time_us, &mut self.items);
+        self.items
+            .drain(..)
+            .filter_map(|d| match d {
+                Decoded::Dvl(s) => Some(Input::Dvl(s)),
+                Decoded::Heading(s) => Some(Input::Heading(s)),
+                Decoded::Gps(s) => Some(Input::Gps(s)),
+                Decoded::Other(_) => None,
+            })
+            .collect()
+    }
+}
+
+/// An independent minimal decoder of what the simulator emits.
+pub struct ReferenceDecoder {
     port: Port,
     line: Vec<u8>,
     pd6_bs: Option<DvlSample>,
@@ -20,9 +76,9 @@ pub struct PortDecoder {
     pub rejected: u64,
 }
 
-impl PortDecoder {
-    pub fn new(port: Port) -> PortDecoder {
-        PortDecoder {
+impl ReferenceDecoder {
+    pub fn new(port: Port) -> ReferenceDecoder {
+        ReferenceDecoder {
             port,
             line: Vec::new(),
             pd6_bs: None,
@@ -161,7 +217,17 @@ impl PortDecoder {
             "GGA" if f.len() >= 10 => {
                 let q: u8 = f[6].parse().ok()?;
                 if q == 0 {
-                    return Some(None);
+                    // No fix: reported as such (fix type 1), as the real parser does.
+                    return Some(Some(Input::Gps(GpsSample {
+                        time_us: t,
+                        lat_deg: 0.0,
+                        lon_deg: 0.0,
+                        alt_m: f64::NAN,
+                        fix_type: 1,
+                        h_acc_m: None,
+                        hdop: None,
+                        satellites: f[7].parse().ok(),
+                    })));
                 }
                 let dm = |s: &str, deg_digits: usize| -> Option<f64> {
                     let d: f64 = s.get(..deg_digits)?.parse().ok()?;
@@ -205,7 +271,7 @@ mod tests {
 
     #[test]
     fn decodes_verified_vectors_split_anywhere() {
-        let mut d = PortDecoder::new(Port::Dvl);
+        let mut d = ReferenceDecoder::new(Port::Dvl);
         let line = b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*50\n";
         assert!(d.push(&line[..20], 1).is_empty());
         let out = d.push(&line[20..], 2);
@@ -220,10 +286,10 @@ mod tests {
         }
         assert!(d.push(b"wrz,0.120,-0.400,2.000,y,1.30,1.855,1e-07;0;1.4;0;1.2;0;0.2;0;1e+09,7,14,123.00,1*51\n", 3).is_empty());
         assert_eq!(d.rejected, 1);
-        let mut h = PortDecoder::new(Port::Heading);
+        let mut h = ReferenceDecoder::new(Port::Heading);
         let out = h.push(b"$HETHS,191.75,A*16\r\n$HEHDT,116.581,T*25\r\n", 5);
         assert_eq!(out.len(), 2);
-        let mut g = PortDecoder::new(Port::Gnss);
+        let mut g = ReferenceDecoder::new(Port::Gnss);
         let out = g.push(
             b"$GNGGA,001043.00,4404.14036,N,12118.85961,W,1,12,0.98,1113.0,M,-21.3,M,,*47\r\n",
             9,

@@ -147,11 +147,8 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let mut cal = Navigator::new(cal_cfg)?;
     let mut sim = Simulator::new(scenario, seed);
     sim.record_truth();
-    let mut decoders = [
-        PortDecoder::new(Port::Dvl),
-        PortDecoder::new(Port::Heading),
-        PortDecoder::new(Port::Gnss),
-    ];
+    let mut decoders =
+        [Port::Dvl, Port::Heading, Port::Gnss].map(|p| PortDecoder::new(scenario, p));
     let mut res = RunResult {
         scenario: scenario.clone(),
         seed,
@@ -225,7 +222,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
             }
         }
     }
-    res.counts.rejected_lines = decoders.iter().map(|d| d.rejected).sum();
+    res.counts.rejected_lines = decoders.iter().map(|d| d.rejected()).sum();
     res.truth = sim.truth_history().to_vec();
     Ok(res)
 }

@@ -166,14 +166,26 @@ pub fn pd6(r: &Pd6Report) -> Vec<u8> {
     s.into_bytes()
 }
 
+/// Round to 1/`scale` degree, then wrap to [0, 360): a device prints 0.00, never 360.00.
+fn wrap_rounded(heading_deg: f64, scale: f64) -> f64 {
+    let r = (heading_deg.rem_euclid(360.0) * scale).round() / scale;
+    if r >= 360.0 {
+        0.0
+    } else {
+        r
+    }
+}
+
 /// `$--HDT,deg,T` (talker e.g. `HE`).
 pub fn hdt(talker: &str, heading_deg: f64) -> Vec<u8> {
-    nmea_line(&format!("{talker}HDT,{heading_deg:.3},T"))
+    let h = wrap_rounded(heading_deg, 1000.0);
+    nmea_line(&format!("{talker}HDT,{h:.3},T"))
 }
 
 /// `$--THS,deg,mode` (mode `A` autonomous, `V` invalid, `S` simulator, …).
 pub fn ths(talker: &str, heading_deg: f64, mode: char) -> Vec<u8> {
-    nmea_line(&format!("{talker}THS,{heading_deg:.2},{mode}"))
+    let h = wrap_rounded(heading_deg, 100.0);
+    nmea_line(&format!("{talker}THS,{h:.2},{mode}"))
 }
 
 /// One GGA fix.
@@ -281,6 +293,8 @@ mod tests {
     fn nmea_reproduces_verified_vectors() {
         assert_eq!(s(hdt("HE", 116.581)), "$HEHDT,116.581,T*25\r\n");
         assert_eq!(s(ths("HE", 191.75, 'A')), "$HETHS,191.75,A*16\r\n");
+        assert!(s(ths("HE", 359.998, 'A')).starts_with("$HETHS,0.00,A*"));
+        assert!(s(hdt("HE", -0.0001)).starts_with("$HEHDT,0.000,T*"));
         for line in [
             "$GPHDT,274.07,T*03",
             "$GNGGA,001043.00,4404.14036,N,12118.85961,W,1,12,0.98,1113.0,M,-21.3,M,,*47",
