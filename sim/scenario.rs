@@ -36,6 +36,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("lake-2800m", include_str!("scenarios/lake-2800m.toml")),
     ("lawnmower", include_str!("scenarios/lawnmower.toml")),
     ("ahrs", include_str!("scenarios/ahrs.toml")),
+    ("lake-ideal", include_str!("scenarios/lake-ideal.toml")),
 ];
 
 /// The default scenario of `reckon sim`.
@@ -215,8 +216,8 @@ pub enum HeadingFormat {
 }
 
 /// Heading sensor. Reported heading = true heading + bias + random walk
-/// + A1·sin(ψ+φ1) + A2·sin(2ψ+φ2) + white noise. Any field left out takes
-/// the class's value.
+/// plus the deviation A1·sin(ψ+φ1) + A2·sin(2ψ+φ2) plus white noise. Any
+/// field left out takes the class's value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct HeadingConfig {

@@ -59,6 +59,30 @@ pub struct Step {
     pub gps_fix: Option<GpsSample>,
 }
 
+impl Step {
+    /// The bytes due on `port` in this step, concatenated in time order
+    /// (what a loopback driver writes to that port's pseudo-terminal).
+    pub fn bytes_for(&self, port: Port) -> Vec<u8> {
+        let mut out = Vec::new();
+        for e in &self.emissions {
+            if let Output::Serial { port: p, bytes } = &e.output {
+                if *p == port {
+                    out.extend_from_slice(bytes);
+                }
+            }
+        }
+        out
+    }
+
+    /// The autopilot samples (GPS, depth, UTC) due in this step, in time order.
+    pub fn autopilot_samples(&self) -> impl Iterator<Item = &Input> {
+        self.emissions.iter().filter_map(|e| match &e.output {
+            Output::Autopilot(i) => Some(i),
+            _ => None,
+        })
+    }
+}
+
 /// Error-free values behind one DVL ping (for tests of the error model).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DvlTruthRecord {
