@@ -504,17 +504,10 @@ impl SimReport {
     }
 }
 
-/// Percentile (linear interpolation between order statistics), p in [0, 100].
+/// Percentile p ∈ [0, 100] (the lead's `nav::metrics::quantile`: linear
+/// interpolation between order statistics; NaN when empty).
 pub fn percentile(values: &[f64], p: f64) -> f64 {
-    if values.is_empty() {
-        return f64::NAN;
-    }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let x = (p / 100.0).clamp(0.0, 1.0) * (v.len() - 1) as f64;
-    let i = x.floor() as usize;
-    let j = (i + 1).min(v.len() - 1);
-    v[i] + (x - i as f64) * (v[j] - v[i])
+    crate::nav::metrics::quantile(values, (p / 100.0).clamp(0.0, 1.0)).unwrap_or(f64::NAN)
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -599,11 +592,11 @@ pub fn monte_carlo(
             .map(|r| 100.0 * f(r).target_relative_error)
             .collect();
         ErrorStats {
-            cep50_pct: percentile(&rel, 50.0),
-            r95_pct: percentile(&rel, 95.0),
+            cep50_pct: crate::nav::metrics::cep50(&rel).unwrap_or(f64::NAN),
+            r95_pct: crate::nav::metrics::r95(&rel).unwrap_or(f64::NAN),
             mean_pct: mean_std(&rel).0,
-            target_cep50_pct: percentile(&tgt, 50.0),
-            target_r95_pct: percentile(&tgt, 95.0),
+            target_cep50_pct: crate::nav::metrics::cep50(&tgt).unwrap_or(f64::NAN),
+            target_r95_pct: crate::nav::metrics::r95(&tgt).unwrap_or(f64::NAN),
         }
     };
     let ks: Vec<f64> = reports.iter().map(|r| r.k_est).collect();
