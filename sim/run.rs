@@ -25,6 +25,8 @@ use serde::{Deserialize, Serialize};
 pub enum RunError {
     #[error(transparent)]
     NavConfig(#[from] NavConfigError),
+    #[error(transparent)]
+    Scenario(#[from] super::scenario::ScenarioError),
     #[error("scenario {scenario}: {reason}")]
     NotScorable { scenario: String, reason: String },
 }
@@ -145,7 +147,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let (unc_cfg, cal_cfg) = nav_configs(scenario);
     let mut unc = Navigator::new(unc_cfg)?;
     let mut cal = Navigator::new(cal_cfg)?;
-    let mut sim = Simulator::new(scenario, seed);
+    let mut sim = Simulator::new(scenario, seed)?;
     sim.record_truth();
     let mut decoders =
         [Port::Dvl, Port::Heading, Port::Gnss].map(|p| PortDecoder::new(scenario, p));
@@ -571,8 +573,8 @@ pub fn monte_carlo(
     for i in 0..runs {
         match run(scenario, first_seed + i as u64).and_then(|r| r.report()) {
             Ok(r) => reports.push(r),
-            Err(RunError::NavConfig(e)) => return Err(RunError::NavConfig(e)),
-            Err(_) => failed += 1,
+            Err(RunError::NotScorable { .. }) => failed += 1,
+            Err(e) => return Err(e),
         }
         progress(i + 1);
     }
@@ -701,7 +703,7 @@ mod tests {
     #[test]
     fn dives_are_found_on_the_truth() {
         let s = Scenario::load("lake").unwrap();
-        let mut sim = Simulator::new(&s, 1);
+        let mut sim = Simulator::new(&s, 1).unwrap();
         sim.record_truth();
         sim.run_to_end();
         let ds = dives(sim.truth_history(), 0.5);

@@ -6,7 +6,9 @@
 //! samples an autopilot would forward over MAVLink (GPS, depth, UTC).
 //! It never reads a clock; the same scenario and seed give the same bytes.
 
-use super::scenario::{DvlFormat, GpsOutput, HeadingErrors, HeadingFormat, Scenario};
+use super::scenario::{
+    DvlFormat, GpsOutput, HeadingErrors, HeadingFormat, Scenario, ScenarioError,
+};
 use super::truth::{interpolate, Truth, TruthState};
 use super::wire;
 use crate::geo::{wrap_360, GeoPoint};
@@ -188,9 +190,20 @@ pub struct Simulator {
 }
 
 impl Simulator {
-    /// A simulator for `scenario` with `seed` (the scenario is assumed validated;
-    /// [`Scenario::load`] and [`Scenario::from_toml`] validate).
-    pub fn new(scenario: &Scenario, seed: u64) -> Simulator {
+    /// A simulator for `scenario` with `seed`. The scenario is validated
+    /// (a scenario built in code may hold values a file would be refused for).
+    pub fn new(scenario: &Scenario, seed: u64) -> Result<Simulator, ScenarioError> {
+        scenario
+            .validate()
+            .map_err(|(key, reason)| ScenarioError::Invalid {
+                source_name: scenario.name.clone(),
+                key,
+                reason,
+            })?;
+        Ok(Simulator::new_validated(scenario, seed))
+    }
+
+    fn new_validated(scenario: &Scenario, seed: u64) -> Simulator {
         let stream = |n: u64| {
             let mut r = ChaCha8Rng::seed_from_u64(seed);
             r.set_stream(n);
@@ -715,6 +728,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_scenario_built_in_code_is_validated_too() {
+        let mut s = Scenario::load("lake").unwrap();
+        s.dvl.rate_hz = 0.0;
+        let e = Simulator::new(&s, 1).err().expect("refused").to_string();
+        assert!(e.contains("dvl.rate_hz"), "{e}");
+    }
+
+    #[test]
     fn utc_fields_known_date() {
         // 2026-01-01T00:00:00Z
         assert_eq!(utc_fields(1_767_225_600.0), (2026, 1, 1, 0, 0, 0, 0));
@@ -726,7 +747,7 @@ mod tests {
     fn same_seed_same_bytes_other_seed_other_bytes() {
         let s = Scenario::load("lake").unwrap();
         let run = |seed| {
-            let mut sim = Simulator::new(&s, seed);
+            let mut sim = Simulator::new(&s, seed).unwrap();
             sim.step_until(120_000_000).emissions
         };
         let a = run(7);
@@ -738,7 +759,7 @@ mod tests {
     #[test]
     fn step_until_returns_emissions_up_to_the_time_only() {
         let s = Scenario::load("lake").unwrap();
-        let mut sim = Simulator::new(&s, 1);
+        let mut sim = Simulator::new(&s, 1).unwrap();
         let a = sim.step_until(5_000_000);
         assert!(a.emissions.iter().all(|e| e.time_us <= 5_000_000));
         assert_eq!(a.truth.time_us, 5_000_000);

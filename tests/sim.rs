@@ -98,7 +98,7 @@ fn dvl_bytes_carry_the_configured_scale_misalignment_and_noise() {
         s.dvl.k = 1.04;
         s.dvl.beta_deg = -3.0;
         s.dvl.noise_sigma_m_s = 0.02;
-        let mut sim = Simulator::new(&s, 11);
+        let mut sim = Simulator::new(&s, 11).unwrap();
         sim.record_sensor_truth();
         let inputs = decoded(&mut sim);
         let dvl: Vec<_> = inputs
@@ -150,7 +150,7 @@ fn dvl_bytes_carry_the_configured_scale_misalignment_and_noise() {
 fn dvl_dropouts_bursts_and_altitude_limit() {
     let mut s = clean_lake();
     s.dvl.ping_dropout_probability = 0.05;
-    let mut sim = Simulator::new(&s, 3);
+    let mut sim = Simulator::new(&s, 3).unwrap();
     let n = decoded(&mut sim);
     let (all, bad) = n.iter().fold((0, 0), |(a, b), i| match i {
         Input::Dvl(d) => (a + 1, b + usize::from(!d.valid)),
@@ -163,7 +163,7 @@ fn dvl_dropouts_bursts_and_altitude_limit() {
     s.dvl.burst_rate_per_hour = 6.0;
     s.dvl.burst_min_s = 20.0;
     s.dvl.burst_max_s = 20.0;
-    let mut sim = Simulator::new(&s, 5);
+    let mut sim = Simulator::new(&s, 5).unwrap();
     sim.record_sensor_truth();
     decoded(&mut sim);
     // Bursts come as runs of 20 s of invalid pings.
@@ -188,7 +188,7 @@ fn dvl_dropouts_bursts_and_altitude_limit() {
     let mut s = clean_lake();
     s.environment.water_depth_m = 20.0;
     s.dvl.max_altitude_m = 17.0;
-    let mut sim = Simulator::new(&s, 5);
+    let mut sim = Simulator::new(&s, 5).unwrap();
     let inputs = decoded(&mut sim);
     for i in &inputs {
         if let Input::Dvl(d) = i {
@@ -204,7 +204,7 @@ fn dvl_dropouts_bursts_and_altitude_limit() {
 }
 
 fn heading_errors(s: &Scenario, seed: u64) -> (Vec<f64>, Vec<f64>) {
-    let mut sim = Simulator::new(s, seed);
+    let mut sim = Simulator::new(s, seed).unwrap();
     sim.record_truth();
     let inputs = decoded(&mut sim);
     let truth = sim.truth_history().to_vec();
@@ -282,7 +282,7 @@ heading_deg = 0.0
 distance_m = 300.0
 "#;
     let s = Scenario::from_toml(text, "gps").unwrap();
-    let mut sim = Simulator::new(&s, 31);
+    let mut sim = Simulator::new(&s, 31).unwrap();
     sim.record_truth();
     let inputs = decoded(&mut sim);
     let truth = sim.truth_history().to_vec();
@@ -323,7 +323,7 @@ distance_m = 300.0
 fn serial_gnss_emits_gga_that_decodes_to_fixes() {
     let mut s = clean_lake();
     s.gps.output = reckon::sim::scenario::GpsOutput::Nmea;
-    let mut sim = Simulator::new(&s, 1);
+    let mut sim = Simulator::new(&s, 1).unwrap();
     let mut gnss_lines = 0;
     let mut d = PortDecoder::new(&s, Port::Gnss);
     let mut fixes = 0;
@@ -356,7 +356,7 @@ fn serial_gnss_emits_gga_that_decodes_to_fixes() {
 #[test]
 fn eq5_with_the_true_k_and_beta_recovers_the_truth() {
     let s = clean_lake();
-    let mut sim = Simulator::new(&s, 41);
+    let mut sim = Simulator::new(&s, 41).unwrap();
     sim.record_truth();
     let inputs = decoded(&mut sim);
     let truth = sim.truth_history().to_vec();
@@ -438,7 +438,7 @@ fn eq5_with_the_true_k_and_beta_recovers_the_truth() {
 #[test]
 fn truth_does_not_depend_on_the_estimator_or_the_sensors() {
     let s = Scenario::load("lake").unwrap();
-    let mut a = Simulator::new(&s, 1);
+    let mut a = Simulator::new(&s, 1).unwrap();
     a.record_truth();
     a.run_to_end();
     // Different seed, different sensor errors, different wire format: same truth.
@@ -448,7 +448,7 @@ fn truth_does_not_depend_on_the_estimator_or_the_sensors() {
     s2.dvl.format = reckon::sim::scenario::DvlFormat::Pd6;
     s2.heading.class = reckon::sim::scenario::HeadingClass::Ahrs;
     s2.gps.sigma_m = 10.0;
-    let mut b = Simulator::new(&s2, 99);
+    let mut b = Simulator::new(&s2, 99).unwrap();
     b.record_truth();
     b.run_to_end();
     assert_eq!(a.truth_history(), b.truth_history());
@@ -461,7 +461,7 @@ fn truth_does_not_depend_on_the_estimator_or_the_sensors() {
 fn a_seed_repeats_bit_for_bit() {
     let s = Scenario::load("lake").unwrap();
     let bytes = |seed| {
-        let mut sim = Simulator::new(&s, seed);
+        let mut sim = Simulator::new(&s, seed).unwrap();
         sim.run_to_end()
     };
     assert_eq!(bytes(5), bytes(5));
