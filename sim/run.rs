@@ -120,6 +120,9 @@ pub struct SimReport {
     pub beta_sigma_deg: f64,
     /// Baselines the calibration in use was learnt from.
     pub calibration_baselines: u32,
+    /// True when every calibrated solution of the scored dive used the
+    /// calibration in use at its start (out-of-sample scoring held).
+    pub calibration_fixed_during_dive: bool,
     /// 1-based index of the scored dive, and the number of dives.
     pub scored_dive: usize,
     pub dives: usize,
@@ -434,6 +437,11 @@ impl RunResult {
             .map(|&(a, b)| e.distance_m(self.truth[a].position(), self.truth[b].position()))
             .fold(0.0, f64::max);
         let tgt = truth_at(&self.truth, tt);
+        let a = self.calibrated.partition_point(|f| f.time_us < t0);
+        let b = self.calibrated.partition_point(|f| f.time_us <= t1);
+        let calibration_fixed_during_dive = self.calibrated[a..b]
+            .iter()
+            .all(|f| f.k == in_use.k && f.beta_deg == in_use.beta_deg);
         Ok(SimReport {
             scenario: name.clone(),
             seed: self.seed,
@@ -449,6 +457,7 @@ impl RunResult {
             beta_est_deg: in_use.beta_deg,
             beta_sigma_deg: in_use.beta_sigma_deg,
             calibration_baselines: in_use.baselines,
+            calibration_fixed_during_dive,
             scored_dive: idx,
             dives: n,
             dive_start_s: t0 as f64 * 1e-6,
@@ -491,7 +500,7 @@ impl SimReport {
             ));
         }
         s.push_str(&format!(
-            "\nk: true {:.4}, identified {:.4} ± {:.4}\nβ: true {:.3}°, identified {:.3}° ± {:.3}° (heading bias {:+.3}° is absorbed as −bias)\ncalibration learnt before the dive from {} baseline(s); longest earlier dive {:.0} m net\n",
+            "\nk: true {:.4}, identified {:.4} ± {:.4}\nβ: true {:.3}°, identified {:.3}° ± {:.3}° (heading bias {:+.3}° is absorbed as −bias)\ncalibration learnt before the dive from {} baseline(s){}; longest earlier dive {:.0} m net\n",
             self.k_true,
             self.k_est,
             self.k_sigma,
@@ -500,6 +509,11 @@ impl SimReport {
             self.beta_sigma_deg,
             self.heading_bias_deg,
             self.calibration_baselines,
+            if self.calibration_fixed_during_dive {
+                ", unchanged during it"
+            } else {
+                ", CHANGED during it (not out of sample)"
+            },
             self.calibration_dive_net_m
         ));
         s

@@ -492,6 +492,7 @@ fn closed_loop_calibration_removes_most_of_the_error() {
     assert!(r.calibrated.target_error_m < 0.25 * r.uncalibrated.target_error_m);
     assert!(r.calibrated.terminal_error_m < 0.25 * r.uncalibrated.terminal_error_m);
     assert!(r.calibration_baselines >= 1);
+    assert!(r.calibration_fixed_during_dive, "scored out of sample");
     assert!(
         (r.beta_est_deg - r.beta_true_deg).abs() < 0.5,
         "β {} vs {}",
