@@ -18,7 +18,7 @@ use crate::nav::rls::{Rls, PAPER_ALPHA};
 use nalgebra::Vector2;
 
 /// Fixes before the innovation gate is armed.
-const SETTLE_FIXES: u64 = 5;
+const SETTLE_FIXES: u64 = 3;
 /// Consecutive gated fixes that force a restart.
 const MAX_CONSECUTIVE_REJECTS: u32 = 5;
 
@@ -83,6 +83,10 @@ impl GpsFilter {
     }
     pub fn rejected(&self) -> u64 {
         self.rejected
+    }
+    /// True once the innovation gate is armed.
+    pub fn settled(&self) -> bool {
+        self.north.updates() >= SETTLE_FIXES
     }
 
     fn phi(&self, time_us: u64) -> Vector2<f64> {

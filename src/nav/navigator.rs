@@ -663,6 +663,24 @@ impl Navigator {
         }
         let sigma = g.h_acc_m.unwrap_or(self.cfg.gps_default_sigma_m).max(0.1);
         let p = GeoPoint::from_degrees(g.lat_deg, g.lon_deg);
+        // Until the filter's own gate is armed, check the first fixes of a
+        // surfacing against the dead-reckoned position and its honest σ.
+        if !self.gps.settled() {
+            if let Some(dr) = self.dr.as_ref() {
+                let sigma_dr = dr.sigma_m(self.step_noise(self.cfg.dvl_velocity_sigma_m_s));
+                let limit = self.cfg.gps_gate_m.max(4.0 * sigma_dr.hypot(sigma));
+                let d = self.ell.distance_m(dr.position(), p);
+                if d > limit {
+                    ev.push(NavEvent::Warning {
+                        time_us: g.time_us,
+                        text: format!(
+                            "GPS fix {d:.0} m from the dead-reckoned position (limit {limit:.0} m): rejected as a glitch"
+                        ),
+                    });
+                    return;
+                }
+            }
+        }
         let outcome = self.gps.push(g.time_us, p, sigma);
         if outcome == FixOutcome::Rejected {
             ev.push(NavEvent::Warning {
@@ -1172,5 +1190,106 @@ mod tests {
             assert!((s.lat_deg - 10.0).abs() < 1e-12);
         }
         assert_eq!(nav.rejected_dvl(), 2);
+    }
+
+    fn glitch_world(
+        jump_at_s: Option<f64>,
+        lose_fix: Option<(f64, f64)>,
+    ) -> (Vec<NavEvent>, Navigator, World) {
+        let mut w = World::new();
+        w.run(300.0, 1.5, 0.0, true);
+        let n0 = w.inputs.len();
+        w.run(200.0, 1.5, 0.0, true);
+        // Corrupt the second part of the surface leg.
+        let t0 = match w.inputs[n0] {
+            Input::Heading(h) => h.time_us,
+            _ => 0,
+        };
+        let ell = w.ell;
+        w.inputs.retain_mut(|i| {
+            if let Input::Gps(g) = i {
+                let t_s = (g.time_us.saturating_sub(t0)) as f64 * 1e-6;
+                if let Some((a, b)) = lose_fix {
+                    if t_s >= a && t_s < b {
+                        return false;
+                    }
+                }
+                if let Some(j) = jump_at_s {
+                    if (t_s - j).abs() < 0.5 {
+                        let p = ell
+                            .offset(GeoPoint::from_degrees(g.lat_deg, g.lon_deg), 50.0, 0.0)
+                            .unwrap();
+                        g.lat_deg = p.lat_deg();
+                        g.lon_deg = p.lon_deg();
+                    }
+                }
+            }
+            true
+        });
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        (events, nav, w)
+    }
+
+    #[test]
+    fn a_50_m_gps_jump_is_rejected_while_surfaced() {
+        let (events, nav, w) = glitch_world(Some(60.0), None);
+        assert!(events
+            .iter()
+            .any(|e| matches!(e, NavEvent::Warning { text, .. } if text.contains("glitch"))));
+        let sol = nav.solution().unwrap();
+        let d = w
+            .ell
+            .distance_m(GeoPoint::from_degrees(sol.lat_deg, sol.lon_deg), w.pos);
+        assert!(d < 3.0, "solution {d} m from truth after the glitch");
+        // The jump never moved the solution by tens of metres.
+        let mut prev: Option<NavSolution> = None;
+        for e in &events {
+            if let NavEvent::Solution(s) = e {
+                if let Some(p) = prev {
+                    let step = w.ell.distance_m(
+                        GeoPoint::from_degrees(p.lat_deg, p.lon_deg),
+                        GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+                    );
+                    assert!(step < 5.0, "solution jumped {step} m");
+                }
+                prev = Some(*s);
+            }
+        }
+    }
+
+    #[test]
+    fn fix_lost_mid_surfacing_degrades_then_recovers() {
+        let (events, nav, _) = glitch_world(None, Some((50.0, 80.0)));
+        let states: Vec<SurfaceState> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::SurfaceState { state, .. } => Some(*state),
+                _ => None,
+            })
+            .collect();
+        let good_entries = states
+            .iter()
+            .filter(|s| **s == SurfaceState::SurfacedGoodFix)
+            .count();
+        assert_eq!(good_entries, 2, "{states:?}");
+        assert!(states.contains(&SurfaceState::Surfaced));
+        // The second good-fix entry is an origin reset that found the DR in place.
+        let errs: Vec<f64> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    ..
+                } => Some(*x),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(errs.len(), 1);
+        assert!(errs[0] < 5.0, "{errs:?}");
+        assert_eq!(nav.solution().unwrap().reset_counter, 2);
     }
 }
