@@ -104,6 +104,11 @@ impl<P: LineParser> LineDecoder<P> {
     pub fn parser_mut(&mut self) -> &mut P {
         &mut self.parser
     }
+
+    /// Bytes held of an unfinished line (never more than the cap).
+    pub fn buffered(&self) -> usize {
+        self.splitter.buf.len()
+    }
 }
 
 impl<P: LineParser> Decoder for LineDecoder<P> {

@@ -21,6 +21,8 @@ mod line;
 pub mod mounting;
 pub mod nmea;
 pub mod nortek;
+#[cfg(test)]
+mod proptests;
 pub mod rdi;
 pub mod serial;
 pub mod tcp;

@@ -229,6 +229,11 @@ impl Pd0Decoder {
         self.skipped_bytes
     }
 
+    /// Bytes held of an unfinished ensemble (at most one maximal ensemble).
+    pub fn buffered(&self) -> usize {
+        self.buf.len()
+    }
+
     pub fn config(&self) -> &Pd0Config {
         &self.config
     }
