@@ -205,6 +205,39 @@ fn i16_at(b: &[u8], i: usize) -> Option<i16> {
     Some(i16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?]))
 }
 
+/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// The variable leader's real-time clock as Unix µs (the instrument clock,
+/// taken as UTC): the Y2K clock (bytes 57–64) when present, else the
+/// two-digit-year clock (bytes 4–10). `None` when unset or out of range.
+fn rtc_unix_us(v: &[u8]) -> Option<u64> {
+    let (year, rest) = match v.get(57..65) {
+        Some(y2k) if y2k[0] >= 19 => (i64::from(y2k[0]) * 100 + i64::from(y2k[1]), &y2k[2..]),
+        _ => {
+            let r = v.get(4..11)?;
+            (2000 + i64::from(r[0]), &r[1..])
+        }
+    };
+    let [mo, d, h, mi, s, cs] = <[u8; 6]>::try_from(rest).ok()?;
+    if !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || s > 60 || cs > 99 {
+        return None;
+    }
+    let days = days_from_civil(year, i64::from(mo), i64::from(d));
+    let secs = days * 86_400 + i64::from(h) * 3600 + i64::from(mi) * 60 + i64::from(s);
+    u64::try_from(secs)
+        .ok()
+        .map(|s| s * 1_000_000 + u64::from(cs) * 10_000)
+}
+
 /// Byte sum mod 65536.
 pub fn pd0_checksum(bytes: &[u8]) -> u16 {
     bytes
@@ -243,6 +276,7 @@ impl Pd0Decoder {
         let ndt = usize::from(*e.get(5).ok_or(Reject::Malformed)?);
         let mut bt: Option<&[u8]> = None;
         let mut heading_deg = None;
+        let mut time_of_validity_us = None;
         for k in 0..ndt {
             let off = usize::from(u16_at(e, 6 + 2 * k).ok_or(Reject::Malformed)?);
             let id = u16_at(e, off).ok_or(Reject::Malformed)?;
@@ -273,8 +307,9 @@ impl Pd0Decoder {
                         temperature_c: Some(f64::from(sraw(26)?) / 100.0),
                         depth_m: Some(f64::from(raw(16)?) / 10.0),
                         sound_speed_m_s: Some(f64::from(raw(14)?)),
-                        salinity_ppt: block.get(24).map(|s| f64::from(*s)),
+                        salinity_ppt: u16_at(block, 24).map(f64::from),
                     }));
+                    time_of_validity_us = rtc_unix_us(block);
                 }
                 0x0600 => bt = Some(block),
                 _ => {}
@@ -303,6 +338,7 @@ impl Pd0Decoder {
             }
         };
         let mut sample = dvl(t, velocity, valid);
+        sample.device_time_of_validity_us = time_of_validity_us;
         let mut sum = 0.0;
         let mut count = 0u32;
         for i in 0..4 {
@@ -537,6 +573,21 @@ pub(crate) mod tests {
         assert!(dvls(&out).is_empty()); // trusting N: waits for 61 KB
         d.flush(&mut out);
         assert_eq!(dvls(&out).len(), 1);
+    }
+
+    #[test]
+    fn rtc_time_of_validity() {
+        let mut v = vec![0u8; 65];
+        // 2017-01-10 00:10:43.25 in the two-digit clock
+        v[4..11].copy_from_slice(&[17, 1, 10, 0, 10, 43, 25]);
+        assert_eq!(rtc_unix_us(&v), Some(1_484_007_043_250_000));
+        // the Y2K clock wins when set
+        v[57..65].copy_from_slice(&[20, 24, 2, 29, 12, 0, 0, 0]);
+        assert_eq!(rtc_unix_us(&v), Some(1_709_208_000_000_000));
+        v[59] = 13;
+        assert_eq!(rtc_unix_us(&v), None);
+        assert_eq!(rtc_unix_us(&[0u8; 8]), None);
+        assert_eq!(days_from_civil(1970, 1, 1), 0);
     }
 
     #[test]

@@ -1,0 +1,151 @@
+//! Parse throughput per protocol, against a baseline in the same run: a
+//! plain `memchr` line-split pass over the same bytes (for PD0: a `memmem`
+//! scan for the `7F 7F` header). Report figures as ratios to the baseline.
+//!
+//! `cargo bench --bench parsers -- --warm-up-time 1 --measurement-time 2`
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use reckon::sensors::nmea::nmea_sentence;
+use reckon::sensors::rdi::pd0_checksum;
+use reckon::sensors::wl::crc8;
+use reckon::sensors::{build_decoder, Decoded, DecoderOptions, Format};
+
+const TARGET_BYTES: usize = 512 * 1024;
+
+fn wl_line(i: usize) -> String {
+    let body = format!(
+        "wrz,{:.3},{:.3},{:.3},y,{:.2},0.002,1e-06;0;0;0;1e-06;0;0;0;1e-06,{},{},100.00,0",
+        0.1 + (i % 7) as f64 * 0.01,
+        -0.05,
+        0.002,
+        3.0 + (i % 5) as f64 * 0.1,
+        1_600_000_000_000_000u64 + i as u64 * 100_000,
+        1_600_000_000_000_500u64 + i as u64 * 100_000
+    );
+    format!("{body}*{:02x}\r\n", crc8(body.as_bytes()))
+}
+
+fn pd0_ensemble(i: usize) -> Vec<u8> {
+    let (fixed_len, var_len, bt_len, hdr) = (59usize, 65usize, 81usize, 12usize);
+    let n = hdr + fixed_len + var_len + bt_len;
+    let mut e = vec![0u8; n];
+    e[0] = 0x7F;
+    e[1] = 0x7F;
+    e[2..4].copy_from_slice(&(n as u16).to_le_bytes());
+    e[5] = 3;
+    let offs = [hdr, hdr + fixed_len, hdr + fixed_len + var_len];
+    for (k, o) in offs.iter().enumerate() {
+        e[6 + 2 * k..8 + 2 * k].copy_from_slice(&(*o as u16).to_le_bytes());
+    }
+    e[offs[0] + 25] = 2 << 3; // ship coordinates
+    e[offs[1]..offs[1] + 2].copy_from_slice(&0x0080u16.to_le_bytes());
+    let b = offs[2];
+    e[b..b + 2].copy_from_slice(&0x0600u16.to_le_bytes());
+    for k in 0..4 {
+        e[b + 16 + 2 * k..b + 18 + 2 * k].copy_from_slice(&1000u16.to_le_bytes());
+        let v = (i as i16 % 100) - 50 + k as i16;
+        e[b + 24 + 2 * k..b + 26 + 2 * k].copy_from_slice(&v.to_le_bytes());
+    }
+    let cs = pd0_checksum(&e);
+    e.extend(cs.to_le_bytes());
+    e
+}
+
+fn sample(format: Format, i: usize) -> Vec<u8> {
+    let s = match format {
+        Format::WlSerial => wl_line(i),
+        Format::WlJson => format!(
+            "{{\"time\":100.0,\"vx\":{:.4},\"vy\":-0.05,\"vz\":0.002,\"fom\":0.002,\"covariance\":[[1e-6,0,0],[0,1e-6,0],[0,0,1e-6]],\"altitude\":3.2,\"transducers\":[{{\"id\":0,\"velocity\":0.1,\"distance\":3.5,\"rssi\":-30.0,\"nsd\":-88.0,\"beam_valid\":true}},{{\"id\":1,\"velocity\":0.1,\"distance\":3.5,\"rssi\":-30.0,\"nsd\":-88.0,\"beam_valid\":true}},{{\"id\":2,\"velocity\":0.1,\"distance\":3.5,\"rssi\":-30.0,\"nsd\":-88.0,\"beam_valid\":true}},{{\"id\":3,\"velocity\":0.1,\"distance\":3.5,\"rssi\":-30.0,\"nsd\":-88.0,\"beam_valid\":true}}],\"velocity_valid\":true,\"status\":0,\"format\":\"json_v3.1\",\"type\":\"velocity\",\"time_of_validity\":{},\"time_of_transmission\":{}}}\n",
+            0.1 + (i % 7) as f64 * 0.01,
+            1_600_000_000_000_000u64 + i as u64,
+            1_600_000_000_000_500u64 + i as u64
+        ),
+        Format::Pd6 => format!(
+            ":SA, -2.31, +1.45, 123.45\r\n:TS,09010112345678,35.0,+12.5,  10.0,1500.0,  0\r\n:BI,  +{:3},  +500,   -20,    +3,A\r\n:BS,  +{:3},  +500,   -20,A\r\n:BE,  +100,  +500,   -20,A\r\n:BD,     +0.00,     +0.00,     +0.00,  12.34,  0.00\r\n",
+            100 + i % 100,
+            100 + i % 100
+        ),
+        Format::Pd0 => return pd0_ensemble(i),
+        Format::Pnorbt => nmea_sentence(&format!(
+            "PNORBT7,{:.4},1.234,-1.234,0.{:04},0.1234,0.1234,0.0123,23.45,23.45,23.45,23.45",
+            1452244916.7508 + i as f64 * 0.1,
+            i % 10_000
+        )),
+        Format::Cerulean => nmea_sentence(&format!(
+            "DVPDL,{},100000,0.000100,-0.000200,0.001000,0.0{:02},-0.005,0.001,87",
+            160_401_000 + i * 100_000,
+            i % 100
+        )),
+        Format::Nmea => nmea_sentence(&format!("HEHDT,{:.3},T", (i % 36_000) as f64 / 100.0)),
+        Format::Auto => return sample(Format::WlSerial, i),
+    };
+    s.into_bytes()
+}
+
+fn stream(format: Format) -> (Vec<u8>, usize) {
+    let mut out = Vec::with_capacity(TARGET_BYTES + 4096);
+    let mut n = 0;
+    while out.len() < TARGET_BYTES {
+        out.extend(sample(format, n));
+        n += 1;
+    }
+    (out, n)
+}
+
+/// The baseline: count lines with memchr (what any line reader must do).
+fn baseline_lines(bytes: &[u8]) -> usize {
+    memchr::memchr_iter(b'\n', bytes).count()
+}
+
+fn baseline_pd0(bytes: &[u8]) -> usize {
+    memchr::memmem::find_iter(bytes, &[0x7F, 0x7F]).count()
+}
+
+fn parsers(c: &mut Criterion) {
+    let formats = [
+        ("wl-serial", Format::WlSerial),
+        ("wl-json", Format::WlJson),
+        ("pd6", Format::Pd6),
+        ("pd0", Format::Pd0),
+        ("pnorbt", Format::Pnorbt),
+        ("cerulean", Format::Cerulean),
+        ("nmea-hdt", Format::Nmea),
+        ("auto(wl-serial)", Format::Auto),
+    ];
+    let mut g = c.benchmark_group("parsers");
+    for (name, format) in formats {
+        let (bytes, n) = stream(format);
+        eprintln!(
+            "{name}: {} bytes, {n} reports, {:.1} bytes/report",
+            bytes.len(),
+            bytes.len() as f64 / n as f64
+        );
+        g.throughput(Throughput::Bytes(bytes.len() as u64));
+        if format == Format::Pd0 {
+            g.bench_function(format!("{name}/baseline-memmem"), |b| {
+                b.iter(|| baseline_pd0(black_box(&bytes)))
+            });
+        } else {
+            g.bench_function(format!("{name}/baseline-memchr"), |b| {
+                b.iter(|| baseline_lines(black_box(&bytes)))
+            });
+        }
+        let mut out: Vec<Decoded> = Vec::with_capacity(n * 8);
+        g.bench_function(format!("{name}/decode"), |b| {
+            b.iter(|| {
+                let mut d = build_decoder(format, &DecoderOptions::default());
+                out.clear();
+                for chunk in black_box(&bytes).chunks(4096) {
+                    d.push_into(chunk, 0, &mut out);
+                }
+                d.flush(&mut out);
+                assert!(d.rejects().total() == 0);
+                out.len()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, parsers);
+criterion_main!(benches);
