@@ -1,6 +1,7 @@
 //! Parse throughput per protocol, against a baseline in the same run: a
 //! plain `memchr` line-split pass over the same bytes (for PD0: a `memmem`
-//! scan for the `7F 7F` header). Report figures as ratios to the baseline.
+//! scan for the `7F 7F` header), and for the line formats a fuller one that
+//! also checks UTF-8 and splits fields. Report figures as ratios to them.
 //!
 //! `cargo bench --bench parsers -- --warm-up-time 1 --measurement-time 2`
 
@@ -97,6 +98,15 @@ fn baseline_lines(bytes: &[u8]) -> usize {
     memchr::memchr_iter(b'\n', bytes).count()
 }
 
+/// A second, fuller baseline: split lines, check UTF-8, split fields.
+fn baseline_fields(bytes: &[u8]) -> usize {
+    bytes
+        .split(|b| *b == b'\n')
+        .filter_map(|l| std::str::from_utf8(l).ok())
+        .map(|l| l.split(',').count())
+        .sum()
+}
+
 fn baseline_pd0(bytes: &[u8]) -> usize {
     memchr::memmem::find_iter(bytes, &[0x7F, 0x7F]).count()
 }
@@ -128,6 +138,9 @@ fn parsers(c: &mut Criterion) {
         } else {
             g.bench_function(format!("{name}/baseline-memchr"), |b| {
                 b.iter(|| baseline_lines(black_box(&bytes)))
+            });
+            g.bench_function(format!("{name}/baseline-fields"), |b| {
+                b.iter(|| baseline_fields(black_box(&bytes)))
             });
         }
         let mut out: Vec<Decoded> = Vec::with_capacity(n * 8);

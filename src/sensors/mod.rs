@@ -29,7 +29,7 @@ pub mod tcp;
 pub mod wl;
 pub mod wl_json;
 
-use crate::sample::{DvlSample, GpsSample, HeadingSample};
+use crate::sample::{DvlSample, GpsSample, HeadingSample, Input};
 use serde::{Deserialize, Serialize};
 
 pub use detect::{AsciiParser, AutoDecoder};
@@ -45,7 +45,7 @@ pub const MAX_LINE: usize = 512;
 pub const MAX_JSON_LINE: usize = 8192;
 
 /// One item decoded from a sensor byte stream.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Decoded {
     /// A DVL bottom-track velocity (the navigation sample).
     Dvl(DvlSample),
@@ -72,6 +72,16 @@ impl Decoded {
     /// True for the navigation samples (DVL, heading, GPS).
     pub fn is_sample(&self) -> bool {
         !matches!(self, Decoded::Other(_))
+    }
+
+    /// The navigator's input for a navigation sample; `None` for reports.
+    pub fn to_input(&self) -> Option<Input> {
+        match self {
+            Decoded::Dvl(s) => Some(Input::Dvl(*s)),
+            Decoded::Heading(s) => Some(Input::Heading(*s)),
+            Decoded::Gps(s) => Some(Input::Gps(*s)),
+            Decoded::Other(_) => None,
+        }
     }
 }
 
@@ -100,7 +110,7 @@ pub enum ReplyKind {
 }
 
 /// Non-navigation items.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Report {
     /// A command reply; `fields` is the text after the command letter
     /// (without the leading comma and the checksum), or the JSON object.
@@ -405,6 +415,18 @@ mod tests {
         assert_eq!(r.bad_checksum, 2);
         assert_eq!(r.overlong, 1);
         assert_eq!(r.total(), 3);
+    }
+
+    #[test]
+    fn decoded_to_input() {
+        let d = Decoded::Dvl(dvl(3, [1.0, 2.0, 3.0], true));
+        assert!(matches!(d.to_input(), Some(Input::Dvl(s)) if s.time_us == 3));
+        let r = Decoded::Other(Report::MagneticHeading {
+            time_us: 1,
+            heading_magnetic_deg: 2.0,
+        });
+        assert!(r.to_input().is_none());
+        assert_eq!(r.time_us(), 1);
     }
 
     #[test]
