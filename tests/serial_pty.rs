@@ -110,9 +110,13 @@ async fn samples_startup_command_silence_and_reconnect() {
     assert_eq!(s.velocity_frd_m_s, [0.007, 0.017, 0.006]);
     let raw = within(raw_rx.recv()).await.unwrap();
     assert!(!raw.bytes.is_empty());
-    within(h.health.wait_for(|s| s.state == PortState::Receiving))
-        .await
-        .unwrap();
+    // (Counters, not the state: under load the state may already be Silent.)
+    within(
+        h.health
+            .wait_for(|s| s.samples == 1 && s.last_sample_time_us == Some(1_000) && s.opens == 1),
+    )
+    .await
+    .unwrap();
 
     // A line split over two writes, and a bad one.
     now_us.store(2_000, Ordering::SeqCst);

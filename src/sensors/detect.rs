@@ -138,6 +138,8 @@ impl Decoder for AutoDecoder {
                 self.ascii.push_into(bytes, t, out);
                 if out.len() > start {
                     self.lock = Some(Lock::Ascii);
+                    // Release the PD0 buffer (up to 64 KiB of ASCII).
+                    self.pd0 = Pd0Decoder::new(self.pd0.config().clone());
                 }
             }
         }

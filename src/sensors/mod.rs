@@ -37,6 +37,10 @@ pub use line::{LineDecoder, LineParser};
 pub use mounting::Mounting;
 pub use nmea::NmeaConfig;
 pub use rdi::{Pd0Config, Pd0Decoder};
+pub use serial::{
+    spawn_serial, Clock, PortState, RawChunk, SensorHandle, SensorHealth, SerialConfig,
+};
+pub use tcp::{spawn_tcp, TcpConfig};
 
 /// Longest accepted line for the ASCII formats (bytes, line end excluded).
 pub const MAX_LINE: usize = 512;

@@ -107,13 +107,10 @@ proptest! {
             prop_assert!(out.len() <= bytes.len());
         }
         let mut d = wl::decoder();
-        let mut n = 0u64;
         for chunk in bytes.chunks(97) {
             d.push(chunk, 0);
             prop_assert!(d.buffered() <= MAX_LINE);
-            n += 1;
         }
-        let _ = n;
         let mut j = wl_json::decoder();
         j.push(&bytes, 0);
         prop_assert!(j.buffered() <= MAX_JSON_LINE);

@@ -499,9 +499,12 @@ mod tests {
         };
         assert!(s.valid);
         assert!(s.time_us >= 300_000, "stamped by the injected clock");
-        within(h.health.wait_for(|s| s.state == PortState::Receiving))
-            .await
-            .unwrap();
+        within(
+            h.health
+                .wait_for(|s| s.samples == 1 && s.last_sample_time_us.is_some()),
+        )
+        .await
+        .unwrap();
         // Unplug: the other side closes; the task reopens.
         drop(end);
         let mut end = within(ends_rx.recv()).await.unwrap();

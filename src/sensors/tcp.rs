@@ -101,7 +101,6 @@ pub fn spawn_tcp(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sensors::serial::PortState;
     use std::time::Duration;
     use tokio::io::AsyncWriteExt;
 
@@ -130,7 +129,7 @@ mod tests {
             assert_eq!((s.velocity_frd_m_s, s.time_us), ([0.1, 0.2, 0.3], 1234));
             within(
                 h.health
-                    .wait_for(|s| s.samples == round && s.state == PortState::Receiving),
+                    .wait_for(|s| s.samples == round && s.opens == round),
             )
             .await
             .unwrap();
