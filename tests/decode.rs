@@ -117,6 +117,25 @@ fn nmea_heading_and_gps() {
 }
 
 #[test]
+fn magnetic_heading_needs_variation() {
+    // $HCHDM,100.0,M with its checksum
+    let payload = "HCHDM,100.0,M";
+    let cs = payload.bytes().fold(0u8, |a, b| a ^ b);
+    let line = format!("${payload}*{cs:02X}\r\n");
+    let o = run_stdin(&["--format", "nmea"], line.as_bytes());
+    assert!(lines(&o).is_empty(), "magnetic only: not a heading sample");
+    let o = run_stdin(&["--format", "nmea", "--all"], line.as_bytes());
+    assert_eq!(lines(&o)[0]["type"], "magnetic_heading");
+    let o = run_stdin(
+        &["--format", "nmea", "--magnetic-variation-deg", "-12"],
+        line.as_bytes(),
+    );
+    let l = lines(&o);
+    assert_eq!(l[0]["type"], "heading");
+    assert!((l[0]["heading_deg"].as_f64().unwrap() - 88.0).abs() < 1e-9);
+}
+
+#[test]
 fn pd0_spec_vector_and_auto_detection_with_mounting() {
     let hex = "7F 7F 59 00 00 01 08 00 00 06 01 00 00 00 00 00 00 05 E8 03 00 00 00 00 \
                BA 04 A6 04 B5 04 B0 04 9C FF 0C FE 14 00 03 00 00 00 00 00 00 00 00 00 64 64 64 64";

@@ -2,6 +2,7 @@
 //! (the "device"), the task opens the slave through a symlink (as a
 //! `/dev/serial/by-id` link). Unplugging = closing the master; the device
 //! re-enumerates on a new pty and the symlink is repointed.
+#![cfg(unix)]
 
 use reckon::sensors::serial::{spawn_serial, PortState, SerialConfig};
 use reckon::sensors::{Decoded, Format};
