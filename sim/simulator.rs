@@ -728,6 +728,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn step_helpers_split_ports_and_autopilot_samples() {
+        let s = Scenario::load("lake").unwrap();
+        let mut sim = Simulator::new(&s, 1).unwrap();
+        let step = sim.step_until(30_000_000);
+        let dvl = step.bytes_for(Port::Dvl);
+        let hdg = step.bytes_for(Port::Heading);
+        assert!(dvl.starts_with(b"wrz,") && dvl.ends_with(b"\n"));
+        assert!(hdg.starts_with(b"$HETHS,") && hdg.ends_with(b"\r\n"));
+        assert!(step.bytes_for(Port::Gnss).is_empty());
+        assert!(step.autopilot_samples().any(|i| matches!(i, Input::Gps(_))));
+        assert!(step
+            .autopilot_samples()
+            .any(|i| matches!(i, Input::Depth(_))));
+        // At the start the vehicle is at the surface with a fix (after the time to fix).
+        assert!(step.at_surface);
+        let fix = step.gps_fix.expect("a current fix");
+        assert!((fix.lat_deg - step.truth.lat_deg).abs() < 1e-3);
+    }
+
+    #[test]
     fn a_scenario_built_in_code_is_validated_too() {
         let mut s = Scenario::load("lake").unwrap();
         s.dvl.rate_hz = 0.0;

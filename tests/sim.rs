@@ -525,6 +525,19 @@ fn closed_loop_identifies_k_and_beta_within_their_sigma() {
     assert!(r.calibrated.target_relative_error < 0.005, "{r:?}");
 }
 
+/// GPS from a serial NMEA receiver (`$GNGGA` bytes through the real parser)
+/// instead of MAVLink samples: the same calibration behaviour.
+#[test]
+fn closed_loop_with_a_serial_nmea_gnss() {
+    let mut s = Scenario::load("lake").unwrap();
+    s.gps.output = reckon::sim::scenario::GpsOutput::Nmea;
+    let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
+    assert!(r.counts.gps > 300, "{:?}", r.counts);
+    assert_eq!(r.counts.rejected_lines, 0);
+    assert!(r.calibrated.target_relative_error < 0.01, "{r:?}");
+    assert!(r.calibrated.target_error_m < 0.25 * r.uncalibrated.target_error_m);
+}
+
 /// Found by the simulator: the navigator holds position across a single
 /// dropped ping instead of bridging the short gap, so the distance lost in
 /// dropouts (≈ the dropout fraction) shows up as a bias of k.
