@@ -348,4 +348,86 @@ mod tests {
         }));
         assert!(lost.contains(":BS,-32768,-32768,-32768,V\r\n"));
     }
+
+    use crate::sample::Input;
+    use crate::sensors::{build_decoder, Decoded, DecoderOptions, Format};
+    use proptest::prelude::*;
+
+    fn decode(format: Format, bytes: &[u8]) -> Vec<Decoded> {
+        let mut d = build_decoder(format, &DecoderOptions::default());
+        let mut out = d.push(bytes, 1);
+        d.flush(&mut out);
+        assert_eq!(d.rejects().total(), 0, "{}", String::from_utf8_lossy(bytes));
+        out
+    }
+
+    proptest! {
+        #[test]
+        fn wrz_round_trips_through_the_real_parser(
+            vx in -5.0f64..5.0, vy in -5.0f64..5.0, vz in -2.0f64..2.0,
+            valid in any::<bool>(), alt in 0.1f64..100.0, fom in 0.001f64..3.0,
+            var in 1e-8f64..1e3, tov in 0u64..4_000_000_000_000_000,
+        ) {
+            let r = WrzReport {
+                velocity_frd_m_s: [vx, vy, vz],
+                valid,
+                altitude_m: alt,
+                fom_m_s: fom,
+                covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+                time_of_validity_unix_us: tov,
+                time_of_transmission_unix_us: tov + 20_000,
+                time_since_last_ms: 125.0,
+                status: 0,
+            };
+            let out = decode(Format::WlSerial, &wrz(&r));
+            let d = out.iter().find_map(|d| match d { Decoded::Dvl(s) => Some(*s), _ => None }).expect("a DVL sample");
+            prop_assert_eq!(d.valid, valid);
+            for (a, b) in d.velocity_frd_m_s.iter().zip([vx, vy, vz]) {
+                prop_assert!((a - b).abs() <= 0.0005 + 1e-12, "{} vs {}", a, b);
+            }
+            prop_assert_eq!(d.device_time_of_validity_us, Some(tov));
+        }
+
+        #[test]
+        fn pd6_round_trips_through_the_real_parser(
+            vx in -30.0f64..30.0, vy in -30.0f64..30.0, vz in -5.0f64..5.0, valid in any::<bool>(),
+            range in 0.5f64..200.0,
+        ) {
+            let r = Pd6Report {
+                velocity_frd_m_s: valid.then_some([vx, vy, vz]),
+                heading_deg: 10.0, pitch_deg: 0.0, roll_deg: 0.0, depth_m: 5.0,
+                range_m: range, seconds_since_good: 0.0,
+                utc: (2026, 1, 1, 0, 0, 0, 0),
+            };
+            let out = decode(Format::Pd6, &pd6(&r));
+            let d = out.iter().find_map(|d| match d { Decoded::Dvl(s) => Some(*s), _ => None }).expect("a DVL sample");
+            prop_assert_eq!(d.valid, valid);
+            if valid {
+                for (a, b) in d.velocity_frd_m_s.iter().zip([vx, vy, vz]) {
+                    prop_assert!((a - b).abs() <= 0.0005 + 1e-12, "{} vs {}", a, b);
+                }
+            }
+        }
+
+        #[test]
+        fn heading_sentences_round_trip(h in -720.0f64..720.0, ths_form in any::<bool>()) {
+            let bytes = if ths_form { ths("HE", h, 'A') } else { hdt("HE", h) };
+            let out = decode(Format::Nmea, &bytes);
+            let got = out.iter().find_map(|d| match d { Decoded::Heading(s) => Some(s.heading_deg), _ => None }).expect("a heading");
+            prop_assert!((0.0..360.0).contains(&got));
+            let err = crate::geo::wrap_180(got - h).abs();
+            prop_assert!(err <= 0.005 + 1e-9, "{} vs {}", got, h);
+        }
+
+        #[test]
+        fn gga_round_trips(lat in -84.0f64..84.0, lon in -179.99f64..179.99, sod in 0.0f64..86_399.0) {
+            let r = GgaReport { utc_s_of_day: sod, lat_deg: lat, lon_deg: lon, quality: 1, satellites: 9, hdop: 1.1, alt_m: 0.0, geoid_sep_m: 0.0 };
+            let out = decode(Format::Nmea, &gga("GN", &r));
+            let g = out.iter().find_map(|d| match d { Decoded::Gps(s) => Some(*s), _ => None }).expect("a fix");
+            // 5 decimals of a minute: ≤ 1e-5/60/2 degree.
+            prop_assert!((g.lat_deg - lat).abs() < 1e-7 && (g.lon_deg - lon).abs() < 1e-7, "{:?}", g);
+            prop_assert_eq!(g.fix_type, 3);
+            let _ = Input::Gps(g);
+        }
+    }
 }

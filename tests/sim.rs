@@ -203,6 +203,87 @@ fn dvl_dropouts_bursts_and_altitude_limit() {
         .any(|i| matches!(i, Input::Dvl(d) if !d.valid)));
 }
 
+#[test]
+fn dvl_outliers_have_the_configured_rate_and_size() {
+    let mut s = clean_lake();
+    s.dvl.outlier_probability = 0.02;
+    s.dvl.outlier_sigma_m_s = 0.4;
+    s.dvl.noise_sigma_m_s = 0.005;
+    let mut sim = Simulator::new(&s, 8).unwrap();
+    sim.record_sensor_truth();
+    decoded(&mut sim);
+    let rec = sim.dvl_records();
+    let out: Vec<_> = rec.iter().filter(|r| r.outlier).collect();
+    let f = out.len() as f64 / rec.len() as f64;
+    assert!((f - 0.02).abs() < 0.004, "outlier fraction {f}");
+    assert!(out.iter().all(|r| r.valid), "outliers are flagged valid");
+    let (sb, cb) = s.dvl.beta_deg.to_radians().sin_cos();
+    let dev: Vec<f64> = out
+        .iter()
+        .map(|r| {
+            let [tx, ty, _] = r.true_velocity_frd_m_s;
+            r.measured_velocity_frd_m_s[0] - (tx * cb + ty * sb) / s.dvl.k
+        })
+        .collect();
+    let (_, sd) = mean_std(&dev);
+    assert!((sd - 0.4).abs() < 0.06, "outlier σ {sd}");
+}
+
+#[test]
+fn gps_outages_and_multipath_jumps() {
+    let text = r#"
+name = "harbour"
+[start]
+lat_deg = 43.3
+lon_deg = 5.37
+[gps]
+sigma_m = 1.0
+white_sigma_m = 0.0
+tau_s = 600.0
+time_to_fix_s = 0.0
+outage_rate_per_hour = 6.0
+outage_min_s = 30.0
+outage_max_s = 30.0
+multipath_probability = 0.01
+multipath_jump_m = 20.0
+multipath_duration_s = 5.0
+[[mission]]
+type = "surface"
+duration_s = 7200.0
+"#;
+    let s = Scenario::from_toml(text, "harbour").unwrap();
+    let mut sim = Simulator::new(&s, 4).unwrap();
+    sim.record_truth();
+    let inputs = decoded(&mut sim);
+    let truth = sim.truth_history().to_vec();
+    let fixes: Vec<_> = inputs
+        .iter()
+        .filter_map(|i| match i {
+            Input::Gps(g) => Some(*g),
+            _ => None,
+        })
+        .collect();
+    // ≈ 12 outages of 30 s in 2 h: ≈ 5 % of the epochs missing, in 30 s gaps.
+    let missing = 7200 - fixes.len() as i64;
+    assert!((150..=700).contains(&missing), "missing fixes {missing}");
+    let gaps = fixes
+        .windows(2)
+        .filter(|w| w[1].time_us - w[0].time_us > 29_000_000)
+        .count();
+    assert!(gaps >= 4, "{gaps} outages");
+    // Multipath: 20 m jumps stand out of a 1 m error.
+    let e = Ellipsoid::WGS84;
+    let big = fixes
+        .iter()
+        .filter(|g| {
+            let t = truth_at(&truth, g.time_us);
+            e.distance_m(t.position(), GeoPoint::from_degrees(g.lat_deg, g.lon_deg)) > 12.0
+        })
+        .count();
+    // ≈ 0.01 × 6800 jumps × 5 epochs each.
+    assert!((150..=600).contains(&big), "{big} fixes in multipath");
+}
+
 fn heading_errors(s: &Scenario, seed: u64) -> (Vec<f64>, Vec<f64>) {
     let mut sim = Simulator::new(s, seed).unwrap();
     sim.record_truth();
