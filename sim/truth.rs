@@ -419,6 +419,24 @@ mod tests {
     }
 
     #[test]
+    fn a_meridian_run_matches_the_geodesic_direct_solution() {
+        // Heading north from rest: the path is a meridian (a geodesic), so the
+        // end point must match Karney's direct solution for the distance covered.
+        let s = scenario(
+            "[vehicle]\ntruth_step_ms = 200\n[[mission]]\ntype = \"straight\"\nheading_deg = 0\ndistance_m = 5000\n",
+        );
+        let mut t = Truth::new(&s);
+        let start = t.state().position();
+        while !t.state().finished {
+            t.step();
+        }
+        let expect = Ellipsoid::WGS84.direct(start, 0.0, t.state().distance_m);
+        let d = Ellipsoid::WGS84.distance_m(expect, t.state().position());
+        assert!(d < 0.01, "{d} m");
+        assert!((t.state().lon_deg - 114.3).abs() < 1e-12);
+    }
+
+    #[test]
     fn current_drifts_a_surfaced_vehicle() {
         let s = scenario(
             "[environment]\ncurrent_north_m_s = 0.1\ncurrent_east_m_s = 0.0\n[[mission]]\ntype = \"surface\"\nduration_s = 100\n",
