@@ -714,6 +714,78 @@ mod tests {
         assert!((percentile(&v, 95.0) - 4.8).abs() < 1e-12);
     }
 
+    /// Scoring checked against tracks made from the truth with a known error.
+    #[test]
+    fn scoring_measures_known_errors() {
+        let s = Scenario::load("lake").unwrap();
+        let mut sim = Simulator::new(&s, 1).unwrap();
+        sim.record_truth();
+        sim.run_to_end();
+        let truth = sim.truth_history().to_vec();
+        let e = Ellipsoid::WGS84;
+        // A constant 10 m offset north, and an error growing as 1 % of the
+        // distance travelled on the dive (pointing east).
+        let (a, b) = *dives(&truth, 0.5).last().unwrap();
+        let d0 = truth[a].distance_m;
+        let mk = |f: &dyn Fn(&TruthState) -> GeoPoint| -> Vec<Fix> {
+            truth
+                .iter()
+                .step_by(2)
+                .map(|t| {
+                    let p = f(t);
+                    Fix {
+                        time_us: t.time_us,
+                        lat_deg: p.lat_deg(),
+                        lon_deg: p.lon_deg(),
+                        k: 1.0,
+                        beta_deg: 0.0,
+                    }
+                })
+                .collect()
+        };
+        let offset = mk(&|t| e.direct(t.position(), 0.0, 10.0));
+        let growing = mk(&|t| e.direct(t.position(), 90.0, 0.01 * (t.distance_m - d0).max(0.0)));
+        let r = RunResult {
+            scenario: s.clone(),
+            seed: 1,
+            truth: truth.clone(),
+            uncalibrated: offset,
+            calibrated: growing,
+            calibration_events: Vec::new(),
+            calibration_in_use: vec![(
+                0,
+                CalibrationState {
+                    k: 1.0,
+                    beta_deg: 0.0,
+                    k_sigma: 0.1,
+                    beta_sigma_deg: 1.0,
+                    baselines: 0,
+                },
+            )],
+            origin_resets: 0,
+            counts: SampleCounts::default(),
+        };
+        let rep = r.report().unwrap();
+        assert_eq!(rep.scored_dive, 2);
+        let dist = truth[b].distance_m - d0;
+        assert!((rep.distance_m - dist).abs() < 0.5);
+        assert!(
+            (rep.uncalibrated.terminal_error_m - 10.0).abs() < 1e-3,
+            "{:?}",
+            rep.uncalibrated
+        );
+        assert!((rep.uncalibrated.target_error_m - 10.0).abs() < 1e-3);
+        assert!((rep.uncalibrated.relative_error - 10.0 / rep.distance_m).abs() < 1e-5);
+        assert!(
+            (rep.calibrated.relative_error - 0.01).abs() < 1e-4,
+            "{:?}",
+            rep.calibrated
+        );
+        assert!((rep.calibrated.target_relative_error - 0.01).abs() < 1e-4);
+        assert!((rep.calibrated.max_error_m - 0.01 * dist).abs() < 0.2);
+        assert!(rep.calibration_fixed_during_dive);
+    }
+
     #[test]
     fn dives_are_found_on_the_truth() {
         let s = Scenario::load("lake").unwrap();
