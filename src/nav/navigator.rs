@@ -47,6 +47,17 @@ pub struct NavConfig {
     pub lost_lock_speed_m_s: f64,
     /// DVL speeds above this are rejected as absurd (m/s).
     pub max_speed_m_s: f64,
+    /// While bottom lock is lost, the position coasts on the last valid
+    /// velocity for at most this long, then holds (s). The injected velocity
+    /// is never made up: outputs see `bottom_lock = false`.
+    pub coast_max_s: f64,
+    /// A gap in valid DVL velocity up to this long is bridged, when lock
+    /// returns, by interpolating between the velocities on either side
+    /// (both for the position and for the calibration baselines). Longer
+    /// gaps break the baselines that span them (s).
+    pub bridge_max_s: f64,
+    /// 1σ velocity error assumed across a bridged gap (m/s).
+    pub bridge_sigma_m_s: f64,
 }
 
 /// How k and β are identified and when new values are adopted.
@@ -117,6 +128,9 @@ impl Default for NavConfig {
             unmodelled_error_fraction: 0.003,
             lost_lock_speed_m_s: 1.0,
             max_speed_m_s: 10.0,
+            coast_max_s: 10.0,
+            bridge_max_s: 60.0,
+            bridge_sigma_m_s: 0.1,
         }
     }
 }
@@ -299,6 +313,15 @@ impl NavConfig {
         if !(self.max_speed_m_s > 0.0 && self.max_speed_m_s <= 50.0) {
             return err("max_speed_m_s", "must be in (0, 50] m/s");
         }
+        if !(finite_nonneg(self.coast_max_s) && self.coast_max_s <= 600.0) {
+            return err("coast_max_s", "must be in [0, 600] s");
+        }
+        if !(finite_nonneg(self.bridge_max_s) && self.bridge_max_s <= 600.0) {
+            return err("bridge_max_s", "must be in [0, 600] s");
+        }
+        if !(finite_nonneg(self.bridge_sigma_m_s) && self.bridge_sigma_m_s < 5.0) {
+            return err("bridge_sigma_m_s", "must be in [0, 5) m/s");
+        }
         let c = &self.calibration;
         if !(c.k.is_finite() && (0.5..=1.5).contains(&c.k)) {
             return err("calibration.k", "scale factor must be within 0.5–1.5");
@@ -365,6 +388,9 @@ struct FixSnapshot {
     sigma_m: f64,
     u_ne_m: [f64; 2],
     lever_ne_m: [f64; 2],
+    /// Unbridgeable DVL gaps so far: a baseline is only valid between
+    /// snapshots with the same count.
+    breaks: u32,
 }
 
 /// The previous DVL step, kept for trapezoidal integration.
@@ -375,7 +401,6 @@ struct PrevDvl {
     u_ne: (f64, f64),
     /// −R(H)(ω × r), (north, east).
     lever_ne: (f64, f64),
-    valid: bool,
 }
 
 /// The pure navigator. Feed it every sample in time order with [`Navigator::push`].
@@ -390,7 +415,15 @@ pub struct Navigator {
     origin: Option<GeoPoint>,
     reset_counter: u8,
     depth_m: Option<f64>,
+    /// The last valid DVL step.
     prev: Option<PrevDvl>,
+    /// Time of the last DVL sample, valid or not.
+    last_dvl_us: Option<u64>,
+    /// The dead reckoner as it was at the last valid sample, while coasting.
+    dr_at_gap: Option<DeadReckoner>,
+    /// Time of the last origin reset or slave to GPS.
+    last_reset_us: u64,
+    breaks: u32,
     last_solution: Option<NavSolution>,
     cal: CalibrationState,
     baselines: Vec<Baseline>,
@@ -434,6 +467,10 @@ impl Navigator {
             reset_counter: 0,
             depth_m: None,
             prev: None,
+            last_dvl_us: None,
+            dr_at_gap: None,
+            last_reset_us: 0,
+            breaks: 0,
             last_solution: None,
             cal: CalibrationState {
                 k: cfg.calibration.k,
@@ -488,7 +525,7 @@ impl Navigator {
     }
 
     /// Set the DR origin by hand (vehicles that start submerged), with its 1σ (m).
-    pub fn set_origin(&mut self, _time_us: u64, lat_deg: f64, lon_deg: f64, sigma_m: f64) -> bool {
+    pub fn set_origin(&mut self, time_us: u64, lat_deg: f64, lon_deg: f64, sigma_m: f64) -> bool {
         let p = GeoPoint::from_degrees(lat_deg, lon_deg);
         if !p.is_finite() || lat_deg.abs() > 90.0 || !(sigma_m.is_finite() && sigma_m >= 0.0) {
             return false;
@@ -500,6 +537,8 @@ impl Navigator {
             sigma_m,
             self.cfg.unmodelled_error_fraction,
         ));
+        self.dr_at_gap = None;
+        self.last_reset_us = time_us;
         self.reset_counter = self.reset_counter.wrapping_add(1);
         true
     }
@@ -548,7 +587,7 @@ impl Navigator {
     /// Leaving the surface: close the surface leg, remember the dive start.
     fn on_dive(&mut self, time_us: u64, ev: &mut Vec<NavEvent>) {
         if let (Some(start), Some(end)) = (self.leg_start.take(), self.last_fix) {
-            if end.time_us > start.time_us {
+            if end.time_us > start.time_us && end.breaks == start.breaks {
                 let b = self.baseline(BaselineKind::SurfaceLeg, &start, &end);
                 self.add_baseline_and_identify(time_us, b, ev);
             }
@@ -704,12 +743,23 @@ impl Navigator {
             sigma_m: sigma_f,
             u_ne_m: self.u_total_ne_m,
             lever_ne_m: self.lever_total_ne_m,
+            breaks: self.breaks,
         };
         if before != SurfaceState::SurfacedGoodFix {
             // A new good-fix surfacing: dive baseline, re-identification, origin reset.
             if let Some(start) = self.dive_start.take() {
-                let b = self.baseline(BaselineKind::Dive, &start, &snap);
-                self.add_baseline_and_identify(g.time_us, b, ev);
+                if start.breaks == snap.breaks {
+                    let b = self.baseline(BaselineKind::Dive, &start, &snap);
+                    self.add_baseline_and_identify(g.time_us, b, ev);
+                } else {
+                    ev.push(NavEvent::Warning {
+                        time_us: g.time_us,
+                        text: format!(
+                            "dive baseline discarded: DVL gap longer than {:.0} s during the dive",
+                            self.cfg.bridge_max_s
+                        ),
+                    });
+                }
             }
             let dr_error_m = self
                 .dr
@@ -724,6 +774,8 @@ impl Navigator {
                 self.cfg.unmodelled_error_fraction,
             ));
             self.reset_counter = self.reset_counter.wrapping_add(1);
+            self.dr_at_gap = None;
+            self.last_reset_us = g.time_us;
             self.leg_start = Some(snap);
             ev.push(NavEvent::OriginReset {
                 time_us: g.time_us,
@@ -735,6 +787,8 @@ impl Navigator {
             });
         } else if let Some(dr) = self.dr.as_mut() {
             dr.slave_to(filtered, sigma_f);
+            self.dr_at_gap = None;
+            self.last_reset_us = g.time_us;
         }
         if self.leg_start.is_none() {
             self.leg_start = Some(snap);
@@ -754,11 +808,9 @@ impl Navigator {
         let t = d
             .time_us
             .saturating_sub((self.cfg.dvl_latency_ms * 1000.0) as u64);
-        if let Some(p) = self.prev {
-            if t <= p.time_us {
-                self.rejected_dvl += 1;
-                return; // duplicate or out of order
-            }
+        if self.last_dvl_us.is_some_and(|last| t <= last) {
+            self.rejected_dvl += 1;
+            return; // duplicate or out of order
         }
         let v = d.velocity_frd_m_s;
         let speed = v[0].hypot(v[1]);
@@ -779,7 +831,7 @@ impl Navigator {
             let text = if usable {
                 "DVL velocity valid again"
             } else if !d.valid {
-                "DVL bottom lock lost: holding position, uncertainty growing"
+                "DVL bottom lock lost: coasting, then holding position; uncertainty growing"
             } else if !plausible {
                 "DVL velocity absurd or not finite: rejected"
             } else {
@@ -814,50 +866,86 @@ impl Navigator {
                 time_us: t,
                 u_ne: (u2, u1),
                 lever_ne: (-ln, -le),
-                valid: true,
             })
         } else {
             None
         };
-        let prev_time = self.prev.map(|p| p.time_us);
-        let dt_s = prev_time.map(|pt| (t - pt) as f64 * 1e-6).unwrap_or(0.0);
-        let gap = dt_s * 1000.0 > self.cfg.dvl_max_gap_ms;
+        let dt_any_s = self
+            .last_dvl_us
+            .map(|l| (t - l) as f64 * 1e-6)
+            .unwrap_or(0.0);
+        self.last_dvl_us = Some(t);
         let mut step_ne = (0.0, 0.0);
         match (self.prev, current) {
-            (Some(p), Some(c)) if p.valid && !gap => {
-                let u = (0.5 * (p.u_ne.0 + c.u_ne.0), 0.5 * (p.u_ne.1 + c.u_ne.1));
-                let l = (
-                    0.5 * (p.lever_ne.0 + c.lever_ne.0),
-                    0.5 * (p.lever_ne.1 + c.lever_ne.1),
-                );
-                self.u_total_ne_m[0] += u.0 * dt_s;
-                self.u_total_ne_m[1] += u.1 * dt_s;
-                self.lever_total_ne_m[0] += l.0 * dt_s;
-                self.lever_total_ne_m[1] += l.1 * dt_s;
-                let (vn, ve) = ne(u, l);
-                if let Some(dr) = self.dr.as_mut() {
-                    match dr.step(vn, ve, dt_s, noise) {
-                        Ok(()) => step_ne = (vn * dt_s, ve * dt_s),
-                        Err(e) => ev.push(NavEvent::Warning {
-                            time_us: t,
-                            text: format!("dead-reckoning step refused: {e}"),
-                        }),
+            (Some(p), Some(c)) => {
+                let gap_s = (t - p.time_us) as f64 * 1e-6;
+                let normal = gap_s * 1000.0 <= self.cfg.dvl_max_gap_ms && self.dr_at_gap.is_none();
+                if normal || gap_s <= self.cfg.bridge_max_s {
+                    // Trapezoid between the two valid velocities: one normal
+                    // step, or the bridge across a gap.
+                    let u = (0.5 * (p.u_ne.0 + c.u_ne.0), 0.5 * (p.u_ne.1 + c.u_ne.1));
+                    let l = (
+                        0.5 * (p.lever_ne.0 + c.lever_ne.0),
+                        0.5 * (p.lever_ne.1 + c.lever_ne.1),
+                    );
+                    self.u_total_ne_m[0] += u.0 * gap_s;
+                    self.u_total_ne_m[1] += u.1 * gap_s;
+                    self.lever_total_ne_m[0] += l.0 * gap_s;
+                    self.lever_total_ne_m[1] += l.1 * gap_s;
+                    let (vn, ve) = ne(u, l);
+                    // Undo the coasting and apply the bridged displacement,
+                    // from the last valid sample or the last reset if later.
+                    let since_s = if p.time_us >= self.last_reset_us {
+                        gap_s
+                    } else {
+                        (t.saturating_sub(self.last_reset_us)) as f64 * 1e-6
+                    };
+                    if let Some(saved) = self.dr_at_gap.take() {
+                        self.dr = Some(saved);
                     }
+                    if let Some(dr) = self.dr.as_mut() {
+                        match dr.step(vn, ve, since_s, noise) {
+                            Ok(()) => step_ne = (vn * since_s, ve * since_s),
+                            Err(e) => ev.push(NavEvent::Warning {
+                                time_us: t,
+                                text: format!("dead-reckoning step refused: {e}"),
+                            }),
+                        }
+                        if !normal {
+                            dr.hold(since_s, self.cfg.bridge_sigma_m_s);
+                        }
+                    }
+                } else {
+                    // Too long to bridge: keep the coasted/held position and
+                    // break the calibration baselines spanning the gap.
+                    self.dr_at_gap = None;
+                    self.breaks += 1;
+                    ev.push(NavEvent::Warning {
+                        time_us: t,
+                        text: format!(
+                            "DVL gap of {gap_s:.0} s not bridged: baselines across it discarded"
+                        ),
+                    });
                 }
+                self.prev = Some(c);
             }
-            (Some(_), _) => {
+            (Some(p), None) => {
+                if self.dr_at_gap.is_none() {
+                    self.dr_at_gap = self.dr.clone();
+                }
+                let since_valid_s = (t - p.time_us) as f64 * 1e-6;
+                let (vn, ve) = ne(p.u_ne, p.lever_ne);
                 if let Some(dr) = self.dr.as_mut() {
-                    dr.hold(dt_s, self.cfg.lost_lock_speed_m_s);
+                    if since_valid_s <= self.cfg.coast_max_s {
+                        if dr.step(vn, ve, dt_any_s, noise).is_ok() {
+                            step_ne = (vn * dt_any_s, ve * dt_any_s);
+                        }
+                    }
+                    dr.hold(dt_any_s, self.cfg.lost_lock_speed_m_s);
                 }
             }
-            (None, _) => {}
+            (None, c) => self.prev = c,
         }
-        self.prev = Some(current.unwrap_or(PrevDvl {
-            time_us: t,
-            u_ne: (0.0, 0.0),
-            lever_ne: (0.0, 0.0),
-            valid: false,
-        }));
         let (Some(dr), Some(origin)) = (self.dr.as_ref(), self.origin) else {
             return;
         };
@@ -1142,8 +1230,83 @@ mod tests {
             lost.velocity_ned_m_s.iter().all(|v| v.is_nan()),
             "no made-up velocity"
         );
-        assert_eq!((lost.lat_deg, lost.lon_deg), (good.lat_deg, good.lon_deg));
+        // Coasted 10 s east at the last velocity, then held.
+        let ell = Ellipsoid::WGS84;
+        let (dn, de) = ell
+            .local_ne_m(
+                GeoPoint::from_degrees(good.lat_deg, good.lon_deg),
+                GeoPoint::from_degrees(lost.lat_deg, lost.lon_deg),
+            )
+            .unwrap();
+        assert!(dn.abs() < 1e-6 && (de - 10.0).abs() < 1e-6, "{dn} {de}");
         assert!(lost.horizontal_sigma_m > good.horizontal_sigma_m + 10.0);
+        // Lock returns after 12 s at the same velocity: the gap is bridged.
+        for i in 80..90u64 {
+            let t = i * 200_000;
+            nav.push(&head(t));
+            nav.push(&dvl(t, true));
+        }
+        let back = *nav.solution().unwrap();
+        let (_, de) = ell
+            .local_ne_m(
+                GeoPoint::from_degrees(good.lat_deg, good.lon_deg),
+                GeoPoint::from_degrees(back.lat_deg, back.lon_deg),
+            )
+            .unwrap();
+        assert!((de - 14.0).abs() < 1e-6, "bridged {de}");
+        assert!(back.bottom_lock && back.horizontal_sigma_m < lost.horizontal_sigma_m);
+    }
+
+    #[test]
+    fn single_ping_dropouts_do_not_bias_k() {
+        let mut w = World::new();
+        w.run(400.0, 1.5, 0.0, true);
+        w.depth_m = 10.0;
+        w.run(700.0, 1.5, 0.1, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        // Every 37th ping invalid (≈ 3 % of pings, 5 % of the time unintegrated
+        // without bridging), and one 25 s burst during the dive.
+        let mut n = 0;
+        for i in w.inputs.iter_mut() {
+            if let Input::Dvl(d) = i {
+                n += 1;
+                let burst = (3000..3125).contains(&n);
+                if n % 37 == 0 || burst {
+                    d.valid = false;
+                    d.velocity_frd_m_s = [0.0; 3];
+                }
+            }
+        }
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        let cal = nav.calibration();
+        assert!(
+            (cal.k - K_TRUE).abs() < 0.003,
+            "k {} (events {:?})",
+            cal.k,
+            events.len()
+        );
+        assert!(
+            (cal.beta_deg - BETA_TRUE_DEG).abs() < 0.2,
+            "β {}",
+            cal.beta_deg
+        );
+        let err = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    ..
+                } => Some(*x),
+                _ => None,
+            })
+            .next()
+            .unwrap();
+        assert!(err < 5.0, "dive error with dropouts {err}");
     }
 
     #[test]
