@@ -936,10 +936,10 @@ impl Navigator {
                 let since_valid_s = (t - p.time_us) as f64 * 1e-6;
                 let (vn, ve) = ne(p.u_ne, p.lever_ne);
                 if let Some(dr) = self.dr.as_mut() {
-                    if since_valid_s <= self.cfg.coast_max_s {
-                        if dr.step(vn, ve, dt_any_s, noise).is_ok() {
-                            step_ne = (vn * dt_any_s, ve * dt_any_s);
-                        }
+                    if since_valid_s <= self.cfg.coast_max_s
+                        && dr.step(vn, ve, dt_any_s, noise).is_ok()
+                    {
+                        step_ne = (vn * dt_any_s, ve * dt_any_s);
                     }
                     dr.hold(dt_any_s, self.cfg.lost_lock_speed_m_s);
                 }
