@@ -182,9 +182,11 @@ pub struct NavSolution {
     pub velocity_ned_m_s: [f64; 3],
     /// Calibrated velocity over ground, body FRD (m/s).
     pub velocity_frd_m_s: [f64; 3],
-    /// Displacement since the previous solution, body FRD (m) — for VISION_POSITION_DELTA.
+    /// Displacement integrated by this step, body FRD (m) — for
+    /// VISION_POSITION_DELTA. After a bridged gap it spans the whole gap.
     pub delta_position_frd_m: [f64; 3],
-    /// Time since the previous solution (µs).
+    /// Time spanned by `delta_position_frd_m` (µs): the time since the
+    /// previous valid DVL sample (or the last reset) for a valid step.
     pub delta_time_us: u64,
     /// Change of heading since the previous solution (rad).
     pub delta_yaw_rad: f64,
@@ -876,6 +878,7 @@ impl Navigator {
             .unwrap_or(0.0);
         self.last_dvl_us = Some(t);
         let mut step_ne = (0.0, 0.0);
+        let mut step_dt_s = dt_any_s;
         match (self.prev, current) {
             (Some(p), Some(c)) => {
                 let gap_s = (t - p.time_us) as f64 * 1e-6;
@@ -905,7 +908,10 @@ impl Navigator {
                     }
                     if let Some(dr) = self.dr.as_mut() {
                         match dr.step(vn, ve, since_s, noise) {
-                            Ok(()) => step_ne = (vn * since_s, ve * since_s),
+                            Ok(()) => {
+                                step_ne = (vn * since_s, ve * since_s);
+                                step_dt_s = since_s;
+                            }
                             Err(e) => ev.push(NavEvent::Warning {
                                 time_us: t,
                                 text: format!("dead-reckoning step refused: {e}"),
@@ -968,12 +974,10 @@ impl Navigator {
             None => ([f64::NAN; 3], [f64::NAN; 3]),
         };
         let (df, ds) = ne_to_frd(step_ne.0, step_ne.1, heading_rad);
-        let (delta_time_us, delta_yaw_rad) = match self.last_solution {
-            Some(s) => (
-                t.saturating_sub(s.time_us),
-                wrap_pi(heading_rad - s.heading_deg.to_radians()),
-            ),
-            None => (0, 0.0),
+        let delta_time_us = (step_dt_s * 1e6).round() as u64;
+        let delta_yaw_rad = match self.last_solution {
+            Some(s) => wrap_pi(heading_rad - s.heading_deg.to_radians()),
+            None => 0.0,
         };
         let speed_cal = self.cal.k * speed;
         let velocity_sigma_m_s = (sigma_v.powi(2)
