@@ -619,17 +619,36 @@ fn closed_loop_with_a_serial_nmea_gnss() {
     assert!(r.calibrated.target_error_m < 0.25 * r.uncalibrated.target_error_m);
 }
 
-/// Found by the simulator: the navigator holds position across a single
-/// dropped ping instead of bridging the short gap, so the distance lost in
-/// dropouts (≈ the dropout fraction) shows up as a bias of k.
+/// Found by the simulator (and fixed in the navigator at 0776988): single
+/// dropped pings used to break the integration, so the distance lost in
+/// dropouts (≈ twice the dropout fraction) showed up as a bias of k.
 #[test]
-#[ignore = "navigator issue: single-ping DVL dropouts are not bridged; k is biased by the dropout fraction"]
 fn dvl_dropouts_do_not_bias_k() {
     let mut s = clean_lake();
     s.dvl.ping_dropout_probability = 0.05;
     let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
     assert!(
         (r.k_est - r.k_true).abs() < 4.0 * r.k_sigma + 1e-3,
+        "k {} ± {} vs {}",
+        r.k_est,
+        r.k_sigma,
+        r.k_true
+    );
+    assert!(r.calibrated.target_relative_error < 0.005, "{r:?}");
+}
+
+/// Bursts of lost bottom lock (5–30 s): the navigator coasts, then holds;
+/// the calibration must not absorb the gaps.
+#[test]
+fn dvl_dropout_bursts_do_not_bias_k() {
+    let mut s = clean_lake();
+    s.dvl.burst_rate_per_hour = 4.0;
+    s.dvl.burst_min_s = 5.0;
+    s.dvl.burst_max_s = 30.0;
+    let r = reckon::sim::run(&s, 2).unwrap().report().unwrap();
+    assert!(r.counts.dvl_invalid > 100, "{:?}", r.counts);
+    assert!(
+        (r.k_est - r.k_true).abs() < 4.0 * r.k_sigma + 2e-3,
         "k {} ± {} vs {}",
         r.k_est,
         r.k_sigma,
