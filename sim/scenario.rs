@@ -177,6 +177,9 @@ pub struct DvlConfig {
     pub outlier_probability: f64,
     /// 1σ of an outlier's velocity error per axis (m/s).
     pub outlier_sigma_m_s: f64,
+    /// Scripted losses of bottom lock: `[start_s, end_s]` windows of
+    /// simulated time (for reproducible test cases).
+    pub dropout_windows_s: Vec<[f64; 2]>,
 }
 
 impl Default for DvlConfig {
@@ -195,6 +198,7 @@ impl Default for DvlConfig {
             max_altitude_m: 50.0,
             outlier_probability: 0.0,
             outlier_sigma_m_s: 0.5,
+            dropout_windows_s: Vec::new(),
         }
     }
 }
@@ -573,6 +577,13 @@ impl Scenario {
         pos("dvl.max_altitude_m", d.max_altitude_m)?;
         prob("dvl.outlier_probability", d.outlier_probability)?;
         nonneg("dvl.outlier_sigma_m_s", d.outlier_sigma_m_s)?;
+        for (i, w) in d.dropout_windows_s.iter().enumerate() {
+            let key = format!("dvl.dropout_windows_s[{i}]");
+            nonneg(&key, w[0])?;
+            if !(w[1].is_finite() && w[1] >= w[0]) {
+                return Err((key, format!("needs start ≤ end, got {w:?}")));
+            }
+        }
         let h = &self.heading;
         pos("heading.rate_hz", h.rate_hz)?;
         if h.talker.len() != 2 || !h.talker.chars().all(|c| c.is_ascii_uppercase()) {

@@ -459,7 +459,11 @@ impl Simulator {
         let drop: f64 = m.rng.gen();
         let valid = altitude <= c.max_altitude_m
             && t >= m.burst_until_us
-            && drop >= c.ping_dropout_probability;
+            && drop >= c.ping_dropout_probability
+            && !c
+                .dropout_windows_s
+                .iter()
+                .any(|w| t >= (w[0] * 1e6) as u64 && t < (w[1] * 1e6) as u64);
         let v_true = true_velocity_frd(s, self.truth.current_ne_m_s());
         // measured = R(−β)·(v_true / k) + noise
         let (sb, cb) = c.beta_deg.to_radians().sin_cos();

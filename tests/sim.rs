@@ -656,6 +656,31 @@ fn dvl_dropout_bursts_do_not_bias_k() {
     );
 }
 
+/// Found by the simulator (Monte Carlo of `lake-5km`, `lake-2800m`,
+/// `lawnmower`: every run whose k was off by more than 5 %): a loss of
+/// bottom lock spanning the end of the surface leg and the start of the
+/// dive. The surface-leg baseline is adopted with the lost distance absorbed
+/// into k, and the dive baseline that starts inside the gap is dropped, so
+/// the biased k is used on the scored dive.
+#[test]
+#[ignore = "navigator issue: a lock gap across the surface-leg end biases k and drops the dive baseline"]
+fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
+    let mut s = clean_lake();
+    s.dvl.dropout_windows_s = vec![[220.0, 290.0]];
+    let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
+    // 70 s of scripted loss at 8 Hz.
+    assert_eq!(r.counts.dvl_invalid, 560, "{:?}", r.counts);
+    eprintln!("{}", r.table());
+    assert!(
+        (r.k_est - r.k_true).abs() < 4.0 * r.k_sigma + 2e-3,
+        "k {} ± {} vs {}",
+        r.k_est,
+        r.k_sigma,
+        r.k_true
+    );
+    assert!(r.calibrated.target_relative_error < 0.01, "{r:?}");
+}
+
 #[test]
 fn cli_writes_the_json_contract() {
     let dir = tempfile::tempdir().unwrap();
