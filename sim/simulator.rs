@@ -751,6 +751,27 @@ mod tests {
         assert!((fix.lat_deg - step.truth.lat_deg).abs() < 1e-3);
     }
 
+    /// A loopback driver steps in small wall-clock ticks, the fast run in
+    /// big ones: the world must not depend on the step size.
+    #[test]
+    fn emissions_do_not_depend_on_the_stepping() {
+        let s = Scenario::load("lake-5km").unwrap();
+        let mut fine = Simulator::new(&s, 9).unwrap();
+        let mut coarse = Simulator::new(&s, 9).unwrap();
+        let mut a = Vec::new();
+        let mut t = 0;
+        while t < 400_000_000 {
+            t = (t + 7_321).min(400_000_000);
+            let st = fine.step_until(t);
+            assert!(st.emissions.iter().all(|e| e.time_us <= t));
+            a.extend(st.emissions);
+        }
+        let b = coarse.step_until(400_000_000).emissions;
+        assert_eq!(a.len(), b.len());
+        assert!(a == b);
+        assert_eq!(fine.truth(), coarse.truth());
+    }
+
     #[test]
     fn a_scenario_built_in_code_is_validated_too() {
         let mut s = Scenario::load("lake").unwrap();
