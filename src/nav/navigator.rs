@@ -393,6 +393,10 @@ struct FixSnapshot {
     /// Unbridgeable DVL gaps so far: a baseline is only valid between
     /// snapshots with the same count.
     breaks: u32,
+    /// The DVL integral was complete at this fix (no lock gap open, DVL not
+    /// silent). Baselines only start and end at clean snapshots: a gap still
+    /// open at a fix would be bridged later, on the wrong side of it.
+    clean: bool,
 }
 
 /// The previous DVL step, kept for trapezoidal integration.
@@ -433,9 +437,12 @@ pub struct Navigator {
     /// ∫ R(H)·v_measured dt and the lever-arm part since start, (north, east).
     u_total_ne_m: [f64; 2],
     lever_total_ne_m: [f64; 2],
-    last_fix: Option<FixSnapshot>,
+    last_clean_fix: Option<FixSnapshot>,
     leg_start: Option<FixSnapshot>,
     dive_start: Option<FixSnapshot>,
+    /// Dive start waiting for a clean fix after resurfacing.
+    pending_dive: Option<FixSnapshot>,
+    lock_gap_open: bool,
     bottom_lock: bool,
     heading_ok: bool,
     rejected_dvl: u64,
@@ -485,9 +492,11 @@ impl Navigator {
             recursive,
             u_total_ne_m: [0.0; 2],
             lever_total_ne_m: [0.0; 2],
-            last_fix: None,
+            last_clean_fix: None,
             leg_start: None,
             dive_start: None,
+            pending_dive: None,
+            lock_gap_open: false,
             bottom_lock: false,
             heading_ok: true,
             rejected_dvl: 0,
@@ -588,13 +597,14 @@ impl Navigator {
 
     /// Leaving the surface: close the surface leg, remember the dive start.
     fn on_dive(&mut self, time_us: u64, ev: &mut Vec<NavEvent>) {
-        if let (Some(start), Some(end)) = (self.leg_start.take(), self.last_fix) {
+        if let (Some(start), Some(end)) = (self.leg_start.take(), self.last_clean_fix) {
             if end.time_us > start.time_us && end.breaks == start.breaks {
                 let b = self.baseline(BaselineKind::SurfaceLeg, &start, &end);
                 self.add_baseline_and_identify(time_us, b, ev);
             }
         }
-        self.dive_start = self.last_fix;
+        self.pending_dive = None;
+        self.dive_start = self.last_clean_fix;
         self.gps.reset();
     }
 
@@ -746,23 +756,15 @@ impl Navigator {
             u_ne_m: self.u_total_ne_m,
             lever_ne_m: self.lever_total_ne_m,
             breaks: self.breaks,
+            clean: !self.lock_gap_open
+                && self.prev.is_some_and(|p| {
+                    (t.saturating_sub(p.time_us) as f64) * 1e-3 <= self.cfg.dvl_max_gap_ms
+                }),
         };
         if before != SurfaceState::SurfacedGoodFix {
-            // A new good-fix surfacing: dive baseline, re-identification, origin reset.
-            if let Some(start) = self.dive_start.take() {
-                if start.breaks == snap.breaks {
-                    let b = self.baseline(BaselineKind::Dive, &start, &snap);
-                    self.add_baseline_and_identify(g.time_us, b, ev);
-                } else {
-                    ev.push(NavEvent::Warning {
-                        time_us: g.time_us,
-                        text: format!(
-                            "dive baseline discarded: DVL gap longer than {:.0} s during the dive",
-                            self.cfg.bridge_max_s
-                        ),
-                    });
-                }
-            }
+            // A new good-fix surfacing: origin reset, and the dive baseline
+            // (now, or at the first clean fix).
+            self.pending_dive = self.dive_start.take();
             let dr_error_m = self
                 .dr
                 .as_ref()
@@ -778,7 +780,7 @@ impl Navigator {
             self.reset_counter = self.reset_counter.wrapping_add(1);
             self.dr_at_gap = None;
             self.last_reset_us = g.time_us;
-            self.leg_start = Some(snap);
+            self.leg_start = None;
             ev.push(NavEvent::OriginReset {
                 time_us: g.time_us,
                 lat_deg: filtered.lat_deg(),
@@ -792,10 +794,27 @@ impl Navigator {
             self.dr_at_gap = None;
             self.last_reset_us = g.time_us;
         }
+        if !snap.clean {
+            return;
+        }
+        if let Some(start) = self.pending_dive.take() {
+            if start.breaks == snap.breaks {
+                let b = self.baseline(BaselineKind::Dive, &start, &snap);
+                self.add_baseline_and_identify(g.time_us, b, ev);
+            } else {
+                ev.push(NavEvent::Warning {
+                    time_us: g.time_us,
+                    text: format!(
+                        "dive baseline discarded: DVL gap longer than {:.0} s during the dive",
+                        self.cfg.bridge_max_s
+                    ),
+                });
+            }
+        }
         if self.leg_start.is_none() {
             self.leg_start = Some(snap);
         }
-        self.last_fix = Some(snap);
+        self.last_clean_fix = Some(snap);
     }
 
     fn step_noise(&self, velocity_sigma_m_s: f64) -> StepNoise {
@@ -934,8 +953,10 @@ impl Navigator {
                     });
                 }
                 self.prev = Some(c);
+                self.lock_gap_open = false;
             }
             (Some(p), None) => {
+                self.lock_gap_open = true;
                 if self.dr_at_gap.is_none() {
                     self.dr_at_gap = self.dr.clone();
                 }
@@ -1311,6 +1332,39 @@ mod tests {
             .next()
             .unwrap();
         assert!(err < 5.0, "dive error with dropouts {err}");
+    }
+
+    #[test]
+    fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
+        let mut w = World::new();
+        w.run(400.0, 1.5, 0.0, true);
+        let gap_start = w.t_us - 20_000_000;
+        w.depth_m = 10.0;
+        w.run(600.0, 1.5, 0.1, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        let gap_end = gap_start + 50_000_000;
+        for i in w.inputs.iter_mut() {
+            if let Input::Dvl(d) = i {
+                if (gap_start..gap_end).contains(&d.time_us) {
+                    d.valid = false;
+                    d.velocity_frd_m_s = [0.0; 3];
+                }
+            }
+        }
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut cals = Vec::new();
+        for i in &w.inputs {
+            for e in nav.push(i) {
+                if let NavEvent::Calibration { estimate, .. } = e {
+                    cals.push(estimate);
+                }
+            }
+        }
+        assert!(!cals.is_empty());
+        for c in &cals {
+            assert!((c.k - K_TRUE).abs() < 0.004, "biased k {c:?}");
+        }
     }
 
     #[test]
