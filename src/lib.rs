@@ -7,6 +7,8 @@
 pub mod geo;
 pub mod nav;
 pub mod sample;
+pub mod record;
+pub mod replay;
 pub mod sensors;
 pub mod link;
 pub mod app;

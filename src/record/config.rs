@@ -1,0 +1,48 @@
+//! `[recorder]` configuration table.
+
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// The `[recorder]` table.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderConfig {
+    /// Record a tlog (default true).
+    pub enabled: bool,
+    /// Directory of the logs (created if missing).
+    pub dir: PathBuf,
+    /// Start a new file beyond this size (bytes).
+    pub max_file_bytes: u64,
+    /// Start a new file when the current one is older than this (s); 0: never.
+    pub max_file_age_s: u64,
+    /// Remove the oldest logs when all of them together exceed this (bytes).
+    pub max_total_bytes: u64,
+    /// Also capture the raw bytes of every serial port (for bug reports).
+    pub raw_capture: bool,
+}
+
+impl Default for RecorderConfig {
+    fn default() -> Self {
+        RecorderConfig {
+            enabled: true,
+            dir: PathBuf::from("logs"),
+            max_file_bytes: 64 * 1024 * 1024,
+            max_file_age_s: 3600,
+            max_total_bytes: 2 * 1024 * 1024 * 1024,
+            raw_capture: false,
+        }
+    }
+}
+
+impl RecorderConfig {
+    /// Check values that cannot work.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.max_file_bytes < 1024 {
+            return Err("recorder.max_file_bytes must be at least 1024".into());
+        }
+        if self.max_total_bytes < self.max_file_bytes {
+            return Err("recorder.max_total_bytes must be at least recorder.max_file_bytes".into());
+        }
+        Ok(())
+    }
+}
