@@ -1,10 +1,172 @@
-//! `reckon replay` (not yet implemented).
+//! `reckon replay LOG.tlog`: re-run the navigator over a recorded tlog.
 
+use crate::replay::output::{write_plots, write_track, CsvTrack, TrackFormat};
+use crate::replay::{load_nav_config, replay_file, EventHook, ReplayOptions};
+use anyhow::Context;
+use std::io::IsTerminal;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+pub struct Args {
+    /// The tlog to replay (written by reckon, or by a GCS/MAVProxy with reckon's messages).
+    pub log: PathBuf,
+    /// Configuration to replay with (its `[nav]` table); default: the built-in defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write the JSON summary here (`-` for stdout).
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write the track: `.csv` (every solution), `.geojson` or `.kml`.
+    #[arg(long)]
+    pub track: Option<PathBuf>,
+    /// Write `track.svg` and `error.svg` into this directory.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Autopilot identity SYS:COMP (default: reckon's system id, component 1).
+    #[arg(long, value_parser = parse_ids)]
+    pub autopilot: Option<(u8, u8)>,
+    /// reckon's identity SYS:COMP (default: the sender of the first reckon sample).
+    #[arg(long, value_parser = parse_ids)]
+    pub reckon: Option<(u8, u8)>,
+    /// Exit with status 1 if the replay differs from the outputs recorded live.
+    #[arg(long)]
+    pub check: bool,
+}
 
-pub fn main(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`reckon replay` is not implemented yet")
+pub(crate) fn parse_ids(s: &str) -> Result<(u8, u8), String> {
+    let (a, b) = s.split_once(':').ok_or("expected SYS:COMP")?;
+    Ok((
+        a.parse().map_err(|e| format!("{e}"))?,
+        b.parse().map_err(|e| format!("{e}"))?,
+    ))
+}
+
+pub(crate) fn options(
+    config: Option<&PathBuf>,
+    autopilot: Option<(u8, u8)>,
+    reckon: Option<(u8, u8)>,
+) -> anyhow::Result<ReplayOptions> {
+    let nav = match config {
+        Some(p) => load_nav_config(p)?,
+        None => Default::default(),
+    };
+    Ok(ReplayOptions {
+        nav,
+        autopilot,
+        reckon,
+    })
+}
+
+pub(crate) fn progress_bar() -> indicatif::ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let pb = indicatif::ProgressBar::new(0);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {bytes}/{total_bytes} {bytes_per_sec} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    pb
+}
+
+pub fn main(args: Args) -> anyhow::Result<ExitCode> {
+    let opts = options(args.config.as_ref(), args.autopilot, args.reckon)?;
+    let csv_path = args
+        .track
+        .as_ref()
+        .filter(|p| TrackFormat::from_path(p) == Some(TrackFormat::Csv));
+    if let Some(p) = &args.track {
+        if TrackFormat::from_path(p).is_none() {
+            anyhow::bail!(
+                "{}: unknown track format (use .csv, .geojson or .kml)",
+                p.display()
+            );
+        }
+    }
+    let mut csv = match csv_path {
+        Some(p) => Some(CsvTrack::new(std::io::BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        ))?),
+        None => None,
+    };
+    let pb = progress_bar();
+    let started = std::time::Instant::now();
+    let hook: Option<EventHook> = csv
+        .as_mut()
+        .map(|c| Box::new(move |e: &_| c.event(e)) as EventHook);
+    let report = replay_file(&args.log, &opts, hook, |done, len| {
+        pb.set_length(len);
+        pb.set_position(done);
+    })?;
+    pb.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    if let Some(c) = csv {
+        c.finish().context("cannot write the CSV track")?;
+    }
+    if let Some(p) = &args.track {
+        if TrackFormat::from_path(p) != Some(TrackFormat::Csv) {
+            write_track(p, &report)?;
+        }
+    }
+    if let Some(dir) = &args.plot {
+        write_plots(dir, &report)?;
+    }
+    if let Some(p) = &args.json {
+        let text = serde_json::to_string_pretty(&report)?;
+        if p.as_os_str() == "-" {
+            println!("{text}");
+        } else {
+            std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))?;
+        }
+    }
+    let d = &report.determinism;
+    let st = &report.reader;
+    eprintln!(
+        "replayed {} records in {:.2} s ({:.0} records/s): {} DVL, {} heading, {} GPS, {} depth samples; {} solutions, {} surfacings, distance {:.1} m",
+        report.records,
+        elapsed,
+        report.records as f64 / elapsed.max(1e-9),
+        report.inputs.dvl,
+        report.inputs.heading,
+        report.inputs.gps,
+        report.inputs.depth,
+        report.solutions,
+        report.surfacings.len(),
+        report.distance_m
+    );
+    for s in &report.surfacings {
+        if let Some(e) = s.dr_error_m {
+            eprintln!(
+                "  surfacing {}: DR error {:.2} m over {:.1} m",
+                s.reset_counter, e, s.distance_m
+            );
+        }
+    }
+    if st.corrupt > 0 || st.garbage_bytes > 0 {
+        eprintln!(
+            "  reader: skipped {} corrupt candidates, {} garbage bytes",
+            st.corrupt, st.garbage_bytes
+        );
+    }
+    if let Some(n) = st.truncated_tail_bytes {
+        eprintln!("  reader: the log ends with a truncated record ({n} bytes), replayed up to the last whole record");
+    }
+    eprintln!(
+        "  live vs replay: {}/{} nav status and {}/{} calibration records identical{}",
+        d.nav_status_matched,
+        d.nav_status_recorded,
+        d.calibration_matched,
+        d.calibration_recorded,
+        d.first_mismatch
+            .as_ref()
+            .map(|m| format!("; first difference: {m}"))
+            .unwrap_or_default()
+    );
+    if args.check && !d.identical() {
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -5,7 +5,7 @@
 use super::frame::{
     known_extra_crc, parse_header, FrameHeader, FrameProblem, MAX_FRAME_LEN, STX_V1, STX_V2,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::io::{self, Read};
 use std::path::Path;
 
@@ -15,7 +15,7 @@ const BUF_LEN: usize = 64 * 1024;
 const RESYNC_WINDOW_US: u64 = 3_600_000_000;
 
 /// What the reader met besides good records.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ReadStats {
     /// Whole records returned.
     pub records: u64,
@@ -77,9 +77,10 @@ pub struct TlogReader<R> {
     last_time_us: Option<u64>,
     stats: ReadStats,
     done: bool,
+    consumed: u64,
 }
 
-impl TlogReader<io::BufReader<std::fs::File>> {
+impl TlogReader<std::fs::File> {
     /// Open a file (a clear error if missing or unreadable).
     pub fn open(path: &Path) -> io::Result<Self> {
         let f = std::fs::File::open(path).map_err(|e| {
@@ -88,7 +89,7 @@ impl TlogReader<io::BufReader<std::fs::File>> {
                 format!("cannot open tlog {}: {e}", path.display()),
             )
         })?;
-        Ok(Self::new(io::BufReader::with_capacity(0, f)))
+        Ok(Self::new(f))
     }
 }
 
@@ -104,11 +105,17 @@ impl<R: Read> TlogReader<R> {
             last_time_us: None,
             stats: ReadStats::default(),
             done: false,
+            consumed: 0,
         }
     }
 
     pub fn stats(&self) -> &ReadStats {
         &self.stats
+    }
+
+    /// Bytes of the input read so far (for progress reporting).
+    pub fn bytes_read(&self) -> u64 {
+        self.consumed
     }
 
     /// Make at least `n` bytes available from `start` (less only at end of file).
@@ -121,7 +128,10 @@ impl<R: Read> TlogReader<R> {
             }
             match self.src.read(&mut self.buf[self.end..]) {
                 Ok(0) => self.eof = true,
-                Ok(k) => self.end += k,
+                Ok(k) => {
+                    self.end += k;
+                    self.consumed += k as u64;
+                }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
                 Err(e) => return Err(e),
             }

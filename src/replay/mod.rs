@@ -1,1 +1,531 @@
-//! replay
+//! `reckon replay`: re-run the navigator over a tlog, offline and far
+//! faster than real time, with the recorded configuration or another one.
+//!
+//! The replay reads reckon's own messages (`RECKON_DVL_RAW`,
+//! `RECKON_HEADING_RAW`: the samples exactly as the live navigator saw
+//! them) and the autopilot's frames (GPS, depth, time), maps the tlog's Unix
+//! timestamps back to reckon's host clock with a [`TimeMap`], feeds a fresh
+//! [`Navigator`] in record order and collects a [`ReplayReport`]. Recorded
+//! outputs (`RECKON_NAV_STATUS`, `RECKON_CALIBRATION`) are compared with the
+//! replayed ones: in a reckon tlog replayed with the live configuration they
+//! must all match ([`Determinism`]).
+
+pub mod autopilot;
+pub mod output;
+
+use crate::nav::{CalibrationState, NavConfig, NavEvent, NavSolution, Navigator};
+use crate::record::navlog::nav_status_of;
+use crate::record::reckon_msgs::{
+    CalibrationMsg, ReckonMsg, RECKON_DVL_RAW_ID, RECKON_HEADING_RAW_ID, RECKON_NAV_STATUS_ID,
+};
+use crate::record::{ReadStats, RecordRef, TlogReader};
+use crate::sample::Input;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// Errors of a replay.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    #[error("{0}: no reckon sample messages (RECKON_DVL_RAW / RECKON_HEADING_RAW) in this log")]
+    NoReckonSamples(PathBuf),
+    #[error("invalid navigator configuration: {0}")]
+    Config(String),
+}
+
+/// How the replay is run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReplayOptions {
+    /// Navigator configuration (the live one, or another to see what would have happened).
+    pub nav: NavConfig,
+    /// Autopilot identity `(system, component)`; default: reckon's system, component 1.
+    pub autopilot: Option<(u8, u8)>,
+    /// reckon's identity; default: the sender of the first reckon sample message.
+    pub reckon: Option<(u8, u8)>,
+}
+
+/// Mapping from the tlog's Unix timestamps to reckon's host clock:
+/// `time_us = time_unix_us − unix_offset_us`.
+///
+/// The offset is taken from the first reckon sample message
+/// (`record time − time_usec`). In a tlog written by reckon every sample
+/// gives the same offset (`exact`); in a tlog written by another program
+/// (MAVProxy, a GCS) it differs by the transport delay and the autopilot
+/// samples' host times are approximate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TimeMap {
+    pub unix_offset_us: i64,
+}
+
+impl TimeMap {
+    pub fn host_us(&self, time_unix_us: u64) -> u64 {
+        (time_unix_us as i64)
+            .saturating_sub(self.unix_offset_us)
+            .max(0) as u64
+    }
+    pub fn unix_us(&self, time_us: u64) -> u64 {
+        (time_us as i64).saturating_add(self.unix_offset_us).max(0) as u64
+    }
+}
+
+/// What a first look at a log tells: the time map and reckon's identity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LogScan {
+    pub time_map: TimeMap,
+    pub reckon: (u8, u8),
+}
+
+/// Read up to the first reckon sample message.
+pub fn scan(path: &Path) -> Result<LogScan, ReplayError> {
+    let mut r = TlogReader::open(path)?;
+    while let Some(rec) = r.next_record()? {
+        let id = rec.header.msg_id;
+        if id == RECKON_DVL_RAW_ID || id == RECKON_HEADING_RAW_ID {
+            if let Some(t) = sample_time(&rec) {
+                return Ok(LogScan {
+                    time_map: TimeMap {
+                        unix_offset_us: rec.time_unix_us as i64 - t as i64,
+                    },
+                    reckon: (rec.header.sys_id, rec.header.comp_id),
+                });
+            }
+        }
+    }
+    Err(ReplayError::NoReckonSamples(path.to_path_buf()))
+}
+
+fn sample_time(rec: &RecordRef) -> Option<u64> {
+    match ReckonMsg::decode(rec.header.msg_id, rec.payload())? {
+        ReckonMsg::DvlRaw(s) => Some(s.time_us),
+        ReckonMsg::HeadingRaw(s) => Some(s.time_us),
+        _ => None,
+    }
+}
+
+/// Counts of samples fed to the navigator.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputCounts {
+    pub dvl: u64,
+    pub heading: u64,
+    pub gps: u64,
+    pub depth: u64,
+    pub utc: u64,
+}
+
+/// One surfacing: the DR origin reset to the GPS fix.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Surfacing {
+    pub time_us: u64,
+    pub time_unix_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub reset_counter: u8,
+    /// Dead-reckoning error against the fix (m); `None` for the first origin.
+    pub dr_error_m: Option<f64>,
+    /// Distance travelled since the previous surfacing (m).
+    pub distance_m: f64,
+    /// DR error as a percentage of the distance travelled.
+    pub dr_error_pct: Option<f64>,
+}
+
+/// One calibration event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationPoint {
+    pub time_us: u64,
+    pub k: f64,
+    pub beta_deg: f64,
+    pub k_sigma: f64,
+    pub beta_sigma_deg: f64,
+    pub baselines: u32,
+    pub adopted: bool,
+    pub reason: String,
+}
+
+/// Comparison of the outputs recorded live with the replayed ones.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Determinism {
+    pub nav_status_recorded: u64,
+    pub nav_status_matched: u64,
+    pub nav_status_mismatched: u64,
+    /// Recorded statuses for which the replay produced no solution at that time.
+    pub nav_status_unmatched: u64,
+    pub calibration_recorded: u64,
+    pub calibration_matched: u64,
+    pub calibration_mismatched: u64,
+    pub first_mismatch: Option<String>,
+}
+
+impl Determinism {
+    /// True when something was compared and everything matched.
+    pub fn identical(&self) -> bool {
+        self.nav_status_mismatched == 0
+            && self.nav_status_unmatched == 0
+            && self.calibration_mismatched == 0
+            && self.calibration_recorded == self.calibration_matched
+    }
+}
+
+/// A point of the replayed track (decimated to ≥ 1 s spacing for plots/maps).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrackPoint {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    pub depth_m: Option<f64>,
+    pub horizontal_sigma_m: f64,
+}
+
+/// Everything `reckon replay --json` writes.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ReplayReport {
+    pub log: PathBuf,
+    pub reader: ReadStatsJson,
+    pub records: u64,
+    pub inputs: InputCounts,
+    /// Frames neither fed to the navigator nor compared (other senders, other messages).
+    pub other_frames: u64,
+    pub time_map: Option<TimeMap>,
+    /// Whether every reckon sample gave the same time offset (a reckon tlog).
+    pub time_map_exact: bool,
+    /// Largest deviation of a sample's offset from the time map (µs).
+    pub time_map_max_deviation_us: u64,
+    pub first_time_us: Option<u64>,
+    pub last_time_us: Option<u64>,
+    pub duration_s: f64,
+    /// Distance travelled over the whole log (m).
+    pub distance_m: f64,
+    pub solutions: u64,
+    pub surfacings: Vec<Surfacing>,
+    pub calibration: Vec<CalibrationPoint>,
+    pub final_calibration: Option<CalibrationState>,
+    pub final_solution: Option<NavSolution>,
+    pub warnings: u64,
+    pub determinism: Determinism,
+    #[serde(skip)]
+    pub track: Vec<TrackPoint>,
+}
+
+/// [`ReadStats`] in the report.
+pub type ReadStatsJson = ReadStats;
+
+/// Observer of every event (for a full-rate CSV track, tests, …).
+pub type EventHook<'a> = Box<dyn FnMut(&NavEvent) + 'a>;
+
+/// The replay engine: feed it records in order.
+pub struct Replayer<'a> {
+    nav: Navigator,
+    time_map: TimeMap,
+    reckon: (u8, u8),
+    autopilot: (u8, u8),
+    report: ReplayReport,
+    recent: VecDeque<NavSolution>,
+    pending_cal: VecDeque<CalibrationMsg>,
+    distance_before_reset_m: f64,
+    last_track_us: Option<u64>,
+    hook: Option<EventHook<'a>>,
+}
+
+const RECENT: usize = 512;
+
+impl<'a> Replayer<'a> {
+    pub fn new(opts: &ReplayOptions, scan: LogScan) -> Result<Self, ReplayError> {
+        let nav =
+            Navigator::new(opts.nav.clone()).map_err(|e| ReplayError::Config(e.to_string()))?;
+        let reckon = opts.reckon.unwrap_or(scan.reckon);
+        let autopilot = opts.autopilot.unwrap_or((reckon.0, 1));
+        Ok(Replayer {
+            nav,
+            time_map: scan.time_map,
+            reckon,
+            autopilot,
+            report: ReplayReport {
+                time_map: Some(scan.time_map),
+                time_map_exact: true,
+                ..Default::default()
+            },
+            recent: VecDeque::with_capacity(RECENT),
+            pending_cal: VecDeque::new(),
+            distance_before_reset_m: 0.0,
+            last_track_us: None,
+            hook: None,
+        })
+    }
+
+    /// Call `hook` for every navigator event.
+    pub fn on_event(&mut self, hook: EventHook<'a>) {
+        self.hook = Some(hook);
+    }
+
+    pub fn navigator(&self) -> &Navigator {
+        &self.nav
+    }
+
+    /// Process one record.
+    pub fn push_record(&mut self, rec: &RecordRef) {
+        self.report.records += 1;
+        let h = rec.header;
+        let from = (h.sys_id, h.comp_id);
+        if from == self.reckon {
+            if let Some(m) = ReckonMsg::decode(h.msg_id, rec.payload()) {
+                match m {
+                    ReckonMsg::DvlRaw(s) => {
+                        self.check_offset(rec.time_unix_us, s.time_us);
+                        self.report.inputs.dvl += 1;
+                        self.feed(&Input::Dvl(s));
+                    }
+                    ReckonMsg::HeadingRaw(s) => {
+                        self.check_offset(rec.time_unix_us, s.time_us);
+                        self.report.inputs.heading += 1;
+                        self.feed(&Input::Heading(s));
+                    }
+                    ReckonMsg::NavStatus(n) => self.compare_status(&n),
+                    ReckonMsg::Calibration(c) => self.compare_calibration(&c),
+                }
+                return;
+            }
+            // Other frames of reckon's: what it injected (not inputs).
+            self.report.other_frames += 1;
+            return;
+        }
+        if from == self.autopilot && !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
+            let t = self.time_map.host_us(rec.time_unix_us);
+            let inputs = autopilot::decode(h.version, h.msg_id, rec.payload(), t);
+            if inputs.is_empty() {
+                self.report.other_frames += 1;
+            }
+            for i in inputs {
+                match i {
+                    Input::Gps(_) => self.report.inputs.gps += 1,
+                    Input::Depth(_) => self.report.inputs.depth += 1,
+                    Input::Utc(_) => self.report.inputs.utc += 1,
+                    _ => {}
+                }
+                self.feed(&i);
+            }
+            return;
+        }
+        self.report.other_frames += 1;
+    }
+
+    fn check_offset(&mut self, time_unix_us: u64, time_us: u64) {
+        let off = time_unix_us as i64 - time_us as i64;
+        let dev = off.abs_diff(self.time_map.unix_offset_us);
+        if dev != 0 {
+            self.report.time_map_exact = false;
+            self.report.time_map_max_deviation_us = self.report.time_map_max_deviation_us.max(dev);
+        }
+    }
+
+    /// Feed one sample to the navigator and digest its events.
+    pub fn feed(&mut self, input: &Input) {
+        let t = input.time_us();
+        self.report.first_time_us.get_or_insert(t);
+        self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
+        let events = self.nav.push(input);
+        for e in &events {
+            self.digest(e);
+            if let Some(h) = self.hook.as_mut() {
+                h(e);
+            }
+        }
+    }
+
+    fn digest(&mut self, e: &NavEvent) {
+        match e {
+            NavEvent::Solution(s) => {
+                self.report.solutions += 1;
+                if self.recent.len() == RECENT {
+                    self.recent.pop_front();
+                }
+                self.recent.push_back(*s);
+                if self
+                    .last_track_us
+                    .map_or(true, |l| s.time_us >= l + 1_000_000)
+                {
+                    self.last_track_us = Some(s.time_us);
+                    self.report.track.push(TrackPoint {
+                        time_us: s.time_us,
+                        lat_deg: s.lat_deg,
+                        lon_deg: s.lon_deg,
+                        depth_m: s.depth_m,
+                        horizontal_sigma_m: s.horizontal_sigma_m,
+                    });
+                }
+                self.report.final_solution = Some(*s);
+            }
+            NavEvent::OriginReset {
+                time_us,
+                lat_deg,
+                lon_deg,
+                reset_counter,
+                dr_error_m,
+                distance_m,
+            } => {
+                self.distance_before_reset_m += distance_m;
+                let pct = dr_error_m
+                    .filter(|_| *distance_m > 0.0)
+                    .map(|e| 100.0 * e / distance_m);
+                self.report.surfacings.push(Surfacing {
+                    time_us: *time_us,
+                    time_unix_us: self.time_map.unix_us(*time_us),
+                    lat_deg: *lat_deg,
+                    lon_deg: *lon_deg,
+                    reset_counter: *reset_counter,
+                    dr_error_m: *dr_error_m,
+                    distance_m: *distance_m,
+                    dr_error_pct: pct,
+                });
+                // Break the track at a reset so maps show the jump.
+                self.last_track_us = None;
+            }
+            NavEvent::Calibration {
+                time_us,
+                estimate,
+                adopted,
+                reason,
+            } => {
+                self.pending_cal
+                    .push_back(CalibrationMsg::new(*time_us, estimate, *adopted));
+                self.report.calibration.push(CalibrationPoint {
+                    time_us: *time_us,
+                    k: estimate.k,
+                    beta_deg: estimate.beta_deg,
+                    k_sigma: estimate.k_sigma,
+                    beta_sigma_deg: estimate.beta_sigma_deg,
+                    baselines: estimate.baselines,
+                    adopted: *adopted,
+                    reason: reason.clone(),
+                });
+            }
+            NavEvent::Warning { .. } => self.report.warnings += 1,
+            NavEvent::SurfaceState { .. } => {}
+        }
+    }
+
+    fn mismatch(&mut self, what: String) {
+        if self.report.determinism.first_mismatch.is_none() {
+            self.report.determinism.first_mismatch = Some(what);
+        }
+    }
+
+    fn compare_status(&mut self, n: &crate::record::reckon_msgs::NavStatusMsg) {
+        let d = &mut self.report.determinism;
+        d.nav_status_recorded += 1;
+        match self.recent.iter().rev().find(|s| s.time_us == n.time_us) {
+            Some(s) => {
+                let mine = nav_status_of(s);
+                if mine == *n {
+                    d.nav_status_matched += 1;
+                } else {
+                    d.nav_status_mismatched += 1;
+                    self.mismatch(format!(
+                        "RECKON_NAV_STATUS at {}: recorded {n:?}, replayed {mine:?}",
+                        n.time_us
+                    ));
+                }
+            }
+            None => {
+                d.nav_status_unmatched += 1;
+                self.mismatch(format!(
+                    "RECKON_NAV_STATUS at {}: no replayed solution at that time",
+                    n.time_us
+                ));
+            }
+        }
+    }
+
+    fn compare_calibration(&mut self, c: &CalibrationMsg) {
+        self.report.determinism.calibration_recorded += 1;
+        match self.pending_cal.pop_front() {
+            Some(mine) if mine == *c => self.report.determinism.calibration_matched += 1,
+            other => {
+                self.report.determinism.calibration_mismatched += 1;
+                self.mismatch(format!(
+                    "RECKON_CALIBRATION at {}: recorded {c:?}, replayed {other:?}",
+                    c.time_us
+                ));
+            }
+        }
+    }
+
+    /// Close the replay.
+    pub fn finish(mut self, reader: ReadStats) -> ReplayReport {
+        let r = &mut self.report;
+        r.reader = reader;
+        r.duration_s = match (r.first_time_us, r.last_time_us) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-6,
+            _ => 0.0,
+        };
+        r.distance_m = self.distance_before_reset_m
+            + r.final_solution.map_or(0.0, |s| s.distance_since_reset_m);
+        r.final_calibration = Some(self.nav.calibration());
+        if let Some(s) = r.final_solution {
+            if r.track.last().map_or(true, |p| p.time_us != s.time_us) {
+                r.track.push(TrackPoint {
+                    time_us: s.time_us,
+                    lat_deg: s.lat_deg,
+                    lon_deg: s.lon_deg,
+                    depth_m: s.depth_m,
+                    horizontal_sigma_m: s.horizontal_sigma_m,
+                });
+            }
+        }
+        self.report
+    }
+}
+
+/// Replay a whole file. `progress` is called with (bytes read, file length)
+/// every few thousand records.
+pub fn replay_file<'a>(
+    path: &Path,
+    opts: &ReplayOptions,
+    hook: Option<EventHook<'a>>,
+    mut progress: impl FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    let len = std::fs::metadata(path)
+        .map_err(|e| {
+            io::Error::new(
+                e.kind(),
+                format!("cannot open tlog {}: {e}", path.display()),
+            )
+        })?
+        .len();
+    let scan = scan(path)?;
+    let mut rp = Replayer::new(opts, scan)?;
+    if let Some(h) = hook {
+        rp.on_event(h);
+    }
+    let mut reader = TlogReader::open(path)?;
+    let mut n = 0u64;
+    while let Some(rec) = reader.next_record()? {
+        rp.push_record(&rec);
+        n += 1;
+        if n % 4096 == 0 {
+            progress(reader.bytes_read(), len);
+        }
+    }
+    progress(len, len);
+    let mut report = rp.finish(reader.stats().clone());
+    report.log = path.to_path_buf();
+    Ok(report)
+}
+
+/// Load the `[nav]` table of a reckon TOML configuration (other tables are
+/// ignored here); a file without `[nav]` gives the defaults.
+pub fn load_nav_config(path: &Path) -> anyhow::Result<NavConfig> {
+    use anyhow::Context;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let value: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
+    match value.get("nav") {
+        Some(v) => v
+            .clone()
+            .try_into()
+            .with_context(|| format!("{}: invalid [nav] table", path.display())),
+        None => Ok(NavConfig::default()),
+    }
+}
