@@ -1,1 +1,12 @@
-//! MAVLink link: inbound decoding, outbound encoders, the project dialect.
+//! MAVLink link: inbound decoding, outbound encoders, the project dialect,
+//! the sans-IO link protocol and the tokio link task.
+
+pub mod config;
+pub mod dialect;
+pub mod gps_time;
+pub mod inbound;
+pub mod outbound;
+pub mod protocol;
+pub mod url;
+
+pub use dialect::AnyMessage;

@@ -1,0 +1,341 @@
+//! Configuration of the link (`[mavlink]`) and of the outputs (`[outputs]`).
+//! Every table refuses unknown keys; [`MavlinkConfig::validate`] and
+//! [`OutputsConfig::validate`] refuse impossible values naming the key.
+
+use serde::{Deserialize, Serialize};
+
+/// A configuration value that cannot work, with the dotted key that holds it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key}: {reason}")]
+pub struct ConfigValueError {
+    pub key: String,
+    pub reason: String,
+}
+
+pub(crate) fn bad(key: &str, reason: impl Into<String>) -> ConfigValueError {
+    ConfigValueError { key: key.to_string(), reason: reason.into() }
+}
+
+/// Where the vehicle's depth comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthSource {
+    /// `SCALED_PRESSURE2.press_abs` (ArduSub's external water-pressure sensor).
+    ScaledPressure2,
+    /// `GLOBAL_POSITION_INT.relative_alt` (mm, negative under water).
+    RelativeAlt,
+    /// No depth from the autopilot.
+    None,
+}
+
+/// Whether `ATTITUDE.yaw` is used as the heading.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttitudeHeading {
+    /// Never (a heading sensor is configured).
+    Off,
+    /// Only while no heading sensor sample arrived in the last second.
+    Fallback,
+    /// Always (no heading sensor).
+    Always,
+}
+
+/// `[mavlink]`: the autopilot link.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MavlinkConfig {
+    /// `udpin:`, `udpout:`, `tcpin:`, `tcpout:` or `serial:` (see `link::url`).
+    pub url: String,
+    /// Our system id; `None`: the vehicle's, learned from its HEARTBEAT.
+    pub system_id: Option<u8>,
+    /// Our component id (191 = MAV_COMP_ID_ONBOARD_COMPUTER, 197 = visual-inertial odometry).
+    pub component_id: u8,
+    /// Heartbeat rate (Hz).
+    pub heartbeat_hz: f64,
+    /// Rate requested for each stream reckon reads (Hz), by MAV_CMD_SET_MESSAGE_INTERVAL.
+    pub stream_hz: f64,
+    /// Capped back-off between reconnection attempts (s).
+    pub reconnect_max_s: f64,
+    /// Instance of the vehicle's real GPS receiver: 0 reads GPS_RAW_INT, 1 reads GPS2_RAW.
+    /// Must differ from `outputs.gps_input.gps_id` (never take our own fix back as truth).
+    pub gps_instance: u8,
+    pub depth_source: DepthSource,
+    /// Absolute pressure at the surface (hPa) for `scaled_pressure2` depth.
+    pub surface_pressure_hpa: f64,
+    /// Water density (kg/m³): 1025 sea water, 997 fresh water.
+    pub water_density_kg_m3: f64,
+    pub attitude_heading: AttitudeHeading,
+}
+
+impl Default for MavlinkConfig {
+    fn default() -> Self {
+        MavlinkConfig {
+            url: "udpin:0.0.0.0:14550".into(),
+            system_id: None,
+            component_id: 191,
+            heartbeat_hz: 1.0,
+            stream_hz: 5.0,
+            reconnect_max_s: 10.0,
+            gps_instance: 0,
+            depth_source: DepthSource::ScaledPressure2,
+            surface_pressure_hpa: 1013.25,
+            water_density_kg_m3: 1025.0,
+            attitude_heading: AttitudeHeading::Off,
+        }
+    }
+}
+
+fn positive(key: &str, v: f64) -> Result<(), ConfigValueError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(key, format!("must be a positive number, got {v}")))
+    }
+}
+
+impl MavlinkConfig {
+    pub fn validate(&self) -> Result<crate::link::url::LinkUrl, ConfigValueError> {
+        let url = crate::link::url::LinkUrl::parse(&self.url).map_err(|e| bad("mavlink.url", e.to_string()))?;
+        if self.system_id == Some(0) {
+            return Err(bad("mavlink.system_id", "0 is the broadcast id"));
+        }
+        if self.component_id == 0 {
+            return Err(bad("mavlink.component_id", "0 is the broadcast id"));
+        }
+        positive("mavlink.heartbeat_hz", self.heartbeat_hz)?;
+        positive("mavlink.stream_hz", self.stream_hz)?;
+        positive("mavlink.reconnect_max_s", self.reconnect_max_s)?;
+        if self.gps_instance > 1 {
+            return Err(bad("mavlink.gps_instance", "only 0 (GPS_RAW_INT) and 1 (GPS2_RAW) are readable"));
+        }
+        if !(800.0..=1200.0).contains(&self.surface_pressure_hpa) {
+            return Err(bad(
+                "mavlink.surface_pressure_hpa",
+                format!("{} hPa is not an atmospheric pressure (800..1200)", self.surface_pressure_hpa),
+            ));
+        }
+        if !(950.0..=1100.0).contains(&self.water_density_kg_m3) {
+            return Err(bad(
+                "mavlink.water_density_kg_m3",
+                format!("{} kg/m³ is not water (950..1100)", self.water_density_kg_m3),
+            ));
+        }
+        Ok(url)
+    }
+}
+
+/// `[outputs.gps_input]`: look like a GPS receiver (ArduSub: GPSn_TYPE=14).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GpsInputConfig {
+    pub enabled: bool,
+    /// 0-based GPS instance on the autopilot (1 = GPS2 when GPS1 is a real receiver).
+    pub gps_id: u8,
+    /// Maximum rate (Hz).
+    pub rate_hz: f64,
+    /// fix_type 3 while the horizontal σ is at most this (m) ...
+    pub fix3_max_sigma_m: f64,
+    /// ... 2 while at most this (m), 0 beyond.
+    pub fix2_max_sigma_m: f64,
+    /// Report at most a 2D fix while bottom lock is lost.
+    pub degrade_without_bottom_lock: bool,
+    /// Constant reported as satellites_visible while a fix is reported.
+    pub satellites_visible: u8,
+    /// Fill the yaw field with the heading (used only with EK3_SRC1_YAW=2/3).
+    pub send_yaw: bool,
+    /// 1σ of the depth (m) reported as vert_accuracy.
+    pub vertical_accuracy_m: f64,
+}
+
+impl Default for GpsInputConfig {
+    fn default() -> Self {
+        GpsInputConfig {
+            enabled: false,
+            gps_id: 1,
+            rate_hz: 5.0,
+            fix3_max_sigma_m: 5.0,
+            fix2_max_sigma_m: 25.0,
+            degrade_without_bottom_lock: true,
+            satellites_visible: 10,
+            send_yaw: true,
+            vertical_accuracy_m: 0.3,
+        }
+    }
+}
+
+/// An output with only an on/off switch.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Toggle {
+    pub enabled: bool,
+}
+
+/// `[outputs.vision_position_delta]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionDeltaConfig {
+    pub enabled: bool,
+    /// The autopilot's VIS_VERR_MIN / VIS_VERR_MAX (m/s): confidence is mapped through them.
+    pub verr_min_m_s: f64,
+    pub verr_max_m_s: f64,
+}
+
+impl Default for VisionDeltaConfig {
+    fn default() -> Self {
+        VisionDeltaConfig { enabled: false, verr_min_m_s: 0.1, verr_max_m_s: 0.9 }
+    }
+}
+
+/// Which autopilot reads ODOMETRY.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OdometryFlavour {
+    /// frame_id MAV_FRAME_LOCAL_FRD, child BODY_FRD (anything else is silently dropped).
+    Ardupilot,
+    /// frame_id MAV_FRAME_LOCAL_NED, child BODY_FRD.
+    Px4,
+}
+
+/// `[outputs.odometry]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometryConfig {
+    pub enabled: bool,
+    pub flavour: OdometryFlavour,
+}
+
+impl Default for OdometryConfig {
+    fn default() -> Self {
+        OdometryConfig { enabled: false, flavour: OdometryFlavour::Px4 }
+    }
+}
+
+/// `[outputs.set_gps_global_origin]`: set the EKF origin once per autopilot boot.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SetOriginConfig {
+    pub enabled: bool,
+    /// Fixed origin; when absent, the navigator's first DR origin (a surface fix).
+    pub lat_deg: Option<f64>,
+    pub lon_deg: Option<f64>,
+    /// Origin altitude (m, MSL).
+    pub alt_m: f64,
+}
+
+/// `[outputs.ekf_origin]`: the autopilot's EKF origin, when it cannot be learned
+/// from GPS_GLOBAL_ORIGIN. Needed by the VISION_POSITION_ESTIMATE family.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EkfOriginConfig {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    #[serde(default)]
+    pub alt_m: f64,
+}
+
+/// `[outputs.announce]`: STATUSTEXT / NAMED_VALUE_FLOAT to the ground station.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnnounceConfig {
+    pub statustext: bool,
+    pub named_value_float: bool,
+    /// Send reckon's own RECKON_NAV_STATUS at 1 Hz (for the tlog / a GCS with the dialect).
+    pub reckon_messages: bool,
+}
+
+impl Default for AnnounceConfig {
+    fn default() -> Self {
+        AnnounceConfig { statustext: true, named_value_float: true, reckon_messages: true }
+    }
+}
+
+/// `[outputs]`: every encoder is selectable, several at once.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputsConfig {
+    pub gps_input: GpsInputConfig,
+    pub vision_position_delta: VisionDeltaConfig,
+    pub vision_speed_estimate: Toggle,
+    pub vision_position_estimate: Toggle,
+    pub global_vision_position_estimate: Toggle,
+    pub odometry: OdometryConfig,
+    pub set_gps_global_origin: SetOriginConfig,
+    pub ekf_origin: Option<EkfOriginConfig>,
+    pub announce: AnnounceConfig,
+}
+
+fn lat_lon(key: &str, lat: f64, lon: f64) -> Result<(), ConfigValueError> {
+    if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
+        return Err(bad(&format!("{key}.lat_deg"), format!("{lat} is not a latitude")));
+    }
+    if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
+        return Err(bad(&format!("{key}.lon_deg"), format!("{lon} is not a longitude")));
+    }
+    Ok(())
+}
+
+impl OutputsConfig {
+    pub fn any_enabled(&self) -> bool {
+        self.gps_input.enabled
+            || self.vision_position_delta.enabled
+            || self.vision_speed_estimate.enabled
+            || self.vision_position_estimate.enabled
+            || self.global_vision_position_estimate.enabled
+            || self.odometry.enabled
+    }
+
+    pub fn validate(&self, mavlink: &MavlinkConfig) -> Result<(), ConfigValueError> {
+        let g = &self.gps_input;
+        if g.enabled {
+            if g.gps_id > 1 {
+                return Err(bad("outputs.gps_input.gps_id", "ArduPilot has GPS instances 0 and 1"));
+            }
+            if g.gps_id == mavlink.gps_instance {
+                return Err(bad(
+                    "outputs.gps_input.gps_id",
+                    format!(
+                        "equals mavlink.gps_instance ({}): reckon would read its own injected fix back as truth",
+                        mavlink.gps_instance
+                    ),
+                ));
+            }
+            positive("outputs.gps_input.rate_hz", g.rate_hz)?;
+            positive("outputs.gps_input.fix3_max_sigma_m", g.fix3_max_sigma_m)?;
+            positive("outputs.gps_input.vertical_accuracy_m", g.vertical_accuracy_m)?;
+            if !(g.fix2_max_sigma_m.is_finite() && g.fix2_max_sigma_m >= g.fix3_max_sigma_m) {
+                return Err(bad(
+                    "outputs.gps_input.fix2_max_sigma_m",
+                    "must be at least outputs.gps_input.fix3_max_sigma_m",
+                ));
+            }
+        }
+        let v = &self.vision_position_delta;
+        if !(v.verr_min_m_s.is_finite() && v.verr_min_m_s >= 0.0) {
+            return Err(bad("outputs.vision_position_delta.verr_min_m_s", "must be ≥ 0"));
+        }
+        if !(v.verr_max_m_s.is_finite() && v.verr_max_m_s > v.verr_min_m_s) {
+            return Err(bad(
+                "outputs.vision_position_delta.verr_max_m_s",
+                "must be greater than verr_min_m_s",
+            ));
+        }
+        let o = &self.set_gps_global_origin;
+        match (o.lat_deg, o.lon_deg) {
+            (Some(lat), Some(lon)) => lat_lon("outputs.set_gps_global_origin", lat, lon)?,
+            (None, None) => {}
+            _ => {
+                return Err(bad(
+                    "outputs.set_gps_global_origin",
+                    "give both lat_deg and lon_deg, or neither",
+                ))
+            }
+        }
+        if !o.alt_m.is_finite() {
+            return Err(bad("outputs.set_gps_global_origin.alt_m", "not a number"));
+        }
+        if let Some(e) = &self.ekf_origin {
+            lat_lon("outputs.ekf_origin", e.lat_deg, e.lon_deg)?;
+        }
+        Ok(())
+    }
+}
