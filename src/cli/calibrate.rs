@@ -14,7 +14,7 @@ pub struct Args {
     /// Configuration to start from (its `[nav]` table).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Autopilot identity SYS:COMP (default: reckon's system id, component 1).
+    /// Autopilot identity SYS:COMP (default: the vehicle found from its HEARTBEAT).
     #[arg(long, value_parser = parse_ids)]
     pub autopilot: Option<(u8, u8)>,
 }

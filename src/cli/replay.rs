@@ -1,7 +1,7 @@
 //! `reckon replay LOG.tlog`: re-run the navigator over a recorded tlog.
 
 use crate::replay::output::{write_plots, write_track, CsvTrack, TrackFormat};
-use crate::replay::{load_nav_config, replay_file, EventHook, ReplayOptions};
+use crate::replay::{load_config, replay_file, EventHook, ReplayOptions};
 use anyhow::Context;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -23,7 +23,7 @@ pub struct Args {
     /// Write `track.svg` and `error.svg` into this directory.
     #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Autopilot identity SYS:COMP (default: reckon's system id, component 1).
+    /// Autopilot identity SYS:COMP (default: the vehicle found from its HEARTBEAT).
     #[arg(long, value_parser = parse_ids)]
     pub autopilot: Option<(u8, u8)>,
     /// reckon's identity SYS:COMP (default: the sender of the first reckon sample).
@@ -47,12 +47,13 @@ pub(crate) fn options(
     autopilot: Option<(u8, u8)>,
     reckon: Option<(u8, u8)>,
 ) -> anyhow::Result<ReplayOptions> {
-    let nav = match config {
-        Some(p) => load_nav_config(p)?,
+    let (nav, mavlink) = match config {
+        Some(p) => load_config(p)?,
         None => Default::default(),
     };
     Ok(ReplayOptions {
         nav,
+        mavlink,
         autopilot,
         reckon,
     })

@@ -329,4 +329,70 @@ mod tests {
             Some(ReckonMsg::HeadingRaw(s))
         );
     }
+
+    #[test]
+    fn codec_agrees_with_the_bindings_generated_from_reckon_xml() {
+        use crate::link::dialect::reckon as gen;
+        use mavlink::{MavlinkVersion, MessageData};
+        assert_eq!(
+            extra_crc(RECKON_DVL_RAW_ID),
+            Some(gen::RECKON_DVL_RAW_DATA::EXTRA_CRC)
+        );
+        assert_eq!(
+            extra_crc(RECKON_HEADING_RAW_ID),
+            Some(gen::RECKON_HEADING_RAW_DATA::EXTRA_CRC)
+        );
+        assert_eq!(
+            extra_crc(RECKON_CALIBRATION_ID),
+            Some(gen::RECKON_CALIBRATION_DATA::EXTRA_CRC)
+        );
+        assert_eq!(
+            extra_crc(RECKON_NAV_STATUS_ID),
+            Some(gen::RECKON_NAV_STATUS_DATA::EXTRA_CRC)
+        );
+        assert_eq!(gen::RECKON_DVL_RAW_DATA::ID, RECKON_DVL_RAW_ID);
+        assert_eq!(gen::RECKON_NAV_STATUS_DATA::ID, RECKON_NAV_STATUS_ID);
+        let d = gen::RECKON_DVL_RAW_DATA {
+            time_usec: 77,
+            vx: 1.5,
+            vy: -0.25,
+            vz: 0.125,
+            fom: 0.01,
+            altitude: f32::NAN,
+            valid: 1,
+        };
+        let mut buf = [0u8; 255];
+        let n = d.ser(MavlinkVersion::V2, &mut buf);
+        let mine = ReckonMsg::decode(RECKON_DVL_RAW_ID, &buf[..n]).unwrap();
+        let ReckonMsg::DvlRaw(s) = mine else { panic!() };
+        assert_eq!(
+            (s.time_us, s.velocity_frd_m_s, s.valid, s.altitude_m),
+            (77, [1.5, -0.25, 0.125], true, None)
+        );
+        let p = mine.payload();
+        assert_eq!(&p[..n], &buf[..n]);
+        let c = gen::RECKON_CALIBRATION_DATA {
+            time_usec: 9,
+            k: 1.01,
+            beta: -2.5,
+            k_sigma: 0.001,
+            beta_sigma: 0.1,
+            baselines: 4,
+            adopted: 1,
+        };
+        let n = c.ser(MavlinkVersion::V2, &mut buf);
+        let m = ReckonMsg::decode(RECKON_CALIBRATION_ID, &buf[..n]).unwrap();
+        assert_eq!(&m.payload()[..n], &buf[..n]);
+        let st = gen::RECKON_NAV_STATUS_DATA {
+            time_usec: 3,
+            horizontal_sigma: 2.0,
+            distance: 10.0,
+            surface_state: gen::ReckonSurfaceState::RECKON_SURFACE_STATE_SURFACED,
+            bottom_lock: 1,
+            reset_counter: 5,
+        };
+        let n = st.ser(MavlinkVersion::V2, &mut buf);
+        let m = ReckonMsg::decode(RECKON_NAV_STATUS_ID, &buf[..n]).unwrap();
+        assert_eq!(&m.payload()[..n], &buf[..n]);
+    }
 }

@@ -1,49 +1,73 @@
-//! Autopilot frames → navigator samples, for the replay.
+//! Autopilot frames → navigator samples, for the replay: the very code the
+//! live loop runs — [`LinkProtocol::accept`] decides which frames are the
+//! vehicle's (from its HEARTBEAT), [`inbound::decode`] turns them into
+//! samples with the `[mavlink]` configuration (GPS instance, depth source,
+//! water density).
 //!
-//! PROVISIONAL until the link branch's `link::inbound::decode` is merged:
-//! the replay must use the very decoder the live loop uses, so this module
-//! is then reduced to a call of it.
+//! `ATTITUDE` headings are not fed: a heading the live loop uses is recorded
+//! as `RECKON_HEADING_RAW` (see `record::NavLog`) and replayed from there.
 
-use crate::sample::{DepthSample, GpsSample, Input, UtcSample};
-use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{MavlinkVersion, Message};
+use crate::link::config::MavlinkConfig;
+use crate::link::dialect::AnyMessage;
+use crate::link::inbound::{self, AutopilotSample};
+use crate::link::protocol::{LinkProtocol, ProtocolConfig};
+use crate::record::frame::FrameHeader;
+use crate::sample::Input;
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
-/// SYSTEM_TIME before 2020-01-01 means the autopilot has no UTC yet.
-const MIN_PLAUSIBLE_UNIX_US: u64 = 1_577_836_800_000_000;
+pub struct AutopilotDecoder {
+    mavlink: MavlinkConfig,
+    protocol: LinkProtocol,
+    fixed: Option<(u8, u8)>,
+}
 
-/// Decode one autopilot frame (message id + payload) received at host time `time_us`.
-pub fn decode(version: u8, msg_id: u32, payload: &[u8], time_us: u64) -> Vec<Input> {
-    let v = if version == 1 {
-        MavlinkVersion::V1
-    } else {
-        MavlinkVersion::V2
-    };
-    let Ok(msg) = MavMessage::parse(v, msg_id, payload) else {
-        return Vec::new();
-    };
-    match msg {
-        MavMessage::GPS_RAW_INT(g) => vec![Input::Gps(GpsSample {
-            time_us,
-            lat_deg: g.lat as f64 * 1e-7,
-            lon_deg: g.lon as f64 * 1e-7,
-            alt_m: g.alt as f64 * 1e-3,
-            fix_type: g.fix_type as u8,
-            h_acc_m: None,
-            hdop: (g.eph != u16::MAX).then(|| g.eph as f64 / 100.0),
-            satellites: (g.satellites_visible != u8::MAX).then_some(g.satellites_visible),
-        })],
-        MavMessage::GLOBAL_POSITION_INT(p) => {
-            vec![Input::Depth(DepthSample {
-                time_us,
-                depth_m: -(p.relative_alt as f64) * 1e-3,
-            })]
+impl AutopilotDecoder {
+    /// `reckon`: reckon's own identity in the log; `fixed`: take only this
+    /// sender as the autopilot instead of finding it from its HEARTBEAT.
+    pub fn new(mavlink: MavlinkConfig, reckon: (u8, u8), fixed: Option<(u8, u8)>) -> Self {
+        let protocol = LinkProtocol::new(ProtocolConfig {
+            system_id: mavlink.system_id.or(Some(reckon.0)),
+            component_id: reckon.1,
+            heartbeat_period_us: 1_000_000,
+            stream_interval_us: 200_000,
+        });
+        AutopilotDecoder {
+            mavlink,
+            protocol,
+            fixed,
         }
-        MavMessage::SYSTEM_TIME(t) if t.time_unix_usec >= MIN_PLAUSIBLE_UNIX_US => {
-            vec![Input::Utc(UtcSample {
-                time_us,
-                unix_time_us: t.time_unix_usec,
-            })]
+    }
+
+    /// Samples from one frame received at host time `time_us`.
+    pub fn decode(&mut self, time_us: u64, h: &FrameHeader, payload: &[u8]) -> Vec<Input> {
+        let v = if h.version == 1 {
+            MavlinkVersion::V1
+        } else {
+            MavlinkVersion::V2
+        };
+        let Ok(msg) = AnyMessage::parse(v, h.msg_id, payload) else {
+            return Vec::new();
+        };
+        let accepted = match self.fixed {
+            Some(id) => id == (h.sys_id, h.comp_id),
+            None => {
+                let hdr = MavHeader {
+                    system_id: h.sys_id as u32,
+                    component_id: h.comp_id,
+                    sequence: h.seq,
+                };
+                self.protocol.accept(time_us, &hdr, &msg).0
+            }
+        };
+        if !accepted {
+            return Vec::new();
         }
-        _ => Vec::new(),
+        inbound::decode(&self.mavlink, &msg, time_us)
+            .into_iter()
+            .filter_map(|s| match s {
+                AutopilotSample::Input(i) => Some(i),
+                _ => None,
+            })
+            .collect()
     }
 }

@@ -41,7 +41,10 @@ pub enum ReplayError {
 pub struct ReplayOptions {
     /// Navigator configuration (the live one, or another to see what would have happened).
     pub nav: NavConfig,
-    /// Autopilot identity `(system, component)`; default: reckon's system, component 1.
+    /// The `[mavlink]` table (GPS instance, depth source, …) the live run used.
+    pub mavlink: crate::link::config::MavlinkConfig,
+    /// Autopilot identity `(system, component)`; default: the vehicle found
+    /// from its HEARTBEAT, as the live link does.
     pub autopilot: Option<(u8, u8)>,
     /// reckon's identity; default: the sender of the first reckon sample message.
     pub reckon: Option<(u8, u8)>,
@@ -219,7 +222,7 @@ pub struct Replayer<'a> {
     nav: Navigator,
     time_map: TimeMap,
     reckon: (u8, u8),
-    autopilot: (u8, u8),
+    autopilot: autopilot::AutopilotDecoder,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
     pending_cal: VecDeque<CalibrationMsg>,
@@ -235,7 +238,8 @@ impl<'a> Replayer<'a> {
         let nav =
             Navigator::new(opts.nav.clone()).map_err(|e| ReplayError::Config(e.to_string()))?;
         let reckon = opts.reckon.unwrap_or(scan.reckon);
-        let autopilot = opts.autopilot.unwrap_or((reckon.0, 1));
+        let autopilot =
+            autopilot::AutopilotDecoder::new(opts.mavlink.clone(), reckon, opts.autopilot);
         Ok(Replayer {
             nav,
             time_map: scan.time_map,
@@ -290,9 +294,9 @@ impl<'a> Replayer<'a> {
             self.report.other_frames += 1;
             return;
         }
-        if from == self.autopilot && !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
+        if !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
             let t = self.time_map.host_us(rec.time_unix_us);
-            let inputs = autopilot::decode(h.version, h.msg_id, rec.payload(), t);
+            let inputs = self.autopilot.decode(t, &h, rec.payload());
             if inputs.is_empty() {
                 self.report.other_frames += 1;
             }
@@ -513,19 +517,27 @@ pub fn replay_file<'a>(
     Ok(report)
 }
 
-/// Load the `[nav]` table of a reckon TOML configuration (other tables are
-/// ignored here); a file without `[nav]` gives the defaults.
-pub fn load_nav_config(path: &Path) -> anyhow::Result<NavConfig> {
+/// Load the `[nav]` and `[mavlink]` tables of a reckon TOML configuration
+/// (other tables are ignored here); missing tables give the defaults.
+pub fn load_config(path: &Path) -> anyhow::Result<(NavConfig, crate::link::config::MavlinkConfig)> {
     use anyhow::Context;
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let value: toml::Table =
         toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
-    match value.get("nav") {
+    let nav = match value.get("nav") {
         Some(v) => v
             .clone()
             .try_into()
-            .with_context(|| format!("{}: invalid [nav] table", path.display())),
-        None => Ok(NavConfig::default()),
-    }
+            .with_context(|| format!("{}: invalid [nav] table", path.display()))?,
+        None => NavConfig::default(),
+    };
+    let mavlink = match value.get("mavlink") {
+        Some(v) => v
+            .clone()
+            .try_into()
+            .with_context(|| format!("{}: invalid [mavlink] table", path.display()))?,
+        None => Default::default(),
+    };
+    Ok((nav, mavlink))
 }
