@@ -10,7 +10,8 @@ use std::process::ExitCode;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The tlog to calibrate from.
-    pub log: PathBuf,
+    #[arg(value_name = "LOG.tlog")]
+    pub tlog: PathBuf,
     /// Configuration to start from (its `[nav]` table).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -32,7 +33,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     // Identify from scratch, adopting every estimate.
     opts.nav.calibration.enabled = true;
     let pb = progress_bar();
-    let report = replay_file(&args.log, &opts, None, |d, n| {
+    let report = replay_file(&args.tlog, &opts, None, |d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;

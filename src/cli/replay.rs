@@ -10,7 +10,8 @@ use std::process::ExitCode;
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// The tlog to replay (written by reckon, or by a GCS/MAVProxy with reckon's messages).
-    pub log: PathBuf,
+    #[arg(value_name = "LOG.tlog")]
+    pub tlog: PathBuf,
     /// Configuration to replay with (its `[nav]` table); default: the built-in defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -98,7 +99,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let hook: Option<EventHook> = csv
         .as_mut()
         .map(|c| Box::new(move |e: &_| c.event(e)) as EventHook);
-    let report = replay_file(&args.log, &opts, hook, |done, len| {
+    let report = replay_file(&args.tlog, &opts, hook, |done, len| {
         pb.set_length(len);
         pb.set_position(done);
     })?;

@@ -15,6 +15,7 @@ pub mod raw_capture;
 pub mod reader;
 pub mod reckon_msgs;
 pub mod recorder;
+pub mod synth;
 pub mod time;
 pub mod writer;
 

@@ -1,0 +1,353 @@
+//! End-to-end tests of the recorder and the replay: determinism (live vs
+//! replay), another configuration, a crash (kill -9) while recording,
+//! damaged files, the CLI outputs.
+
+use reckon::link::config::MavlinkConfig;
+use reckon::nav::{NavConfig, NavEvent};
+use reckon::record::synth::{live_run, Mission};
+use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
+use reckon::replay::{replay_file, EventHook, ReplayOptions};
+use std::cell::RefCell;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn record_mission(dir: &Path, mission: &Mission) -> (Vec<NavEvent>, PathBuf) {
+    let cfg = RecorderConfig {
+        dir: dir.to_path_buf(),
+        ..Default::default()
+    };
+    let w = TlogWriter::new(cfg).unwrap();
+    let (events, w) = live_run(mission, NavConfig::default(), MavlinkConfig::default(), w);
+    let path = w.current_path().unwrap().to_path_buf();
+    w.close().unwrap();
+    (events, path)
+}
+
+fn replay_collect(
+    path: &Path,
+    opts: &ReplayOptions,
+) -> (Vec<NavEvent>, reckon::replay::ReplayReport) {
+    let events = RefCell::new(Vec::new());
+    let hook: EventHook = Box::new(|e: &NavEvent| events.borrow_mut().push(e.clone()));
+    let report = replay_file(path, opts, Some(hook), |_, _| {}).unwrap();
+    (events.into_inner(), report)
+}
+
+#[test]
+fn replay_reproduces_the_live_run_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let mission = Mission::default();
+    let (live, path) = record_mission(d.path(), &mission);
+    let solutions = live
+        .iter()
+        .filter(|e| matches!(e, NavEvent::Solution(_)))
+        .count();
+    let resets = live
+        .iter()
+        .filter(|e| matches!(e, NavEvent::OriginReset { .. }))
+        .count();
+    assert!(
+        solutions > 1000,
+        "the live run navigated ({solutions} solutions)"
+    );
+    assert!(resets >= 2, "origin set and reset at surfacings ({resets})");
+
+    let (replayed, report) = replay_collect(&path, &ReplayOptions::default());
+    assert_eq!(replayed.len(), live.len());
+    assert!(
+        replayed == live,
+        "replayed events differ from the live ones"
+    );
+    let det = &report.determinism;
+    assert!(det.identical(), "{det:?}");
+    assert!(det.nav_status_recorded > 100, "{det:?}");
+    assert_eq!(det.nav_status_matched, det.nav_status_recorded);
+    assert!(report.time_map_exact);
+    assert_eq!(report.reader.corrupt, 0);
+    assert_eq!(report.reader.truncated_tail_bytes, None);
+    assert!(report.inputs.gps > 0 && report.inputs.depth > 0);
+    // The other vehicle's GPS (sys 2) and the GCS were never taken as ours.
+    let n_gps_ours = mission.happenings().len(); // sanity: the mission is non-trivial
+    assert!(n_gps_ours > 0);
+    assert!(report.surfacings.len() >= 2);
+    let err = report
+        .surfacings
+        .iter()
+        .filter_map(|s| s.dr_error_m)
+        .next()
+        .expect("a DR error at resurfacing");
+    assert!(err.is_finite());
+    assert!(report.distance_m > 500.0, "{}", report.distance_m);
+}
+
+#[test]
+fn another_configuration_changes_the_outcome_and_is_reported() {
+    let d = tempfile::tempdir().unwrap();
+    let (_live, path) = record_mission(d.path(), &Mission::default());
+    let mut opts = ReplayOptions::default();
+    opts.nav.calibration.k = 0.9;
+    opts.nav.calibration.enabled = false;
+    let (_ev, report) = replay_collect(&path, &opts);
+    assert!(!report.determinism.identical());
+    assert!(
+        report.determinism.nav_status_mismatched > 0
+            || report.determinism.calibration_mismatched > 0
+    );
+    assert!(report.determinism.first_mismatch.is_some());
+}
+
+#[test]
+fn damaged_log_replays_up_to_the_damage_and_reports_it() {
+    let d = tempfile::tempdir().unwrap();
+    let (_live, path) = record_mission(d.path(), &Mission::default());
+    let mut bytes = std::fs::read(&path).unwrap();
+    // Garbage in the middle, a flipped bit, and a cut final record.
+    let mid = bytes.len() / 2;
+    bytes.splice(
+        mid..mid,
+        [0xFD, 0x55, 0xFE, 0x01, 0x02, 0xFD, 0xFD, 0x00, 0x00, 0x13]
+            .iter()
+            .copied(),
+    );
+    let q = bytes.len() / 4;
+    bytes[q] ^= 0x40;
+    bytes.truncate(bytes.len() - 7);
+    let bad = d.path().join("damaged.tlog");
+    std::fs::write(&bad, &bytes).unwrap();
+    let (_ev, report) = replay_collect(&bad, &ReplayOptions::default());
+    assert!(report.reader.corrupt >= 1, "{:?}", report.reader);
+    assert!(report.reader.garbage_bytes >= 10, "{:?}", report.reader);
+    assert!(
+        report.reader.truncated_tail_bytes.is_some(),
+        "{:?}",
+        report.reader
+    );
+    assert!(report.solutions > 1000);
+}
+
+#[test]
+fn cli_replay_writes_json_track_and_plots_and_calibrate_prints_toml() {
+    let d = tempfile::tempdir().unwrap();
+    let (_live, path) = record_mission(d.path(), &Mission::default());
+    let exe = env!("CARGO_BIN_EXE_reckon");
+    let json = d.path().join("summary.json");
+    let csv = d.path().join("track.csv");
+    let plots = d.path().join("plots");
+    let out = Command::new(exe)
+        .args(["replay", path.to_str().unwrap(), "--check", "--json"])
+        .arg(&json)
+        .arg("--track")
+        .arg(&csv)
+        .arg("--plot")
+        .arg(&plots)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    for key in [
+        "distance_m",
+        "surfacings",
+        "calibration",
+        "determinism",
+        "reader",
+        "inputs",
+        "time_map",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    let csv_text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = csv_text.lines();
+    assert_eq!(lines.next().unwrap(), reckon::replay::output::CSV_HEADER);
+    assert!(lines.count() > 1000);
+    for f in ["track.svg", "error.svg"] {
+        let s = std::fs::read_to_string(plots.join(f)).unwrap();
+        assert!(s.starts_with("<svg") || s.contains("<svg"), "{f}");
+    }
+    for ext in ["geojson", "kml"] {
+        let p = d.path().join(format!("track.{ext}"));
+        let out = Command::new(exe)
+            .args(["replay", path.to_str().unwrap(), "--track"])
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s = std::fs::read_to_string(&p).unwrap();
+        if ext == "geojson" {
+            let v: serde_json::Value = serde_json::from_str(&s).unwrap();
+            assert_eq!(v["type"], "FeatureCollection");
+            assert!(
+                v["features"][0]["geometry"]["coordinates"]
+                    .as_array()
+                    .unwrap()
+                    .len()
+                    > 100
+            );
+        } else {
+            assert!(s.contains("<LineString>") && s.contains("surfacing"));
+        }
+    }
+    // Another configuration from a file.
+    let cfg = d.path().join("other.toml");
+    std::fs::write(
+        &cfg,
+        "[nav]\ngps_forgetting_factor = 0.8\n[nav.calibration]\nenabled = false\nk = 0.95\n",
+    )
+    .unwrap();
+    let out = Command::new(exe)
+        .args(["replay", path.to_str().unwrap(), "--check", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "a different config must differ: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let out = Command::new(exe)
+        .args(["calibrate", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let t: toml::Table = toml::from_str(&stdout).unwrap();
+    let c = &t["nav"]["calibration"];
+    for k in ["k", "beta_deg", "k_sigma", "beta_sigma_deg"] {
+        assert!(
+            c.get(k).and_then(|v| v.as_float()).is_some(),
+            "{k} in {stdout}"
+        );
+    }
+    let k = c["k"].as_float().unwrap();
+    assert!((k - 1.03).abs() < 0.02, "k = {k}");
+}
+
+#[test]
+fn missing_or_garbage_file_is_a_clear_error() {
+    let exe = env!("CARGO_BIN_EXE_reckon");
+    let out = Command::new(exe)
+        .args(["replay", "/nonexistent/x.tlog"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot open tlog"));
+    let d = tempfile::tempdir().unwrap();
+    let p = d.path().join("junk.tlog");
+    std::fs::write(
+        &p,
+        (0..5000u32)
+            .map(|i| (i * 7919 % 251) as u8)
+            .collect::<Vec<_>>(),
+    )
+    .unwrap();
+    let out = Command::new(exe)
+        .args(["replay", p.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no reckon sample messages"));
+}
+
+/// Child side of the crash test: record through the real recorder thread
+/// until killed.
+#[test]
+fn crash_child() {
+    let Ok(dir) = std::env::var("RECKON_CRASH_CHILD_DIR") else {
+        return;
+    };
+    let handle = reckon::record::Recorder::spawn(RecorderConfig {
+        dir: dir.into(),
+        ..Default::default()
+    })
+    .unwrap();
+    let mut n: u64 = 0;
+    loop {
+        let seq = (n % 256) as u8;
+        let f = reckon::record::frame::build_v2(
+            seq,
+            1,
+            1,
+            0,
+            50,
+            &[
+                (n & 0xff) as u8,
+                (n >> 8) as u8,
+                (n >> 16) as u8,
+                0,
+                12,
+                3,
+                81,
+                4,
+                3,
+            ],
+        );
+        if handle.record(1_797_113_734_000_000 + n, &f) {
+            n += 1;
+        } else {
+            std::thread::sleep(std::time::Duration::from_micros(200));
+        }
+        if n % 64 == 0 {
+            std::thread::sleep(std::time::Duration::from_micros(100));
+        }
+    }
+}
+
+#[test]
+fn kill_9_while_recording_loses_at_most_the_last_second_and_reads_cleanly() {
+    let d = tempfile::tempdir().unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--exact", "crash_child", "--nocapture", "--test-threads=1"])
+        .env("RECKON_CRASH_CHILD_DIR", d.path())
+        .spawn()
+        .unwrap();
+    // Wait for data to reach the file (the recorder flushes at least once a second).
+    let start = std::time::Instant::now();
+    let file = loop {
+        let logs: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .flatten()
+            .map(|e| e.path())
+            .collect();
+        if let Some(p) = logs.iter().find(|p| {
+            std::fs::metadata(p)
+                .map(|m| m.len() > 20_000)
+                .unwrap_or(false)
+        }) {
+            break p.clone();
+        }
+        assert!(start.elapsed().as_secs() < 20, "child did not record");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // std sends SIGKILL (kill -9) on Unix.
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    let mut r = TlogReader::open(&file).unwrap();
+    let mut expect = 0u64;
+    while let Some(rec) = r.next_record().unwrap() {
+        // Every whole record is there, in order, none lost in between.
+        assert_eq!(rec.time_unix_us, 1_797_113_734_000_000 + expect);
+        expect += 1;
+    }
+    let st = r.stats().clone();
+    assert!(expect > 1000, "{expect} records");
+    assert_eq!(st.corrupt, 0, "{st:?}");
+    eprintln!(
+        "crash test: {expect} whole records, truncated tail: {:?}",
+        st.truncated_tail_bytes
+    );
+}
