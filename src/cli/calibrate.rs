@@ -1,7 +1,10 @@
-//! `reckon calibrate LOG.tlog`: identify k and β (± σ) from a log's
-//! surfacings and print a `[nav.calibration]` TOML snippet.
+//! `reckon calibrate LOG.tlog`: identify k and β (± σ) from all the
+//! displacement baselines of a log (surface legs and dives, formed by the
+//! navigator during a replay) with the batch identification of
+//! [`crate::nav::calib::identify`], and print a `[nav.calibration]` snippet.
 
 use crate::cli::replay::{options, parse_ids, progress_bar};
+use crate::nav::calib::{identify, SolveOptions};
 use crate::nav::CalibrationState;
 use crate::replay::replay_file;
 use std::path::PathBuf;
@@ -12,7 +15,7 @@ pub struct Args {
     /// The tlog to calibrate from.
     #[arg(value_name = "LOG.tlog")]
     pub tlog: PathBuf,
-    /// Configuration to start from (its `[nav]` table).
+    /// Configuration to start from (its `[nav]` and `[mavlink]` tables).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Autopilot identity SYS:COMP (default: the vehicle found from its HEARTBEAT).
@@ -30,7 +33,7 @@ pub fn snippet(c: &CalibrationState) -> String {
 
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let mut opts = options(args.config.as_ref(), args.autopilot, None)?;
-    // Identify from scratch, adopting every estimate.
+    // Baselines are formed only while calibration is enabled.
     opts.nav.calibration.enabled = true;
     let pb = progress_bar();
     let report = replay_file(&args.tlog, &opts, None, |d, n| {
@@ -38,21 +41,38 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         pb.set_position(d);
     })?;
     pb.finish_and_clear();
-    let Some(last) = report.calibration.last() else {
-        eprintln!(
-            "reckon calibrate: no calibration could be identified ({} surfacings, {} GPS samples in the log)",
-            report.surfacings.len(),
-            report.inputs.gps
-        );
-        return Ok(ExitCode::from(1));
+    let cal = &opts.nav.calibration;
+    let solve = SolveOptions {
+        min_baseline_m: cal.min_baseline_m,
+        huber_threshold: cal.huber_threshold,
+        ..Default::default()
     };
-    let c = CalibrationState {
-        k: last.k,
-        beta_deg: last.beta_deg,
-        k_sigma: last.k_sigma,
-        beta_sigma_deg: last.beta_sigma_deg,
-        baselines: last.baselines,
-    };
-    print!("{}", snippet(&c));
-    Ok(ExitCode::SUCCESS)
+    match identify(&report.baselines, solve) {
+        Ok(e) => {
+            let c = CalibrationState {
+                k: e.k,
+                beta_deg: e.beta_rad.to_degrees(),
+                k_sigma: e.k_sigma,
+                beta_sigma_deg: e.beta_sigma_rad.to_degrees(),
+                baselines: e.used as u32,
+            };
+            eprintln!(
+                "reckon calibrate: {} baselines in the log, {} used, {} down-weighted as outliers",
+                report.baselines.len(),
+                e.used,
+                e.downweighted
+            );
+            print!("{}", snippet(&c));
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(err) => {
+            eprintln!(
+                "reckon calibrate: no calibration could be identified from {} baselines ({} surfacings, {} GPS samples): {err}",
+                report.baselines.len(),
+                report.surfacings.len(),
+                report.inputs.gps
+            );
+            Ok(ExitCode::from(1))
+        }
+    }
 }

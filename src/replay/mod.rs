@@ -207,8 +207,13 @@ pub struct ReplayReport {
     pub final_solution: Option<NavSolution>,
     pub warnings: u64,
     pub determinism: Determinism,
+    /// Displacement baselines the navigator formed (surface legs, dives).
+    pub baselines_formed: u64,
     #[serde(skip)]
     pub track: Vec<TrackPoint>,
+    /// Every baseline of the log, for `reckon calibrate`'s batch identification.
+    #[serde(skip)]
+    pub baselines: Vec<crate::nav::calib::Baseline>,
 }
 
 /// [`ReadStats`] in the report.
@@ -329,6 +334,12 @@ impl<'a> Replayer<'a> {
         self.report.first_time_us.get_or_insert(t);
         self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
         let events = self.nav.push(input);
+        if let Some(b) = self.nav.baselines().last() {
+            if self.report.baselines.last() != Some(b) {
+                self.report.baselines.push(*b);
+                self.report.baselines_formed += 1;
+            }
+        }
         for e in &events {
             self.digest(e);
             if let Some(h) = self.hook.as_mut() {
