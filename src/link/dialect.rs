@@ -105,3 +105,124 @@ impl Message for AnyMessage {
         }
     }
 }
+
+/// Serialise one message as a MAVLink 2 frame.
+pub fn encode_v2(header: mavlink::MavHeader, msg: &AnyMessage) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    raw.serialize_message(header, msg);
+    raw.raw_bytes().to_vec()
+}
+
+/// Every complete, CRC-valid frame in `bytes` (MAVLink 1 or 2), in order.
+/// Junk and frames of unknown ids are skipped.
+pub fn decode_all(bytes: &[u8]) -> Vec<(mavlink::MavHeader, AnyMessage)> {
+    let mut reader = mavlink::MavlinkReader::new(bytes);
+    let mut out = Vec::new();
+    loop {
+        match reader.read_any_message::<AnyMessage>() {
+            Ok(m) => out.push(m),
+            Err(mavlink::error::MessageReadError::Parse(_)) => continue,
+            Err(mavlink::error::MessageReadError::Io(_)) => break,
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RECKON_IDS: [u32; 4] = [42900, 42901, 42902, 42903];
+
+    #[test]
+    fn reckon_ids_collide_with_nothing_in_ardupilotmega() {
+        for id in RECKON_IDS {
+            assert!(is_reckon_id(id));
+            assert!(apm::MavMessage::default_message_from_id(id).is_none(), "{id} is taken");
+        }
+        // And the generated module has exactly these.
+        for id in 0..=70_000u32 {
+            assert_eq!(is_reckon_id(id), RECKON_IDS.contains(&id), "{id}");
+        }
+    }
+
+    #[test]
+    fn every_reckon_message_round_trips_through_a_v2_frame() {
+        use reckon::*;
+        let msgs = [
+            MavMessage::RECKON_DVL_RAW(RECKON_DVL_RAW_DATA {
+                time_usec: 123_456_789,
+                vx: 0.5,
+                vy: -0.25,
+                vz: 0.01,
+                fom: 0.002,
+                altitude: 7.5,
+                valid: 1,
+            }),
+            MavMessage::RECKON_HEADING_RAW(RECKON_HEADING_RAW_DATA {
+                time_usec: 5,
+                heading: 359.5,
+                roll: f32::NAN,
+                pitch: 1.0,
+                valid: 0,
+            }),
+            MavMessage::RECKON_CALIBRATION(RECKON_CALIBRATION_DATA {
+                time_usec: 6,
+                k: 1.02,
+                beta: -0.7,
+                k_sigma: 0.001,
+                beta_sigma: 0.05,
+                baselines: 12,
+                adopted: 1,
+            }),
+            MavMessage::RECKON_NAV_STATUS(RECKON_NAV_STATUS_DATA {
+                time_usec: 7,
+                horizontal_sigma: 2.5,
+                distance: 1234.0,
+                surface_state: ReckonSurfaceState::RECKON_SURFACE_STATE_SURFACED_GOOD_FIX,
+                bottom_lock: 1,
+                reset_counter: 255,
+            }),
+        ];
+        let mut stream = Vec::new();
+        for (i, m) in msgs.iter().enumerate() {
+            let h = mavlink::MavHeader { system_id: 1, component_id: 191, sequence: i as u8 };
+            stream.extend(encode_v2(h, &AnyMessage::Reckon(m.clone())));
+            // An ardupilotmega message between them decodes through the same enum.
+            stream.extend(encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default()))));
+        }
+        let back = decode_all(&stream);
+        assert_eq!(back.len(), 8);
+        for (i, m) in msgs.iter().enumerate() {
+            let (h, got) = &back[2 * i];
+            assert_eq!(h.sequence, i as u8);
+            match (got, m) {
+                // NaN != NaN: compare the heading message field by field.
+                (
+                    AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(a)),
+                    reckon::MavMessage::RECKON_HEADING_RAW(b),
+                ) => {
+                    assert!(a.roll.is_nan());
+                    assert_eq!((a.time_usec, a.heading, a.pitch, a.valid), (b.time_usec, b.heading, b.pitch, b.valid));
+                }
+                (got, m) => assert_eq!(got, &AnyMessage::Reckon(m.clone())),
+            }
+            assert!(matches!(back[2 * i + 1].1, AnyMessage::Apm(apm::MavMessage::HEARTBEAT(_))));
+            assert_eq!(AnyMessage::message_id_from_name(m.message_name()), Some(m.message_id()));
+        }
+    }
+
+    #[test]
+    fn decode_all_skips_junk_and_split_frames() {
+        let h = mavlink::MavHeader { system_id: 1, component_id: 1, sequence: 0 };
+        let f = encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())));
+        let mut bytes = vec![0xFD, 0x00, 0x13, 0x37];
+        bytes.extend(&f);
+        let mut corrupt = f.clone();
+        let n = corrupt.len();
+        corrupt[n - 1] ^= 0xFF;
+        bytes.extend(&corrupt);
+        bytes.extend(&f[..5]);
+        assert_eq!(decode_all(&bytes).len(), 1);
+    }
+}

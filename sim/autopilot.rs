@@ -1,0 +1,484 @@
+//! A simulated autopilot endpoint for loopback runs and tests.
+//!
+//! Binds an ephemeral port on 127.0.0.1 (UDP or TCP), talks MAVLink 2 like
+//! ArduSub (or PX4), fed from a [`Truth`] source, and records every frame
+//! reckon sends it (typed and as raw bytes, for scoring and for pymavlink).
+//!
+//! ArduSub flavour: HEARTBEAT type SUBMARINE / autopilot ARDUPILOTMEGA;
+//! GPS_RAW_INT with a 3D fix only at the surface; GLOBAL_POSITION_INT with
+//! the depth in relative_alt; SCALED_PRESSURE2; SYSTEM_TIME; ATTITUDE;
+//! answers COMMAND_LONG SET_MESSAGE_INTERVAL with COMMAND_ACK and applies the
+//! interval; takes SET_GPS_GLOBAL_ORIGIN once per boot and then streams
+//! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
+//! ArduPilot does), so tests can check it is not taken as truth.
+//! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only).
+
+use crate::link::dialect::apm::{self, MavMessage};
+use crate::link::dialect::{encode_v2, AnyMessage};
+use crate::link::framing::FrameBuffer;
+use mavlink::{MavHeader, Message};
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::sync::{watch, Notify};
+
+/// The vehicle's true state at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthState {
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// m, positive down; ≤ `surface_depth_m` counts as surfaced (GPS fix).
+    pub depth_m: f64,
+    pub heading_deg: f64,
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    /// UTC (µs since the Unix epoch).
+    pub unix_time_us: u64,
+}
+
+/// Where the truth comes from: anything giving the state at a time (s since start).
+pub trait Truth: Send + 'static {
+    fn state(&mut self, t_s: f64) -> TruthState;
+}
+
+impl<F: FnMut(f64) -> TruthState + Send + 'static> Truth for F {
+    fn state(&mut self, t_s: f64) -> TruthState {
+        self(t_s)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flavour {
+    ArduSub,
+    Px4,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimTransport {
+    /// Reckon connects with `udpout:`.
+    Udp,
+    /// Reckon connects with `tcpout:`.
+    Tcp,
+}
+
+#[derive(Debug, Clone)]
+pub struct SimAutopilotConfig {
+    pub flavour: Flavour,
+    pub transport: SimTransport,
+    pub system_id: u8,
+    /// Default stream interval until reckon asks for another (s).
+    pub default_interval_s: f64,
+    /// At or above this depth the GPS has a fix (m).
+    pub surface_depth_m: f64,
+    pub surface_pressure_hpa: f64,
+    pub water_density_kg_m3: f64,
+}
+
+impl Default for SimAutopilotConfig {
+    fn default() -> Self {
+        SimAutopilotConfig {
+            flavour: Flavour::ArduSub,
+            transport: SimTransport::Udp,
+            system_id: 1,
+            default_interval_s: 0.2,
+            surface_depth_m: 0.3,
+            surface_pressure_hpa: 1013.25,
+            water_density_kg_m3: 1025.0,
+        }
+    }
+}
+
+/// One frame reckon sent.
+#[derive(Debug, Clone)]
+pub struct Received {
+    /// Seconds since the simulated autopilot started.
+    pub time_s: f64,
+    pub header: MavHeader,
+    pub msg: AnyMessage,
+}
+
+#[derive(Default)]
+struct Shared {
+    received: Vec<Received>,
+    raw: Vec<u8>,
+    reboot_requested: bool,
+    /// SET_GPS_GLOBAL_ORIGIN accepted in the current boot.
+    origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
+    origin_attempts_refused: u32,
+}
+
+/// A running simulated autopilot. Dropping it stops it.
+pub struct SimAutopilot {
+    addr: SocketAddr,
+    transport: SimTransport,
+    shared: Arc<Mutex<Shared>>,
+    notify: Arc<Notify>,
+    stop: watch::Sender<bool>,
+    start: Instant,
+}
+
+impl Drop for SimAutopilot {
+    fn drop(&mut self) {
+        let _ = self.stop.send(true);
+    }
+}
+
+const MSG_HEARTBEAT: u32 = 0;
+const MSG_SYSTEM_TIME: u32 = 2;
+const MSG_GPS_RAW_INT: u32 = 24;
+const MSG_ATTITUDE: u32 = 30;
+const MSG_GLOBAL_POSITION_INT: u32 = 33;
+const MSG_GPS_GLOBAL_ORIGIN: u32 = 49;
+const MSG_SCALED_PRESSURE2: u32 = 137;
+
+fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl SimAutopilot {
+    /// Bind `127.0.0.1:0` and start serving (needs a tokio runtime).
+    pub async fn start(cfg: SimAutopilotConfig, truth: impl Truth) -> std::io::Result<SimAutopilot> {
+        let shared = Arc::new(Mutex::new(Shared::default()));
+        let notify = Arc::new(Notify::new());
+        let (stop, stop_rx) = watch::channel(false);
+        let start = Instant::now();
+        let (addr, io) = match cfg.transport {
+            SimTransport::Udp => {
+                let s = tokio::net::UdpSocket::bind("127.0.0.1:0").await?;
+                (s.local_addr()?, Io::Udp(s, None))
+            }
+            SimTransport::Tcp => {
+                let l = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                (l.local_addr()?, Io::TcpListening(l))
+            }
+        };
+        let engine = Engine::new(cfg.clone(), Box::new(truth), start);
+        tokio::spawn(run(io, engine, shared.clone(), notify.clone(), stop_rx));
+        Ok(SimAutopilot { addr, transport: cfg.transport, shared, notify, stop, start })
+    }
+
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// The `[mavlink] url` reckon should use to reach this autopilot.
+    pub fn url(&self) -> String {
+        match self.transport {
+            SimTransport::Udp => format!("udpout:{}", self.addr),
+            SimTransport::Tcp => format!("tcpout:{}", self.addr),
+        }
+    }
+
+    /// Seconds since start (the truth's time base).
+    pub fn elapsed_s(&self) -> f64 {
+        self.start.elapsed().as_secs_f64()
+    }
+
+    /// Every frame received so far.
+    pub fn received(&self) -> Vec<Received> {
+        lock(&self.shared).received.clone()
+    }
+
+    /// The exact bytes received so far (MAVLink frames back to back).
+    pub fn raw_bytes(&self) -> Vec<u8> {
+        lock(&self.shared).raw.clone()
+    }
+
+    /// Simulate a reboot: time_boot_ms restarts from 0, the EKF origin is forgotten.
+    pub fn reboot(&self) {
+        lock(&self.shared).reboot_requested = true;
+    }
+
+    /// The EKF origin set by SET_GPS_GLOBAL_ORIGIN in this boot, if any.
+    pub fn ekf_origin(&self) -> Option<apm::GPS_GLOBAL_ORIGIN_DATA> {
+        lock(&self.shared).origin.clone()
+    }
+
+    /// SET_GPS_GLOBAL_ORIGIN refused because the origin was already set this boot.
+    pub fn origin_attempts_refused(&self) -> u32 {
+        lock(&self.shared).origin_attempts_refused
+    }
+
+    /// Wait until `pred` holds over everything received, or time out.
+    pub async fn wait_for<F>(&self, timeout: Duration, mut pred: F) -> Result<Vec<Received>, Vec<Received>>
+    where
+        F: FnMut(&[Received]) -> bool,
+    {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let notified = self.notify.notified();
+            {
+                let g = lock(&self.shared);
+                if pred(&g.received) {
+                    return Ok(g.received.clone());
+                }
+            }
+            if tokio::time::timeout_at(deadline, notified).await.is_err() {
+                return Err(self.received());
+            }
+        }
+    }
+}
+
+enum Io {
+    Udp(tokio::net::UdpSocket, Option<SocketAddr>),
+    TcpListening(tokio::net::TcpListener),
+}
+
+/// The autopilot's behaviour, independent of the socket.
+struct Engine {
+    cfg: SimAutopilotConfig,
+    truth: Box<dyn Truth>,
+    start: Instant,
+    boot_start: Instant,
+    seq: u8,
+    interval_s: HashMap<u32, f64>,
+    next_due_s: HashMap<u32, f64>,
+}
+
+impl Engine {
+    fn new(cfg: SimAutopilotConfig, truth: Box<dyn Truth>, start: Instant) -> Self {
+        let mut interval_s = HashMap::new();
+        interval_s.insert(MSG_HEARTBEAT, 1.0);
+        for id in [MSG_SYSTEM_TIME, MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_GLOBAL_POSITION_INT, MSG_SCALED_PRESSURE2] {
+            interval_s.insert(id, cfg.default_interval_s);
+        }
+        interval_s.insert(MSG_GPS_GLOBAL_ORIGIN, 1.0);
+        Engine { cfg, truth, start, boot_start: start, seq: 0, interval_s, next_due_s: HashMap::new() }
+    }
+
+    fn frame(&mut self, msg: MavMessage) -> Vec<u8> {
+        let h = MavHeader { system_id: self.cfg.system_id as u32, component_id: 1, sequence: self.seq };
+        self.seq = self.seq.wrapping_add(1);
+        encode_v2(h, &AnyMessage::Apm(msg))
+    }
+
+    fn boot_ms(&self) -> u32 {
+        self.boot_start.elapsed().as_millis() as u32
+    }
+
+    fn message(&mut self, id: u32, s: &TruthState, origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>) -> Option<MavMessage> {
+        let boot_ms = self.boot_ms();
+        let surfaced = s.depth_m <= self.cfg.surface_depth_m;
+        let e7 = |d: f64| (d * 1e7).round() as i32;
+        Some(match id {
+            MSG_HEARTBEAT => MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+                custom_mode: 19, // ArduSub MANUAL
+                mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+                autopilot: match self.cfg.flavour {
+                    Flavour::ArduSub => apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    Flavour::Px4 => apm::MavAutopilot::MAV_AUTOPILOT_PX4,
+                },
+                base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                system_status: apm::MavState::MAV_STATE_ACTIVE,
+                mavlink_version: 3,
+            }),
+            MSG_SYSTEM_TIME => MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA { time_unix_usec: s.unix_time_us, time_boot_ms: boot_ms }),
+            MSG_GPS_RAW_INT => MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
+                time_usec: s.unix_time_us,
+                lat: if surfaced { e7(s.lat_deg) } else { 0 },
+                lon: if surfaced { e7(s.lon_deg) } else { 0 },
+                alt: 0,
+                eph: if surfaced { 80 } else { u16::MAX },
+                epv: u16::MAX,
+                vel: 0,
+                cog: 0,
+                fix_type: if surfaced { apm::GpsFixType::GPS_FIX_TYPE_3D_FIX } else { apm::GpsFixType::GPS_FIX_TYPE_NO_FIX },
+                satellites_visible: if surfaced { 12 } else { 0 },
+                h_acc: if surfaced { 800 } else { 0 },
+                ..Default::default()
+            }),
+            MSG_ATTITUDE => MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                time_boot_ms: boot_ms,
+                roll: s.roll_deg.to_radians() as f32,
+                pitch: s.pitch_deg.to_radians() as f32,
+                yaw: crate::geo::wrap_pi(s.heading_deg.to_radians()) as f32,
+                ..Default::default()
+            }),
+            MSG_GLOBAL_POSITION_INT => MavMessage::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
+                time_boot_ms: boot_ms,
+                lat: e7(s.lat_deg),
+                lon: e7(s.lon_deg),
+                alt: (-s.depth_m * 1000.0) as i32,
+                relative_alt: (-s.depth_m * 1000.0) as i32,
+                hdg: (crate::geo::wrap_360(s.heading_deg) * 100.0) as u16,
+                ..Default::default()
+            }),
+            MSG_SCALED_PRESSURE2 => MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
+                time_boot_ms: boot_ms,
+                press_abs: (self.cfg.surface_pressure_hpa
+                    + self.cfg.water_density_kg_m3 * crate::link::inbound::G0_M_S2 * s.depth_m.max(0.0) / 100.0)
+                    as f32,
+                press_diff: 0.0,
+                temperature: 1500,
+                temperature_press_diff: 0,
+            }),
+            MSG_GPS_GLOBAL_ORIGIN => MavMessage::GPS_GLOBAL_ORIGIN(origin?),
+            _ => return None,
+        })
+    }
+
+    /// Streams due now.
+    fn due(&mut self, shared: &Mutex<Shared>) -> Vec<Vec<u8>> {
+        let now_s = self.start.elapsed().as_secs_f64();
+        let origin = {
+            let mut g = lock(shared);
+            if g.reboot_requested {
+                g.reboot_requested = false;
+                g.origin = None;
+                self.boot_start = Instant::now();
+            }
+            g.origin.clone()
+        };
+        let s = self.truth.state(now_s);
+        let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
+        ids.sort_unstable();
+        let mut out = Vec::new();
+        for id in ids {
+            let iv = self.interval_s[&id];
+            if iv <= 0.0 {
+                continue;
+            }
+            let due = self.next_due_s.get(&id).copied().unwrap_or(0.0);
+            if now_s >= due {
+                self.next_due_s.insert(id, now_s + iv);
+                if let Some(m) = self.message(id, &s, origin.clone()) {
+                    out.push(self.frame(m));
+                }
+            }
+        }
+        out
+    }
+
+    /// Handle one frame from reckon; returns replies.
+    fn handle(&mut self, header: MavHeader, msg: AnyMessage, shared: &Mutex<Shared>) -> Vec<Vec<u8>> {
+        let time_s = self.start.elapsed().as_secs_f64();
+        let mut replies = Vec::new();
+        let mut g = lock(shared);
+        if let AnyMessage::Apm(m) = &msg {
+            match m {
+                MavMessage::COMMAND_LONG(c) if c.target_system == self.cfg.system_id => {
+                    let result = if c.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                        let id = c.param1 as u32;
+                        let iv = match c.param2 {
+                            v if v < 0.0 => 0.0,
+                            v if v == 0.0 => self.cfg.default_interval_s,
+                            v => v as f64 / 1e6,
+                        };
+                        self.interval_s.insert(id, iv);
+                        self.next_due_s.remove(&id);
+                        apm::MavResult::MAV_RESULT_ACCEPTED
+                    } else {
+                        apm::MavResult::MAV_RESULT_UNSUPPORTED
+                    };
+                    replies.push(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+                        command: c.command,
+                        result,
+                        target_system: header.system_id as u8,
+                        target_component: header.component_id,
+                        ..Default::default()
+                    }));
+                }
+                #[allow(deprecated)]
+                MavMessage::SET_GPS_GLOBAL_ORIGIN(o) if o.target_system == self.cfg.system_id => {
+                    if g.origin.is_some() {
+                        g.origin_attempts_refused += 1;
+                    } else {
+                        g.origin = Some(apm::GPS_GLOBAL_ORIGIN_DATA {
+                            latitude: o.latitude,
+                            longitude: o.longitude,
+                            altitude: o.altitude,
+                            time_usec: o.time_usec,
+                        });
+                        self.next_due_s.remove(&MSG_GPS_GLOBAL_ORIGIN);
+                    }
+                }
+                MavMessage::GPS_INPUT(gi) if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 => {
+                    replies.push(MavMessage::GPS2_RAW(apm::GPS2_RAW_DATA {
+                        time_usec: gi.time_usec,
+                        lat: gi.lat,
+                        lon: gi.lon,
+                        alt: (gi.alt * 1000.0) as i32,
+                        eph: (gi.hdop * 100.0) as u16,
+                        epv: u16::MAX,
+                        fix_type: gi.fix_type,
+                        satellites_visible: gi.satellites_visible,
+                        h_acc: (gi.horiz_accuracy * 1000.0) as u32,
+                        ..Default::default()
+                    }));
+                }
+                _ => {}
+            }
+        }
+        g.received.push(Received { time_s, header, msg });
+        drop(g);
+        replies.into_iter().map(|m| self.frame(m)).collect()
+    }
+}
+
+async fn run(io: Io, mut engine: Engine, shared: Arc<Mutex<Shared>>, notify: Arc<Notify>, mut stop: watch::Receiver<bool>) {
+    let mut tick = tokio::time::interval(Duration::from_millis(10));
+    let mut buf = vec![0u8; 65536];
+    match io {
+        Io::Udp(sock, mut peer) => loop {
+            tokio::select! {
+                _ = stop.changed() => return,
+                _ = tick.tick() => {
+                    if let Some(p) = peer {
+                        for f in engine.due(&shared) {
+                            let _ = sock.send_to(&f, p).await;
+                        }
+                    }
+                }
+                r = sock.recv_from(&mut buf) => {
+                    let Ok((n, from)) = r else { continue };
+                    peer = Some(from);
+                    lock(&shared).raw.extend_from_slice(&buf[..n]);
+                    for (h, m) in crate::link::dialect::decode_all(&buf[..n]) {
+                        for f in engine.handle(h, m, &shared) {
+                            let _ = sock.send_to(&f, from).await;
+                        }
+                    }
+                    notify.notify_waiters();
+                }
+            }
+        },
+        Io::TcpListening(listener) => loop {
+            let stream = tokio::select! {
+                _ = stop.changed() => return,
+                r = listener.accept() => match r { Ok((s, _)) => s, Err(_) => continue },
+            };
+            let (mut rd, mut wr) = stream.into_split();
+            let mut frames = FrameBuffer::new();
+            loop {
+                tokio::select! {
+                    _ = stop.changed() => return,
+                    _ = tick.tick() => {
+                        let mut failed = false;
+                        for f in engine.due(&shared) {
+                            failed |= wr.write_all(&f).await.is_err();
+                        }
+                        if failed { break; }
+                    }
+                    r = rd.read(&mut buf) => {
+                        let n = match r { Ok(0) | Err(_) => break, Ok(n) => n };
+                        lock(&shared).raw.extend_from_slice(&buf[..n]);
+                        for (h, m) in frames.push(&buf[..n]) {
+                            for f in engine.handle(h, m, &shared) {
+                                let _ = wr.write_all(&f).await;
+                            }
+                        }
+                        notify.notify_waiters();
+                    }
+                }
+            }
+        },
+    }
+}
+
+/// Count of received messages with this id.
+pub fn count(received: &[Received], msg_id: u32) -> usize {
+    received.iter().filter(|r| r.msg.message_id() == msg_id).count()
+}

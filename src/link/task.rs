@@ -1,0 +1,282 @@
+//! The link task: one tokio task owning the autopilot port. It connects
+//! (reconnecting with capped back-off), runs the sans-IO [`LinkProtocol`]
+//! (heartbeat, stream requests, vehicle and reboot tracking), forwards the
+//! vehicle's frames and sends what the application queues.
+//!
+//! ```text
+//! app ──outgoing (mpsc, bounded)──▶ link task ──bytes──▶ autopilot
+//! app ◀──events (mpsc, bounded)──── link task ◀─bytes── autopilot
+//! ```
+
+use crate::link::dialect::{encode_v2, AnyMessage};
+use crate::link::framing::FrameBuffer;
+use crate::link::protocol::{LinkProtocol, ProtocolConfig, ProtocolEvent};
+use crate::link::url::LinkUrl;
+use mavlink::MavHeader;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::{mpsc, watch};
+
+/// Injected clock: host monotonic time in µs.
+pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
+
+#[derive(Debug, Clone)]
+pub struct LinkTaskConfig {
+    pub url: LinkUrl,
+    pub protocol: ProtocolConfig,
+    pub reconnect_max: Duration,
+}
+
+#[derive(Debug, Clone)]
+pub enum LinkEvent {
+    Connected { peer: String },
+    Disconnected { reason: String },
+    /// A frame from the vehicle's autopilot, stamped on receipt.
+    Frame { time_us: u64, header: MavHeader, msg: AnyMessage },
+    Protocol { time_us: u64, event: ProtocolEvent },
+}
+
+pub struct LinkHandle {
+    pub events: mpsc::Receiver<LinkEvent>,
+    pub outgoing: mpsc::Sender<AnyMessage>,
+    pub join: tokio::task::JoinHandle<()>,
+}
+
+const CHANNEL_DEPTH: usize = 256;
+const TICK: Duration = Duration::from_millis(20);
+const BACKOFF_START: Duration = Duration::from_millis(200);
+
+type BoxRead = Box<dyn AsyncRead + Unpin + Send>;
+type BoxWrite = Box<dyn AsyncWrite + Unpin + Send>;
+
+enum Transport {
+    Udp { sock: UdpSocket, peer: Option<SocketAddr>, learn_peer: bool },
+    Stream { read: BoxRead, write: BoxWrite, frames: FrameBuffer },
+}
+
+impl Transport {
+    async fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        match self {
+            Transport::Udp { sock, peer, .. } => {
+                if let Some(p) = peer {
+                    match sock.send_to(bytes, *p).await {
+                        Ok(_) => {}
+                        // A UDP peer that is not there yet (ICMP unreachable) is not fatal.
+                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                        Err(e) => return Err(e),
+                    }
+                }
+                Ok(())
+            }
+            Transport::Stream { write, .. } => {
+                write.write_all(bytes).await?;
+                write.flush().await
+            }
+        }
+    }
+}
+
+/// Whether an I/O error ends the session (else it is retried in place).
+fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(e.kind(), TimedOut | Interrupted | WouldBlock | ConnectionRefused)
+}
+
+struct Listener {
+    tcp: Option<TcpListener>,
+}
+
+async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Transport, String)> {
+    match url {
+        LinkUrl::UdpIn(addr) => {
+            let sock = UdpSocket::bind(addr).await?;
+            let local = sock.local_addr()?;
+            Ok((Transport::Udp { sock, peer: None, learn_peer: true }, format!("udpin {local}")))
+        }
+        LinkUrl::UdpOut(addr) => {
+            let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("addr") } else { "[::]:0".parse().expect("addr") };
+            let sock = UdpSocket::bind(bind).await?;
+            Ok((Transport::Udp { sock, peer: Some(*addr), learn_peer: false }, format!("udpout {addr}")))
+        }
+        LinkUrl::TcpOut { host, port } => {
+            let s = TcpStream::connect((host.as_str(), *port)).await?;
+            s.set_nodelay(true)?;
+            let peer = s.peer_addr()?.to_string();
+            let (r, w) = s.into_split();
+            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpout {peer}")))
+        }
+        LinkUrl::TcpIn(addr) => {
+            if listener.tcp.is_none() {
+                listener.tcp = Some(TcpListener::bind(addr).await?);
+            }
+            let l = listener.tcp.as_ref().expect("listener just bound");
+            let (s, peer) = l.accept().await?;
+            s.set_nodelay(true)?;
+            let (r, w) = s.into_split();
+            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpin client {peer}")))
+        }
+        LinkUrl::Serial { path, baud } => {
+            use tokio_serial::SerialPortBuilderExt;
+            let port = tokio_serial::new(path, *baud)
+                .open_native_async()
+                .map_err(|e| std::io::Error::other(format!("{path}: {e}")))?;
+            let (r, w) = tokio::io::split(port);
+            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("serial {path}@{baud}")))
+        }
+    }
+}
+
+/// Start the link task.
+pub fn spawn_link(cfg: LinkTaskConfig, clock: Clock, shutdown: watch::Receiver<bool>) -> LinkHandle {
+    let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
+    let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
+    let join = tokio::spawn(supervise(cfg, clock, ev_tx, out_rx, shutdown));
+    LinkHandle { events: ev_rx, outgoing: out_tx, join }
+}
+
+async fn supervise(
+    cfg: LinkTaskConfig,
+    clock: Clock,
+    events: mpsc::Sender<LinkEvent>,
+    mut outgoing: mpsc::Receiver<AnyMessage>,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let mut protocol = LinkProtocol::new(cfg.protocol.clone());
+    let mut listener = Listener { tcp: None };
+    let mut backoff = BACKOFF_START;
+    loop {
+        if *shutdown.borrow() {
+            return;
+        }
+        let attempt = tokio::select! {
+            r = connect(&cfg.url, &mut listener) => Some(r),
+            _ = shutdown.changed() => None,
+        };
+        match attempt {
+            None => return,
+            Some(Ok((transport, peer))) => {
+                tracing::info!(url = %cfg.url, %peer, "mavlink connected");
+                backoff = BACKOFF_START;
+                // Whatever queued while disconnected is stale.
+                while outgoing.try_recv().is_ok() {}
+                if events.send(LinkEvent::Connected { peer }).await.is_err() {
+                    return;
+                }
+                let reason = session(transport, &mut protocol, &clock, &events, &mut outgoing, &mut shutdown).await;
+                match reason {
+                    None => return,
+                    Some(reason) => {
+                        tracing::warn!(url = %cfg.url, %reason, "mavlink link dropped");
+                        if events.send(LinkEvent::Disconnected { reason }).await.is_err() {
+                            return;
+                        }
+                    }
+                }
+            }
+            Some(Err(e)) => {
+                tracing::warn!(url = %cfg.url, error = %e, retry_in_ms = backoff.as_millis() as u64, "mavlink connect failed");
+            }
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(backoff) => {}
+            _ = shutdown.changed() => return,
+        }
+        backoff = (backoff * 2).min(cfg.reconnect_max);
+    }
+}
+
+/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
+async fn session(
+    mut t: Transport,
+    protocol: &mut LinkProtocol,
+    clock: &Clock,
+    events: &mpsc::Sender<LinkEvent>,
+    outgoing: &mut mpsc::Receiver<AnyMessage>,
+    shutdown: &mut watch::Receiver<bool>,
+) -> Option<String> {
+    protocol.on_connected(clock());
+    let mut tick = tokio::time::interval(TICK);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let frames = tokio::select! {
+            _ = shutdown.changed() => return None,
+            _ = tick.tick() => {
+                let now = clock();
+                let (msgs, evs) = protocol.poll(now);
+                for event in evs {
+                    if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                        return None;
+                    }
+                }
+                for m in msgs {
+                    let bytes = encode_v2(protocol.next_header(), &m);
+                    if let Err(e) = t.send(&bytes).await {
+                        if !is_transient(&e) {
+                            return Some(format!("send: {e}"));
+                        }
+                    }
+                }
+                continue;
+            }
+            m = outgoing.recv() => {
+                let Some(m) = m else { return None };
+                let bytes = encode_v2(protocol.next_header(), &m);
+                tracing::trace!(msg = m_name(&m), "mavlink send");
+                if let Err(e) = t.send(&bytes).await {
+                    if !is_transient(&e) {
+                        return Some(format!("send: {e}"));
+                    }
+                }
+                continue;
+            }
+            r = read(&mut t, &mut buf) => match r {
+                Ok(frames) => frames,
+                Err(e) if is_transient(&e) => continue,
+                Err(e) => return Some(format!("receive: {e}")),
+            },
+        };
+        let now = clock();
+        for (header, msg) in frames {
+            let (accepted, evs) = protocol.accept(now, &header, &msg);
+            for event in evs {
+                if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                    return None;
+                }
+            }
+            if accepted && events.send(LinkEvent::Frame { time_us: now, header, msg }).await.is_err() {
+                return None;
+            }
+        }
+    }
+}
+
+fn m_name(m: &AnyMessage) -> &'static str {
+    use mavlink::Message;
+    m.message_name()
+}
+
+/// Read once from the transport (cancel-safe: no bytes are lost if dropped).
+async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
+    match t {
+        Transport::Udp { sock, peer, learn_peer } => {
+            let (n, from) = sock.recv_from(buf).await?;
+            if *learn_peer {
+                *peer = Some(from);
+            } else if Some(from) != *peer {
+                return Ok(Vec::new());
+            }
+            Ok(crate::link::dialect::decode_all(&buf[..n]))
+        }
+        Transport::Stream { read, frames, .. } => {
+            let n = read.read(buf).await?;
+            if n == 0 {
+                return Err(std::io::ErrorKind::UnexpectedEof.into());
+            }
+            Ok(frames.push(&buf[..n]))
+        }
+    }
+}
