@@ -1,1 +1,5 @@
-//! The live application: configuration, tasks, recorder.
+//! The live application: configuration, persisted state, the run loop.
+
+pub mod config;
+pub mod run;
+pub mod state;

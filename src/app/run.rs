@@ -1,0 +1,369 @@
+//! `reckon run`: the live bridge.
+//!
+//! ```text
+//! [dvl] serial task ─┐ Decoded (mpsc 256)
+//! [heading] task ────┼──────────────▶ navigator task ── AnyMessage (mpsc 256) ──▶ link task ──▶ autopilot
+//! link task ─────────┘ LinkEvent (mpsc 256)   (Bridge: pure)
+//! ```
+//!
+//! One task per port; the navigator task owns the pure [`Bridge`]
+//! (navigator + outputs + announcements) and never blocks on I/O: outputs
+//! are queued with `try_send` (dropped and counted when the link is slow),
+//! the calibration is persisted on a blocking thread. Time is the host's
+//! monotonic clock in µs, read at the edge (sensor and link tasks stamp
+//! samples on receipt); the navigator never reads a clock.
+
+use crate::app::config::Config;
+use crate::app::state;
+use crate::link::config::{AnnounceConfig, AttitudeHeading, MavlinkConfig};
+use crate::link::dialect::apm::MavSeverity;
+use crate::link::dialect::AnyMessage;
+use crate::link::gps_time::UtcClock;
+use crate::link::inbound::{self, AutopilotSample};
+use crate::link::outbound::{self, AutopilotContext, Origin, Outputs};
+use crate::link::protocol::{ProtocolConfig, ProtocolEvent};
+use crate::link::task::{spawn_link, Clock, LinkEvent, LinkTaskConfig};
+use crate::nav::{CalibrationState, NavConfigError, NavEvent, NavSolution, Navigator, SurfaceState};
+use crate::sample::{Input, UtcSample};
+use crate::sensors::Decoded;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::{mpsc, watch};
+
+/// What the navigator task must do after an input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    Send(AnyMessage),
+    PersistCalibration(CalibrationState),
+}
+
+/// Counters for the shutdown summary.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct BridgeStats {
+    pub dvl_samples: u64,
+    pub heading_samples: u64,
+    pub autopilot_frames: u64,
+    pub solutions: u64,
+    pub messages_out: u64,
+}
+
+/// A serial heading younger than this suppresses the ATTITUDE fallback.
+const SERIAL_HEADING_FRESH_US: u64 = 1_000_000;
+
+/// The navigator task's logic, without I/O: sensor samples and link events
+/// in, messages for the autopilot (and persistence requests) out.
+pub struct Bridge {
+    nav: Navigator,
+    outputs: Outputs,
+    utc: UtcClock,
+    ctx: AutopilotContext,
+    mavlink: MavlinkConfig,
+    announce: AnnounceConfig,
+    last_serial_heading_us: Option<u64>,
+    last_bottom_lock: Option<bool>,
+    pub stats: BridgeStats,
+}
+
+fn state_text(s: SurfaceState) -> &'static str {
+    match s {
+        SurfaceState::Unknown => "depth unknown",
+        SurfaceState::Submerged => "submerged",
+        SurfaceState::Surfaced => "surfaced, waiting for a good GPS fix",
+        SurfaceState::SurfacedGoodFix => "surfaced with a good GPS fix",
+    }
+}
+
+impl Bridge {
+    pub fn new(cfg: &Config, persisted: Option<CalibrationState>) -> Result<Bridge, NavConfigError> {
+        let mut nav = Navigator::new(cfg.nav.clone())?;
+        if let Some(c) = persisted {
+            nav.set_calibration(c);
+        }
+        Ok(Bridge {
+            nav,
+            outputs: Outputs::new(cfg.outputs.clone()),
+            utc: UtcClock::default(),
+            ctx: AutopilotContext::default(),
+            mavlink: cfg.mavlink.clone(),
+            announce: cfg.outputs.announce.clone(),
+            last_serial_heading_us: None,
+            last_bottom_lock: None,
+            stats: BridgeStats::default(),
+        })
+    }
+
+    pub fn navigator(&self) -> &Navigator {
+        &self.nav
+    }
+
+    pub fn outputs(&self) -> &Outputs {
+        &self.outputs
+    }
+
+    fn text(&self, out: &mut Vec<Action>, severity: MavSeverity, text: String) {
+        if self.announce.statustext {
+            out.push(Action::Send(outbound::statustext(severity, &format!("reckon: {text}"))));
+        }
+    }
+
+    fn value(&self, out: &mut Vec<Action>, time_us: u64, name: &str, v: f64) {
+        if self.announce.named_value_float {
+            out.push(Action::Send(outbound::named_value_float((time_us / 1000) as u32, name, v)));
+        }
+    }
+
+    /// Feed one input to the navigator and turn what happened into actions.
+    pub fn push(&mut self, input: &Input, out: &mut Vec<Action>) {
+        if let Input::Utc(u) = input {
+            self.utc.update(*u);
+        }
+        for ev in self.nav.push(input) {
+            self.on_nav_event(ev, out);
+        }
+    }
+
+    fn on_solution(&mut self, sol: &NavSolution, out: &mut Vec<Action>) {
+        self.stats.solutions += 1;
+        if self.last_bottom_lock != Some(sol.bottom_lock) {
+            if sol.bottom_lock {
+                if self.last_bottom_lock.is_some() {
+                    tracing::info!(time_us = sol.time_us, "DVL bottom lock regained");
+                    self.text(out, MavSeverity::MAV_SEVERITY_INFO, "DVL bottom lock regained".into());
+                }
+            } else {
+                tracing::warn!(time_us = sol.time_us, sigma_m = sol.horizontal_sigma_m, "DVL bottom lock lost: holding position, no velocity sent");
+                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, "DVL bottom lock lost".into());
+            }
+            self.last_bottom_lock = Some(sol.bottom_lock);
+        }
+        self.ctx.unix_time_us = self.utc.unix_us_at(sol.time_us);
+        for m in self.outputs.on_solution(sol, &self.ctx) {
+            out.push(Action::Send(m));
+        }
+    }
+
+    fn on_nav_event(&mut self, ev: NavEvent, out: &mut Vec<Action>) {
+        match ev {
+            NavEvent::Solution(sol) => self.on_solution(&sol, out),
+            NavEvent::SurfaceState { time_us, state } => {
+                tracing::info!(time_us, ?state, "surface state");
+                let sev = if state == SurfaceState::SurfacedGoodFix { MavSeverity::MAV_SEVERITY_NOTICE } else { MavSeverity::MAV_SEVERITY_INFO };
+                self.text(out, sev, state_text(state).into());
+            }
+            NavEvent::OriginReset { time_us, lat_deg, lon_deg, reset_counter, dr_error_m, distance_m } => {
+                tracing::info!(time_us, lat_deg, lon_deg, reset_counter, ?dr_error_m, distance_m, "DR origin reset to the GPS fix");
+                match dr_error_m {
+                    Some(e) => {
+                        self.text(out, MavSeverity::MAV_SEVERITY_NOTICE, format!("origin reset, DR error {e:.1} m over {distance_m:.0} m"));
+                        self.value(out, time_us, "DR_ERR", e);
+                    }
+                    None => self.text(out, MavSeverity::MAV_SEVERITY_NOTICE, format!("origin set {lat_deg:.6} {lon_deg:.6}")),
+                }
+            }
+            NavEvent::Calibration { time_us, estimate, adopted, reason } => {
+                tracing::info!(time_us, k = estimate.k, beta_deg = estimate.beta_deg, k_sigma = estimate.k_sigma, beta_sigma_deg = estimate.beta_sigma_deg, baselines = estimate.baselines, adopted, %reason, "calibration");
+                let verb = if adopted { "adopted" } else { "kept old" };
+                let sev = if adopted { MavSeverity::MAV_SEVERITY_NOTICE } else { MavSeverity::MAV_SEVERITY_INFO };
+                self.text(out, sev, format!("cal {verb} k={:.4} b={:.2}deg n={}", estimate.k, estimate.beta_deg, estimate.baselines));
+                self.value(out, time_us, "DR_K", estimate.k);
+                self.value(out, time_us, "DR_BETA", estimate.beta_deg);
+                if self.announce.reckon_messages {
+                    out.push(Action::Send(outbound::reckon_calibration(time_us, &estimate, adopted)));
+                }
+                if adopted {
+                    out.push(Action::PersistCalibration(self.nav.calibration()));
+                }
+            }
+            NavEvent::Warning { time_us, text } => {
+                tracing::warn!(time_us, %text, "navigator warning");
+                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+            }
+        }
+    }
+
+    /// One decoded sensor item (DVL, heading, serial GNSS).
+    pub fn on_sensor(&mut self, d: Decoded, out: &mut Vec<Action>) {
+        match d {
+            Decoded::Dvl(s) => {
+                self.stats.dvl_samples += 1;
+                self.push(&Input::Dvl(s), out);
+            }
+            Decoded::Heading(s) => {
+                self.stats.heading_samples += 1;
+                self.last_serial_heading_us = Some(s.time_us);
+                if self.mavlink.attitude_heading != AttitudeHeading::Always {
+                    self.push(&Input::Heading(s), out);
+                }
+            }
+            Decoded::Gps(s) => self.push(&Input::Gps(s), out),
+            Decoded::Other(r) => tracing::trace!(?r, "sensor report"),
+        }
+    }
+
+    /// One event from the link task.
+    pub fn on_link(&mut self, ev: LinkEvent, out: &mut Vec<Action>) {
+        match ev {
+            LinkEvent::Connected { peer } => tracing::info!(%peer, "autopilot link up"),
+            LinkEvent::Disconnected { reason } => tracing::warn!(%reason, "autopilot link down"),
+            LinkEvent::Protocol { time_us, event } => match event {
+                ProtocolEvent::VehicleFound(v) => {
+                    tracing::info!(time_us, system_id = v.system_id, component_id = v.component_id, autopilot = ?v.autopilot, "vehicle found");
+                    self.ctx.vehicle_system_id = Some(v.system_id);
+                }
+                ProtocolEvent::VehicleLost => tracing::warn!(time_us, "vehicle heartbeat lost"),
+                ProtocolEvent::VehicleRebooted => {
+                    tracing::warn!(time_us, "autopilot rebooted: streams requested again, origin may be set again");
+                    self.outputs.on_reboot();
+                }
+            },
+            LinkEvent::Frame { time_us, msg, .. } => {
+                self.stats.autopilot_frames += 1;
+                for s in inbound::decode(&self.mavlink, &msg, time_us) {
+                    match s {
+                        AutopilotSample::Input(i) => self.push(&i, out),
+                        AutopilotSample::AttitudeHeading(h) => {
+                            let use_it = match self.mavlink.attitude_heading {
+                                AttitudeHeading::Off => false,
+                                AttitudeHeading::Always => true,
+                                AttitudeHeading::Fallback => self
+                                    .last_serial_heading_us
+                                    .is_none_or(|t| h.time_us.saturating_sub(t) > SERIAL_HEADING_FRESH_US),
+                            };
+                            if use_it {
+                                self.push(&Input::Heading(h), out);
+                            }
+                        }
+                        AutopilotSample::EkfOrigin { lat_deg, lon_deg, alt_m } => {
+                            if self.outputs.ekf_origin().is_none() {
+                                tracing::info!(lat_deg, lon_deg, alt_m, "autopilot EKF origin");
+                            }
+                            self.outputs.on_ekf_origin(Origin { lat_deg, lon_deg, alt_m });
+                        }
+                        AutopilotSample::CommandAck { command, result } => {
+                            tracing::debug!(?command, ?result, "command ack");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Once a second: status for the ground station.
+    pub fn on_status_tick(&mut self, out: &mut Vec<Action>) {
+        let Some(sol) = self.nav.solution().copied() else { return };
+        self.value(out, sol.time_us, "DR_SIG", sol.horizontal_sigma_m);
+        if self.announce.reckon_messages {
+            out.push(Action::Send(outbound::reckon_nav_status(&sol)));
+        }
+    }
+
+    /// Use the host's UTC until the autopilot's SYSTEM_TIME arrives.
+    pub fn seed_utc(&mut self, s: UtcSample) {
+        if !self.utc.is_set() {
+            self.utc.update(s);
+        }
+    }
+}
+
+fn host_unix_us() -> Option<u64> {
+    let d = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok()?;
+    // Before 2020 the host clock is not set (no RTC, no NTP yet).
+    (d.as_secs() > 1_577_836_800).then(|| d.as_micros() as u64)
+}
+
+/// Run the bridge until `shutdown` turns true.
+pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Result<BridgeStats> {
+    let url = cfg.validate(true).map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
+    let start = Instant::now();
+    let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
+
+    let persisted = match &cfg.state_file {
+        Some(p) => match state::load(p) {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(error = %e, "ignoring the persisted state");
+                None
+            }
+        },
+        None => None,
+    };
+    if let Some(c) = &persisted {
+        tracing::info!(k = c.k, beta_deg = c.beta_deg, k_sigma = c.k_sigma, beta_sigma_deg = c.beta_sigma_deg, baselines = c.baselines, "calibration restored from the state file");
+    }
+    let mut bridge = Bridge::new(&cfg, persisted).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(u) = host_unix_us() {
+        bridge.seed_utc(UtcSample { time_us: clock(), unix_time_us: u });
+    }
+
+    let mut link = spawn_link(
+        LinkTaskConfig {
+            url: url.clone(),
+            protocol: ProtocolConfig {
+                system_id: cfg.mavlink.system_id,
+                component_id: cfg.mavlink.component_id,
+                heartbeat_period_us: (1e6 / cfg.mavlink.heartbeat_hz) as u64,
+                stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
+            },
+            reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
+        },
+        clock.clone(),
+        shutdown.clone(),
+    );
+
+    let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
+    let mut sensors = Vec::new();
+    let c = clock.clone();
+    sensors.push(crate::sensors::serial::spawn_serial(cfg.dvl.clone(), move || c(), sensor_tx.clone(), None));
+    if let Some(h) = &cfg.heading {
+        let c = clock.clone();
+        sensors.push(crate::sensors::serial::spawn_serial(h.clone(), move || c(), sensor_tx.clone(), None));
+    }
+    drop(sensor_tx);
+
+    let mut status = tokio::time::interval(Duration::from_secs(1));
+    status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut dropped: u64 = 0;
+    let mut actions = Vec::new();
+    loop {
+        tokio::select! {
+            _ = shutdown.changed() => break,
+            d = sensor_rx.recv() => match d {
+                Some(d) => bridge.on_sensor(d, &mut actions),
+                None => anyhow::bail!("all sensor tasks ended"),
+            },
+            ev = link.events.recv() => match ev {
+                Some(ev) => bridge.on_link(ev, &mut actions),
+                None => anyhow::bail!("the MAVLink link task ended"),
+            },
+            _ = status.tick() => bridge.on_status_tick(&mut actions),
+        }
+        for a in actions.drain(..) {
+            match a {
+                Action::Send(m) => match link.outgoing.try_send(m) {
+                    Ok(()) => bridge.stats.messages_out += 1,
+                    Err(_) => {
+                        dropped += 1;
+                        if dropped.is_power_of_two() {
+                            tracing::warn!(dropped, "link queue full: output dropped");
+                        }
+                    }
+                },
+                Action::PersistCalibration(c) => {
+                    if let Some(p) = cfg.state_file.clone() {
+                        tokio::task::spawn_blocking(move || match state::save(&p, &c) {
+                            Ok(()) => tracing::info!(path = %p.display(), k = c.k, beta_deg = c.beta_deg, "calibration persisted"),
+                            Err(e) => tracing::error!(error = %e, "cannot persist the calibration"),
+                        });
+                    }
+                }
+            }
+        }
+    }
+    tracing::info!(stats = ?bridge.stats, dropped, "shutting down");
+    drop(sensor_rx);
+    for s in sensors {
+        s.task.abort();
+    }
+    let _ = tokio::time::timeout(Duration::from_secs(2), link.join).await;
+    Ok(bridge.stats)
+}
