@@ -99,6 +99,12 @@ pub struct Received {
     pub msg: AnyMessage,
 }
 
+impl Received {
+    pub fn msg_id(&self) -> u32 {
+        self.msg.message_id()
+    }
+}
+
 #[derive(Default)]
 struct Shared {
     received: Vec<Received>,
