@@ -12,7 +12,7 @@
 //! [dvl]                # sensors::serial::SerialConfig (path, baud, protocol, mounting, …)
 //! [heading]            # same, optional when mavlink.attitude_heading = "always"
 //! [outputs.gps_input]  # link::config::OutputsConfig …
-//! [recorder]           # dir
+//! [recorder]           # record::RecorderConfig (enabled, dir, rotation, disk budget)
 //! ```
 
 use crate::link::config::{AttitudeHeading, MavlinkConfig, OutputsConfig};
@@ -22,14 +22,8 @@ use crate::sensors::serial::SerialConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// `[recorder]`: kept for the recorder (implemented separately).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RecorderConfig {
-    pub enabled: bool,
-    /// Directory for the tlog files.
-    pub dir: Option<PathBuf>,
-}
+/// `[recorder]`: the flight recorder (`record::RecorderConfig`; on by default).
+pub use crate::record::RecorderConfig;
 
 /// The whole configuration file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -117,10 +111,8 @@ impl Config {
                 cfg.state_file = Some(base.join(s));
             }
         }
-        if let Some(d) = &cfg.recorder.dir {
-            if d.is_relative() {
-                cfg.recorder.dir = Some(base.join(d));
-            }
+        if cfg.recorder.dir.is_relative() {
+            cfg.recorder.dir = base.join(&cfg.recorder.dir);
         }
         cfg.validate(true).map_err(|(key, reason)| ConfigError::Invalid { file, key, reason })?;
         Ok(cfg)
@@ -172,9 +164,7 @@ impl Config {
                 }
             }
         }
-        if self.recorder.enabled && self.recorder.dir.is_none() {
-            return Err(("recorder.dir".into(), "required when recorder.enabled = true".into()));
-        }
+        self.recorder.validate()?;
         Ok(url)
     }
 }

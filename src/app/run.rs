@@ -320,6 +320,11 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     }
     drop(sensor_tx);
 
+    // Flight recorder (record::RunRecorder): every sample, autopilot frame
+    // and injected message; the bridge is fed the samples as recorded.
+    let mut rec = crate::record::RunRecorder::start(&cfg.recorder, clock(), cfg.mavlink.system_id, cfg.mavlink.component_id)
+        .map_err(|e| anyhow::anyhow!("recorder: {e}"))?;
+
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut dropped: u64 = 0;
@@ -328,26 +333,32 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         tokio::select! {
             _ = shutdown.changed() => break,
             d = sensor_rx.recv() => match d {
-                Some(d) => bridge.on_sensor(d, &mut actions),
+                Some(d) => bridge.on_sensor(rec.sensor(d), &mut actions),
                 None => anyhow::bail!("all sensor tasks ended"),
             },
             ev = link.events.recv() => match ev {
-                Some(ev) => bridge.on_link(ev, &mut actions),
+                Some(ev) => {
+                    rec.link_event(&ev);
+                    bridge.on_link(ev, &mut actions)
+                }
                 None => anyhow::bail!("the MAVLink link task ended"),
             },
             _ = status.tick() => bridge.on_status_tick(&mut actions),
         }
         for a in actions.drain(..) {
             match a {
-                Action::Send(m) => match link.outgoing.try_send(m) {
-                    Ok(()) => bridge.stats.messages_out += 1,
-                    Err(_) => {
-                        dropped += 1;
-                        if dropped.is_power_of_two() {
-                            tracing::warn!(dropped, "link queue full: output dropped");
+                Action::Send(m) => {
+                    rec.outgoing(clock(), &m);
+                    match link.outgoing.try_send(m) {
+                        Ok(()) => bridge.stats.messages_out += 1,
+                        Err(_) => {
+                            dropped += 1;
+                            if dropped.is_power_of_two() {
+                                tracing::warn!(dropped, "link queue full: output dropped");
+                            }
                         }
                     }
-                },
+                }
                 Action::PersistCalibration(c) => {
                     if let Some(p) = cfg.state_file.clone() {
                         tokio::task::spawn_blocking(move || match state::save(&p, &c) {
@@ -358,8 +369,13 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 }
             }
         }
+        rec.watch(bridge.navigator());
     }
     tracing::info!(stats = ?bridge.stats, dropped, "shutting down");
+    match rec.close().await {
+        Ok(s) => tracing::info!(records = s.writer.records, files = s.writer.files_opened, dropped = s.dropped, "flight recorder closed"),
+        Err(e) => tracing::error!(error = %e, "flight recorder: cannot close the log"),
+    }
     drop(sensor_rx);
     for s in sensors {
         s.task.abort();

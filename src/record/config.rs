@@ -35,13 +35,25 @@ impl Default for RecorderConfig {
 }
 
 impl RecorderConfig {
-    /// Check values that cannot work.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Check values that cannot work: `Err((dotted key, reason))`.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if self.dir.as_os_str().is_empty() {
+            return Err(("recorder.dir".into(), "empty path".into()));
+        }
         if self.max_file_bytes < 1024 {
-            return Err("recorder.max_file_bytes must be at least 1024".into());
+            return Err((
+                "recorder.max_file_bytes".into(),
+                format!("{} is below the minimum of 1024", self.max_file_bytes),
+            ));
         }
         if self.max_total_bytes < self.max_file_bytes {
-            return Err("recorder.max_total_bytes must be at least recorder.max_file_bytes".into());
+            return Err((
+                "recorder.max_total_bytes".into(),
+                format!(
+                    "{} is smaller than recorder.max_file_bytes ({})",
+                    self.max_total_bytes, self.max_file_bytes
+                ),
+            ));
         }
         Ok(())
     }

@@ -10,6 +10,7 @@
 
 pub mod config;
 pub mod frame;
+pub mod live;
 pub mod navlog;
 pub mod raw_capture;
 pub mod reader;
@@ -20,6 +21,7 @@ pub mod time;
 pub mod writer;
 
 pub use config::RecorderConfig;
+pub use live::RunRecorder;
 pub use navlog::{NavLog, RecordSink};
 pub use reader::{ReadStats, Record, RecordRef, TlogReader};
 pub use recorder::{Recorder, RecorderHandle, RecorderSummary};

@@ -54,7 +54,7 @@ impl Recorder {
             });
         }
         cfg.validate()
-            .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
+            .map_err(|(k, r)| io::Error::new(io::ErrorKind::InvalidInput, format!("{k}: {r}")))?;
         let raw_capture = cfg.raw_capture;
         let writer = TlogWriter::new(cfg)?;
         let (tx, rx) = mpsc::sync_channel(QUEUE_LEN);

@@ -4,8 +4,8 @@
 //! samples with the `[mavlink]` configuration (GPS instance, depth source,
 //! water density).
 //!
-//! `ATTITUDE` headings are not fed: a heading the live loop uses is recorded
-//! as `RECKON_HEADING_RAW` (see `record::NavLog`) and replayed from there.
+//! `ATTITUDE` headings are returned as `Input::Heading`; the replay applies
+//! the bridge's `mavlink.attitude_heading` rule to them.
 
 use crate::link::config::MavlinkConfig;
 use crate::link::dialect::AnyMessage;
@@ -26,7 +26,7 @@ impl AutopilotDecoder {
     /// sender as the autopilot instead of finding it from its HEARTBEAT.
     pub fn new(mavlink: MavlinkConfig, reckon: (u8, u8), fixed: Option<(u8, u8)>) -> Self {
         let protocol = LinkProtocol::new(ProtocolConfig {
-            system_id: mavlink.system_id.or(Some(reckon.0)),
+            system_id: mavlink.system_id,
             component_id: reckon.1,
             heartbeat_period_us: 1_000_000,
             stream_interval_us: 200_000,
@@ -66,6 +66,7 @@ impl AutopilotDecoder {
             .into_iter()
             .filter_map(|s| match s {
                 AutopilotSample::Input(i) => Some(i),
+                AutopilotSample::AttitudeHeading(h) => Some(Input::Heading(h)),
                 _ => None,
             })
             .collect()

@@ -13,6 +13,7 @@
 pub mod autopilot;
 pub mod output;
 
+use crate::link::config::AttitudeHeading;
 use crate::nav::{CalibrationState, NavConfig, NavEvent, NavSolution, Navigator};
 use crate::record::navlog::nav_status_of;
 use crate::record::reckon_msgs::{
@@ -227,16 +228,24 @@ pub struct Replayer<'a> {
     nav: Navigator,
     time_map: TimeMap,
     reckon: (u8, u8),
+    /// Match reckon's frames on the component id only (its system id is the
+    /// vehicle's, learned live, so it may change during a log).
+    reckon_any_system: bool,
     autopilot: autopilot::AutopilotDecoder,
+    attitude_heading: crate::link::config::AttitudeHeading,
+    last_serial_heading_us: Option<u64>,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
-    pending_cal: VecDeque<CalibrationMsg>,
+    recent_cal: VecDeque<CalibrationMsg>,
     distance_before_reset_m: f64,
     last_track_us: Option<u64>,
     hook: Option<EventHook<'a>>,
 }
 
 const RECENT: usize = 512;
+/// Same as the live bridge's: a serial heading younger than this suppresses
+/// the ATTITUDE fallback.
+const SERIAL_HEADING_FRESH_US: u64 = 1_000_000;
 
 impl<'a> Replayer<'a> {
     pub fn new(opts: &ReplayOptions, scan: LogScan) -> Result<Self, ReplayError> {
@@ -249,14 +258,17 @@ impl<'a> Replayer<'a> {
             nav,
             time_map: scan.time_map,
             reckon,
+            reckon_any_system: opts.reckon.is_none(),
             autopilot,
+            attitude_heading: opts.mavlink.attitude_heading,
+            last_serial_heading_us: None,
             report: ReplayReport {
                 time_map: Some(scan.time_map),
                 time_map_exact: true,
                 ..Default::default()
             },
             recent: VecDeque::with_capacity(RECENT),
-            pending_cal: VecDeque::new(),
+            recent_cal: VecDeque::new(),
             distance_before_reset_m: 0.0,
             last_track_us: None,
             hook: None,
@@ -276,8 +288,9 @@ impl<'a> Replayer<'a> {
     pub fn push_record(&mut self, rec: &RecordRef) {
         self.report.records += 1;
         let h = rec.header;
-        let from = (h.sys_id, h.comp_id);
-        if from == self.reckon {
+        let ours =
+            h.comp_id == self.reckon.1 && (self.reckon_any_system || h.sys_id == self.reckon.0);
+        if ours {
             if let Some(m) = ReckonMsg::decode(h.msg_id, rec.payload()) {
                 match m {
                     ReckonMsg::DvlRaw(s) => {
@@ -287,8 +300,13 @@ impl<'a> Replayer<'a> {
                     }
                     ReckonMsg::HeadingRaw(s) => {
                         self.check_offset(rec.time_unix_us, s.time_us);
-                        self.report.inputs.heading += 1;
-                        self.feed(&Input::Heading(s));
+                        // As the live bridge: the serial heading is not used
+                        // when ATTITUDE is the heading source.
+                        self.last_serial_heading_us = Some(s.time_us);
+                        if self.attitude_heading != AttitudeHeading::Always {
+                            self.report.inputs.heading += 1;
+                            self.feed(&Input::Heading(s));
+                        }
                     }
                     ReckonMsg::NavStatus(n) => self.compare_status(&n),
                     ReckonMsg::Calibration(c) => self.compare_calibration(&c),
@@ -301,7 +319,25 @@ impl<'a> Replayer<'a> {
         }
         if !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
             let t = self.time_map.host_us(rec.time_unix_us);
-            let inputs = self.autopilot.decode(t, &h, rec.payload());
+            let mut inputs = self.autopilot.decode(t, &h, rec.payload());
+            // ATTITUDE as heading, by the live bridge's rule.
+            if let Some(att) = inputs.iter().position(|i| matches!(i, Input::Heading(_))) {
+                let Input::Heading(hd) = inputs[att] else {
+                    unreachable!()
+                };
+                let use_it = match self.attitude_heading {
+                    AttitudeHeading::Off => false,
+                    AttitudeHeading::Always => true,
+                    AttitudeHeading::Fallback => self.last_serial_heading_us.map_or(true, |l| {
+                        hd.time_us.saturating_sub(l) > SERIAL_HEADING_FRESH_US
+                    }),
+                };
+                if use_it {
+                    self.report.inputs.heading += 1;
+                } else {
+                    inputs.remove(att);
+                }
+            }
             if inputs.is_empty() {
                 self.report.other_frames += 1;
             }
@@ -402,7 +438,7 @@ impl<'a> Replayer<'a> {
                 adopted,
                 reason,
             } => {
-                self.pending_cal
+                self.recent_cal
                     .push_back(CalibrationMsg::new(*time_us, estimate, *adopted));
                 self.report.calibration.push(CalibrationPoint {
                     time_us: *time_us,
@@ -454,16 +490,23 @@ impl<'a> Replayer<'a> {
 
     fn compare_calibration(&mut self, c: &CalibrationMsg) {
         self.report.determinism.calibration_recorded += 1;
-        match self.pending_cal.pop_front() {
-            Some(mine) if mine == *c => self.report.determinism.calibration_matched += 1,
-            other => {
-                self.report.determinism.calibration_mismatched += 1;
-                self.mismatch(format!(
-                    "RECKON_CALIBRATION at {}: recorded {c:?}, replayed {other:?}",
-                    c.time_us
-                ));
-            }
+        // Matched by content among the recent replayed events (the live run
+        // may record one event more than once: sent and watched).
+        if self.recent_cal.iter().rev().any(|m| m == c) {
+            self.report.determinism.calibration_matched += 1;
+            return;
         }
+        let other = self
+            .recent_cal
+            .iter()
+            .rev()
+            .find(|m| m.time_us == c.time_us)
+            .copied();
+        self.report.determinism.calibration_mismatched += 1;
+        self.mismatch(format!(
+            "RECKON_CALIBRATION at {}: recorded {c:?}, replayed {other:?}",
+            c.time_us
+        ));
     }
 
     /// Close the replay.
