@@ -1,0 +1,329 @@
+//! Interoperability of reckon's tlogs with real pymavlink (2.4.50), using
+//! bindings that pymavlink's own generator makes from `dialects/reckon.xml`:
+//! pymavlink reads reckon's tlogs, reckon replays a tlog pymavlink wrote
+//! (MAVProxy-style, interleaved with unrelated traffic), and a pymavlink
+//! "autopilot" talks to a live `reckon run` whose recording is then
+//! replayed and must reproduce what the live run said.
+//!
+//! These tests FAIL (never skip) when pymavlink is missing: see
+//! `tests/python/requirements.txt` and `$RECKON_PYTHON`.
+
+mod common;
+use common::{hehdt, require_pymavlink, wrz, PtyDevice};
+use reckon::link::config::MavlinkConfig;
+use reckon::nav::NavConfig;
+use reckon::record::synth::{live_run, Mission};
+use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
+use reckon::replay::{replay_file, ReplayOptions};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn py_tlog(cmd: &str, tlog: &Path) -> serde_json::Value {
+    let py = require_pymavlink();
+    let out = Command::new(&py)
+        .arg(root().join("tests/python/rec_tlog.py"))
+        .arg(cmd)
+        .arg(root().join("dialects/reckon.xml"))
+        .arg(tlog)
+        .output()
+        .expect("run python");
+    assert!(
+        out.status.success(),
+        "rec_tlog.py {cmd} failed ({}):\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+/// Message counts by name, as reckon's reader sees a tlog.
+fn reckon_counts(tlog: &Path) -> BTreeMap<String, u64> {
+    use mavlink::Message;
+    let mut counts = BTreeMap::new();
+    let mut r = TlogReader::open(tlog).unwrap();
+    while let Some(rec) = r.next_record().unwrap() {
+        let name = reckon::link::dialect::AnyMessage::default_message_from_id(rec.header.msg_id)
+            .map(|m| m.message_name().to_string())
+            .unwrap_or_else(|| format!("UNKNOWN_{}", rec.header.msg_id));
+        *counts.entry(name).or_insert(0) += 1;
+    }
+    counts
+}
+
+#[test]
+fn pymavlink_reads_reckon_tlogs_with_the_dialect() {
+    let d = tempfile::tempdir().unwrap();
+    let w = TlogWriter::new(RecorderConfig {
+        dir: d.path().to_path_buf(),
+        ..Default::default()
+    })
+    .unwrap();
+    let (_events, w) = live_run(
+        &Mission::default(),
+        NavConfig::default(),
+        MavlinkConfig::default(),
+        w,
+    );
+    let path = w.current_path().unwrap().to_path_buf();
+    w.close().unwrap();
+
+    let py = py_tlog("read", &path);
+    assert_eq!(py["bad"], 0, "pymavlink found bad data: {py}");
+    let mine = reckon_counts(&path);
+    for name in [
+        "RECKON_DVL_RAW",
+        "RECKON_HEADING_RAW",
+        "RECKON_NAV_STATUS",
+        "RECKON_CALIBRATION",
+        "GPS_RAW_INT",
+        "HEARTBEAT",
+        "SCALED_PRESSURE2",
+    ] {
+        let n = mine.get(name).copied().unwrap_or(0);
+        assert!(n > 0, "{name} missing from the tlog");
+        assert_eq!(
+            py["counts"][name].as_u64(),
+            Some(n),
+            "{name}: pymavlink {} vs reckon {n}",
+            py["counts"][name]
+        );
+    }
+    // Field values and timestamps agree.
+    let mut r = TlogReader::open(&path).unwrap();
+    let (t_first, dvl) = loop {
+        let rec = r.next_record().unwrap().unwrap();
+        if rec.header.msg_id == reckon::record::reckon_msgs::RECKON_DVL_RAW_ID {
+            let Some(reckon::record::reckon_msgs::ReckonMsg::DvlRaw(s)) =
+                reckon::record::reckon_msgs::ReckonMsg::decode(rec.header.msg_id, rec.payload())
+            else {
+                panic!()
+            };
+            break (rec.time_unix_us, s);
+        }
+    };
+    let fd = &py["first_dvl"];
+    assert_eq!(fd["time_usec"].as_u64(), Some(dvl.time_us));
+    assert_eq!(fd["vx"].as_f64(), Some(dvl.velocity_frd_m_s[0]));
+    assert_eq!(fd["vy"].as_f64(), Some(dvl.velocity_frd_m_s[1]));
+    assert_eq!(fd["valid"], 1);
+    let first_ts = py["first_timestamp"].as_f64().unwrap();
+    assert!(
+        first_ts * 1e6 <= t_first as f64 + 1.0,
+        "pymavlink timestamps are the tlog's"
+    );
+}
+
+#[test]
+fn reckon_replays_a_tlog_written_by_pymavlink_with_foreign_traffic() {
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("mavproxy.tlog");
+    let written = py_tlog("write", &path);
+    let report = replay_file(&path, &ReplayOptions::default(), None, |_, _| {}).unwrap();
+    assert_eq!(report.reader.corrupt, 0, "{:?}", report.reader);
+    assert_eq!(
+        report.reader.unverified,
+        written["unknown"].as_u64().unwrap(),
+        "unknown-dialect frames are skipped whole"
+    );
+    assert_eq!(report.inputs.dvl, written["dvl"].as_u64().unwrap());
+    assert_eq!(report.inputs.heading, written["heading"].as_u64().unwrap());
+    // Only our vehicle's GPS, never the other vehicle's (system 2).
+    assert_eq!(report.inputs.gps, written["gps_ours"].as_u64().unwrap());
+    assert!(report.inputs.depth > 0);
+    // MAVProxy's timestamps are not reckon's: the time map is approximate.
+    assert!(!report.time_map_exact);
+    assert!(
+        report.time_map_max_deviation_us < 5_000,
+        "{}",
+        report.time_map_max_deviation_us
+    );
+    assert!(report.solutions > 1000);
+    assert_eq!(report.surfacings.len(), 2, "{:?}", report.surfacings);
+    let err = report.surfacings[1].dr_error_m.unwrap();
+    assert!(err < 10.0, "DR error at resurfacing {err} m");
+    assert!(
+        (report.distance_m - 1.5 * 300.0).abs() < 100.0,
+        "{}",
+        report.distance_m
+    );
+}
+
+fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn find_tlog(dir: &Path) -> Option<PathBuf> {
+    std::fs::read_dir(dir)
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "tlog"))
+}
+
+#[test]
+fn live_reckon_run_with_a_pymavlink_autopilot_records_a_replayable_log() {
+    let py = require_pymavlink();
+    let d = tempfile::tempdir().unwrap();
+    let port = free_udp_port();
+    let (mut dvl, mut hdg) = (PtyDevice::new(), PtyDevice::new());
+    let config = d.path().join("reckon.toml");
+    std::fs::write(
+        &config,
+        format!(
+            r#"
+[mavlink]
+url = "udpout:127.0.0.1:{port}"
+stream_hz = 5.0
+reconnect_max_s = 1.0
+[nav.surfacing]
+dwell_s = 2.0
+[nav.calibration]
+min_baseline_m = 15.0
+[dvl]
+path = "{dvl}"
+protocol = "wl-serial"
+[heading]
+path = "{hdg}"
+protocol = "nmea"
+[outputs.gps_input]
+enabled = true
+gps_id = 1
+fix3_max_sigma_m = 5.0
+[recorder]
+dir = "logs"
+"#,
+            dvl = dvl.slave_path.display(),
+            hdg = hdg.slave_path.display()
+        ),
+    )
+    .unwrap();
+    const DURATION_S: f64 = 44.0;
+    let ap_json = d.path().join("autopilot.json");
+    let mut autopilot = Command::new(&py)
+        .arg(root().join("tests/python/rec_autopilot.py"))
+        .arg(root().join("dialects/reckon.xml"))
+        .arg(port.to_string())
+        .arg(DURATION_S.to_string())
+        .arg(&ap_json)
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    // Let pymavlink bind (mavgen takes a moment); reckon retries anyway.
+    std::thread::sleep(Duration::from_millis(300));
+    let log_path = d.path().join("reckon.log");
+    let mut reckon = Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .args(["--log", "info", "run", "--config"])
+        .arg(&config)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log_path).unwrap())
+        .spawn()
+        .unwrap();
+    // Sensors: DVL 5 Hz forward at 1.5/k m/s, heading 30° at 10 Hz, paced by the clock.
+    let t0 = Instant::now();
+    let mut i = 0u64;
+    while t0.elapsed().as_secs_f64() < DURATION_S - 1.0 {
+        let t = i as f64 * 0.1;
+        if let Some(w) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
+            std::thread::sleep(w); // pacing the simulated sensors
+        }
+        hdg.send(hehdt(30.0).as_bytes());
+        if i % 2 == 0 {
+            dvl.send(
+                wrz(
+                    [1.5 / 1.02, 0.0, 0.0],
+                    true,
+                    8.0,
+                    1_797_300_000_000_000 + (t * 1e6) as u64,
+                )
+                .as_bytes(),
+            );
+        }
+        i += 1;
+    }
+    let st = autopilot.wait().unwrap();
+    assert!(st.success(), "rec_autopilot.py failed");
+    // SIGTERM: reckon shuts down cleanly and closes the log.
+    let pid = nix::unistd::Pid::from_raw(reckon.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while reckon.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "reckon did not stop");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();
+
+    // What the pymavlink autopilot received from reckon.
+    let ap: serde_json::Value = serde_json::from_slice(&std::fs::read(&ap_json).unwrap()).unwrap();
+    let rx = &ap["received"];
+    assert!(
+        rx["HEARTBEAT"].as_u64().unwrap_or(0) >= 10,
+        "{ap}\n{log_text}"
+    );
+    assert!(
+        rx["GPS_INPUT"].as_u64().unwrap_or(0) > 10,
+        "{ap}\n{log_text}"
+    );
+    assert!(
+        rx["RECKON_NAV_STATUS"].as_u64().unwrap_or(0) > 5,
+        "{ap}\n{log_text}"
+    );
+    assert_eq!(rx.get("BAD_DATA"), None, "{ap}");
+
+    // The recording: pymavlink reads it, reckon replays it and reproduces it.
+    let tlog =
+        find_tlog(&d.path().join("logs")).unwrap_or_else(|| panic!("no tlog recorded\n{log_text}"));
+    let pyr = py_tlog("read", &tlog);
+    assert_eq!(pyr["bad"], 0);
+    let mine = reckon_counts(&tlog);
+    for name in [
+        "RECKON_DVL_RAW",
+        "RECKON_HEADING_RAW",
+        "GPS_RAW_INT",
+        "GPS_INPUT",
+        "RECKON_NAV_STATUS",
+    ] {
+        assert!(
+            mine.get(name).copied().unwrap_or(0) > 0,
+            "{name} not recorded: {mine:?}"
+        );
+        assert_eq!(
+            pyr["counts"][name].as_u64(),
+            mine.get(name).copied(),
+            "{name}"
+        );
+    }
+    let opts = {
+        let (nav, mavlink) = reckon::replay::load_config(&config).unwrap();
+        ReplayOptions {
+            nav,
+            mavlink,
+            ..Default::default()
+        }
+    };
+    let report = replay_file(&tlog, &opts, None, |_, _| {}).unwrap();
+    let det = &report.determinism;
+    assert!(report.time_map_exact, "a reckon tlog maps time exactly");
+    assert!(
+        report.inputs.dvl > 100 && report.inputs.gps > 50,
+        "{:?}",
+        report.inputs
+    );
+    assert!(det.nav_status_recorded > 5, "{det:?}");
+    assert!(
+        det.identical(),
+        "replay differs from the live run: {det:?}\n{log_text}"
+    );
+    assert!(!report.surfacings.is_empty(), "origin set from the GPS");
+}
