@@ -295,3 +295,84 @@ impl RecorderHandle {
             .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "recorder stopped"))?
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::frame::build_v2;
+    use crate::record::raw_capture::read_capture;
+    use crate::record::writer::list_logs;
+    use crate::record::TlogReader;
+
+    fn hb(seq: u8) -> Vec<u8> {
+        build_v2(seq, 1, 1, 0, 50, &[0, 0, 0, 0, 12, 3, 81, 4, 3])
+    }
+
+    #[tokio::test]
+    async fn records_in_order_captures_raw_bytes_and_closes() {
+        let d = tempfile::tempdir().unwrap();
+        let cfg = RecorderConfig {
+            dir: d.path().to_path_buf(),
+            raw_capture: true,
+            ..Default::default()
+        };
+        let h = Recorder::spawn(cfg).unwrap();
+        let t0 = 1_797_113_734_000_000;
+        for i in 0..5000u64 {
+            assert!(h.record(t0 + i, &hb(i as u8)));
+            if i % 1000 == 0 {
+                assert!(h.capture_raw("/dev/ttyUSB0", t0 + i, b"wrz,0.1,0.2\n"));
+            }
+        }
+        h.flush().await;
+        let summary = h.clone().flush_and_close().await.unwrap();
+        assert_eq!(summary.writer.records, 5000);
+        assert_eq!(summary.dropped, 0);
+        // After close every record is refused and counted.
+        assert!(!h.record(t0, &hb(0)));
+        assert_eq!(h.dropped(), 1);
+        let logs = list_logs(d.path()).unwrap();
+        let tlog = logs
+            .iter()
+            .find(|(p, _)| p.extension().unwrap() == "tlog")
+            .unwrap();
+        let n = TlogReader::open(&tlog.0).unwrap().count();
+        assert_eq!(n, 5000);
+        let raw = logs
+            .iter()
+            .find(|(p, _)| p.to_string_lossy().ends_with("dev_ttyUSB0.raw"))
+            .unwrap();
+        let (chunks, truncated) = read_capture(&raw.0).unwrap();
+        assert_eq!(chunks.len(), 5);
+        assert_eq!(chunks[0], (t0, b"wrz,0.1,0.2\n".to_vec()));
+        assert!(!truncated);
+        // A capture cut mid-chunk keeps its whole chunks.
+        let bytes = std::fs::read(&raw.0).unwrap();
+        std::fs::write(&raw.0, &bytes[..bytes.len() - 3]).unwrap();
+        let (chunks, truncated) = read_capture(&raw.0).unwrap();
+        assert_eq!((chunks.len(), truncated), (4, true));
+    }
+
+    #[test]
+    fn disabled_and_invalid_configurations() {
+        let h = Recorder::spawn(RecorderConfig {
+            enabled: false,
+            ..Default::default()
+        })
+        .unwrap();
+        assert!(!h.is_enabled());
+        assert!(!h.record(1, &hb(0)));
+        assert_eq!(h.close_blocking().unwrap().writer.records, 0);
+        let d = tempfile::tempdir().unwrap();
+        let bad = RecorderConfig {
+            dir: d.path().to_path_buf(),
+            max_file_bytes: 10,
+            ..Default::default()
+        };
+        let e = Recorder::spawn(bad).err().unwrap();
+        assert!(e.to_string().contains("recorder.max_file_bytes"), "{e}");
+        let cfg: RecorderConfig = toml::from_str("dir = \"x\"\nmax_file_bytes = 4096").unwrap();
+        assert!(cfg.enabled && cfg.max_file_bytes == 4096);
+        assert!(toml::from_str::<RecorderConfig>("bogus = 1").is_err());
+    }
+}
