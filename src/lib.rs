@@ -9,9 +9,9 @@ pub mod cli;
 pub mod geo;
 pub mod link;
 pub mod nav;
-pub mod sample;
 pub mod record;
 pub mod replay;
+pub mod sample;
 pub mod sensors;
 #[path = "../sim/mod.rs"]
 pub mod sim;

@@ -132,11 +132,9 @@ impl RunRecorder {
             LinkEvent::Protocol {
                 event: ProtocolEvent::VehicleFound(v),
                 ..
-            } => {
-                if self.fixed_system_id.is_none() && v.system_id != self.system_id {
-                    self.system_id = v.system_id;
-                    self.relog();
-                }
+            } if self.fixed_system_id.is_none() && v.system_id != self.system_id => {
+                self.system_id = v.system_id;
+                self.relog();
             }
             _ => {}
         }

@@ -71,8 +71,11 @@ impl RawCaptureWriter {
     }
 }
 
+/// One chunk of a capture: (µs since the Unix epoch, bytes).
+pub type Chunk = (u64, Vec<u8>);
+
 /// Read a capture back: the chunks, and whether the file ended mid-chunk.
-pub fn read_capture(path: &Path) -> io::Result<(Vec<(u64, Vec<u8>)>, bool)> {
+pub fn read_capture(path: &Path) -> io::Result<(Vec<Chunk>, bool)> {
     let mut bytes = Vec::new();
     File::open(path)?.read_to_end(&mut bytes)?;
     let mut out = Vec::new();
