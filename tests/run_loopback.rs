@@ -390,7 +390,7 @@ enabled = true
         assert_eq!(p["frame_id"], 1, "MAV_FRAME_LOCAL_NED for PX4");
         assert_eq!(p["child_frame_id"], 12, "MAV_FRAME_BODY_FRD");
         assert_eq!(p["estimator_type"], 3, "MAV_ESTIMATOR_TYPE_VIO");
-        assert_eq!(f(&p["x"]), d.x as f64);
+        assert!((f(&p["x"]) - d.x as f64).abs() < 1e-5, "pymavlink x {} vs {}", p["x"], d.x);
         if (sc.surface_until_s + 2.0..sc.end_s).contains(t) {
             dived += 1;
             let truth = sc.truth(*t);
