@@ -22,8 +22,9 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("create OUT_DIR/dialect");
     let copy = dir.join("reckon.xml");
     std::fs::write(&copy, stripped).expect("write stripped reckon.xml");
-    let result = mavlink_bindgen::generate(mavlink_bindgen::XmlDefinitions::Files(vec![copy]), &out)
-        .unwrap_or_else(|e| panic!("mavlink-bindgen failed on dialects/reckon.xml: {e}"));
+    let result =
+        mavlink_bindgen::generate(mavlink_bindgen::XmlDefinitions::Files(vec![copy]), &out)
+            .unwrap_or_else(|e| panic!("mavlink-bindgen failed on dialects/reckon.xml: {e}"));
     let binding = result
         .bindings
         .iter()

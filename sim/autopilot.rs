@@ -145,7 +145,10 @@ fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 
 impl SimAutopilot {
     /// Bind `127.0.0.1:0` and start serving (needs a tokio runtime).
-    pub async fn start(cfg: SimAutopilotConfig, truth: impl Truth) -> std::io::Result<SimAutopilot> {
+    pub async fn start(
+        cfg: SimAutopilotConfig,
+        truth: impl Truth,
+    ) -> std::io::Result<SimAutopilot> {
         let shared = Arc::new(Mutex::new(Shared::default()));
         let notify = Arc::new(Notify::new());
         let (stop, stop_rx) = watch::channel(false);
@@ -162,7 +165,14 @@ impl SimAutopilot {
         };
         let engine = Engine::new(cfg.clone(), Box::new(truth), start);
         tokio::spawn(run(io, engine, shared.clone(), notify.clone(), stop_rx));
-        Ok(SimAutopilot { addr, transport: cfg.transport, shared, notify, stop, start })
+        Ok(SimAutopilot {
+            addr,
+            transport: cfg.transport,
+            shared,
+            notify,
+            stop,
+            start,
+        })
     }
 
     pub fn addr(&self) -> SocketAddr {
@@ -208,7 +218,11 @@ impl SimAutopilot {
     }
 
     /// Wait until `pred` holds over everything received, or time out.
-    pub async fn wait_for<F>(&self, timeout: Duration, mut pred: F) -> Result<Vec<Received>, Vec<Received>>
+    pub async fn wait_for<F>(
+        &self,
+        timeout: Duration,
+        mut pred: F,
+    ) -> Result<Vec<Received>, Vec<Received>>
     where
         F: FnMut(&[Received]) -> bool,
     {
@@ -248,15 +262,33 @@ impl Engine {
     fn new(cfg: SimAutopilotConfig, truth: Box<dyn Truth>, start: Instant) -> Self {
         let mut interval_s = HashMap::new();
         interval_s.insert(MSG_HEARTBEAT, 1.0);
-        for id in [MSG_SYSTEM_TIME, MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_GLOBAL_POSITION_INT, MSG_SCALED_PRESSURE2] {
+        for id in [
+            MSG_SYSTEM_TIME,
+            MSG_GPS_RAW_INT,
+            MSG_ATTITUDE,
+            MSG_GLOBAL_POSITION_INT,
+            MSG_SCALED_PRESSURE2,
+        ] {
             interval_s.insert(id, cfg.default_interval_s);
         }
         interval_s.insert(MSG_GPS_GLOBAL_ORIGIN, 1.0);
-        Engine { cfg, truth, start, boot_start: start, seq: 0, interval_s, next_due_s: HashMap::new() }
+        Engine {
+            cfg,
+            truth,
+            start,
+            boot_start: start,
+            seq: 0,
+            interval_s,
+            next_due_s: HashMap::new(),
+        }
     }
 
     fn frame(&mut self, msg: MavMessage) -> Vec<u8> {
-        let h = MavHeader { system_id: self.cfg.system_id as u32, component_id: 1, sequence: self.seq };
+        let h = MavHeader {
+            system_id: self.cfg.system_id as u32,
+            component_id: 1,
+            sequence: self.seq,
+        };
         self.seq = self.seq.wrapping_add(1);
         encode_v2(h, &AnyMessage::Apm(msg))
     }
@@ -265,7 +297,12 @@ impl Engine {
         self.boot_start.elapsed().as_millis() as u32
     }
 
-    fn message(&mut self, id: u32, s: &TruthState, origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>) -> Option<MavMessage> {
+    fn message(
+        &mut self,
+        id: u32,
+        s: &TruthState,
+        origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
+    ) -> Option<MavMessage> {
         let boot_ms = self.boot_ms();
         let surfaced = s.depth_m <= self.cfg.surface_depth_m;
         let e7 = |d: f64| (d * 1e7).round() as i32;
@@ -281,7 +318,10 @@ impl Engine {
                 system_status: apm::MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
             }),
-            MSG_SYSTEM_TIME => MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA { time_unix_usec: s.unix_time_us, time_boot_ms: boot_ms }),
+            MSG_SYSTEM_TIME => MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
+                time_unix_usec: s.unix_time_us,
+                time_boot_ms: boot_ms,
+            }),
             MSG_GPS_RAW_INT => MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
                 time_usec: s.unix_time_us,
                 lat: if surfaced { e7(s.lat_deg) } else { 0 },
@@ -291,7 +331,11 @@ impl Engine {
                 epv: u16::MAX,
                 vel: 0,
                 cog: 0,
-                fix_type: if surfaced { apm::GpsFixType::GPS_FIX_TYPE_3D_FIX } else { apm::GpsFixType::GPS_FIX_TYPE_NO_FIX },
+                fix_type: if surfaced {
+                    apm::GpsFixType::GPS_FIX_TYPE_3D_FIX
+                } else {
+                    apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
+                },
                 satellites_visible: if surfaced { 12 } else { 0 },
                 h_acc: if surfaced { 800 } else { 0 },
                 ..Default::default()
@@ -303,20 +347,24 @@ impl Engine {
                 yaw: crate::geo::wrap_pi(s.heading_deg.to_radians()) as f32,
                 ..Default::default()
             }),
-            MSG_GLOBAL_POSITION_INT => MavMessage::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
-                time_boot_ms: boot_ms,
-                lat: e7(s.lat_deg),
-                lon: e7(s.lon_deg),
-                alt: (-s.depth_m * 1000.0) as i32,
-                relative_alt: (-s.depth_m * 1000.0) as i32,
-                hdg: (crate::geo::wrap_360(s.heading_deg) * 100.0) as u16,
-                ..Default::default()
-            }),
+            MSG_GLOBAL_POSITION_INT => {
+                MavMessage::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
+                    time_boot_ms: boot_ms,
+                    lat: e7(s.lat_deg),
+                    lon: e7(s.lon_deg),
+                    alt: (-s.depth_m * 1000.0) as i32,
+                    relative_alt: (-s.depth_m * 1000.0) as i32,
+                    hdg: (crate::geo::wrap_360(s.heading_deg) * 100.0) as u16,
+                    ..Default::default()
+                })
+            }
             MSG_SCALED_PRESSURE2 => MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
                 time_boot_ms: boot_ms,
                 press_abs: (self.cfg.surface_pressure_hpa
-                    + self.cfg.water_density_kg_m3 * crate::link::inbound::G0_M_S2 * s.depth_m.max(0.0) / 100.0)
-                    as f32,
+                    + self.cfg.water_density_kg_m3
+                        * crate::link::inbound::G0_M_S2
+                        * s.depth_m.max(0.0)
+                        / 100.0) as f32,
                 press_diff: 0.0,
                 temperature: 1500,
                 temperature_press_diff: 0,
@@ -359,7 +407,12 @@ impl Engine {
     }
 
     /// Handle one frame from reckon; returns replies.
-    fn handle(&mut self, header: MavHeader, msg: AnyMessage, shared: &Mutex<Shared>) -> Vec<Vec<u8>> {
+    fn handle(
+        &mut self,
+        header: MavHeader,
+        msg: AnyMessage,
+        shared: &Mutex<Shared>,
+    ) -> Vec<Vec<u8>> {
         let time_s = self.start.elapsed().as_secs_f64();
         let mut replies = Vec::new();
         let mut g = lock(shared);
@@ -370,7 +423,7 @@ impl Engine {
                         let id = c.param1 as u32;
                         let iv = match c.param2 {
                             v if v < 0.0 => 0.0,
-                            v if v == 0.0 => self.cfg.default_interval_s,
+                            0.0 => self.cfg.default_interval_s,
                             v => v as f64 / 1e6,
                         };
                         self.interval_s.insert(id, iv);
@@ -401,7 +454,9 @@ impl Engine {
                         self.next_due_s.remove(&MSG_GPS_GLOBAL_ORIGIN);
                     }
                 }
-                MavMessage::GPS_INPUT(gi) if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 => {
+                MavMessage::GPS_INPUT(gi)
+                    if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
+                {
                     replies.push(MavMessage::GPS2_RAW(apm::GPS2_RAW_DATA {
                         time_usec: gi.time_usec,
                         lat: gi.lat,
@@ -418,13 +473,23 @@ impl Engine {
                 _ => {}
             }
         }
-        g.received.push(Received { time_s, header, msg });
+        g.received.push(Received {
+            time_s,
+            header,
+            msg,
+        });
         drop(g);
         replies.into_iter().map(|m| self.frame(m)).collect()
     }
 }
 
-async fn run(io: Io, mut engine: Engine, shared: Arc<Mutex<Shared>>, notify: Arc<Notify>, mut stop: watch::Receiver<bool>) {
+async fn run(
+    io: Io,
+    mut engine: Engine,
+    shared: Arc<Mutex<Shared>>,
+    notify: Arc<Notify>,
+    mut stop: watch::Receiver<bool>,
+) {
     let mut tick = tokio::time::interval(Duration::from_millis(10));
     let mut buf = vec![0u8; 65536];
     match io {
@@ -486,5 +551,8 @@ async fn run(io: Io, mut engine: Engine, shared: Arc<Mutex<Shared>>, notify: Arc
 
 /// Count of received messages with this id.
 pub fn count(received: &[Received], msg_id: u32) -> usize {
-    received.iter().filter(|r| r.msg.message_id() == msg_id).count()
+    received
+        .iter()
+        .filter(|r| r.msg.message_id() == msg_id)
+        .count()
 }

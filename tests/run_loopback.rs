@@ -14,7 +14,9 @@ use common::*;
 use reckon::geo::{EllipsoidName, GeoPoint};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{reckon as rk, AnyMessage};
-use reckon::sim::autopilot::{Flavour, Received, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
+use reckon::sim::autopilot::{
+    Flavour, Received, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState,
+};
 use std::io::Read;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -41,11 +43,19 @@ struct Scenario {
 
 impl Scenario {
     fn truth(&self, t: f64) -> TruthState {
-        let p = EllipsoidName::Wgs84.ellipsoid().direct(GeoPoint::from_degrees(LAT0, LON0), HEADING_DEG, SPEED_M_S * t);
+        let p = EllipsoidName::Wgs84.ellipsoid().direct(
+            GeoPoint::from_degrees(LAT0, LON0),
+            HEADING_DEG,
+            SPEED_M_S * t,
+        );
         TruthState {
             lat_deg: p.lat_deg(),
             lon_deg: p.lon_deg(),
-            depth_m: if t < self.surface_until_s { 0.0 } else { DIVE_DEPTH_M },
+            depth_m: if t < self.surface_until_s {
+                0.0
+            } else {
+                DIVE_DEPTH_M
+            },
             heading_deg: HEADING_DEG,
             roll_deg: 0.0,
             pitch_deg: 0.0,
@@ -58,7 +68,13 @@ impl Scenario {
 }
 
 /// Writes the DVL (5 Hz) and heading (10 Hz) sentences, paced by the truth clock.
-fn spawn_sensors(sc: Scenario, t0: Instant, mut dvl: PtyDevice, mut hdg: PtyDevice, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
+fn spawn_sensors(
+    sc: Scenario,
+    t0: Instant,
+    mut dvl: PtyDevice,
+    mut hdg: PtyDevice,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let mut i = 0u64;
         while !stop.load(Ordering::Relaxed) {
@@ -72,7 +88,11 @@ fn spawn_sensors(sc: Scenario, t0: Instant, mut dvl: PtyDevice, mut hdg: PtyDevi
             hdg.send(hehdt(HEADING_DEG).as_bytes());
             if i % 2 == 0 {
                 let lock = sc.bottom_lock(t);
-                let v = if lock { [SPEED_M_S / K_TRUE, 0.0, 0.0] } else { [0.0; 3] };
+                let v = if lock {
+                    [SPEED_M_S / K_TRUE, 0.0, 0.0]
+                } else {
+                    [0.0; 3]
+                };
                 let alt = if lock { 10.0 } else { -1.0 };
                 dvl.send(wrz(v, lock, alt, UNIX0_US + (t * 1e6) as u64).as_bytes());
             }
@@ -116,7 +136,11 @@ impl Reckon {
                 let log = self.log_text();
                 return (st, log);
             }
-            assert!(Instant::now() < deadline, "reckon did not exit after SIGTERM:\n{}", self.log_text());
+            assert!(
+                Instant::now() < deadline,
+                "reckon did not exit after SIGTERM:\n{}",
+                self.log_text()
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -140,7 +164,10 @@ fn typed<T: Clone>(rx: &[Received], f: impl Fn(&MavMessage) -> Option<T>) -> Vec
 
 fn ne_error_m(lat: f64, lon: f64, truth: &TruthState) -> f64 {
     let e = EllipsoidName::Wgs84.ellipsoid();
-    e.distance_m(GeoPoint::from_degrees(lat, lon), GeoPoint::from_degrees(truth.lat_deg, truth.lon_deg))
+    e.distance_m(
+        GeoPoint::from_degrees(lat, lon),
+        GeoPoint::from_degrees(truth.lat_deg, truth.lon_deg),
+    )
 }
 
 fn f(v: &serde_json::Value) -> f64 {
@@ -150,10 +177,19 @@ fn f(v: &serde_json::Value) -> f64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn ardusub_gps_input_end_to_end() {
     require_pymavlink();
-    let sc = Scenario { surface_until_s: 16.0, lock_lost_from_s: 26.0, end_s: 29.5 };
+    let sc = Scenario {
+        surface_until_s: 16.0,
+        lock_lost_from_s: 26.0,
+        end_s: 29.5,
+    };
     let t0 = Instant::now();
     let sim = SimAutopilot::start(
-        SimAutopilotConfig { flavour: Flavour::ArduSub, transport: SimTransport::Udp, default_interval_s: 0.1, ..Default::default() },
+        SimAutopilotConfig {
+            flavour: Flavour::ArduSub,
+            transport: SimTransport::Udp,
+            default_interval_s: 0.1,
+            ..Default::default()
+        },
         move |_t: f64| sc.truth(t0.elapsed().as_secs_f64()),
     )
     .await
@@ -202,35 +238,56 @@ enabled = true
     // Synchronise on what the autopilot sees: a GPS_INPUT after the end of the scenario.
     let end = sc.end_s;
     let waited = sim
-        .wait_for(Duration::from_secs(50), |rx| rx.iter().any(|r| r.time_s >= end && r.msg_id() == 232))
+        .wait_for(Duration::from_secs(50), |rx| {
+            rx.iter().any(|r| r.time_s >= end && r.msg_id() == 232)
+        })
         .await;
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
     writer.join().unwrap();
-    let rx = waited.unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
-    assert!(status.success(), "reckon exited with {status} after SIGTERM:\n{log}");
+    let rx = waited
+        .unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
+    assert!(
+        status.success(),
+        "reckon exited with {status} after SIGTERM:\n{log}"
+    );
 
     // Everything reckon sent decodes with pymavlink, reckon's own messages included.
     let py = pymavlink_decode(&sim.raw_bytes());
     let summary = of_type(&py, "_SUMMARY");
     assert_eq!(summary[0]["bad"], 0, "pymavlink found bad data");
-    assert_eq!(py.len() - 1, rx.len(), "pymavlink and reckon's decoder disagree on the frame count");
+    assert_eq!(
+        py.len() - 1,
+        rx.len(),
+        "pymavlink and reckon's decoder disagree on the frame count"
+    );
 
     // HEARTBEAT: an onboard controller with the vehicle's system id, component 191.
     let hb = of_type(&py, "HEARTBEAT");
     assert!(hb.len() >= 20, "{} heartbeats in ~30 s", hb.len());
-    assert!(hb.iter().all(|h| h["type"] == 18 && h["autopilot"] == 8 && h["_sysid"] == 1 && h["_compid"] == 191));
+    assert!(hb.iter().all(|h| h["type"] == 18
+        && h["autopilot"] == 8
+        && h["_sysid"] == 1
+        && h["_compid"] == 191));
     // Streams requested with MAV_CMD_SET_MESSAGE_INTERVAL (511) at 10 Hz.
     let cmds = of_type(&py, "COMMAND_LONG");
     for id in [24.0, 137.0, 2.0] {
-        assert!(cmds.iter().any(|c| c["command"] == 511 && f(&c["param1"]) == id && f(&c["param2"]) == 100_000.0), "stream {id} not requested");
+        assert!(
+            cmds.iter().any(|c| c["command"] == 511
+                && f(&c["param1"]) == id
+                && f(&c["param2"]) == 100_000.0),
+            "stream {id} not requested"
+        );
     }
     // SET_GPS_GLOBAL_ORIGIN once, at the first surface fix.
     let origins = of_type(&py, "SET_GPS_GLOBAL_ORIGIN");
     assert_eq!(origins.len(), 1, "origin must be set exactly once per boot");
     let o_lat = f(&origins[0]["latitude"]) * 1e-7;
     let o_lon = f(&origins[0]["longitude"]) * 1e-7;
-    assert!(ne_error_m(o_lat, o_lon, &sc.truth(0.0)) < 20.0, "origin {o_lat} {o_lon}");
+    assert!(
+        ne_error_m(o_lat, o_lon, &sc.truth(0.0)) < 20.0,
+        "origin {o_lat} {o_lon}"
+    );
     assert_eq!(origins[0]["target_system"], 1);
     assert_eq!(sim.origin_attempts_refused(), 0);
 
@@ -249,28 +306,56 @@ enabled = true
         assert_eq!(p["gps_id"], 1);
         assert_eq!(p["time_week"], 2399, "GPS week of 2026-01-01");
         let want_ms = WEEK0_MS + t * 1000.0;
-        assert!((f(&p["time_week_ms"]) - want_ms).abs() < 1500.0, "week ms {} vs {want_ms}", p["time_week_ms"]);
+        assert!(
+            (f(&p["time_week_ms"]) - want_ms).abs() < 1500.0,
+            "week ms {} vs {want_ms}",
+            p["time_week_ms"]
+        );
         let truth = sc.truth(*t);
         if (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t) {
             dived += 1;
             let err = ne_error_m(f(&p["lat"]) * 1e-7, f(&p["lon"]) * 1e-7, &truth);
             assert!(err < 3.0, "t={t:.1}: DR error {err:.2} m");
             assert_eq!(p["fix_type"], 3, "t={t:.1}: {p}");
-            assert_eq!(p["ignore_flags"], 4, "only VDOP ignored while bottom-locked: {p}");
-            assert!((f(&p["alt"]) + DIVE_DEPTH_M).abs() < 0.2, "alt {} for depth {DIVE_DEPTH_M}", p["alt"]);
-            assert!((f(&p["yaw"]) - HEADING_DEG * 100.0).abs() <= 5.0, "yaw {}", p["yaw"]);
+            assert_eq!(
+                p["ignore_flags"], 4,
+                "only VDOP ignored while bottom-locked: {p}"
+            );
+            assert!(
+                (f(&p["alt"]) + DIVE_DEPTH_M).abs() < 0.2,
+                "alt {} for depth {DIVE_DEPTH_M}",
+                p["alt"]
+            );
+            assert!(
+                (f(&p["yaw"]) - HEADING_DEG * 100.0).abs() <= 5.0,
+                "yaw {}",
+                p["yaw"]
+            );
             let (vn, ve) = (f(&p["vn"]), f(&p["ve"]));
-            assert!((vn - SPEED_M_S * HEADING_DEG.to_radians().cos()).abs() < 0.1, "vn {vn}");
-            assert!((ve - SPEED_M_S * HEADING_DEG.to_radians().sin()).abs() < 0.1, "ve {ve}");
+            assert!(
+                (vn - SPEED_M_S * HEADING_DEG.to_radians().cos()).abs() < 0.1,
+                "vn {vn}"
+            );
+            assert!(
+                (ve - SPEED_M_S * HEADING_DEG.to_radians().sin()).abs() < 0.1,
+                "ve {ve}"
+            );
             let acc = f(&p["horiz_accuracy"]);
             assert!(acc > 0.0 && acc < 5.0, "horiz_accuracy {acc}");
         }
         if (sc.lock_lost_from_s + 0.8..sc.end_s).contains(t) {
             lost += 1;
             let flags = p["ignore_flags"].as_u64().unwrap();
-            assert_eq!(flags & (8 | 16 | 32), 8 | 16 | 32, "velocity must be ignored without bottom lock: {p}");
+            assert_eq!(
+                flags & (8 | 16 | 32),
+                8 | 16 | 32,
+                "velocity must be ignored without bottom lock: {p}"
+            );
             assert_eq!((f(&p["vn"]), f(&p["ve"]), f(&p["vd"])), (0.0, 0.0, 0.0));
-            assert!(p["fix_type"].as_u64().unwrap() <= 2, "fix must degrade without bottom lock: {p}");
+            assert!(
+                p["fix_type"].as_u64().unwrap() <= 2,
+                "fix must degrade without bottom lock: {p}"
+            );
         }
     }
     assert!(dived > 20 && lost > 5, "dived {dived}, lost {lost}");
@@ -281,45 +366,91 @@ enabled = true
         _ => None,
     });
     assert_eq!(vpd.len(), of_type(&py, "VISION_POSITION_DELTA").len());
-    let locked: Vec<_> = vpd.iter().filter(|(t, _)| (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t)).collect();
+    let locked: Vec<_> = vpd
+        .iter()
+        .filter(|(t, _)| (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t))
+        .collect();
     assert!(locked.len() > 20);
     for (_, d) in &locked {
         let dt = d.time_delta_usec as f64 * 1e-6;
-        assert!((d.position_delta[0] as f64 - SPEED_M_S * dt).abs() < 0.2 * SPEED_M_S * dt + 0.02, "{d:?}");
+        assert!(
+            (d.position_delta[0] as f64 - SPEED_M_S * dt).abs() < 0.2 * SPEED_M_S * dt + 0.02,
+            "{d:?}"
+        );
         assert!((d.position_delta[1] as f64).abs() < 0.05, "{d:?}");
         assert!(d.confidence > 50.0, "{d:?}");
     }
-    let after = vpd.iter().filter(|(t, _)| *t >= sc.lock_lost_from_s + 0.8).count();
+    let after = vpd
+        .iter()
+        .filter(|(t, _)| *t >= sc.lock_lost_from_s + 0.8)
+        .count();
     assert_eq!(after, 0, "VISION_POSITION_DELTA sent without bottom lock");
 
     // Announcements: surfacing, calibration, bottom lock loss.
-    let texts: Vec<String> = of_type(&py, "STATUSTEXT").iter().map(|s| s["text"].as_str().unwrap_or("").to_string()).collect();
-    for want in ["surfaced with a good GPS fix", "submerged", "cal adopted", "bottom lock lost"] {
-        assert!(texts.iter().any(|t| t.contains(want)), "no STATUSTEXT with {want:?} in {texts:?}\n{log}");
+    let texts: Vec<String> = of_type(&py, "STATUSTEXT")
+        .iter()
+        .map(|s| s["text"].as_str().unwrap_or("").to_string())
+        .collect();
+    for want in [
+        "surfaced with a good GPS fix",
+        "submerged",
+        "cal adopted",
+        "bottom lock lost",
+    ] {
+        assert!(
+            texts.iter().any(|t| t.contains(want)),
+            "no STATUSTEXT with {want:?} in {texts:?}\n{log}"
+        );
     }
-    let k_values: Vec<f64> = of_type(&py, "NAMED_VALUE_FLOAT").iter().filter(|n| n["name"] == "DR_K").map(|n| f(&n["value"])).collect();
+    let k_values: Vec<f64> = of_type(&py, "NAMED_VALUE_FLOAT")
+        .iter()
+        .filter(|n| n["name"] == "DR_K")
+        .map(|n| f(&n["value"]))
+        .collect();
     assert!(!k_values.is_empty(), "no DR_K");
     assert!((k_values[0] - K_TRUE).abs() < 0.02, "DR_K {k_values:?}");
     // reckon's own dialect, decoded by pymavlink-generated bindings.
     let status = of_type(&py, "RECKON_NAV_STATUS");
-    assert!(status.iter().any(|s| s["surface_state"] == 1 && s["bottom_lock"] == 1), "no submerged RECKON_NAV_STATUS");
+    assert!(
+        status
+            .iter()
+            .any(|s| s["surface_state"] == 1 && s["bottom_lock"] == 1),
+        "no submerged RECKON_NAV_STATUS"
+    );
     let cal = of_type(&py, "RECKON_CALIBRATION");
-    assert!(cal.iter().any(|c| c["adopted"] == 1 && (f(&c["k"]) - K_TRUE).abs() < 0.02));
+    assert!(cal
+        .iter()
+        .any(|c| c["adopted"] == 1 && (f(&c["k"]) - K_TRUE).abs() < 0.02));
     // The GPS2_RAW echo of our own fix never became truth: the only origin reset is the surface one.
     assert!(rx.iter().all(|r| !matches!(r.msg, AnyMessage::Reckon(rk::MavMessage::RECKON_NAV_STATUS(ref s)) if s.reset_counter > 1)));
 
     // Calibration persisted (atomic JSON) for the next start.
-    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("state.json")).expect("state file")).unwrap();
-    assert!((f(&state["calibration"]["k"]) - K_TRUE).abs() < 0.02, "{state}");
+    let state: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("state.json")).expect("state file"),
+    )
+    .unwrap();
+    assert!(
+        (f(&state["calibration"]["k"]) - K_TRUE).abs() < 0.02,
+        "{state}"
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn px4_odometry_end_to_end() {
     require_pymavlink();
-    let sc = Scenario { surface_until_s: 10.0, lock_lost_from_s: f64::INFINITY, end_s: 17.0 };
+    let sc = Scenario {
+        surface_until_s: 10.0,
+        lock_lost_from_s: f64::INFINITY,
+        end_s: 17.0,
+    };
     let t0 = Instant::now();
     let sim = SimAutopilot::start(
-        SimAutopilotConfig { flavour: Flavour::Px4, transport: SimTransport::Tcp, default_interval_s: 0.1, ..Default::default() },
+        SimAutopilotConfig {
+            flavour: Flavour::Px4,
+            transport: SimTransport::Tcp,
+            default_interval_s: 0.1,
+            ..Default::default()
+        },
         move |_t: f64| sc.truth(t0.elapsed().as_secs_f64()),
     )
     .await
@@ -363,20 +494,33 @@ enabled = true
     let writer = spawn_sensors(sc, t0, dvl, hdg, stop.clone());
     let end = sc.end_s;
     let waited = sim
-        .wait_for(Duration::from_secs(40), |rx| rx.iter().any(|r| r.time_s >= end && r.msg_id() == 331))
+        .wait_for(Duration::from_secs(40), |rx| {
+            rx.iter().any(|r| r.time_s >= end && r.msg_id() == 331)
+        })
         .await;
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
     writer.join().unwrap();
-    let rx = waited.unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
+    let rx = waited
+        .unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
     assert!(status.success(), "{status}:\n{log}");
 
     let py = pymavlink_decode(&sim.raw_bytes());
     assert_eq!(of_type(&py, "_SUMMARY")[0]["bad"], 0);
-    assert!(of_type(&py, "GPS_INPUT").is_empty(), "PX4 configuration must not send GPS_INPUT");
-    assert!(of_type(&py, "HEARTBEAT").iter().all(|h| h["_compid"] == 197 && h["type"] == 18));
-    let origin = sim.ekf_origin().expect("SET_GPS_GLOBAL_ORIGIN accepted by the simulated PX4");
-    let o = GeoPoint::from_degrees(origin.latitude as f64 * 1e-7, origin.longitude as f64 * 1e-7);
+    assert!(
+        of_type(&py, "GPS_INPUT").is_empty(),
+        "PX4 configuration must not send GPS_INPUT"
+    );
+    assert!(of_type(&py, "HEARTBEAT")
+        .iter()
+        .all(|h| h["_compid"] == 197 && h["type"] == 18));
+    let origin = sim
+        .ekf_origin()
+        .expect("SET_GPS_GLOBAL_ORIGIN accepted by the simulated PX4");
+    let o = GeoPoint::from_degrees(
+        origin.latitude as f64 * 1e-7,
+        origin.longitude as f64 * 1e-7,
+    );
 
     let odo = typed(&rx, |m| match m {
         MavMessage::ODOMETRY(d) => Some(d.clone()),
@@ -390,22 +534,42 @@ enabled = true
         assert_eq!(p["frame_id"], 1, "MAV_FRAME_LOCAL_NED for PX4");
         assert_eq!(p["child_frame_id"], 12, "MAV_FRAME_BODY_FRD");
         assert_eq!(p["estimator_type"], 3, "MAV_ESTIMATOR_TYPE_VIO");
-        assert!((f(&p["x"]) - d.x as f64).abs() < 1e-5, "pymavlink x {} vs {}", p["x"], d.x);
+        assert!(
+            (f(&p["x"]) - d.x as f64).abs() < 1e-5,
+            "pymavlink x {} vs {}",
+            p["x"],
+            d.x
+        );
         if (sc.surface_until_s + 2.0..sc.end_s).contains(t) {
             dived += 1;
             let truth = sc.truth(*t);
             // The ODOMETRY pose is NED metres from the EKF origin reckon set.
-            let (n, east) = e.local_ne_m(o, GeoPoint::from_degrees(truth.lat_deg, truth.lon_deg)).unwrap();
+            let (n, east) = e
+                .local_ne_m(o, GeoPoint::from_degrees(truth.lat_deg, truth.lon_deg))
+                .unwrap();
             let err = (f(&p["x"]) - n).hypot(f(&p["y"]) - east);
-            assert!(err < 3.0, "t={t:.1}: ODOMETRY ({}, {}) vs truth ({n:.1}, {east:.1})", p["x"], p["y"]);
+            assert!(
+                err < 3.0,
+                "t={t:.1}: ODOMETRY ({}, {}) vs truth ({n:.1}, {east:.1})",
+                p["x"],
+                p["y"]
+            );
             assert!((f(&p["z"]) - DIVE_DEPTH_M).abs() < 0.2, "z {}", p["z"]);
-            assert!((f(&p["vx"]) - SPEED_M_S).abs() < 0.1 && f(&p["vy"]).abs() < 0.1, "body velocity {p}");
+            assert!(
+                (f(&p["vx"]) - SPEED_M_S).abs() < 0.1 && f(&p["vy"]).abs() < 0.1,
+                "body velocity {p}"
+            );
             let cov = p["pose_covariance"].as_array().unwrap();
             assert!(f(&cov[0]) > 0.0 && f(&cov[6]) == f(&cov[0]));
             assert!(p["quality"].as_i64().unwrap() > 0);
             let q: Vec<f64> = p["q"].as_array().unwrap().iter().map(f).collect();
-            let yaw = (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
-            assert!((yaw.to_degrees() - HEADING_DEG).abs() < 0.5, "yaw {}", yaw.to_degrees());
+            let yaw =
+                (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
+            assert!(
+                (yaw.to_degrees() - HEADING_DEG).abs() < 0.5,
+                "yaw {}",
+                yaw.to_degrees()
+            );
         }
     }
     assert!(dived > 10, "{dived} ODOMETRY while dived");
@@ -415,26 +579,62 @@ enabled = true
         .filter(|(_, (t, _))| *t > sc.surface_until_s)
         .map(|(p, _)| p["reset_counter"].as_u64().unwrap())
         .collect();
-    assert_eq!(rc.len(), 1, "reset_counter must not change during the dive: {rc:?}");
+    assert_eq!(
+        rc.len(),
+        1,
+        "reset_counter must not change during the dive: {rc:?}"
+    );
 }
 
 #[test]
 fn reckon_dialect_decodes_in_pymavlink() {
     // Rust encodes each reckon message; pymavlink-generated bindings decode it.
-    let h = mavlink::MavHeader { system_id: 1, component_id: 191, sequence: 0 };
+    let h = mavlink::MavHeader {
+        system_id: 1,
+        component_id: 191,
+        sequence: 0,
+    };
     let mut bytes = Vec::new();
     let msgs = [
-        AnyMessage::Reckon(rk::MavMessage::RECKON_DVL_RAW(rk::RECKON_DVL_RAW_DATA { time_usec: 77, vx: 0.5, vy: -0.25, vz: 0.125, fom: 0.01, altitude: 7.5, valid: 1 })),
-        AnyMessage::Reckon(rk::MavMessage::RECKON_HEADING_RAW(rk::RECKON_HEADING_RAW_DATA { time_usec: 78, heading: 359.5, roll: 1.5, pitch: -2.5, valid: 1 })),
-        AnyMessage::Reckon(rk::MavMessage::RECKON_CALIBRATION(rk::RECKON_CALIBRATION_DATA { time_usec: 79, k: 1.25, beta: -0.5, k_sigma: 0.125, beta_sigma: 0.25, baselines: 12, adopted: 1 })),
-        AnyMessage::Reckon(rk::MavMessage::RECKON_NAV_STATUS(rk::RECKON_NAV_STATUS_DATA {
-            time_usec: 80,
-            horizontal_sigma: 2.5,
-            distance: 1234.5,
-            surface_state: rk::ReckonSurfaceState::RECKON_SURFACE_STATE_SURFACED_GOOD_FIX,
-            bottom_lock: 0,
-            reset_counter: 9,
+        AnyMessage::Reckon(rk::MavMessage::RECKON_DVL_RAW(rk::RECKON_DVL_RAW_DATA {
+            time_usec: 77,
+            vx: 0.5,
+            vy: -0.25,
+            vz: 0.125,
+            fom: 0.01,
+            altitude: 7.5,
+            valid: 1,
         })),
+        AnyMessage::Reckon(rk::MavMessage::RECKON_HEADING_RAW(
+            rk::RECKON_HEADING_RAW_DATA {
+                time_usec: 78,
+                heading: 359.5,
+                roll: 1.5,
+                pitch: -2.5,
+                valid: 1,
+            },
+        )),
+        AnyMessage::Reckon(rk::MavMessage::RECKON_CALIBRATION(
+            rk::RECKON_CALIBRATION_DATA {
+                time_usec: 79,
+                k: 1.25,
+                beta: -0.5,
+                k_sigma: 0.125,
+                beta_sigma: 0.25,
+                baselines: 12,
+                adopted: 1,
+            },
+        )),
+        AnyMessage::Reckon(rk::MavMessage::RECKON_NAV_STATUS(
+            rk::RECKON_NAV_STATUS_DATA {
+                time_usec: 80,
+                horizontal_sigma: 2.5,
+                distance: 1234.5,
+                surface_state: rk::ReckonSurfaceState::RECKON_SURFACE_STATE_SURFACED_GOOD_FIX,
+                bottom_lock: 0,
+                reset_counter: 9,
+            },
+        )),
         AnyMessage::Apm(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default())),
     ];
     for m in &msgs {
@@ -443,13 +643,43 @@ fn reckon_dialect_decodes_in_pymavlink() {
     let py = pymavlink_decode(&bytes);
     assert_eq!(of_type(&py, "_SUMMARY")[0]["bad"], 0);
     let dvl = &of_type(&py, "RECKON_DVL_RAW")[0];
-    assert_eq!((dvl["_id"].as_u64(), dvl["time_usec"].as_u64()), (Some(42900), Some(77)));
-    assert_eq!((f(&dvl["vx"]), f(&dvl["vy"]), f(&dvl["vz"]), f(&dvl["altitude"])), (0.5, -0.25, 0.125, 7.5));
+    assert_eq!(
+        (dvl["_id"].as_u64(), dvl["time_usec"].as_u64()),
+        (Some(42900), Some(77))
+    );
+    assert_eq!(
+        (
+            f(&dvl["vx"]),
+            f(&dvl["vy"]),
+            f(&dvl["vz"]),
+            f(&dvl["altitude"])
+        ),
+        (0.5, -0.25, 0.125, 7.5)
+    );
     let hd = &of_type(&py, "RECKON_HEADING_RAW")[0];
-    assert_eq!((hd["_id"].as_u64(), f(&hd["heading"]), f(&hd["pitch"])), (Some(42901), 359.5, -2.5));
+    assert_eq!(
+        (hd["_id"].as_u64(), f(&hd["heading"]), f(&hd["pitch"])),
+        (Some(42901), 359.5, -2.5)
+    );
     let cal = &of_type(&py, "RECKON_CALIBRATION")[0];
-    assert_eq!((cal["_id"].as_u64(), f(&cal["k"]), cal["baselines"].as_u64(), cal["adopted"].as_u64()), (Some(42902), 1.25, Some(12), Some(1)));
+    assert_eq!(
+        (
+            cal["_id"].as_u64(),
+            f(&cal["k"]),
+            cal["baselines"].as_u64(),
+            cal["adopted"].as_u64()
+        ),
+        (Some(42902), 1.25, Some(12), Some(1))
+    );
     let st = &of_type(&py, "RECKON_NAV_STATUS")[0];
-    assert_eq!((st["_id"].as_u64(), st["surface_state"].as_u64(), st["reset_counter"].as_u64(), f(&st["distance"])), (Some(42903), Some(3), Some(9), 1234.5));
+    assert_eq!(
+        (
+            st["_id"].as_u64(),
+            st["surface_state"].as_u64(),
+            st["reset_counter"].as_u64(),
+            f(&st["distance"])
+        ),
+        (Some(42903), Some(3), Some(9), 1234.5)
+    );
     assert_eq!(of_type(&py, "HEARTBEAT").len(), 1);
 }

@@ -63,7 +63,11 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     #[error("{file}: {key}: {reason}")]
-    Invalid { file: String, key: String, reason: String },
+    Invalid {
+        file: String,
+        key: String,
+        reason: String,
+    },
 }
 
 /// The dotted key at a byte offset of a TOML document: the enclosing
@@ -81,7 +85,10 @@ fn key_at(text: &str, offset: usize) -> String {
     let key = if line.starts_with('[') {
         None
     } else {
-        line.split('=').next().map(|k| k.trim().to_string()).filter(|k| !k.is_empty())
+        line.split('=')
+            .next()
+            .map(|k| k.trim().to_string())
+            .filter(|k| !k.is_empty())
     };
     match (table, key) {
         (Some(t), Some(k)) => format!("{t}.{k}"),
@@ -95,13 +102,21 @@ impl Config {
     /// Parse TOML text (`file` is only used in messages).
     pub fn from_toml(text: &str, file: &str) -> Result<Config, ConfigError> {
         toml::from_str::<Config>(text).map_err(|e| {
-            let key = e.span().map_or_else(|| "(top level)".to_string(), |s| key_at(text, s.start));
-            let line = e.span().map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+            let key = e
+                .span()
+                .map_or_else(|| "(top level)".to_string(), |s| key_at(text, s.start));
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
             let reason = match line {
                 Some(l) => format!("{} (line {l})", e.message()),
                 None => e.message().to_string(),
             };
-            ConfigError::Invalid { file: file.to_string(), key, reason }
+            ConfigError::Invalid {
+                file: file.to_string(),
+                key,
+                reason,
+            }
         })
     }
 
@@ -109,7 +124,10 @@ impl Config {
     /// (`state_file`, `recorder.dir`) are made relative to the file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: file.clone(),
+            source,
+        })?;
         let mut cfg = Config::from_toml(&text, &file)?;
         let base = path.parent().unwrap_or(Path::new("."));
         if let Some(s) = &cfg.state_file {
@@ -122,15 +140,20 @@ impl Config {
                 cfg.recorder.dir = Some(base.join(d));
             }
         }
-        cfg.validate(true).map_err(|(key, reason)| ConfigError::Invalid { file, key, reason })?;
+        cfg.validate(true)
+            .map_err(|(key, reason)| ConfigError::Invalid { file, key, reason })?;
         Ok(cfg)
     }
 
     /// Refuse values that cannot work. `check_devices`: serial ports must exist.
     pub fn validate(&self, check_devices: bool) -> Result<LinkUrl, (String, String)> {
         let url = self.mavlink.validate().map_err(|e| (e.key, e.reason))?;
-        self.outputs.validate(&self.mavlink).map_err(|e| (e.key, e.reason))?;
-        self.nav.validate().map_err(|e| (format!("nav.{}", e.key), e.reason))?;
+        self.outputs
+            .validate(&self.mavlink)
+            .map_err(|e| (e.key, e.reason))?;
+        self.nav
+            .validate()
+            .map_err(|e| (format!("nav.{}", e.key), e.reason))?;
         let mut ports = vec![("dvl", &self.dvl)];
         if let Some(h) = &self.heading {
             ports.push(("heading", h));
@@ -159,7 +182,10 @@ impl Config {
         }
         if let (LinkUrl::Serial { path, .. }, true) = (&url, check_devices) {
             if !Path::new(path).exists() {
-                return Err(("mavlink.url".into(), format!("serial port {path} does not exist")));
+                return Err((
+                    "mavlink.url".into(),
+                    format!("serial port {path} does not exist"),
+                ));
             }
         }
         if let Some(s) = &self.state_file {
@@ -168,12 +194,18 @@ impl Config {
             }
             if let Some(dir) = s.parent().filter(|d| !d.as_os_str().is_empty()) {
                 if check_devices && !dir.is_dir() {
-                    return Err(("state_file".into(), format!("directory {} does not exist", dir.display())));
+                    return Err((
+                        "state_file".into(),
+                        format!("directory {} does not exist", dir.display()),
+                    ));
                 }
             }
         }
         if self.recorder.enabled && self.recorder.dir.is_none() {
-            return Err(("recorder.dir".into(), "required when recorder.enabled = true".into()));
+            return Err((
+                "recorder.dir".into(),
+                "required when recorder.enabled = true".into(),
+            ));
         }
         Ok(url)
     }
@@ -265,12 +297,17 @@ gps_id = 1
             let p = entry.unwrap().path();
             if p.extension().is_some_and(|e| e == "toml") {
                 let text = std::fs::read_to_string(&p).unwrap();
-                let c = Config::from_toml(&text, &p.display().to_string()).unwrap_or_else(|e| panic!("{e}"));
+                let c = Config::from_toml(&text, &p.display().to_string())
+                    .unwrap_or_else(|e| panic!("{e}"));
                 // Device paths of examples point at real hardware: not checked here.
-                c.validate(false).unwrap_or_else(|(k, r)| panic!("{}: {k}: {r}", p.display()));
+                c.validate(false)
+                    .unwrap_or_else(|(k, r)| panic!("{}: {k}: {r}", p.display()));
                 n += 1;
             }
         }
-        assert!(n >= 3, "expected the three example configurations, found {n}");
+        assert!(
+            n >= 3,
+            "expected the three example configurations, found {n}"
+        );
     }
 }

@@ -23,7 +23,9 @@ use crate::link::inbound::{self, AutopilotSample};
 use crate::link::outbound::{self, AutopilotContext, Origin, Outputs};
 use crate::link::protocol::{ProtocolConfig, ProtocolEvent};
 use crate::link::task::{spawn_link, Clock, LinkEvent, LinkTaskConfig};
-use crate::nav::{CalibrationState, NavConfigError, NavEvent, NavSolution, Navigator, SurfaceState};
+use crate::nav::{
+    CalibrationState, NavConfigError, NavEvent, NavSolution, Navigator, SurfaceState,
+};
 use crate::sample::{Input, UtcSample};
 use crate::sensors::Decoded;
 use std::sync::Arc;
@@ -31,6 +33,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 
 /// What the navigator task must do after an input.
+#[allow(clippy::large_enum_variant)] // messages move by value; no allocation per message
 #[derive(Debug, Clone, PartialEq)]
 pub enum Action {
     Send(AnyMessage),
@@ -74,7 +77,10 @@ fn state_text(s: SurfaceState) -> &'static str {
 }
 
 impl Bridge {
-    pub fn new(cfg: &Config, persisted: Option<CalibrationState>) -> Result<Bridge, NavConfigError> {
+    pub fn new(
+        cfg: &Config,
+        persisted: Option<CalibrationState>,
+    ) -> Result<Bridge, NavConfigError> {
         let mut nav = Navigator::new(cfg.nav.clone())?;
         if let Some(c) = persisted {
             nav.set_calibration(c);
@@ -102,13 +108,20 @@ impl Bridge {
 
     fn text(&self, out: &mut Vec<Action>, severity: MavSeverity, text: String) {
         if self.announce.statustext {
-            out.push(Action::Send(outbound::statustext(severity, &format!("reckon: {text}"))));
+            out.push(Action::Send(outbound::statustext(
+                severity,
+                &format!("reckon: {text}"),
+            )));
         }
     }
 
     fn value(&self, out: &mut Vec<Action>, time_us: u64, name: &str, v: f64) {
         if self.announce.named_value_float {
-            out.push(Action::Send(outbound::named_value_float((time_us / 1000) as u32, name, v)));
+            out.push(Action::Send(outbound::named_value_float(
+                (time_us / 1000) as u32,
+                name,
+                v,
+            )));
         }
     }
 
@@ -128,11 +141,23 @@ impl Bridge {
             if sol.bottom_lock {
                 if self.last_bottom_lock.is_some() {
                     tracing::info!(time_us = sol.time_us, "DVL bottom lock regained");
-                    self.text(out, MavSeverity::MAV_SEVERITY_INFO, "DVL bottom lock regained".into());
+                    self.text(
+                        out,
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        "DVL bottom lock regained".into(),
+                    );
                 }
             } else {
-                tracing::warn!(time_us = sol.time_us, sigma_m = sol.horizontal_sigma_m, "DVL bottom lock lost: holding position, no velocity sent");
-                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, "DVL bottom lock lost".into());
+                tracing::warn!(
+                    time_us = sol.time_us,
+                    sigma_m = sol.horizontal_sigma_m,
+                    "DVL bottom lock lost: holding position, no velocity sent"
+                );
+                self.text(
+                    out,
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    "DVL bottom lock lost".into(),
+                );
             }
             self.last_bottom_lock = Some(sol.bottom_lock);
         }
@@ -147,28 +172,73 @@ impl Bridge {
             NavEvent::Solution(sol) => self.on_solution(&sol, out),
             NavEvent::SurfaceState { time_us, state } => {
                 tracing::info!(time_us, ?state, "surface state");
-                let sev = if state == SurfaceState::SurfacedGoodFix { MavSeverity::MAV_SEVERITY_NOTICE } else { MavSeverity::MAV_SEVERITY_INFO };
+                let sev = if state == SurfaceState::SurfacedGoodFix {
+                    MavSeverity::MAV_SEVERITY_NOTICE
+                } else {
+                    MavSeverity::MAV_SEVERITY_INFO
+                };
                 self.text(out, sev, state_text(state).into());
             }
-            NavEvent::OriginReset { time_us, lat_deg, lon_deg, reset_counter, dr_error_m, distance_m } => {
-                tracing::info!(time_us, lat_deg, lon_deg, reset_counter, ?dr_error_m, distance_m, "DR origin reset to the GPS fix");
+            NavEvent::OriginReset {
+                time_us,
+                lat_deg,
+                lon_deg,
+                reset_counter,
+                dr_error_m,
+                distance_m,
+            } => {
+                tracing::info!(
+                    time_us,
+                    lat_deg,
+                    lon_deg,
+                    reset_counter,
+                    ?dr_error_m,
+                    distance_m,
+                    "DR origin reset to the GPS fix"
+                );
                 match dr_error_m {
                     Some(e) => {
-                        self.text(out, MavSeverity::MAV_SEVERITY_NOTICE, format!("origin reset, DR error {e:.1} m over {distance_m:.0} m"));
+                        self.text(
+                            out,
+                            MavSeverity::MAV_SEVERITY_NOTICE,
+                            format!("origin reset, DR error {e:.1} m over {distance_m:.0} m"),
+                        );
                         self.value(out, time_us, "DR_ERR", e);
                     }
-                    None => self.text(out, MavSeverity::MAV_SEVERITY_NOTICE, format!("origin set {lat_deg:.6} {lon_deg:.6}")),
+                    None => self.text(
+                        out,
+                        MavSeverity::MAV_SEVERITY_NOTICE,
+                        format!("origin set {lat_deg:.6} {lon_deg:.6}"),
+                    ),
                 }
             }
-            NavEvent::Calibration { time_us, estimate, adopted, reason } => {
+            NavEvent::Calibration {
+                time_us,
+                estimate,
+                adopted,
+                reason,
+            } => {
                 tracing::info!(time_us, k = estimate.k, beta_deg = estimate.beta_deg, k_sigma = estimate.k_sigma, beta_sigma_deg = estimate.beta_sigma_deg, baselines = estimate.baselines, adopted, %reason, "calibration");
                 let verb = if adopted { "adopted" } else { "kept old" };
-                let sev = if adopted { MavSeverity::MAV_SEVERITY_NOTICE } else { MavSeverity::MAV_SEVERITY_INFO };
-                self.text(out, sev, format!("cal {verb} k={:.4} b={:.2}deg n={}", estimate.k, estimate.beta_deg, estimate.baselines));
+                let sev = if adopted {
+                    MavSeverity::MAV_SEVERITY_NOTICE
+                } else {
+                    MavSeverity::MAV_SEVERITY_INFO
+                };
+                self.text(
+                    out,
+                    sev,
+                    format!(
+                        "cal {verb} k={:.4} b={:.2}deg n={}",
+                        estimate.k, estimate.beta_deg, estimate.baselines
+                    ),
+                );
                 self.value(out, time_us, "DR_K", estimate.k);
                 self.value(out, time_us, "DR_BETA", estimate.beta_deg);
                 if self.announce.reckon_messages {
-                    out.push(Action::Send(outbound::reckon_calibration(time_us, &estimate, adopted)));
+                    out.push(Action::Send(outbound::reckon_calibration(
+                        time_us, &estimate, adopted,
+                    )));
                 }
                 if adopted {
                     out.push(Action::PersistCalibration(self.nav.calibration()));
@@ -212,7 +282,10 @@ impl Bridge {
                 }
                 ProtocolEvent::VehicleLost => tracing::warn!(time_us, "vehicle heartbeat lost"),
                 ProtocolEvent::VehicleRebooted => {
-                    tracing::warn!(time_us, "autopilot rebooted: streams requested again, origin may be set again");
+                    tracing::warn!(
+                        time_us,
+                        "autopilot rebooted: streams requested again, origin may be set again"
+                    );
                     self.outputs.on_reboot();
                 }
             },
@@ -225,19 +298,29 @@ impl Bridge {
                             let use_it = match self.mavlink.attitude_heading {
                                 AttitudeHeading::Off => false,
                                 AttitudeHeading::Always => true,
-                                AttitudeHeading::Fallback => self
-                                    .last_serial_heading_us
-                                    .is_none_or(|t| h.time_us.saturating_sub(t) > SERIAL_HEADING_FRESH_US),
+                                AttitudeHeading::Fallback => {
+                                    self.last_serial_heading_us.map_or(true, |t| {
+                                        h.time_us.saturating_sub(t) > SERIAL_HEADING_FRESH_US
+                                    })
+                                }
                             };
                             if use_it {
                                 self.push(&Input::Heading(h), out);
                             }
                         }
-                        AutopilotSample::EkfOrigin { lat_deg, lon_deg, alt_m } => {
+                        AutopilotSample::EkfOrigin {
+                            lat_deg,
+                            lon_deg,
+                            alt_m,
+                        } => {
                             if self.outputs.ekf_origin().is_none() {
                                 tracing::info!(lat_deg, lon_deg, alt_m, "autopilot EKF origin");
                             }
-                            self.outputs.on_ekf_origin(Origin { lat_deg, lon_deg, alt_m });
+                            self.outputs.on_ekf_origin(Origin {
+                                lat_deg,
+                                lon_deg,
+                                alt_m,
+                            });
                         }
                         AutopilotSample::CommandAck { command, result } => {
                             tracing::debug!(?command, ?result, "command ack");
@@ -250,7 +333,9 @@ impl Bridge {
 
     /// Once a second: status for the ground station.
     pub fn on_status_tick(&mut self, out: &mut Vec<Action>) {
-        let Some(sol) = self.nav.solution().copied() else { return };
+        let Some(sol) = self.nav.solution().copied() else {
+            return;
+        };
         self.value(out, sol.time_us, "DR_SIG", sol.horizontal_sigma_m);
         if self.announce.reckon_messages {
             out.push(Action::Send(outbound::reckon_nav_status(&sol)));
@@ -266,14 +351,18 @@ impl Bridge {
 }
 
 fn host_unix_us() -> Option<u64> {
-    let d = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).ok()?;
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .ok()?;
     // Before 2020 the host clock is not set (no RTC, no NTP yet).
-    (d.as_secs() > 1_577_836_800).then(|| d.as_micros() as u64)
+    (d.as_secs() > 1_577_836_800).then_some(d.as_micros() as u64)
 }
 
 /// Run the bridge until `shutdown` turns true.
 pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Result<BridgeStats> {
-    let url = cfg.validate(true).map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
+    let url = cfg
+        .validate(true)
+        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
     let start = Instant::now();
     let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
 
@@ -288,11 +377,21 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         None => None,
     };
     if let Some(c) = &persisted {
-        tracing::info!(k = c.k, beta_deg = c.beta_deg, k_sigma = c.k_sigma, beta_sigma_deg = c.beta_sigma_deg, baselines = c.baselines, "calibration restored from the state file");
+        tracing::info!(
+            k = c.k,
+            beta_deg = c.beta_deg,
+            k_sigma = c.k_sigma,
+            beta_sigma_deg = c.beta_sigma_deg,
+            baselines = c.baselines,
+            "calibration restored from the state file"
+        );
     }
     let mut bridge = Bridge::new(&cfg, persisted).map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(u) = host_unix_us() {
-        bridge.seed_utc(UtcSample { time_us: clock(), unix_time_us: u });
+        bridge.seed_utc(UtcSample {
+            time_us: clock(),
+            unix_time_us: u,
+        });
     }
 
     let mut link = spawn_link(
@@ -313,10 +412,20 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
     let mut sensors = Vec::new();
     let c = clock.clone();
-    sensors.push(crate::sensors::serial::spawn_serial(cfg.dvl.clone(), move || c(), sensor_tx.clone(), None));
+    sensors.push(crate::sensors::serial::spawn_serial(
+        cfg.dvl.clone(),
+        move || c(),
+        sensor_tx.clone(),
+        None,
+    ));
     if let Some(h) = &cfg.heading {
         let c = clock.clone();
-        sensors.push(crate::sensors::serial::spawn_serial(h.clone(), move || c(), sensor_tx.clone(), None));
+        sensors.push(crate::sensors::serial::spawn_serial(
+            h.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            None,
+        ));
     }
     drop(sensor_tx);
 
@@ -351,7 +460,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 Action::PersistCalibration(c) => {
                     if let Some(p) = cfg.state_file.clone() {
                         tokio::task::spawn_blocking(move || match state::save(&p, &c) {
-                            Ok(()) => tracing::info!(path = %p.display(), k = c.k, beta_deg = c.beta_deg, "calibration persisted"),
+                            Ok(()) => {
+                                tracing::info!(path = %p.display(), k = c.k, beta_deg = c.beta_deg, "calibration persisted")
+                            }
                             Err(e) => tracing::error!(error = %e, "cannot persist the calibration"),
                         });
                     }

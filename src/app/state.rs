@@ -35,24 +35,44 @@ pub fn load(path: &Path) -> Result<Option<CalibrationState>, StateError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(source) => return Err(StateError::Io { path: path.display().to_string(), source }),
+        Err(source) => {
+            return Err(StateError::Io {
+                path: path.display().to_string(),
+                source,
+            })
+        }
     };
-    let s: PersistedState = serde_json::from_str(&text)
-        .map_err(|e| StateError::Format { path: path.display().to_string(), reason: e.to_string() })?;
+    let s: PersistedState = serde_json::from_str(&text).map_err(|e| StateError::Format {
+        path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
     if s.version != VERSION {
-        return Err(StateError::Format { path: path.display().to_string(), reason: format!("version {} (expected {VERSION})", s.version) });
+        return Err(StateError::Format {
+            path: path.display().to_string(),
+            reason: format!("version {} (expected {VERSION})", s.version),
+        });
     }
     let c = s.calibration;
-    let ok = c.k.is_finite() && (0.5..=1.5).contains(&c.k) && c.beta_deg.is_finite() && c.k_sigma.is_finite() && c.beta_sigma_deg.is_finite();
+    let ok = c.k.is_finite()
+        && (0.5..=1.5).contains(&c.k)
+        && c.beta_deg.is_finite()
+        && c.k_sigma.is_finite()
+        && c.beta_sigma_deg.is_finite();
     if !ok {
-        return Err(StateError::Format { path: path.display().to_string(), reason: format!("implausible calibration {c:?}") });
+        return Err(StateError::Format {
+            path: path.display().to_string(),
+            reason: format!("implausible calibration {c:?}"),
+        });
     }
     Ok(Some(c))
 }
 
 /// Save the calibration atomically.
 pub fn save(path: &Path, calibration: &CalibrationState) -> Result<(), StateError> {
-    let io = |source| StateError::Io { path: path.display().to_string(), source };
+    let io = |source| StateError::Io {
+        path: path.display().to_string(),
+        source,
+    };
     let s = PersistedState {
         version: VERSION,
         calibration: *calibration,
@@ -61,7 +81,10 @@ pub fn save(path: &Path, calibration: &CalibrationState) -> Result<(), StateErro
             .map_or(0, |d| d.as_secs()),
     };
     let text = serde_json::to_string_pretty(&s).map_err(|e| io(std::io::Error::other(e)))?;
-    let file_name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "state".into());
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "state".into());
     let tmp = path.with_file_name(format!(".{file_name}.tmp.{}", std::process::id()));
     let mut f = std::fs::File::create(&tmp).map_err(io)?;
     f.write_all(text.as_bytes()).map_err(io)?;
@@ -77,7 +100,13 @@ mod tests {
     use super::*;
 
     fn cal() -> CalibrationState {
-        CalibrationState { k: 1.013, beta_deg: -1.25, k_sigma: 0.002, beta_sigma_deg: 0.1, baselines: 7 }
+        CalibrationState {
+            k: 1.013,
+            beta_deg: -1.25,
+            k_sigma: 0.002,
+            beta_sigma_deg: 0.1,
+            baselines: 7,
+        }
     }
 
     #[test]

@@ -13,7 +13,10 @@ pub struct ConfigValueError {
 }
 
 pub(crate) fn bad(key: &str, reason: impl Into<String>) -> ConfigValueError {
-    ConfigValueError { key: key.to_string(), reason: reason.into() }
+    ConfigValueError {
+        key: key.to_string(),
+        reason: reason.into(),
+    }
 }
 
 /// Where the vehicle's depth comes from.
@@ -95,7 +98,8 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigValueError> {
 
 impl MavlinkConfig {
     pub fn validate(&self) -> Result<crate::link::url::LinkUrl, ConfigValueError> {
-        let url = crate::link::url::LinkUrl::parse(&self.url).map_err(|e| bad("mavlink.url", e.to_string()))?;
+        let url = crate::link::url::LinkUrl::parse(&self.url)
+            .map_err(|e| bad("mavlink.url", e.to_string()))?;
         if self.system_id == Some(0) {
             return Err(bad("mavlink.system_id", "0 is the broadcast id"));
         }
@@ -106,18 +110,27 @@ impl MavlinkConfig {
         positive("mavlink.stream_hz", self.stream_hz)?;
         positive("mavlink.reconnect_max_s", self.reconnect_max_s)?;
         if self.gps_instance > 1 {
-            return Err(bad("mavlink.gps_instance", "only 0 (GPS_RAW_INT) and 1 (GPS2_RAW) are readable"));
+            return Err(bad(
+                "mavlink.gps_instance",
+                "only 0 (GPS_RAW_INT) and 1 (GPS2_RAW) are readable",
+            ));
         }
         if !(800.0..=1200.0).contains(&self.surface_pressure_hpa) {
             return Err(bad(
                 "mavlink.surface_pressure_hpa",
-                format!("{} hPa is not an atmospheric pressure (800..1200)", self.surface_pressure_hpa),
+                format!(
+                    "{} hPa is not an atmospheric pressure (800..1200)",
+                    self.surface_pressure_hpa
+                ),
             ));
         }
         if !(950.0..=1100.0).contains(&self.water_density_kg_m3) {
             return Err(bad(
                 "mavlink.water_density_kg_m3",
-                format!("{} kg/m³ is not water (950..1100)", self.water_density_kg_m3),
+                format!(
+                    "{} kg/m³ is not water (950..1100)",
+                    self.water_density_kg_m3
+                ),
             ));
         }
         Ok(url)
@@ -182,7 +195,11 @@ pub struct VisionDeltaConfig {
 
 impl Default for VisionDeltaConfig {
     fn default() -> Self {
-        VisionDeltaConfig { enabled: false, verr_min_m_s: 0.1, verr_max_m_s: 0.9 }
+        VisionDeltaConfig {
+            enabled: false,
+            verr_min_m_s: 0.1,
+            verr_max_m_s: 0.9,
+        }
     }
 }
 
@@ -206,7 +223,10 @@ pub struct OdometryConfig {
 
 impl Default for OdometryConfig {
     fn default() -> Self {
-        OdometryConfig { enabled: false, flavour: OdometryFlavour::Px4 }
+        OdometryConfig {
+            enabled: false,
+            flavour: OdometryFlavour::Px4,
+        }
     }
 }
 
@@ -245,7 +265,11 @@ pub struct AnnounceConfig {
 
 impl Default for AnnounceConfig {
     fn default() -> Self {
-        AnnounceConfig { statustext: true, named_value_float: true, reckon_messages: true }
+        AnnounceConfig {
+            statustext: true,
+            named_value_float: true,
+            reckon_messages: true,
+        }
     }
 }
 
@@ -266,10 +290,16 @@ pub struct OutputsConfig {
 
 fn lat_lon(key: &str, lat: f64, lon: f64) -> Result<(), ConfigValueError> {
     if !(lat.is_finite() && (-90.0..=90.0).contains(&lat)) {
-        return Err(bad(&format!("{key}.lat_deg"), format!("{lat} is not a latitude")));
+        return Err(bad(
+            &format!("{key}.lat_deg"),
+            format!("{lat} is not a latitude"),
+        ));
     }
     if !(lon.is_finite() && (-180.0..=180.0).contains(&lon)) {
-        return Err(bad(&format!("{key}.lon_deg"), format!("{lon} is not a longitude")));
+        return Err(bad(
+            &format!("{key}.lon_deg"),
+            format!("{lon} is not a longitude"),
+        ));
     }
     Ok(())
 }
@@ -288,7 +318,10 @@ impl OutputsConfig {
         let g = &self.gps_input;
         if g.enabled {
             if g.gps_id > 1 {
-                return Err(bad("outputs.gps_input.gps_id", "ArduPilot has GPS instances 0 and 1"));
+                return Err(bad(
+                    "outputs.gps_input.gps_id",
+                    "ArduPilot has GPS instances 0 and 1",
+                ));
             }
             if g.gps_id == mavlink.gps_instance {
                 return Err(bad(
@@ -301,7 +334,10 @@ impl OutputsConfig {
             }
             positive("outputs.gps_input.rate_hz", g.rate_hz)?;
             positive("outputs.gps_input.fix3_max_sigma_m", g.fix3_max_sigma_m)?;
-            positive("outputs.gps_input.vertical_accuracy_m", g.vertical_accuracy_m)?;
+            positive(
+                "outputs.gps_input.vertical_accuracy_m",
+                g.vertical_accuracy_m,
+            )?;
             if !(g.fix2_max_sigma_m.is_finite() && g.fix2_max_sigma_m >= g.fix3_max_sigma_m) {
                 return Err(bad(
                     "outputs.gps_input.fix2_max_sigma_m",
@@ -311,7 +347,10 @@ impl OutputsConfig {
         }
         let v = &self.vision_position_delta;
         if !(v.verr_min_m_s.is_finite() && v.verr_min_m_s >= 0.0) {
-            return Err(bad("outputs.vision_position_delta.verr_min_m_s", "must be ≥ 0"));
+            return Err(bad(
+                "outputs.vision_position_delta.verr_min_m_s",
+                "must be ≥ 0",
+            ));
         }
         if !(v.verr_max_m_s.is_finite() && v.verr_max_m_s > v.verr_min_m_s) {
             return Err(bad(

@@ -15,6 +15,9 @@ pub use mavlink::dialects::ardupilotmega as apm;
 
 /// One message of either dialect. Connections, the tlog reader and tests
 /// all use this single enum.
+// ardupilotmega's enum is large by design (mavlink's own choice); boxing it
+// would add an allocation per frame.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum AnyMessage {
     Apm(apm::MavMessage),
@@ -138,7 +141,10 @@ mod tests {
     fn reckon_ids_collide_with_nothing_in_ardupilotmega() {
         for id in RECKON_IDS {
             assert!(is_reckon_id(id));
-            assert!(apm::MavMessage::default_message_from_id(id).is_none(), "{id} is taken");
+            assert!(
+                apm::MavMessage::default_message_from_id(id).is_none(),
+                "{id} is taken"
+            );
         }
         // And the generated module has exactly these.
         for id in 0..=70_000u32 {
@@ -186,10 +192,17 @@ mod tests {
         ];
         let mut stream = Vec::new();
         for (i, m) in msgs.iter().enumerate() {
-            let h = mavlink::MavHeader { system_id: 1, component_id: 191, sequence: i as u8 };
+            let h = mavlink::MavHeader {
+                system_id: 1,
+                component_id: 191,
+                sequence: i as u8,
+            };
             stream.extend(encode_v2(h, &AnyMessage::Reckon(m.clone())));
             // An ardupilotmega message between them decodes through the same enum.
-            stream.extend(encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default()))));
+            stream.extend(encode_v2(
+                h,
+                &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())),
+            ));
         }
         let back = decode_all(&stream);
         assert_eq!(back.len(), 8);
@@ -203,19 +216,35 @@ mod tests {
                     reckon::MavMessage::RECKON_HEADING_RAW(b),
                 ) => {
                     assert!(a.roll.is_nan());
-                    assert_eq!((a.time_usec, a.heading, a.pitch, a.valid), (b.time_usec, b.heading, b.pitch, b.valid));
+                    assert_eq!(
+                        (a.time_usec, a.heading, a.pitch, a.valid),
+                        (b.time_usec, b.heading, b.pitch, b.valid)
+                    );
                 }
                 (got, m) => assert_eq!(got, &AnyMessage::Reckon(m.clone())),
             }
-            assert!(matches!(back[2 * i + 1].1, AnyMessage::Apm(apm::MavMessage::HEARTBEAT(_))));
-            assert_eq!(AnyMessage::message_id_from_name(m.message_name()), Some(m.message_id()));
+            assert!(matches!(
+                back[2 * i + 1].1,
+                AnyMessage::Apm(apm::MavMessage::HEARTBEAT(_))
+            ));
+            assert_eq!(
+                AnyMessage::message_id_from_name(m.message_name()),
+                Some(m.message_id())
+            );
         }
     }
 
     #[test]
     fn decode_all_skips_junk_and_split_frames() {
-        let h = mavlink::MavHeader { system_id: 1, component_id: 1, sequence: 0 };
-        let f = encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())));
+        let h = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let f = encode_v2(
+            h,
+            &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())),
+        );
         let mut bytes = vec![0xFD, 0x00, 0x13, 0x37];
         bytes.extend(&f);
         let mut corrupt = f.clone();

@@ -18,14 +18,14 @@ pub struct FrameBuffer {
 }
 
 fn frame_len(b: &[u8]) -> Option<usize> {
-    match b.first()? {
-        &STX_V2 => {
+    match *b.first()? {
+        STX_V2 => {
             let len = *b.get(1)? as usize;
             let incompat = *b.get(2)?;
             let signed = if incompat & 0x01 != 0 { 13 } else { 0 };
             Some(10 + len + 2 + signed)
         }
-        &STX_V1 => Some(6 + *b.get(1)? as usize + 2),
+        STX_V1 => Some(6 + *b.get(1)? as usize + 2),
         _ => None,
     }
 }
@@ -75,11 +75,18 @@ mod tests {
     use crate::link::dialect::{apm, encode_v2};
 
     fn frame(seq: u8) -> Vec<u8> {
-        let h = MavHeader { system_id: 1, component_id: 1, sequence: seq };
-        encode_v2(h, &AnyMessage::Apm(apm::MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
-            time_unix_usec: 1,
-            time_boot_ms: seq as u32,
-        })))
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        encode_v2(
+            h,
+            &AnyMessage::Apm(apm::MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
+                time_unix_usec: 1,
+                time_boot_ms: seq as u32,
+            })),
+        )
     }
 
     #[test]

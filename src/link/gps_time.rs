@@ -57,7 +57,13 @@ mod tests {
     fn gps_epoch_is_week_zero_minus_leap_seconds() {
         // At the GPS epoch UTC and GPS agreed; today's offset makes UTC epoch − 18 s week 0 ms 0.
         let t = gps_week_time_from_unix_us((GPS_EPOCH_UNIX_S - 18) * 1_000_000).unwrap();
-        assert_eq!(t, GpsWeekTime { week: 0, week_ms: 0 });
+        assert_eq!(
+            t,
+            GpsWeekTime {
+                week: 0,
+                week_ms: 0
+            }
+        );
         assert_eq!(gps_week_time_from_unix_us(0), None);
     }
 
@@ -75,16 +81,31 @@ mod tests {
         // GPS week 2238 started at 2022-11-27T00:00:00 GPS = 2022-11-26T23:59:42 UTC.
         let unix_s = 1_669_507_200u64 - 18; // 2022-11-27T00:00:00Z minus 18 s
         let t = gps_week_time_from_unix_us(unix_s * 1_000_000).unwrap();
-        assert_eq!(t, GpsWeekTime { week: 2238, week_ms: 0 });
+        assert_eq!(
+            t,
+            GpsWeekTime {
+                week: 2238,
+                week_ms: 0
+            }
+        );
         let before = gps_week_time_from_unix_us(unix_s * 1_000_000 - 1000).unwrap();
-        assert_eq!(before, GpsWeekTime { week: 2237, week_ms: 604_800_000 - 1 });
+        assert_eq!(
+            before,
+            GpsWeekTime {
+                week: 2237,
+                week_ms: 604_800_000 - 1
+            }
+        );
     }
 
     #[test]
     fn utc_clock_extrapolates() {
         let mut c = UtcClock::default();
         assert_eq!(c.unix_us_at(5), None);
-        c.update(crate::sample::UtcSample { time_us: 1_000_000, unix_time_us: 1_700_000_000_000_000 });
+        c.update(crate::sample::UtcSample {
+            time_us: 1_000_000,
+            unix_time_us: 1_700_000_000_000_000,
+        });
         assert_eq!(c.unix_us_at(1_500_000), Some(1_700_000_000_500_000));
         assert_eq!(c.unix_us_at(500_000), Some(1_699_999_999_500_000));
     }

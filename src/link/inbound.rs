@@ -25,8 +25,15 @@ pub enum AutopilotSample {
     /// (`mavlink.attitude_heading`).
     AttitudeHeading(HeadingSample),
     /// The autopilot's EKF origin (GPS_GLOBAL_ORIGIN).
-    EkfOrigin { lat_deg: f64, lon_deg: f64, alt_m: f64 },
-    CommandAck { command: apm::MavCmd, result: apm::MavResult },
+    EkfOrigin {
+        lat_deg: f64,
+        lon_deg: f64,
+        alt_m: f64,
+    },
+    CommandAck {
+        command: apm::MavCmd,
+        result: apm::MavResult,
+    },
 }
 
 /// Depth (m, positive down) from an absolute pressure (hPa).
@@ -34,6 +41,7 @@ pub fn depth_from_pressure_m(press_abs_hpa: f64, surface_hpa: f64, density_kg_m3
     (press_abs_hpa - surface_hpa) * 100.0 / (density_kg_m3 * G0_M_S2)
 }
 
+#[allow(clippy::too_many_arguments)] // the fields GPS_RAW_INT and GPS2_RAW share
 fn gps_sample(
     time_us: u64,
     fix: apm::GpsFixType,
@@ -51,15 +59,17 @@ fn gps_sample(
         alt_m: alt_mm as f64 * 1e-3,
         fix_type: fix as u8,
         // h_acc 0 means "not reported" on ArduPilot before it is filled.
-        h_acc_m: (h_acc_mm != 0).then(|| h_acc_mm as f64 * 1e-3),
-        hdop: (eph != u16::MAX).then(|| eph as f64 / 100.0),
+        h_acc_m: (h_acc_mm != 0).then_some(h_acc_mm as f64 * 1e-3),
+        hdop: (eph != u16::MAX).then_some(eph as f64 / 100.0),
         satellites: (sats != u8::MAX).then_some(sats),
     }
 }
 
 /// Decode one frame from the vehicle received at host time `time_us`.
 pub fn decode(cfg: &MavlinkConfig, msg: &AnyMessage, time_us: u64) -> Vec<AutopilotSample> {
-    let AnyMessage::Apm(m) = msg else { return Vec::new() };
+    let AnyMessage::Apm(m) = msg else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
     match m {
         MavMessage::GPS_RAW_INT(g) if cfg.gps_instance == 0 => {
@@ -106,16 +116,16 @@ pub fn decode(cfg: &MavlinkConfig, msg: &AnyMessage, time_us: u64) -> Vec<Autopi
                 })));
             }
         }
-        MavMessage::ATTITUDE(a) => {
-            if a.yaw.is_finite() && a.roll.is_finite() && a.pitch.is_finite() {
-                out.push(AutopilotSample::AttitudeHeading(HeadingSample {
-                    time_us,
-                    heading_deg: crate::geo::wrap_360((a.yaw as f64).to_degrees()),
-                    roll_deg: Some((a.roll as f64).to_degrees()),
-                    pitch_deg: Some((a.pitch as f64).to_degrees()),
-                    valid: true,
-                }));
-            }
+        MavMessage::ATTITUDE(a)
+            if a.yaw.is_finite() && a.roll.is_finite() && a.pitch.is_finite() =>
+        {
+            out.push(AutopilotSample::AttitudeHeading(HeadingSample {
+                time_us,
+                heading_deg: crate::geo::wrap_360((a.yaw as f64).to_degrees()),
+                roll_deg: Some((a.roll as f64).to_degrees()),
+                pitch_deg: Some((a.pitch as f64).to_degrees()),
+                valid: true,
+            }));
         }
         MavMessage::SYSTEM_TIME(t) if t.time_unix_usec >= MIN_PLAUSIBLE_UNIX_US => {
             out.push(AutopilotSample::Input(Input::Utc(UtcSample {
@@ -131,7 +141,10 @@ pub fn decode(cfg: &MavlinkConfig, msg: &AnyMessage, time_us: u64) -> Vec<Autopi
             });
         }
         MavMessage::COMMAND_ACK(a) => {
-            out.push(AutopilotSample::CommandAck { command: a.command, result: a.result });
+            out.push(AutopilotSample::CommandAck {
+                command: a.command,
+                result: a.result,
+            });
         }
         _ => {}
     }
@@ -160,7 +173,9 @@ mod tests {
     fn gps_raw_int_is_the_real_receiver_in_dege7_and_mm() {
         let cfg = MavlinkConfig::default();
         let s = decode(&cfg, &gps_raw(apm::GpsFixType::GPS_FIX_TYPE_3D_FIX), 42);
-        let [AutopilotSample::Input(Input::Gps(g))] = s.as_slice() else { panic!("{s:?}") };
+        let [AutopilotSample::Input(Input::Gps(g))] = s.as_slice() else {
+            panic!("{s:?}")
+        };
         assert_eq!(g.time_us, 42);
         assert!((g.lat_deg - 47.397742).abs() < 1e-9);
         assert!((g.lon_deg - 8.545594).abs() < 1e-9);
@@ -183,7 +198,10 @@ mod tests {
         }));
         assert!(decode(&cfg, &echo, 1).is_empty());
         // Reading GPS2 as the real receiver ignores GPS_RAW_INT (then the injected instance 0).
-        let cfg1 = MavlinkConfig { gps_instance: 1, ..MavlinkConfig::default() };
+        let cfg1 = MavlinkConfig {
+            gps_instance: 1,
+            ..MavlinkConfig::default()
+        };
         assert!(decode(&cfg1, &gps_raw(apm::GpsFixType::GPS_FIX_TYPE_3D_FIX), 1).is_empty());
         assert_eq!(decode(&cfg1, &echo, 1).len(), 1);
     }
@@ -197,7 +215,9 @@ mod tests {
             ..Default::default()
         }));
         let s = decode(&cfg, &m, 0);
-        let [AutopilotSample::Input(Input::Gps(g))] = s.as_slice() else { panic!() };
+        let [AutopilotSample::Input(Input::Gps(g))] = s.as_slice() else {
+            panic!()
+        };
         assert_eq!((g.hdop, g.satellites, g.h_acc_m), (None, None, None));
     }
 
@@ -211,19 +231,28 @@ mod tests {
             ..Default::default()
         }));
         let s = decode(&cfg, &m, 7);
-        let [AutopilotSample::Input(Input::Depth(d))] = s.as_slice() else { panic!("{s:?}") };
+        let [AutopilotSample::Input(Input::Depth(d))] = s.as_slice() else {
+            panic!("{s:?}")
+        };
         assert!((d.depth_m - 10.0).abs() < 2e-3, "{}", d.depth_m);
         // No sensor (0 hPa) gives nothing rather than −10 m.
         let zero = AnyMessage::Apm(MavMessage::SCALED_PRESSURE2(Default::default()));
         assert!(decode(&cfg, &zero, 7).is_empty());
 
-        let cfg = MavlinkConfig { depth_source: DepthSource::RelativeAlt, ..MavlinkConfig::default() };
-        let m = AnyMessage::Apm(MavMessage::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
-            relative_alt: -12_345,
-            ..Default::default()
-        }));
+        let cfg = MavlinkConfig {
+            depth_source: DepthSource::RelativeAlt,
+            ..MavlinkConfig::default()
+        };
+        let m = AnyMessage::Apm(MavMessage::GLOBAL_POSITION_INT(
+            apm::GLOBAL_POSITION_INT_DATA {
+                relative_alt: -12_345,
+                ..Default::default()
+            },
+        ));
         let s = decode(&cfg, &m, 7);
-        let [AutopilotSample::Input(Input::Depth(d))] = s.as_slice() else { panic!() };
+        let [AutopilotSample::Input(Input::Depth(d))] = s.as_slice() else {
+            panic!()
+        };
         assert!((d.depth_m - 12.345).abs() < 1e-9);
         // With relative_alt chosen, SCALED_PRESSURE2 is not a second depth source.
         let p2 = AnyMessage::Apm(MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
@@ -243,7 +272,9 @@ mod tests {
             ..Default::default()
         }));
         let s = decode(&cfg, &m, 3);
-        let [AutopilotSample::AttitudeHeading(h)] = s.as_slice() else { panic!() };
+        let [AutopilotSample::AttitudeHeading(h)] = s.as_slice() else {
+            panic!()
+        };
         assert!((h.heading_deg - 270.0).abs() < 1e-4);
         assert!((h.roll_deg.unwrap() - 0.1f64.to_degrees()).abs() < 1e-4);
     }
@@ -279,7 +310,14 @@ mod tests {
             time_usec: 0,
         }));
         let s = decode(&cfg, &m, 0);
-        let [AutopilotSample::EkfOrigin { lat_deg, lon_deg, alt_m }] = s.as_slice() else { panic!() };
+        let [AutopilotSample::EkfOrigin {
+            lat_deg,
+            lon_deg,
+            alt_m,
+        }] = s.as_slice()
+        else {
+            panic!()
+        };
         assert!((lat_deg + 33.8688).abs() < 1e-12 && (lon_deg - 151.2093).abs() < 1e-12);
         assert_eq!(*alt_m, -1.5);
     }

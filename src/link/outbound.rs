@@ -78,7 +78,11 @@ pub fn gps_input(sol: &NavSolution, cfg: &GpsInputConfig, unix_time_us: Option<u
         (Some(a), Some(b)) => (a, b),
         _ => (0, 0),
     };
-    let fix = if lat == 0 && lon == 0 { apm::GpsFixType::GPS_FIX_TYPE_NO_FIX } else { fix };
+    let fix = if lat == 0 && lon == 0 {
+        apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
+    } else {
+        fix
+    };
     let alt = match sol.depth_m {
         Some(d) if d.is_finite() => -d as f32,
         _ => {
@@ -87,7 +91,11 @@ pub fn gps_input(sol: &NavSolution, cfg: &GpsInputConfig, unix_time_us: Option<u
         }
     };
     let [vn, ve, vd] = sol.velocity_ned_m_s;
-    let vel_ok = sol.bottom_lock && vn.is_finite() && ve.is_finite() && vd.is_finite() && sol.velocity_sigma_m_s.is_finite();
+    let vel_ok = sol.bottom_lock
+        && vn.is_finite()
+        && ve.is_finite()
+        && vd.is_finite()
+        && sol.velocity_sigma_m_s.is_finite();
     if !vel_ok {
         ignore |= F::GPS_INPUT_IGNORE_FLAG_VEL_HORIZ
             | F::GPS_INPUT_IGNORE_FLAG_VEL_VERT
@@ -105,19 +113,31 @@ pub fn gps_input(sol: &NavSolution, cfg: &GpsInputConfig, unix_time_us: Option<u
         lat,
         lon,
         alt,
-        hdop: if sigma.is_finite() { hdop_from_sigma(sigma) } else { 99.0 },
+        hdop: if sigma.is_finite() {
+            hdop_from_sigma(sigma)
+        } else {
+            99.0
+        },
         vdop: 0.0,
         vn: if vel_ok { vn as f32 } else { 0.0 },
         ve: if vel_ok { ve as f32 } else { 0.0 },
         vd: if vel_ok { vd as f32 } else { 0.0 },
-        speed_accuracy: if vel_ok { sol.velocity_sigma_m_s as f32 } else { 0.0 },
+        speed_accuracy: if vel_ok {
+            sol.velocity_sigma_m_s as f32
+        } else {
+            0.0
+        },
         horiz_accuracy: if sigma.is_finite() { sigma as f32 } else { 0.0 },
         vert_accuracy: cfg.vertical_accuracy_m as f32,
         ignore_flags: ignore,
         gps_id: cfg.gps_id,
         fix_type: fix,
         satellites_visible: if has_fix { cfg.satellites_visible } else { 0 },
-        yaw: if cfg.send_yaw { yaw_cdeg(sol.heading_deg) } else { 0 },
+        yaw: if cfg.send_yaw {
+            yaw_cdeg(sol.heading_deg)
+        } else {
+            0
+        },
     }))
 }
 
@@ -127,24 +147,30 @@ pub fn confidence_percent(velocity_sigma_m_s: f64, cfg: &VisionDeltaConfig) -> f
     if !velocity_sigma_m_s.is_finite() {
         return 0.0;
     }
-    let c = 100.0 * (1.0 - (velocity_sigma_m_s - cfg.verr_min_m_s) / (cfg.verr_max_m_s - cfg.verr_min_m_s));
+    let c = 100.0
+        * (1.0 - (velocity_sigma_m_s - cfg.verr_min_m_s) / (cfg.verr_max_m_s - cfg.verr_min_m_s));
     c.clamp(0.0, 100.0) as f32
 }
 
 /// VISION_POSITION_DELTA (body FRD). `None` without bottom lock: a zero delta
 /// would tell the EKF the vehicle stopped.
 pub fn vision_position_delta(sol: &NavSolution, cfg: &VisionDeltaConfig) -> Option<AnyMessage> {
-    if !sol.bottom_lock || sol.delta_time_us == 0 || !sol.delta_position_frd_m.iter().all(|v| v.is_finite()) {
+    if !sol.bottom_lock
+        || sol.delta_time_us == 0
+        || !sol.delta_position_frd_m.iter().all(|v| v.is_finite())
+    {
         return None;
     }
     let d = sol.delta_position_frd_m;
-    Some(AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(apm::VISION_POSITION_DELTA_DATA {
-        time_usec: sol.time_us,
-        time_delta_usec: sol.delta_time_us,
-        angle_delta: [0.0, 0.0, sol.delta_yaw_rad as f32],
-        position_delta: [d[0] as f32, d[1] as f32, d[2] as f32],
-        confidence: confidence_percent(sol.velocity_sigma_m_s, cfg),
-    })))
+    Some(AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(
+        apm::VISION_POSITION_DELTA_DATA {
+            time_usec: sol.time_us,
+            time_delta_usec: sol.delta_time_us,
+            angle_delta: [0.0, 0.0, sol.delta_yaw_rad as f32],
+            position_delta: [d[0] as f32, d[1] as f32, d[2] as f32],
+            confidence: confidence_percent(sol.velocity_sigma_m_s, cfg),
+        },
+    )))
 }
 
 /// VISION_SPEED_ESTIMATE (NED). `None` without bottom lock.
@@ -154,14 +180,16 @@ pub fn vision_speed_estimate(sol: &NavSolution) -> Option<AnyMessage> {
         return None;
     }
     let var = (sol.velocity_sigma_m_s * sol.velocity_sigma_m_s) as f32;
-    Some(AnyMessage::Apm(MavMessage::VISION_SPEED_ESTIMATE(apm::VISION_SPEED_ESTIMATE_DATA {
-        usec: sol.time_us,
-        x: v[0] as f32,
-        y: v[1] as f32,
-        z: v[2] as f32,
-        covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
-        reset_counter: sol.reset_counter,
-    })))
+    Some(AnyMessage::Apm(MavMessage::VISION_SPEED_ESTIMATE(
+        apm::VISION_SPEED_ESTIMATE_DATA {
+            usec: sol.time_us,
+            x: v[0] as f32,
+            y: v[1] as f32,
+            z: v[2] as f32,
+            covariance: [var, 0.0, 0.0, 0.0, var, 0.0, 0.0, 0.0, var],
+            reset_counter: sol.reset_counter,
+        },
+    )))
 }
 
 /// Position NED (m) of the solution from `origin` (the EKF origin); down from
@@ -173,7 +201,10 @@ pub fn ned_from_origin_m(sol: &NavSolution, origin: &Origin) -> Option<[f64; 3]>
     let dlon = wrap_pi(sol.lon_deg.to_radians() - origin.lon_deg.to_radians());
     let (n, east) = e.dlatlon_to_ne(lat0, dlat, dlon).ok()?;
     let down = origin.alt_m + sol.depth_m.unwrap_or(sol.position_ned_m[2]);
-    [n, east, down].iter().all(|v| v.is_finite()).then_some([n, east, down])
+    [n, east, down]
+        .iter()
+        .all(|v| v.is_finite())
+        .then_some([n, east, down])
 }
 
 /// Upper-triangle 6×6 pose covariance (x y z roll pitch yaw), row-major:
@@ -203,7 +234,12 @@ fn rpy_rad(sol: &NavSolution) -> [f32; 3] {
 
 /// VISION_POSITION_ESTIMATE / GLOBAL_VISION_POSITION_ESTIMATE data (ArduPilot
 /// treats both as NED metres from the EKF origin).
-fn vision_pose(sol: &NavSolution, origin: &Origin, reset_counter: u8, vert_sigma_m: f64) -> Option<apm::VISION_POSITION_ESTIMATE_DATA> {
+fn vision_pose(
+    sol: &NavSolution,
+    origin: &Origin,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+) -> Option<apm::VISION_POSITION_ESTIMATE_DATA> {
     let [x, y, z] = ned_from_origin_m(sol, origin)?;
     let [roll, pitch, yaw] = rpy_rad(sol);
     Some(apm::VISION_POSITION_ESTIMATE_DATA {
@@ -219,23 +255,36 @@ fn vision_pose(sol: &NavSolution, origin: &Origin, reset_counter: u8, vert_sigma
     })
 }
 
-pub fn vision_position_estimate(sol: &NavSolution, origin: &Origin, reset_counter: u8, vert_sigma_m: f64) -> Option<AnyMessage> {
-    vision_pose(sol, origin, reset_counter, vert_sigma_m).map(|d| AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)))
+pub fn vision_position_estimate(
+    sol: &NavSolution,
+    origin: &Origin,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+) -> Option<AnyMessage> {
+    vision_pose(sol, origin, reset_counter, vert_sigma_m)
+        .map(|d| AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)))
 }
 
-pub fn global_vision_position_estimate(sol: &NavSolution, origin: &Origin, reset_counter: u8, vert_sigma_m: f64) -> Option<AnyMessage> {
+pub fn global_vision_position_estimate(
+    sol: &NavSolution,
+    origin: &Origin,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+) -> Option<AnyMessage> {
     vision_pose(sol, origin, reset_counter, vert_sigma_m).map(|d| {
-        AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(apm::GLOBAL_VISION_POSITION_ESTIMATE_DATA {
-            usec: d.usec,
-            x: d.x,
-            y: d.y,
-            z: d.z,
-            roll: d.roll,
-            pitch: d.pitch,
-            yaw: d.yaw,
-            covariance: d.covariance,
-            reset_counter: d.reset_counter,
-        }))
+        AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(
+            apm::GLOBAL_VISION_POSITION_ESTIMATE_DATA {
+                usec: d.usec,
+                x: d.x,
+                y: d.y,
+                z: d.z,
+                roll: d.roll,
+                pitch: d.pitch,
+                yaw: d.yaw,
+                covariance: d.covariance,
+                reset_counter: d.reset_counter,
+            },
+        ))
     })
 }
 
@@ -254,7 +303,13 @@ pub fn quaternion_wxyz(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
 
 /// ODOMETRY: pose from `origin` when known, else from the DR origin; body FRD
 /// velocity (NaN = unknown without bottom lock, per the MAVLink definition).
-pub fn odometry(sol: &NavSolution, flavour: OdometryFlavour, origin: Option<&Origin>, reset_counter: u8, vert_sigma_m: f64) -> Option<AnyMessage> {
+pub fn odometry(
+    sol: &NavSolution,
+    flavour: OdometryFlavour,
+    origin: Option<&Origin>,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+) -> Option<AnyMessage> {
     let [x, y, z] = match origin {
         Some(o) => ned_from_origin_m(sol, o)?,
         None => sol.position_ned_m,
@@ -304,18 +359,24 @@ pub fn odometry(sol: &NavSolution, flavour: OdometryFlavour, origin: Option<&Ori
 }
 
 /// SET_GPS_GLOBAL_ORIGIN (altitude in mm).
-pub fn set_gps_global_origin(target_system: u8, origin: &Origin, unix_time_us: Option<u64>) -> Option<AnyMessage> {
+pub fn set_gps_global_origin(
+    target_system: u8,
+    origin: &Origin,
+    unix_time_us: Option<u64>,
+) -> Option<AnyMessage> {
     let alt_mm = (origin.alt_m * 1000.0).round();
     if !alt_mm.is_finite() || alt_mm.abs() > 2.0e9 {
         return None;
     }
-    Some(AnyMessage::Apm(MavMessage::SET_GPS_GLOBAL_ORIGIN(apm::SET_GPS_GLOBAL_ORIGIN_DATA {
-        latitude: deg_e7(origin.lat_deg)?,
-        longitude: deg_e7(origin.lon_deg)?,
-        altitude: alt_mm as i32,
-        target_system,
-        time_usec: unix_time_us.unwrap_or(0),
-    })))
+    Some(AnyMessage::Apm(MavMessage::SET_GPS_GLOBAL_ORIGIN(
+        apm::SET_GPS_GLOBAL_ORIGIN_DATA {
+            latitude: deg_e7(origin.lat_deg)?,
+            longitude: deg_e7(origin.lon_deg)?,
+            altitude: alt_mm as i32,
+            target_system,
+            time_usec: unix_time_us.unwrap_or(0),
+        },
+    )))
 }
 
 /// STATUSTEXT (text truncated to the 50 bytes of one chunk, on a char boundary).
@@ -353,26 +414,30 @@ pub fn reckon_surface_state(s: SurfaceState) -> reckon::ReckonSurfaceState {
 }
 
 pub fn reckon_nav_status(sol: &NavSolution) -> AnyMessage {
-    AnyMessage::Reckon(reckon::MavMessage::RECKON_NAV_STATUS(reckon::RECKON_NAV_STATUS_DATA {
-        time_usec: sol.time_us,
-        horizontal_sigma: sol.horizontal_sigma_m as f32,
-        distance: sol.distance_since_reset_m as f32,
-        surface_state: reckon_surface_state(sol.surface_state),
-        bottom_lock: sol.bottom_lock as u8,
-        reset_counter: sol.reset_counter,
-    }))
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_NAV_STATUS(
+        reckon::RECKON_NAV_STATUS_DATA {
+            time_usec: sol.time_us,
+            horizontal_sigma: sol.horizontal_sigma_m as f32,
+            distance: sol.distance_since_reset_m as f32,
+            surface_state: reckon_surface_state(sol.surface_state),
+            bottom_lock: sol.bottom_lock as u8,
+            reset_counter: sol.reset_counter,
+        },
+    ))
 }
 
 pub fn reckon_calibration(time_us: u64, c: &CalibrationState, adopted: bool) -> AnyMessage {
-    AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(reckon::RECKON_CALIBRATION_DATA {
-        time_usec: time_us,
-        k: c.k as f32,
-        beta: c.beta_deg as f32,
-        k_sigma: c.k_sigma as f32,
-        beta_sigma: c.beta_sigma_deg as f32,
-        baselines: c.baselines,
-        adopted: adopted as u8,
-    }))
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(
+        reckon::RECKON_CALIBRATION_DATA {
+            time_usec: time_us,
+            k: c.k as f32,
+            beta: c.beta_deg as f32,
+            k_sigma: c.k_sigma as f32,
+            beta_sigma: c.beta_sigma_deg as f32,
+            baselines: c.baselines,
+            adopted: adopted as u8,
+        },
+    ))
 }
 
 /// What the outputs need to know about the autopilot.
@@ -398,9 +463,20 @@ pub struct Outputs {
 
 impl Outputs {
     pub fn new(cfg: OutputsConfig) -> Self {
-        let ekf_origin = cfg.ekf_origin.as_ref().map(|o| Origin { lat_deg: o.lat_deg, lon_deg: o.lon_deg, alt_m: o.alt_m });
+        let ekf_origin = cfg.ekf_origin.as_ref().map(|o| Origin {
+            lat_deg: o.lat_deg,
+            lon_deg: o.lon_deg,
+            alt_m: o.alt_m,
+        });
         let vert_sigma_m = cfg.gps_input.vertical_accuracy_m;
-        Outputs { cfg, ekf_origin, origin_resets: 0, origin_sent_this_boot: false, last_gps_input_us: None, vert_sigma_m }
+        Outputs {
+            cfg,
+            ekf_origin,
+            origin_resets: 0,
+            origin_sent_this_boot: false,
+            last_gps_input_us: None,
+            vert_sigma_m,
+        }
     }
 
     pub fn config(&self) -> &OutputsConfig {
@@ -461,7 +537,9 @@ impl Outputs {
         if g.enabled {
             let period_us = (1e6 / g.rate_hz) as u64;
             // 10% slack so a 5 Hz DVL is not decimated to 2.5 Hz by jitter.
-            let due = self.last_gps_input_us.is_none_or(|t| sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t);
+            let due = self.last_gps_input_us.map_or(true, |t| {
+                sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t
+            });
             if due {
                 out.push(gps_input(sol, g, ap.unix_time_us));
                 self.last_gps_input_us = Some(sol.time_us);
@@ -479,11 +557,22 @@ impl Outputs {
                 out.extend(vision_position_estimate(sol, &o, rc, self.vert_sigma_m));
             }
             if self.cfg.global_vision_position_estimate.enabled {
-                out.extend(global_vision_position_estimate(sol, &o, rc, self.vert_sigma_m));
+                out.extend(global_vision_position_estimate(
+                    sol,
+                    &o,
+                    rc,
+                    self.vert_sigma_m,
+                ));
             }
         }
         if self.cfg.odometry.enabled {
-            out.extend(odometry(sol, self.cfg.odometry.flavour, self.ekf_origin.as_ref(), rc, self.vert_sigma_m));
+            out.extend(odometry(
+                sol,
+                self.cfg.odometry.flavour,
+                self.ekf_origin.as_ref(),
+                rc,
+                self.vert_sigma_m,
+            ));
         }
         out
     }
@@ -492,7 +581,7 @@ impl Outputs {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::link::config::{Toggle, SetOriginConfig};
+    use crate::link::config::{SetOriginConfig, Toggle};
     use mavlink::Message;
 
     pub(crate) fn solution() -> NavSolution {
@@ -552,7 +641,11 @@ pub(crate) mod tests {
 
     #[test]
     fn gps_input_good_solution() {
-        let cfg = GpsInputConfig { enabled: true, gps_id: 1, ..Default::default() };
+        let cfg = GpsInputConfig {
+            enabled: true,
+            gps_id: 1,
+            ..Default::default()
+        };
         let unix = 1_767_225_600_000_000 + 250_000;
         let m = gps_input(&solution(), &cfg, Some(unix));
         let d = gi(&m);
@@ -560,7 +653,10 @@ pub(crate) mod tests {
         assert_eq!(d.fix_type, apm::GpsFixType::GPS_FIX_TYPE_3D_FIX);
         // Only VDOP is not given while bottom-locked with a depth.
         assert_eq!(d.ignore_flags.bits(), 4);
-        assert_eq!((d.time_week, d.time_week_ms), (2399, (4 * 86_400 + 18) * 1000 + 250));
+        assert_eq!(
+            (d.time_week, d.time_week_ms),
+            (2399, (4 * 86_400 + 18) * 1000 + 250)
+        );
         assert_eq!(d.lat, -338_688_000);
         assert_eq!(d.lon, 1_512_093_000);
         assert_eq!(d.alt, -12.5);
@@ -573,8 +669,14 @@ pub(crate) mod tests {
 
     #[test]
     fn gps_input_without_bottom_lock_sends_no_velocity_and_degrades() {
-        let cfg = GpsInputConfig { enabled: true, ..Default::default() };
-        let sol = NavSolution { bottom_lock: false, ..solution() };
+        let cfg = GpsInputConfig {
+            enabled: true,
+            ..Default::default()
+        };
+        let sol = NavSolution {
+            bottom_lock: false,
+            ..solution()
+        };
         let m = gps_input(&sol, &cfg, Some(1_767_225_600_000_000));
         let d = gi(&m);
         assert_eq!(d.ignore_flags.bits(), 4 | 8 | 16 | 32);
@@ -584,23 +686,53 @@ pub(crate) mod tests {
 
     #[test]
     fn gps_input_fix_type_degrades_with_sigma() {
-        let cfg = GpsInputConfig { enabled: true, fix3_max_sigma_m: 5.0, fix2_max_sigma_m: 25.0, ..Default::default() };
-        let f = |s: f64| gps_fix_type(&NavSolution { horizontal_sigma_m: s, ..solution() }, &cfg);
+        let cfg = GpsInputConfig {
+            enabled: true,
+            fix3_max_sigma_m: 5.0,
+            fix2_max_sigma_m: 25.0,
+            ..Default::default()
+        };
+        let f = |s: f64| {
+            gps_fix_type(
+                &NavSolution {
+                    horizontal_sigma_m: s,
+                    ..solution()
+                },
+                &cfg,
+            )
+        };
         use apm::GpsFixType::*;
         assert_eq!(f(5.0), GPS_FIX_TYPE_3D_FIX);
         assert_eq!(f(5.01), GPS_FIX_TYPE_2D_FIX);
         assert_eq!(f(25.0), GPS_FIX_TYPE_2D_FIX);
         assert_eq!(f(25.01), GPS_FIX_TYPE_NO_FIX);
         assert_eq!(f(f64::NAN), GPS_FIX_TYPE_NO_FIX);
-        let m = gps_input(&NavSolution { horizontal_sigma_m: 30.0, ..solution() }, &cfg, None);
+        let m = gps_input(
+            &NavSolution {
+                horizontal_sigma_m: 30.0,
+                ..solution()
+            },
+            &cfg,
+            None,
+        );
         assert_eq!(gi(&m).satellites_visible, 0);
         assert_eq!(gi(&m).time_week, 0);
     }
 
     #[test]
     fn gps_input_without_depth_ignores_altitude() {
-        let cfg = GpsInputConfig { enabled: true, ..Default::default() };
-        let m = gps_input(&NavSolution { depth_m: None, ..solution() }, &cfg, None);
+        let cfg = GpsInputConfig {
+            enabled: true,
+            ..Default::default()
+        };
+        let m = gps_input(
+            &NavSolution {
+                depth_m: None,
+                ..solution()
+            },
+            &cfg,
+            None,
+        );
         assert_eq!(gi(&m).ignore_flags.bits(), 4 | 1 | 128);
     }
 
@@ -616,7 +748,10 @@ pub(crate) mod tests {
         assert_eq!(yaw_cdeg(0.01), 1);
         assert_eq!(yaw_cdeg(-90.0), 27000);
         assert_eq!(yaw_cdeg(f64::NAN), 0);
-        let cfg = GpsInputConfig { send_yaw: false, ..Default::default() };
+        let cfg = GpsInputConfig {
+            send_yaw: false,
+            ..Default::default()
+        };
         assert_eq!(gi(&gps_input(&solution(), &cfg, None)).yaw, 0);
     }
 
@@ -631,7 +766,9 @@ pub(crate) mod tests {
         let c = confidence_percent(0.3, &cfg) as f64;
         assert!((0.1 + 0.8 * (1.0 - c / 100.0) - 0.3).abs() < 1e-6);
         let m = vision_position_delta(&solution(), &cfg).unwrap();
-        let AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(d)) = m else { panic!() };
+        let AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(d)) = m else {
+            panic!()
+        };
         assert_eq!(d.time_delta_usec, 200_000);
         assert_eq!(d.position_delta, [0.106, -0.01, 0.002]);
         assert_eq!(d.angle_delta[2], 0.001);
@@ -639,11 +776,16 @@ pub(crate) mod tests {
 
     #[test]
     fn nothing_velocity_like_without_bottom_lock() {
-        let sol = NavSolution { bottom_lock: false, ..solution() };
+        let sol = NavSolution {
+            bottom_lock: false,
+            ..solution()
+        };
         assert!(vision_position_delta(&sol, &VisionDeltaConfig::default()).is_none());
         assert!(vision_speed_estimate(&sol).is_none());
         let m = odometry(&sol, OdometryFlavour::Px4, None, 0, 0.3).unwrap();
-        let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else { panic!() };
+        let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else {
+            panic!()
+        };
         assert!(d.vx.is_nan() && d.vy.is_nan() && d.vz.is_nan());
         assert!(d.velocity_covariance[0].is_nan());
         assert!(vision_speed_estimate(&solution()).is_some());
@@ -653,13 +795,23 @@ pub(crate) mod tests {
     fn odometry_frames_per_flavour() {
         let sol = solution();
         for (flavour, frame) in [
-            (OdometryFlavour::Ardupilot, apm::MavFrame::MAV_FRAME_LOCAL_FRD),
+            (
+                OdometryFlavour::Ardupilot,
+                apm::MavFrame::MAV_FRAME_LOCAL_FRD,
+            ),
             (OdometryFlavour::Px4, apm::MavFrame::MAV_FRAME_LOCAL_NED),
         ] {
-            let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = odometry(&sol, flavour, None, 7, 0.3).unwrap() else { panic!() };
+            let AnyMessage::Apm(MavMessage::ODOMETRY(d)) =
+                odometry(&sol, flavour, None, 7, 0.3).unwrap()
+            else {
+                panic!()
+            };
             assert_eq!(d.frame_id, frame);
             assert_eq!(d.child_frame_id, apm::MavFrame::MAV_FRAME_BODY_FRD);
-            assert_eq!(d.estimator_type, apm::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO);
+            assert_eq!(
+                d.estimator_type,
+                apm::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO
+            );
             assert_eq!(d.reset_counter, 7);
             assert_eq!((d.x, d.y, d.z), (100.0, -50.0, 12.5));
             assert_eq!(d.vx, 0.53);
@@ -677,8 +829,16 @@ pub(crate) mod tests {
     fn vision_position_estimate_is_ned_from_the_ekf_origin_with_covariance() {
         let sol = solution();
         // Origin exactly at the solution, 2 m above sea level: x = y = 0, z = depth + 2.
-        let o = Origin { lat_deg: sol.lat_deg, lon_deg: sol.lon_deg, alt_m: 2.0 };
-        let AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) = vision_position_estimate(&sol, &o, 4, 0.3).unwrap() else { panic!() };
+        let o = Origin {
+            lat_deg: sol.lat_deg,
+            lon_deg: sol.lon_deg,
+            alt_m: 2.0,
+        };
+        let AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) =
+            vision_position_estimate(&sol, &o, 4, 0.3).unwrap()
+        else {
+            panic!()
+        };
         assert!(d.x.abs() < 1e-3 && d.y.abs() < 1e-3);
         assert!((d.z - 14.5).abs() < 1e-5);
         assert!((d.covariance[0] - 1.44).abs() < 1e-6 && (d.covariance[6] - 1.44).abs() < 1e-6);
@@ -686,8 +846,16 @@ pub(crate) mod tests {
         assert_eq!(d.reset_counter, 4);
         assert!((d.yaw - 20f32.to_radians()).abs() < 1e-6);
         // 0.001° north of the origin is 110.9 m at this latitude (meridian radius).
-        let o2 = Origin { lat_deg: sol.lat_deg - 0.001, lon_deg: sol.lon_deg, alt_m: 0.0 };
-        let AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(g)) = global_vision_position_estimate(&sol, &o2, 0, 0.3).unwrap() else { panic!() };
+        let o2 = Origin {
+            lat_deg: sol.lat_deg - 0.001,
+            lon_deg: sol.lon_deg,
+            alt_m: 0.0,
+        };
+        let AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(g)) =
+            global_vision_position_estimate(&sol, &o2, 0, 0.3).unwrap()
+        else {
+            panic!()
+        };
         assert!((g.x - 110.92).abs() < 0.05, "{}", g.x);
         assert!(g.y.abs() < 1e-3);
     }
@@ -699,10 +867,17 @@ pub(crate) mod tests {
             ..Default::default()
         };
         let mut out = Outputs::new(cfg);
-        let ap = AutopilotContext { vehicle_system_id: Some(1), unix_time_us: None };
+        let ap = AutopilotContext {
+            vehicle_system_id: Some(1),
+            unix_time_us: None,
+        };
         // No EKF origin known: nothing sent rather than a position from a made-up origin.
         assert!(out.on_solution(&solution(), &ap).is_empty());
-        let o = Origin { lat_deg: -33.87, lon_deg: 151.21, alt_m: 0.0 };
+        let o = Origin {
+            lat_deg: -33.87,
+            lon_deg: 151.21,
+            alt_m: 0.0,
+        };
         out.on_ekf_origin(o);
         let rc = |m: &[AnyMessage]| match &m[0] {
             AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) => d.reset_counter,
@@ -711,13 +886,22 @@ pub(crate) mod tests {
         assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
         out.on_ekf_origin(o); // same origin again: no bump
         assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
-        out.on_ekf_origin(Origin { lat_deg: -33.80, ..o });
+        out.on_ekf_origin(Origin {
+            lat_deg: -33.80,
+            ..o
+        });
         assert_eq!(rc(&out.on_solution(&solution(), &ap)), 4);
         // Navigator origin reset bumps it too.
-        let sol = NavSolution { reset_counter: 4, ..solution() };
+        let sol = NavSolution {
+            reset_counter: 4,
+            ..solution()
+        };
         assert_eq!(rc(&out.on_solution(&sol, &ap)), 5);
         out.on_reboot();
-        assert!(out.on_solution(&sol, &ap).is_empty(), "origin forgotten after reboot");
+        assert!(
+            out.on_solution(&sol, &ap).is_empty(),
+            "origin forgotten after reboot"
+        );
         out.on_ekf_origin(o);
         assert_eq!(rc(&out.on_solution(&sol, &ap)), 6);
     }
@@ -725,18 +909,34 @@ pub(crate) mod tests {
     #[test]
     fn set_gps_global_origin_only_once_per_boot() {
         let cfg = OutputsConfig {
-            set_gps_global_origin: SetOriginConfig { enabled: true, lat_deg: None, lon_deg: None, alt_m: 1.5 },
+            set_gps_global_origin: SetOriginConfig {
+                enabled: true,
+                lat_deg: None,
+                lon_deg: None,
+                alt_m: 1.5,
+            },
             ..Default::default()
         };
         let mut out = Outputs::new(cfg);
         let origins = |m: &[AnyMessage]| m.iter().filter(|m| m.message_id() == 48).count();
         // Vehicle unknown: cannot address it yet.
-        assert_eq!(origins(&out.on_solution(&solution(), &AutopilotContext::default())), 0);
-        let ap = AutopilotContext { vehicle_system_id: Some(3), unix_time_us: None };
+        assert_eq!(
+            origins(&out.on_solution(&solution(), &AutopilotContext::default())),
+            0
+        );
+        let ap = AutopilotContext {
+            vehicle_system_id: Some(3),
+            unix_time_us: None,
+        };
         let first = out.on_solution(&solution(), &ap);
         assert_eq!(origins(&first), 1);
-        let AnyMessage::Apm(MavMessage::SET_GPS_GLOBAL_ORIGIN(d)) = &first[0] else { panic!() };
-        assert_eq!((d.latitude, d.longitude, d.altitude, d.target_system), (-338_697_000, 1_512_098_400, 1500, 3));
+        let AnyMessage::Apm(MavMessage::SET_GPS_GLOBAL_ORIGIN(d)) = &first[0] else {
+            panic!()
+        };
+        assert_eq!(
+            (d.latitude, d.longitude, d.altitude, d.target_system),
+            (-338_697_000, 1_512_098_400, 1500, 3)
+        );
         for _ in 0..5 {
             assert_eq!(origins(&out.on_solution(&solution(), &ap)), 0);
         }
@@ -747,13 +947,23 @@ pub(crate) mod tests {
 
     #[test]
     fn gps_input_is_rate_limited() {
-        let cfg = OutputsConfig { gps_input: GpsInputConfig { enabled: true, rate_hz: 5.0, ..Default::default() }, ..Default::default() };
+        let cfg = OutputsConfig {
+            gps_input: GpsInputConfig {
+                enabled: true,
+                rate_hz: 5.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
         let mut out = Outputs::new(cfg);
         let ap = AutopilotContext::default();
         let mut n = 0;
         for i in 0..100u64 {
             // 20 Hz DVL for 5 s.
-            let sol = NavSolution { time_us: 1_000_000 + i * 50_000, ..solution() };
+            let sol = NavSolution {
+                time_us: 1_000_000 + i * 50_000,
+                ..solution()
+            };
             n += out.on_solution(&sol, &ap).len();
         }
         assert_eq!(n, 25);
@@ -761,9 +971,17 @@ pub(crate) mod tests {
 
     #[test]
     fn statustext_and_named_value_float_truncate() {
-        let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) = statustext(apm::MavSeverity::MAV_SEVERITY_WARNING, &"é".repeat(40)) else { panic!() };
+        let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) =
+            statustext(apm::MavSeverity::MAV_SEVERITY_WARNING, &"é".repeat(40))
+        else {
+            panic!()
+        };
         assert_eq!(s.text.to_str().unwrap().len(), 50);
-        let AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(n)) = named_value_float(5, "DR_SIG_TOO_LONG", 1.5) else { panic!() };
+        let AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(n)) =
+            named_value_float(5, "DR_SIG_TOO_LONG", 1.5)
+        else {
+            panic!()
+        };
         assert_eq!(n.name.to_str().unwrap(), "DR_SIG_TOO");
         assert_eq!(n.value, 1.5);
     }

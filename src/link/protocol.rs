@@ -147,17 +147,27 @@ impl LinkProtocol {
         msg: &AnyMessage,
     ) -> (bool, Vec<ProtocolEvent>) {
         let mut events = Vec::new();
-        if header.system_id == self.system_id() as u32 && header.component_id == self.cfg.component_id {
+        if header.system_id == self.system_id() as u32
+            && header.component_id == self.cfg.component_id
+        {
             return (false, events);
         }
-        let AnyMessage::Apm(m) = msg else { return (false, events) };
+        let AnyMessage::Apm(m) = msg else {
+            return (false, events);
+        };
         if let MavMessage::HEARTBEAT(hb) = m {
             let sysid_ok = u8::try_from(header.system_id)
                 .ok()
-                .filter(|s| self.cfg.system_id.is_none_or(|c| c == *s));
+                .filter(|s| self.cfg.system_id.map_or(true, |c| c == *s));
             if let (Some(sysid), true) = (sysid_ok, is_vehicle_autopilot(hb)) {
-                let v = Vehicle { system_id: sysid, component_id: header.component_id, autopilot: hb.autopilot };
-                let known = self.vehicle.is_some_and(|k| k.system_id == v.system_id && k.component_id == v.component_id);
+                let v = Vehicle {
+                    system_id: sysid,
+                    component_id: header.component_id,
+                    autopilot: hb.autopilot,
+                };
+                let known = self.vehicle.is_some_and(|k| {
+                    k.system_id == v.system_id && k.component_id == v.component_id
+                });
                 if self.vehicle.is_none() || known {
                     self.vehicle = Some(v);
                     self.last_vehicle_heartbeat_us = time_us;
@@ -173,7 +183,9 @@ impl LinkProtocol {
             }
             return (false, events);
         }
-        let Some(v) = self.vehicle else { return (false, events) };
+        let Some(v) = self.vehicle else {
+            return (false, events);
+        };
         if header.system_id != v.system_id as u32 || header.component_id != v.component_id {
             return (false, events);
         }
@@ -209,7 +221,9 @@ impl LinkProtocol {
             out.push(heartbeat());
             self.next_heartbeat_us = time_us + self.cfg.heartbeat_period_us;
         }
-        if self.vehicle_alive && time_us.saturating_sub(self.last_vehicle_heartbeat_us) > VEHICLE_TIMEOUT_US {
+        if self.vehicle_alive
+            && time_us.saturating_sub(self.last_vehicle_heartbeat_us) > VEHICLE_TIMEOUT_US
+        {
             self.vehicle_alive = false;
             events.push(ProtocolEvent::VehicleLost);
         }
@@ -217,7 +231,12 @@ impl LinkProtocol {
             if time_us >= self.next_stream_request_us {
                 self.acks_since_request = 0;
                 for &id in STREAMS {
-                    out.push(set_message_interval(v.system_id, v.component_id, id, self.cfg.stream_interval_us));
+                    out.push(set_message_interval(
+                        v.system_id,
+                        v.component_id,
+                        id,
+                        self.cfg.stream_interval_us,
+                    ));
                 }
                 self.next_stream_request_us = time_us + STREAM_RETRY_US;
             }
@@ -239,7 +258,12 @@ pub fn heartbeat() -> AnyMessage {
 }
 
 /// MAV_CMD_SET_MESSAGE_INTERVAL (511): param1 message id, param2 interval (µs).
-pub fn set_message_interval(target_system: u8, target_component: u8, msg_id: u32, interval_us: u64) -> AnyMessage {
+pub fn set_message_interval(
+    target_system: u8,
+    target_component: u8,
+    msg_id: u32,
+    interval_us: u64,
+) -> AnyMessage {
     AnyMessage::Apm(MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
         param1: msg_id as f32,
         param2: interval_us as f32,
@@ -260,10 +284,19 @@ mod tests {
     use super::*;
 
     fn cfg() -> ProtocolConfig {
-        ProtocolConfig { system_id: None, component_id: 191, heartbeat_period_us: 1_000_000, stream_interval_us: 200_000 }
+        ProtocolConfig {
+            system_id: None,
+            component_id: 191,
+            heartbeat_period_us: 1_000_000,
+            stream_interval_us: 200_000,
+        }
     }
     fn hdr(s: u32, c: u8) -> MavHeader {
-        MavHeader { system_id: s, component_id: c, sequence: 0 }
+        MavHeader {
+            system_id: s,
+            component_id: c,
+            sequence: 0,
+        }
     }
     fn vehicle_hb() -> AnyMessage {
         AnyMessage::Apm(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
@@ -273,7 +306,10 @@ mod tests {
         }))
     }
     fn systime(ms: u32) -> AnyMessage {
-        AnyMessage::Apm(MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA { time_unix_usec: 0, time_boot_ms: ms }))
+        AnyMessage::Apm(MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
+            time_unix_usec: 0,
+            time_boot_ms: ms,
+        }))
     }
 
     #[test]
@@ -304,7 +340,9 @@ mod tests {
     fn heartbeat_is_an_onboard_controller_at_the_configured_rate() {
         let mut p = LinkProtocol::new(cfg());
         let (m, _) = p.poll(0);
-        let [AnyMessage::Apm(MavMessage::HEARTBEAT(hb))] = m.as_slice() else { panic!("{m:?}") };
+        let [AnyMessage::Apm(MavMessage::HEARTBEAT(hb))] = m.as_slice() else {
+            panic!("{m:?}")
+        };
         assert_eq!(hb.mavtype, apm::MavType::MAV_TYPE_ONBOARD_CONTROLLER);
         assert_eq!(hb.autopilot, apm::MavAutopilot::MAV_AUTOPILOT_INVALID);
         assert!(p.poll(999_999).0.is_empty());
@@ -324,9 +362,11 @@ mod tests {
             })
             .collect();
         assert_eq!(reqs.len(), STREAMS.len());
-        assert!(reqs.iter().all(|c| c.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
-            && c.param2 == 200_000.0
-            && c.target_system == 1));
+        assert!(reqs
+            .iter()
+            .all(|c| c.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                && c.param2 == 200_000.0
+                && c.target_system == 1));
         assert_eq!(reqs[0].param1, 24.0);
         // Not acknowledged: repeated after 2 s.
         assert!(p.poll(1_000_000).0.iter().all(|m| m.message_id() == 0));
@@ -342,8 +382,14 @@ mod tests {
         }
         assert!(p.poll(4_500_000).0.iter().all(|m| m.message_id() == 0));
         // Boot time runs forward: no reboot. Backwards: reboot, streams again.
-        assert!(p.accept(4_600_000, &hdr(1, 1), &systime(60_000)).1.is_empty());
-        assert!(p.accept(4_700_000, &hdr(1, 1), &systime(60_100)).1.is_empty());
+        assert!(p
+            .accept(4_600_000, &hdr(1, 1), &systime(60_000))
+            .1
+            .is_empty());
+        assert!(p
+            .accept(4_700_000, &hdr(1, 1), &systime(60_100))
+            .1
+            .is_empty());
         let (_, ev) = p.accept(4_800_000, &hdr(1, 1), &systime(300));
         assert_eq!(ev, vec![ProtocolEvent::VehicleRebooted]);
         assert_eq!(p.boots(), 1);
@@ -362,7 +408,10 @@ mod tests {
 
     #[test]
     fn configured_system_id_only_accepts_that_vehicle() {
-        let mut p = LinkProtocol::new(ProtocolConfig { system_id: Some(2), ..cfg() });
+        let mut p = LinkProtocol::new(ProtocolConfig {
+            system_id: Some(2),
+            ..cfg()
+        });
         assert_eq!(p.system_id(), 2);
         assert!(!p.accept(0, &hdr(1, 1), &vehicle_hb()).0);
         assert!(p.accept(0, &hdr(2, 1), &vehicle_hb()).0);

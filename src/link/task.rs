@@ -30,13 +30,25 @@ pub struct LinkTaskConfig {
     pub reconnect_max: Duration,
 }
 
+#[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
 #[derive(Debug, Clone)]
 pub enum LinkEvent {
-    Connected { peer: String },
-    Disconnected { reason: String },
+    Connected {
+        peer: String,
+    },
+    Disconnected {
+        reason: String,
+    },
     /// A frame from the vehicle's autopilot, stamped on receipt.
-    Frame { time_us: u64, header: MavHeader, msg: AnyMessage },
-    Protocol { time_us: u64, event: ProtocolEvent },
+    Frame {
+        time_us: u64,
+        header: MavHeader,
+        msg: AnyMessage,
+    },
+    Protocol {
+        time_us: u64,
+        event: ProtocolEvent,
+    },
 }
 
 pub struct LinkHandle {
@@ -53,8 +65,16 @@ type BoxRead = Box<dyn AsyncRead + Unpin + Send>;
 type BoxWrite = Box<dyn AsyncWrite + Unpin + Send>;
 
 enum Transport {
-    Udp { sock: UdpSocket, peer: Option<SocketAddr>, learn_peer: bool },
-    Stream { read: BoxRead, write: BoxWrite, frames: FrameBuffer },
+    Udp {
+        sock: UdpSocket,
+        peer: Option<SocketAddr>,
+        learn_peer: bool,
+    },
+    Stream {
+        read: BoxRead,
+        write: BoxWrite,
+        frames: FrameBuffer,
+    },
 }
 
 impl Transport {
@@ -82,7 +102,10 @@ impl Transport {
 /// Whether an I/O error ends the session (else it is retried in place).
 fn is_transient(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
-    matches!(e.kind(), TimedOut | Interrupted | WouldBlock | ConnectionRefused)
+    matches!(
+        e.kind(),
+        TimedOut | Interrupted | WouldBlock | ConnectionRefused
+    )
 }
 
 struct Listener {
@@ -94,19 +117,44 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
         LinkUrl::UdpIn(addr) => {
             let sock = UdpSocket::bind(addr).await?;
             let local = sock.local_addr()?;
-            Ok((Transport::Udp { sock, peer: None, learn_peer: true }, format!("udpin {local}")))
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: None,
+                    learn_peer: true,
+                },
+                format!("udpin {local}"),
+            ))
         }
         LinkUrl::UdpOut(addr) => {
-            let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("addr") } else { "[::]:0".parse().expect("addr") };
+            let bind: SocketAddr = if addr.is_ipv4() {
+                "0.0.0.0:0".parse().expect("addr")
+            } else {
+                "[::]:0".parse().expect("addr")
+            };
             let sock = UdpSocket::bind(bind).await?;
-            Ok((Transport::Udp { sock, peer: Some(*addr), learn_peer: false }, format!("udpout {addr}")))
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: Some(*addr),
+                    learn_peer: false,
+                },
+                format!("udpout {addr}"),
+            ))
         }
         LinkUrl::TcpOut { host, port } => {
             let s = TcpStream::connect((host.as_str(), *port)).await?;
             s.set_nodelay(true)?;
             let peer = s.peer_addr()?.to_string();
             let (r, w) = s.into_split();
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpout {peer}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("tcpout {peer}"),
+            ))
         }
         LinkUrl::TcpIn(addr) => {
             if listener.tcp.is_none() {
@@ -116,7 +164,14 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
             let (s, peer) = l.accept().await?;
             s.set_nodelay(true)?;
             let (r, w) = s.into_split();
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpin client {peer}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("tcpin client {peer}"),
+            ))
         }
         LinkUrl::Serial { path, baud } => {
             use tokio_serial::SerialPortBuilderExt;
@@ -124,17 +179,32 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
                 .open_native_async()
                 .map_err(|e| std::io::Error::other(format!("{path}: {e}")))?;
             let (r, w) = tokio::io::split(port);
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("serial {path}@{baud}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("serial {path}@{baud}"),
+            ))
         }
     }
 }
 
 /// Start the link task.
-pub fn spawn_link(cfg: LinkTaskConfig, clock: Clock, shutdown: watch::Receiver<bool>) -> LinkHandle {
+pub fn spawn_link(
+    cfg: LinkTaskConfig,
+    clock: Clock,
+    shutdown: watch::Receiver<bool>,
+) -> LinkHandle {
     let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
     let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
     let join = tokio::spawn(supervise(cfg, clock, ev_tx, out_rx, shutdown));
-    LinkHandle { events: ev_rx, outgoing: out_tx, join }
+    LinkHandle {
+        events: ev_rx,
+        outgoing: out_tx,
+        join,
+    }
 }
 
 async fn supervise(
@@ -165,12 +235,24 @@ async fn supervise(
                 if events.send(LinkEvent::Connected { peer }).await.is_err() {
                     return;
                 }
-                let reason = session(transport, &mut protocol, &clock, &events, &mut outgoing, &mut shutdown).await;
+                let reason = session(
+                    transport,
+                    &mut protocol,
+                    &clock,
+                    &events,
+                    &mut outgoing,
+                    &mut shutdown,
+                )
+                .await;
                 match reason {
                     None => return,
                     Some(reason) => {
                         tracing::warn!(url = %cfg.url, %reason, "mavlink link dropped");
-                        if events.send(LinkEvent::Disconnected { reason }).await.is_err() {
+                        if events
+                            .send(LinkEvent::Disconnected { reason })
+                            .await
+                            .is_err()
+                        {
                             return;
                         }
                     }
@@ -223,7 +305,7 @@ async fn session(
                 continue;
             }
             m = outgoing.recv() => {
-                let Some(m) = m else { return None };
+                let m = m?;
                 let bytes = encode_v2(protocol.next_header(), &m);
                 tracing::trace!(msg = m_name(&m), "mavlink send");
                 if let Err(e) = t.send(&bytes).await {
@@ -243,11 +325,27 @@ async fn session(
         for (header, msg) in frames {
             let (accepted, evs) = protocol.accept(now, &header, &msg);
             for event in evs {
-                if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                if events
+                    .send(LinkEvent::Protocol {
+                        time_us: now,
+                        event,
+                    })
+                    .await
+                    .is_err()
+                {
                     return None;
                 }
             }
-            if accepted && events.send(LinkEvent::Frame { time_us: now, header, msg }).await.is_err() {
+            if accepted
+                && events
+                    .send(LinkEvent::Frame {
+                        time_us: now,
+                        header,
+                        msg,
+                    })
+                    .await
+                    .is_err()
+            {
                 return None;
             }
         }
@@ -262,7 +360,11 @@ fn m_name(m: &AnyMessage) -> &'static str {
 /// Read once from the transport (cancel-safe: no bytes are lost if dropped).
 async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
     match t {
-        Transport::Udp { sock, peer, learn_peer } => {
+        Transport::Udp {
+            sock,
+            peer,
+            learn_peer,
+        } => {
             let (n, from) = sock.recv_from(buf).await?;
             if *learn_peer {
                 *peer = Some(from);

@@ -15,8 +15,14 @@ pub enum LinkUrl {
     UdpOut(SocketAddr),
     TcpIn(SocketAddr),
     /// Host name or address and port; resolved at every connection attempt.
-    TcpOut { host: String, port: u16 },
-    Serial { path: String, baud: u32 },
+    TcpOut {
+        host: String,
+        port: u16,
+    },
+    Serial {
+        path: String,
+        baud: u32,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -27,7 +33,10 @@ pub struct UrlError {
 }
 
 fn err(url: &str, reason: impl Into<String>) -> UrlError {
-    UrlError { url: url.to_string(), reason: reason.into() }
+    UrlError {
+        url: url.to_string(),
+        reason: reason.into(),
+    }
 }
 
 fn split_host_port<'a>(url: &str, rest: &'a str) -> Result<(&'a str, u16), UrlError> {
@@ -75,7 +84,10 @@ impl LinkUrl {
                 if host.chars().any(|c| c.is_whitespace() || c == '/') {
                     return Err(err(url, format!("{host:?} is not a host name")));
                 }
-                Ok(LinkUrl::TcpOut { host: host.to_string(), port })
+                Ok(LinkUrl::TcpOut {
+                    host: host.to_string(),
+                    port,
+                })
             }
             "serial" => {
                 let (path, baud) = rest
@@ -90,7 +102,10 @@ impl LinkUrl {
                 if baud == 0 {
                     return Err(err(url, "baud 0"));
                 }
-                Ok(LinkUrl::Serial { path: path.to_string(), baud })
+                Ok(LinkUrl::Serial {
+                    path: path.to_string(),
+                    baud,
+                })
             }
             other => Err(err(url, format!("unknown scheme {other:?}"))),
         }
@@ -129,11 +144,17 @@ mod tests {
         );
         assert_eq!(
             LinkUrl::parse("tcpout:blueos.local:5777").unwrap(),
-            LinkUrl::TcpOut { host: "blueos.local".into(), port: 5777 }
+            LinkUrl::TcpOut {
+                host: "blueos.local".into(),
+                port: 5777
+            }
         );
         assert_eq!(
             LinkUrl::parse("serial:/dev/ttyACM0:115200").unwrap(),
-            LinkUrl::Serial { path: "/dev/ttyACM0".into(), baud: 115200 }
+            LinkUrl::Serial {
+                path: "/dev/ttyACM0".into(),
+                baud: 115200
+            }
         );
         assert_eq!(
             LinkUrl::parse("udpout:[::1]:14550").unwrap(),
@@ -163,7 +184,11 @@ mod tests {
 
     #[test]
     fn display_round_trips() {
-        for u in ["udpin:0.0.0.0:14550", "tcpout:host:1", "serial:/dev/x:57600"] {
+        for u in [
+            "udpin:0.0.0.0:14550",
+            "tcpout:host:1",
+            "serial:/dev/x:57600",
+        ] {
             assert_eq!(LinkUrl::parse(u).unwrap().to_string(), u);
         }
     }

@@ -22,9 +22,14 @@ impl PtyDevice {
         let pty = nix::pty::openpty(None, None).expect("openpty");
         let mut t = nix::sys::termios::tcgetattr(&pty.slave).expect("tcgetattr");
         nix::sys::termios::cfmakeraw(&mut t);
-        nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t).expect("tcsetattr");
+        nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t)
+            .expect("tcsetattr");
         let slave_path = nix::unistd::ttyname(&pty.slave).expect("ttyname");
-        PtyDevice { master: File::from(pty.master), _slave: pty.slave, slave_path }
+        PtyDevice {
+            master: File::from(pty.master),
+            _slave: pty.slave,
+            slave_path,
+        }
     }
 
     pub fn send(&mut self, bytes: &[u8]) {
@@ -40,7 +45,11 @@ pub fn crc8_07(bytes: &[u8]) -> u8 {
     for &b in bytes {
         crc ^= b;
         for _ in 0..8 {
-            crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x07 } else { crc << 1 };
+            crc = if crc & 0x80 != 0 {
+                (crc << 1) ^ 0x07
+            } else {
+                crc << 1
+            };
         }
     }
     crc
