@@ -30,6 +30,22 @@ fn frame_len(b: &[u8]) -> Option<usize> {
     }
 }
 
+/// Whether `f` (exactly one candidate frame) carries a valid checksum.
+fn crc_ok(f: &[u8]) -> bool {
+    use mavlink::Message;
+    let (hdr_end, msgid) = match f[0] {
+        STX_V2 if f.len() >= 12 => (10, u32::from_le_bytes([f[7], f[8], f[9], 0])),
+        STX_V1 if f.len() >= 8 => (6, u32::from(f[5])),
+        _ => return false,
+    };
+    let end = hdr_end + f[1] as usize;
+    if f.len() < end + 2 {
+        return false;
+    }
+    let want = u16::from_le_bytes([f[end], f[end + 1]]);
+    mavlink::calculate_crc(&f[1..end], AnyMessage::extra_crc(msgid)) == want
+}
+
 impl FrameBuffer {
     pub fn new() -> Self {
         Self::default()
@@ -51,7 +67,9 @@ impl FrameBuffer {
             if b.len() < n {
                 break;
             }
-            let frames = decode_all(&b[..n]);
+            // The candidate must be one CRC-valid frame starting here: a stray
+            // start marker must not swallow the real frames that follow it.
+            let frames = if crc_ok(&b[..n]) { decode_all(&b[..n]) } else { Vec::new() };
             if frames.len() == 1 {
                 out.extend(frames);
                 start += n;
