@@ -1,1 +1,185 @@
-fn main() {}
+//! Latency from a DVL sample's arrival to the injected message's bytes being
+//! ready: parse (`wrz` line) → navigator → encoders → MAVLink 2 serialisation,
+//! as the live bridge does it (the same `Bridge` the run loop drives).
+//!
+//! The baseline, measured in the same run, is serialising one HEARTBEAT, so
+//! the figure is also given as a ratio (machine-independent-ish).
+//! Besides criterion's report, prints median and p99 of per-sample timings.
+
+use criterion::{black_box, Criterion};
+use reckon::app::config::Config;
+use reckon::app::run::{Action, Bridge};
+use reckon::link::dialect::{apm, encode_v2, AnyMessage};
+use reckon::link::task::LinkEvent;
+use reckon::sample::{DepthSample, GpsSample, HeadingSample, Input, UtcSample};
+use reckon::sensors::{Decoded, Decoder};
+use std::time::{Duration, Instant};
+
+const CONFIG: &str = r#"
+[mavlink]
+url = "udpout:127.0.0.1:14550"
+[nav.surfacing]
+dwell_s = 1.0
+[dvl]
+path = "/dev/null"
+protocol = "wl-serial"
+[heading]
+path = "/dev/null2"
+protocol = "nmea"
+[outputs.gps_input]
+enabled = true
+gps_id = 1
+rate_hz = 100.0
+[outputs.vision_position_delta]
+enabled = true
+"#;
+
+fn crc8(bytes: &[u8]) -> u8 {
+    reckon::sensors::wl::crc8(bytes)
+}
+
+fn wrz(vx: f64) -> Vec<u8> {
+    let body = format!("wrz,{vx:.3},0.010,0.000,y,10.00,0.005,1e-05;0;0;0;1e-05;0;0;0;1e-05,1767225600000000,1767225600002000,200.00,0");
+    format!("{body}*{:02x}\n", crc8(body.as_bytes())).into_bytes()
+}
+
+struct Rig {
+    bridge: Bridge,
+    decoder: Box<dyn Decoder>,
+    t_us: u64,
+    line: Vec<u8>,
+    header: mavlink::MavHeader,
+}
+
+impl Rig {
+    fn new() -> Rig {
+        let cfg = Config::from_toml(CONFIG, "bench").expect("config");
+        let mut bridge = Bridge::new(&cfg, None).expect("bridge");
+        let mut out = Vec::new();
+        // The vehicle is known, UTC is known, a surface fix gives the origin, then it dives.
+        bridge.on_link(
+            LinkEvent::Protocol {
+                time_us: 0,
+                event: reckon::link::protocol::ProtocolEvent::VehicleFound(reckon::link::protocol::Vehicle {
+                    system_id: 1,
+                    component_id: 1,
+                    autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                }),
+            },
+            &mut out,
+        );
+        bridge.push(&Input::Utc(UtcSample { time_us: 0, unix_time_us: 1_767_225_600_000_000 }), &mut out);
+        let mut t = 0u64;
+        let mut decoder = reckon::sensors::build_decoder(reckon::sensors::Format::WlSerial, &Default::default());
+        for i in 0..50u64 {
+            t = i * 100_000;
+            bridge.push(&Input::Depth(DepthSample { time_us: t, depth_m: 0.0 }), &mut out);
+            bridge.push(&Input::Heading(HeadingSample { time_us: t, heading_deg: 30.0, roll_deg: None, pitch_deg: None, valid: true }), &mut out);
+            bridge.push(
+                &Input::Gps(GpsSample {
+                    time_us: t,
+                    lat_deg: -33.85 + i as f64 * 1e-6,
+                    lon_deg: 151.25,
+                    alt_m: 0.0,
+                    fix_type: 3,
+                    h_acc_m: Some(0.8),
+                    hdop: Some(0.8),
+                    satellites: Some(12),
+                }),
+                &mut out,
+            );
+            for d in decoder.push(&wrz(1.0), t) {
+                bridge.on_sensor(d, &mut out);
+            }
+        }
+        bridge.push(&Input::Depth(DepthSample { time_us: t + 1, depth_m: 5.0 }), &mut out);
+        assert!(bridge.navigator().solution().is_some(), "no solution after the surface phase");
+        Rig { bridge, decoder, t_us: t, line: wrz(1.0), header: mavlink::MavHeader { system_id: 1, component_id: 191, sequence: 0 } }
+    }
+
+    /// Not timed: the heading that precedes a DVL sample.
+    fn prepare(&mut self) {
+        self.t_us += 200_000;
+        let h = Input::Heading(HeadingSample { time_us: self.t_us - 10_000, heading_deg: 30.0, roll_deg: None, pitch_deg: None, valid: true });
+        let mut out = Vec::new();
+        self.bridge.push(&h, &mut out);
+    }
+
+    /// Timed: one DVL line from bytes to the output frames' bytes.
+    fn dvl_to_bytes(&mut self, actions: &mut Vec<Action>, frames: &mut Vec<Vec<u8>>) -> usize {
+        let decoded: Vec<Decoded> = self.decoder.push(&self.line, self.t_us);
+        for d in decoded {
+            self.bridge.on_sensor(d, actions);
+        }
+        let mut n = 0;
+        for a in actions.drain(..) {
+            if let Action::Send(m) = a {
+                let b = encode_v2(self.header, &m);
+                n += b.len();
+                frames.push(b);
+            }
+        }
+        n
+    }
+}
+
+fn heartbeat_bytes(h: mavlink::MavHeader) -> usize {
+    encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default()))).len()
+}
+
+fn percentiles(mut v: Vec<Duration>) -> (Duration, Duration) {
+    v.sort_unstable();
+    (v[v.len() / 2], v[(v.len() * 99) / 100])
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    let mut rig = Rig::new();
+    let mut actions = Vec::new();
+    let mut frames = Vec::new();
+    c.bench_function("dvl_sample_to_injected_bytes", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                rig.prepare();
+                frames.clear();
+                let t = Instant::now();
+                black_box(rig.dvl_to_bytes(&mut actions, &mut frames));
+                total += t.elapsed();
+            }
+            total
+        })
+    });
+    let h = rig.header;
+    c.bench_function("baseline_heartbeat_serialise", |b| b.iter(|| black_box(heartbeat_bytes(black_box(h)))));
+
+    // Per-sample distribution (median, p99), same run.
+    let n = 20_000;
+    let mut dvl = Vec::with_capacity(n);
+    let mut base = Vec::with_capacity(n);
+    let mut out_frames = 0;
+    for _ in 0..n {
+        rig.prepare();
+        frames.clear();
+        let t = Instant::now();
+        black_box(rig.dvl_to_bytes(&mut actions, &mut frames));
+        dvl.push(t.elapsed());
+        out_frames = out_frames.max(frames.len());
+        let t = Instant::now();
+        black_box(heartbeat_bytes(black_box(h)));
+        base.push(t.elapsed());
+    }
+    assert!(out_frames >= 2, "expected GPS_INPUT and VISION_POSITION_DELTA per DVL sample");
+    let (dm, d99) = percentiles(dvl);
+    let (bm, b99) = percentiles(base);
+    println!(
+        "latency dvl→bytes ({out_frames} frames): median {:.2} µs, p99 {:.2} µs | baseline HEARTBEAT serialise: median {:.3} µs, p99 {:.3} µs | ratio median {:.0}×, p99 {:.0}×",
+        dm.as_secs_f64() * 1e6,
+        d99.as_secs_f64() * 1e6,
+        bm.as_secs_f64() * 1e6,
+        b99.as_secs_f64() * 1e6,
+        dm.as_secs_f64() / bm.as_secs_f64(),
+        d99.as_secs_f64() / b99.as_secs_f64(),
+    );
+    c.final_summary();
+}
