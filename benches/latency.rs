@@ -60,21 +60,45 @@ impl Rig {
         bridge.on_link(
             LinkEvent::Protocol {
                 time_us: 0,
-                event: reckon::link::protocol::ProtocolEvent::VehicleFound(reckon::link::protocol::Vehicle {
-                    system_id: 1,
-                    component_id: 1,
-                    autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-                }),
+                event: reckon::link::protocol::ProtocolEvent::VehicleFound(
+                    reckon::link::protocol::Vehicle {
+                        system_id: 1,
+                        component_id: 1,
+                        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                    },
+                ),
             },
             &mut out,
         );
-        bridge.push(&Input::Utc(UtcSample { time_us: 0, unix_time_us: 1_767_225_600_000_000 }), &mut out);
+        bridge.push(
+            &Input::Utc(UtcSample {
+                time_us: 0,
+                unix_time_us: 1_767_225_600_000_000,
+            }),
+            &mut out,
+        );
         let mut t = 0u64;
-        let mut decoder = reckon::sensors::build_decoder(reckon::sensors::Format::WlSerial, &Default::default());
+        let mut decoder =
+            reckon::sensors::build_decoder(reckon::sensors::Format::WlSerial, &Default::default());
         for i in 0..50u64 {
             t = i * 100_000;
-            bridge.push(&Input::Depth(DepthSample { time_us: t, depth_m: 0.0 }), &mut out);
-            bridge.push(&Input::Heading(HeadingSample { time_us: t, heading_deg: 30.0, roll_deg: None, pitch_deg: None, valid: true }), &mut out);
+            bridge.push(
+                &Input::Depth(DepthSample {
+                    time_us: t,
+                    depth_m: 0.0,
+                }),
+                &mut out,
+            );
+            bridge.push(
+                &Input::Heading(HeadingSample {
+                    time_us: t,
+                    heading_deg: 30.0,
+                    roll_deg: None,
+                    pitch_deg: None,
+                    valid: true,
+                }),
+                &mut out,
+            );
             bridge.push(
                 &Input::Gps(GpsSample {
                     time_us: t,
@@ -92,15 +116,40 @@ impl Rig {
                 bridge.on_sensor(d, &mut out);
             }
         }
-        bridge.push(&Input::Depth(DepthSample { time_us: t + 1, depth_m: 5.0 }), &mut out);
-        assert!(bridge.navigator().solution().is_some(), "no solution after the surface phase");
-        Rig { bridge, decoder, t_us: t, line: wrz(1.0), header: mavlink::MavHeader { system_id: 1, component_id: 191, sequence: 0 } }
+        bridge.push(
+            &Input::Depth(DepthSample {
+                time_us: t + 1,
+                depth_m: 5.0,
+            }),
+            &mut out,
+        );
+        assert!(
+            bridge.navigator().solution().is_some(),
+            "no solution after the surface phase"
+        );
+        Rig {
+            bridge,
+            decoder,
+            t_us: t,
+            line: wrz(1.0),
+            header: mavlink::MavHeader {
+                system_id: 1,
+                component_id: 191,
+                sequence: 0,
+            },
+        }
     }
 
     /// Not timed: the heading that precedes a DVL sample.
     fn prepare(&mut self) {
         self.t_us += 200_000;
-        let h = Input::Heading(HeadingSample { time_us: self.t_us - 10_000, heading_deg: 30.0, roll_deg: None, pitch_deg: None, valid: true });
+        let h = Input::Heading(HeadingSample {
+            time_us: self.t_us - 10_000,
+            heading_deg: 30.0,
+            roll_deg: None,
+            pitch_deg: None,
+            valid: true,
+        });
         let mut out = Vec::new();
         self.bridge.push(&h, &mut out);
     }
@@ -124,7 +173,11 @@ impl Rig {
 }
 
 fn heartbeat_bytes(h: mavlink::MavHeader) -> usize {
-    encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default()))).len()
+    encode_v2(
+        h,
+        &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default())),
+    )
+    .len()
 }
 
 fn percentiles(mut v: Vec<Duration>) -> (Duration, Duration) {
@@ -151,7 +204,9 @@ fn main() {
         })
     });
     let h = rig.header;
-    c.bench_function("baseline_heartbeat_serialise", |b| b.iter(|| black_box(heartbeat_bytes(black_box(h)))));
+    c.bench_function("baseline_heartbeat_serialise", |b| {
+        b.iter(|| black_box(heartbeat_bytes(black_box(h))))
+    });
 
     // Per-sample distribution (median, p99), same run.
     let n = 20_000;
@@ -169,7 +224,10 @@ fn main() {
         black_box(heartbeat_bytes(black_box(h)));
         base.push(t.elapsed());
     }
-    assert!(out_frames >= 2, "expected GPS_INPUT and VISION_POSITION_DELTA per DVL sample");
+    assert!(
+        out_frames >= 2,
+        "expected GPS_INPUT and VISION_POSITION_DELTA per DVL sample"
+    );
     let (dm, d99) = percentiles(dvl);
     let (bm, b99) = percentiles(base);
     println!(

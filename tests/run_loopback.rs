@@ -74,7 +74,7 @@ fn spawn_sensors(
     mut dvl: PtyDevice,
     mut hdg: PtyDevice,
     stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<()> {
+) -> std::thread::JoinHandle<(PtyDevice, PtyDevice)> {
     std::thread::spawn(move || {
         let mut i = 0u64;
         while !stop.load(Ordering::Relaxed) {
@@ -98,6 +98,7 @@ fn spawn_sensors(
             }
             i += 1;
         }
+        (dvl, hdg)
     })
 }
 
@@ -119,12 +120,26 @@ impl Reckon {
             .expect("start reckon");
         Reckon { child, log }
     }
+    /// The log so far, without ANSI colour sequences.
     fn log_text(&self) -> String {
         let mut s = String::new();
         if let Ok(mut f) = std::fs::File::open(&self.log) {
             let _ = f.read_to_string(&mut s);
         }
-        s
+        let mut out = String::with_capacity(s.len());
+        let mut chars = s.chars();
+        while let Some(c) = chars.next() {
+            if c == '\u{1b}' {
+                for c in chars.by_ref() {
+                    if c.is_ascii_alphabetic() {
+                        break;
+                    }
+                }
+            } else {
+                out.push(c);
+            }
+        }
+        out
     }
     /// SIGTERM, then wait (bounded) for a clean exit.
     fn stop(mut self) -> (std::process::ExitStatus, String) {
@@ -244,7 +259,8 @@ enabled = true
         .await;
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
-    writer.join().unwrap();
+    // Keep the ptys open: the restart below opens them again.
+    let _devices = writer.join().unwrap();
     let rx = waited
         .unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
     assert!(
@@ -433,6 +449,33 @@ enabled = true
         (f(&state["calibration"]["k"]) - K_TRUE).abs() < 0.02,
         "{state}"
     );
+
+    // A restart loads it: synchronise on the start-up log line (bounded).
+    let again = Reckon::start(&config, dir.path().join("reckon2.log"));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let restored = loop {
+        let log = again.log_text();
+        if let Some(line) = log
+            .lines()
+            .find(|l| l.contains("calibration restored from the state file"))
+        {
+            break line.to_string();
+        }
+        assert!(
+            Instant::now() < deadline,
+            "restart did not restore the calibration:\n{log}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let k: f64 = restored
+        .split("k=")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN);
+    assert!((k - K_TRUE).abs() < 0.02, "{restored}");
+    let (status, log) = again.stop();
+    assert!(status.success(), "{log}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -46,6 +46,8 @@ pub struct BridgeStats {
     pub dvl_samples: u64,
     pub heading_samples: u64,
     pub autopilot_frames: u64,
+    /// ATTITUDE yaws fed to the navigator as headings.
+    pub attitude_headings: u64,
     pub solutions: u64,
     pub messages_out: u64,
 }
@@ -305,6 +307,7 @@ impl Bridge {
                                 }
                             };
                             if use_it {
+                                self.stats.attitude_headings += 1;
                                 self.push(&Input::Heading(h), out);
                             }
                         }
@@ -435,13 +438,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let mut actions = Vec::new();
     loop {
         tokio::select! {
+            biased;
             _ = shutdown.changed() => break,
             d = sensor_rx.recv() => match d {
                 Some(d) => bridge.on_sensor(d, &mut actions),
+                None if *shutdown.borrow() => break,
                 None => anyhow::bail!("all sensor tasks ended"),
             },
             ev = link.events.recv() => match ev {
                 Some(ev) => bridge.on_link(ev, &mut actions),
+                // The link task also watches `shutdown` and may end first.
+                None if *shutdown.borrow() => break,
                 None => anyhow::bail!("the MAVLink link task ended"),
             },
             _ = status.tick() => bridge.on_status_tick(&mut actions),
@@ -477,4 +484,89 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     }
     let _ = tokio::time::timeout(Duration::from_secs(2), link.join).await;
     Ok(bridge.stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CFG: &str = r#"
+[mavlink]
+url = "udpout:127.0.0.1:14550"
+[dvl]
+path = "/dev/null"
+protocol = "wl-serial"
+[heading]
+path = "/dev/zero"
+protocol = "nmea"
+[outputs.gps_input]
+enabled = true
+"#;
+
+    #[test]
+    fn persisted_calibration_is_installed_at_start() {
+        let cfg = Config::from_toml(CFG, "t").unwrap();
+        let cal = CalibrationState {
+            k: 1.021,
+            beta_deg: -0.8,
+            k_sigma: 0.001,
+            beta_sigma_deg: 0.05,
+            baselines: 4,
+        };
+        let b = Bridge::new(&cfg, Some(cal)).unwrap();
+        assert_eq!(b.navigator().calibration(), cal);
+        let fresh = Bridge::new(&cfg, None).unwrap();
+        assert_eq!(fresh.navigator().calibration().k, cfg.nav.calibration.k);
+    }
+
+    #[test]
+    fn attitude_heading_is_used_only_as_configured() {
+        use crate::link::dialect::apm;
+        let att = |t: u64| LinkEvent::Frame {
+            time_us: t,
+            header: mavlink::MavHeader {
+                system_id: 1,
+                component_id: 1,
+                sequence: 0,
+            },
+            msg: AnyMessage::Apm(apm::MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                yaw: 1.0,
+                ..Default::default()
+            })),
+        };
+        for (mode, serial_heading, used) in [
+            (AttitudeHeading::Off, false, false),
+            (AttitudeHeading::Always, true, true),
+            (AttitudeHeading::Fallback, false, true),
+            (AttitudeHeading::Fallback, true, false),
+        ] {
+            let mut cfg = Config::from_toml(CFG, "t").unwrap();
+            cfg.mavlink.attitude_heading = mode;
+            let mut b = Bridge::new(&cfg, None).unwrap();
+            let mut out = Vec::new();
+            if serial_heading {
+                b.on_sensor(
+                    Decoded::Heading(crate::sample::HeadingSample {
+                        time_us: 1_000_000,
+                        heading_deg: 10.0,
+                        roll_deg: None,
+                        pitch_deg: None,
+                        valid: true,
+                    }),
+                    &mut out,
+                );
+            }
+            b.on_link(att(1_500_000), &mut out);
+            assert_eq!(b.stats.autopilot_frames, 1);
+            assert_eq!(
+                b.stats.attitude_headings, used as u64,
+                "{mode:?} serial={serial_heading}"
+            );
+            // A stale serial heading (> 1 s) lets the fallback take over.
+            if mode == AttitudeHeading::Fallback && serial_heading {
+                b.on_link(att(2_600_000), &mut out);
+                assert_eq!(b.stats.attitude_headings, 1);
+            }
+        }
+    }
 }

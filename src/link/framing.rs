@@ -69,7 +69,11 @@ impl FrameBuffer {
             }
             // The candidate must be one CRC-valid frame starting here: a stray
             // start marker must not swallow the real frames that follow it.
-            let frames = if crc_ok(&b[..n]) { decode_all(&b[..n]) } else { Vec::new() };
+            let frames = if crc_ok(&b[..n]) {
+                decode_all(&b[..n])
+            } else {
+                Vec::new()
+            };
             if frames.len() == 1 {
                 out.extend(frames);
                 start += n;

@@ -382,3 +382,183 @@ async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHead
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
+
+    fn clock() -> Clock {
+        let start = std::time::Instant::now();
+        Arc::new(move || start.elapsed().as_micros() as u64)
+    }
+
+    fn cfg(url: LinkUrl) -> LinkTaskConfig {
+        LinkTaskConfig {
+            url,
+            protocol: ProtocolConfig {
+                system_id: None,
+                component_id: 191,
+                heartbeat_period_us: 1_000_000,
+                stream_interval_us: 100_000,
+            },
+            reconnect_max: Duration::from_millis(500),
+        }
+    }
+
+    fn still(_t: f64) -> TruthState {
+        TruthState {
+            lat_deg: 1.0,
+            lon_deg: 2.0,
+            depth_m: 5.0,
+            heading_deg: 90.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: 1_767_225_600_000_000,
+        }
+    }
+
+    fn interval_requests(rx: &[crate::sim::autopilot::Received]) -> usize {
+        rx.iter()
+            .filter(|r| {
+                matches!(
+                    &r.msg,
+                    AnyMessage::Apm(crate::link::dialect::apm::MavMessage::COMMAND_LONG(_))
+                )
+            })
+            .count()
+    }
+
+    #[tokio::test]
+    async fn heartbeats_requests_streams_and_again_after_a_reboot() {
+        let sim = SimAutopilot::start(SimAutopilotConfig::default(), still)
+            .await
+            .unwrap();
+        let (stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(cfg(LinkUrl::UdpOut(sim.addr())), clock(), stop);
+        let n = crate::link::protocol::STREAMS.len();
+        let rx = sim
+            .wait_for(Duration::from_secs(5), |rx| {
+                interval_requests(rx) >= n && rx.iter().any(|r| r.msg_id() == 0)
+            })
+            .await
+            .expect("heartbeat and stream requests");
+        // Our heartbeat carries the vehicle's system id once learned.
+        assert!(rx
+            .iter()
+            .filter(|r| r.msg_id() == 0)
+            .all(|r| r.header.component_id == 191));
+        // Drain the events as the navigator task would (a full channel stalls the link).
+        let (ptx, mut prx) = mpsc::unbounded_channel();
+        let mut events = std::mem::replace(&mut link.events, mpsc::channel(1).1);
+        tokio::spawn(async move {
+            while let Some(ev) = events.recv().await {
+                match ev {
+                    LinkEvent::Protocol { event, .. } => {
+                        let _ = ptx.send(Ok(event));
+                    }
+                    LinkEvent::Frame { header, .. } => {
+                        let _ = ptx.send(Err((header.system_id, header.component_id)));
+                    }
+                    _ => {}
+                }
+            }
+        });
+        let (mut found, mut frames) = (false, 0);
+        while !(found && frames > 5) {
+            match tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open")
+            {
+                Ok(ProtocolEvent::VehicleFound(v)) => {
+                    assert_eq!(v.system_id, 1);
+                    found = true;
+                }
+                Err(ids) => {
+                    assert_eq!(ids, (1, 1));
+                    frames += 1;
+                }
+                Ok(_) => {}
+            }
+        }
+        // A real autopilot has been up for seconds before it reboots (backsteps
+        // under 1 s are taken for reordering, not reboots).
+        sim.wait_for(Duration::from_secs(5), |rx| {
+            rx.iter().any(|r| r.time_s > 2.0)
+        })
+        .await
+        .expect("time passes");
+        sim.reboot();
+        sim.wait_for(Duration::from_secs(5), |rx| interval_requests(rx) >= 2 * n)
+            .await
+            .expect("streams re-requested after the reboot");
+        while !matches!(
+            tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open"),
+            Ok(ProtocolEvent::VehicleRebooted)
+        ) {}
+        stop_tx.send(true).unwrap();
+        tokio::time::timeout(Duration::from_secs(2), link.join)
+            .await
+            .expect("link task ends on shutdown")
+            .unwrap();
+    }
+
+    #[tokio::test]
+    async fn tcp_link_reconnects_after_the_peer_drops_it() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(
+            cfg(LinkUrl::TcpOut {
+                host: "127.0.0.1".into(),
+                port: addr.port(),
+            }),
+            clock(),
+            stop,
+        );
+        for round in 0..2 {
+            let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+                .await
+                .expect("connect")
+                .unwrap();
+            // A heartbeat arrives on every connection.
+            let mut fb = FrameBuffer::new();
+            let mut buf = [0u8; 512];
+            let got = tokio::time::timeout(Duration::from_secs(3), async {
+                loop {
+                    let n = s.read(&mut buf).await.unwrap();
+                    assert!(n > 0, "round {round}: closed");
+                    if fb
+                        .push(&buf[..n])
+                        .iter()
+                        .any(|(_, m)| mavlink::Message::message_id(m) == 0)
+                    {
+                        break;
+                    }
+                }
+            })
+            .await;
+            assert!(got.is_ok(), "round {round}: no heartbeat");
+            drop(s); // the autopilot side drops the link
+        }
+        let mut connected = 0;
+        let mut dropped = 0;
+        while let Ok(Some(ev)) =
+            tokio::time::timeout(Duration::from_millis(200), link.events.recv()).await
+        {
+            match ev {
+                LinkEvent::Connected { .. } => connected += 1,
+                LinkEvent::Disconnected { .. } => dropped += 1,
+                _ => {}
+            }
+        }
+        assert!(
+            connected >= 2 && dropped >= 1,
+            "connected {connected}, dropped {dropped}"
+        );
+    }
+}
