@@ -18,16 +18,32 @@ pub struct FrameBuffer {
 }
 
 fn frame_len(b: &[u8]) -> Option<usize> {
-    match b.first()? {
-        &STX_V2 => {
+    match *b.first()? {
+        STX_V2 => {
             let len = *b.get(1)? as usize;
             let incompat = *b.get(2)?;
             let signed = if incompat & 0x01 != 0 { 13 } else { 0 };
             Some(10 + len + 2 + signed)
         }
-        &STX_V1 => Some(6 + *b.get(1)? as usize + 2),
+        STX_V1 => Some(6 + *b.get(1)? as usize + 2),
         _ => None,
     }
+}
+
+/// Whether `f` (exactly one candidate frame) carries a valid checksum.
+fn crc_ok(f: &[u8]) -> bool {
+    use mavlink::Message;
+    let (hdr_end, msgid) = match f[0] {
+        STX_V2 if f.len() >= 12 => (10, u32::from_le_bytes([f[7], f[8], f[9], 0])),
+        STX_V1 if f.len() >= 8 => (6, u32::from(f[5])),
+        _ => return false,
+    };
+    let end = hdr_end + f[1] as usize;
+    if f.len() < end + 2 {
+        return false;
+    }
+    let want = u16::from_le_bytes([f[end], f[end + 1]]);
+    mavlink::calculate_crc(&f[1..end], AnyMessage::extra_crc(msgid)) == want
 }
 
 impl FrameBuffer {
@@ -51,7 +67,13 @@ impl FrameBuffer {
             if b.len() < n {
                 break;
             }
-            let frames = decode_all(&b[..n]);
+            // The candidate must be one CRC-valid frame starting here: a stray
+            // start marker must not swallow the real frames that follow it.
+            let frames = if crc_ok(&b[..n]) {
+                decode_all(&b[..n])
+            } else {
+                Vec::new()
+            };
             if frames.len() == 1 {
                 out.extend(frames);
                 start += n;
@@ -75,11 +97,18 @@ mod tests {
     use crate::link::dialect::{apm, encode_v2};
 
     fn frame(seq: u8) -> Vec<u8> {
-        let h = MavHeader { system_id: 1, component_id: 1, sequence: seq };
-        encode_v2(h, &AnyMessage::Apm(apm::MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
-            time_unix_usec: 1,
-            time_boot_ms: seq as u32,
-        })))
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        encode_v2(
+            h,
+            &AnyMessage::Apm(apm::MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
+                time_unix_usec: 1,
+                time_boot_ms: seq as u32,
+            })),
+        )
     }
 
     #[test]

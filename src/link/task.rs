@@ -30,13 +30,25 @@ pub struct LinkTaskConfig {
     pub reconnect_max: Duration,
 }
 
+#[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
 #[derive(Debug, Clone)]
 pub enum LinkEvent {
-    Connected { peer: String },
-    Disconnected { reason: String },
+    Connected {
+        peer: String,
+    },
+    Disconnected {
+        reason: String,
+    },
     /// A frame from the vehicle's autopilot, stamped on receipt.
-    Frame { time_us: u64, header: MavHeader, msg: AnyMessage },
-    Protocol { time_us: u64, event: ProtocolEvent },
+    Frame {
+        time_us: u64,
+        header: MavHeader,
+        msg: AnyMessage,
+    },
+    Protocol {
+        time_us: u64,
+        event: ProtocolEvent,
+    },
 }
 
 pub struct LinkHandle {
@@ -53,8 +65,16 @@ type BoxRead = Box<dyn AsyncRead + Unpin + Send>;
 type BoxWrite = Box<dyn AsyncWrite + Unpin + Send>;
 
 enum Transport {
-    Udp { sock: UdpSocket, peer: Option<SocketAddr>, learn_peer: bool },
-    Stream { read: BoxRead, write: BoxWrite, frames: FrameBuffer },
+    Udp {
+        sock: UdpSocket,
+        peer: Option<SocketAddr>,
+        learn_peer: bool,
+    },
+    Stream {
+        read: BoxRead,
+        write: BoxWrite,
+        frames: FrameBuffer,
+    },
 }
 
 impl Transport {
@@ -82,7 +102,10 @@ impl Transport {
 /// Whether an I/O error ends the session (else it is retried in place).
 fn is_transient(e: &std::io::Error) -> bool {
     use std::io::ErrorKind::*;
-    matches!(e.kind(), TimedOut | Interrupted | WouldBlock | ConnectionRefused)
+    matches!(
+        e.kind(),
+        TimedOut | Interrupted | WouldBlock | ConnectionRefused
+    )
 }
 
 struct Listener {
@@ -94,19 +117,44 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
         LinkUrl::UdpIn(addr) => {
             let sock = UdpSocket::bind(addr).await?;
             let local = sock.local_addr()?;
-            Ok((Transport::Udp { sock, peer: None, learn_peer: true }, format!("udpin {local}")))
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: None,
+                    learn_peer: true,
+                },
+                format!("udpin {local}"),
+            ))
         }
         LinkUrl::UdpOut(addr) => {
-            let bind: SocketAddr = if addr.is_ipv4() { "0.0.0.0:0".parse().expect("addr") } else { "[::]:0".parse().expect("addr") };
+            let bind: SocketAddr = if addr.is_ipv4() {
+                "0.0.0.0:0".parse().expect("addr")
+            } else {
+                "[::]:0".parse().expect("addr")
+            };
             let sock = UdpSocket::bind(bind).await?;
-            Ok((Transport::Udp { sock, peer: Some(*addr), learn_peer: false }, format!("udpout {addr}")))
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: Some(*addr),
+                    learn_peer: false,
+                },
+                format!("udpout {addr}"),
+            ))
         }
         LinkUrl::TcpOut { host, port } => {
             let s = TcpStream::connect((host.as_str(), *port)).await?;
             s.set_nodelay(true)?;
             let peer = s.peer_addr()?.to_string();
             let (r, w) = s.into_split();
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpout {peer}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("tcpout {peer}"),
+            ))
         }
         LinkUrl::TcpIn(addr) => {
             if listener.tcp.is_none() {
@@ -116,7 +164,14 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
             let (s, peer) = l.accept().await?;
             s.set_nodelay(true)?;
             let (r, w) = s.into_split();
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("tcpin client {peer}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("tcpin client {peer}"),
+            ))
         }
         LinkUrl::Serial { path, baud } => {
             use tokio_serial::SerialPortBuilderExt;
@@ -124,17 +179,32 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
                 .open_native_async()
                 .map_err(|e| std::io::Error::other(format!("{path}: {e}")))?;
             let (r, w) = tokio::io::split(port);
-            Ok((Transport::Stream { read: Box::new(r), write: Box::new(w), frames: FrameBuffer::new() }, format!("serial {path}@{baud}")))
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::new(),
+                },
+                format!("serial {path}@{baud}"),
+            ))
         }
     }
 }
 
 /// Start the link task.
-pub fn spawn_link(cfg: LinkTaskConfig, clock: Clock, shutdown: watch::Receiver<bool>) -> LinkHandle {
+pub fn spawn_link(
+    cfg: LinkTaskConfig,
+    clock: Clock,
+    shutdown: watch::Receiver<bool>,
+) -> LinkHandle {
     let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
     let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
     let join = tokio::spawn(supervise(cfg, clock, ev_tx, out_rx, shutdown));
-    LinkHandle { events: ev_rx, outgoing: out_tx, join }
+    LinkHandle {
+        events: ev_rx,
+        outgoing: out_tx,
+        join,
+    }
 }
 
 async fn supervise(
@@ -165,12 +235,24 @@ async fn supervise(
                 if events.send(LinkEvent::Connected { peer }).await.is_err() {
                     return;
                 }
-                let reason = session(transport, &mut protocol, &clock, &events, &mut outgoing, &mut shutdown).await;
+                let reason = session(
+                    transport,
+                    &mut protocol,
+                    &clock,
+                    &events,
+                    &mut outgoing,
+                    &mut shutdown,
+                )
+                .await;
                 match reason {
                     None => return,
                     Some(reason) => {
                         tracing::warn!(url = %cfg.url, %reason, "mavlink link dropped");
-                        if events.send(LinkEvent::Disconnected { reason }).await.is_err() {
+                        if events
+                            .send(LinkEvent::Disconnected { reason })
+                            .await
+                            .is_err()
+                        {
                             return;
                         }
                     }
@@ -223,7 +305,7 @@ async fn session(
                 continue;
             }
             m = outgoing.recv() => {
-                let Some(m) = m else { return None };
+                let m = m?;
                 let bytes = encode_v2(protocol.next_header(), &m);
                 tracing::trace!(msg = m_name(&m), "mavlink send");
                 if let Err(e) = t.send(&bytes).await {
@@ -243,11 +325,27 @@ async fn session(
         for (header, msg) in frames {
             let (accepted, evs) = protocol.accept(now, &header, &msg);
             for event in evs {
-                if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                if events
+                    .send(LinkEvent::Protocol {
+                        time_us: now,
+                        event,
+                    })
+                    .await
+                    .is_err()
+                {
                     return None;
                 }
             }
-            if accepted && events.send(LinkEvent::Frame { time_us: now, header, msg }).await.is_err() {
+            if accepted
+                && events
+                    .send(LinkEvent::Frame {
+                        time_us: now,
+                        header,
+                        msg,
+                    })
+                    .await
+                    .is_err()
+            {
                 return None;
             }
         }
@@ -262,7 +360,11 @@ fn m_name(m: &AnyMessage) -> &'static str {
 /// Read once from the transport (cancel-safe: no bytes are lost if dropped).
 async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
     match t {
-        Transport::Udp { sock, peer, learn_peer } => {
+        Transport::Udp {
+            sock,
+            peer,
+            learn_peer,
+        } => {
             let (n, from) = sock.recv_from(buf).await?;
             if *learn_peer {
                 *peer = Some(from);
@@ -278,5 +380,185 @@ async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHead
             }
             Ok(frames.push(&buf[..n]))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
+
+    fn clock() -> Clock {
+        let start = std::time::Instant::now();
+        Arc::new(move || start.elapsed().as_micros() as u64)
+    }
+
+    fn cfg(url: LinkUrl) -> LinkTaskConfig {
+        LinkTaskConfig {
+            url,
+            protocol: ProtocolConfig {
+                system_id: None,
+                component_id: 191,
+                heartbeat_period_us: 1_000_000,
+                stream_interval_us: 100_000,
+            },
+            reconnect_max: Duration::from_millis(500),
+        }
+    }
+
+    fn still(_t: f64) -> TruthState {
+        TruthState {
+            lat_deg: 1.0,
+            lon_deg: 2.0,
+            depth_m: 5.0,
+            heading_deg: 90.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: 1_767_225_600_000_000,
+        }
+    }
+
+    fn interval_requests(rx: &[crate::sim::autopilot::Received]) -> usize {
+        rx.iter()
+            .filter(|r| {
+                matches!(
+                    &r.msg,
+                    AnyMessage::Apm(crate::link::dialect::apm::MavMessage::COMMAND_LONG(_))
+                )
+            })
+            .count()
+    }
+
+    #[tokio::test]
+    async fn heartbeats_requests_streams_and_again_after_a_reboot() {
+        let sim = SimAutopilot::start(SimAutopilotConfig::default(), still)
+            .await
+            .unwrap();
+        let (stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(cfg(LinkUrl::UdpOut(sim.addr())), clock(), stop);
+        let n = crate::link::protocol::STREAMS.len();
+        let rx = sim
+            .wait_for(Duration::from_secs(5), |rx| {
+                interval_requests(rx) >= n && rx.iter().any(|r| r.msg_id() == 0)
+            })
+            .await
+            .expect("heartbeat and stream requests");
+        // Our heartbeat carries the vehicle's system id once learned.
+        assert!(rx
+            .iter()
+            .filter(|r| r.msg_id() == 0)
+            .all(|r| r.header.component_id == 191));
+        // Drain the events as the navigator task would (a full channel stalls the link).
+        let (ptx, mut prx) = mpsc::unbounded_channel();
+        let mut events = std::mem::replace(&mut link.events, mpsc::channel(1).1);
+        tokio::spawn(async move {
+            while let Some(ev) = events.recv().await {
+                match ev {
+                    LinkEvent::Protocol { event, .. } => {
+                        let _ = ptx.send(Ok(event));
+                    }
+                    LinkEvent::Frame { header, .. } => {
+                        let _ = ptx.send(Err((header.system_id, header.component_id)));
+                    }
+                    _ => {}
+                }
+            }
+        });
+        let (mut found, mut frames) = (false, 0);
+        while !(found && frames > 5) {
+            match tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open")
+            {
+                Ok(ProtocolEvent::VehicleFound(v)) => {
+                    assert_eq!(v.system_id, 1);
+                    found = true;
+                }
+                Err(ids) => {
+                    assert_eq!(ids, (1, 1));
+                    frames += 1;
+                }
+                Ok(_) => {}
+            }
+        }
+        // A real autopilot has been up for seconds before it reboots (backsteps
+        // under 1 s are taken for reordering, not reboots).
+        sim.wait_for(Duration::from_secs(5), |rx| {
+            rx.iter().any(|r| r.time_s > 2.0)
+        })
+        .await
+        .expect("time passes");
+        sim.reboot();
+        sim.wait_for(Duration::from_secs(5), |rx| interval_requests(rx) >= 2 * n)
+            .await
+            .expect("streams re-requested after the reboot");
+        while !matches!(
+            tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open"),
+            Ok(ProtocolEvent::VehicleRebooted)
+        ) {}
+        stop_tx.send(true).unwrap();
+        tokio::time::timeout(Duration::from_secs(2), link.join)
+            .await
+            .expect("link task ends on shutdown")
+            .unwrap();
+    }
+
+    #[tokio::test]
+    async fn tcp_link_reconnects_after_the_peer_drops_it() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(
+            cfg(LinkUrl::TcpOut {
+                host: "127.0.0.1".into(),
+                port: addr.port(),
+            }),
+            clock(),
+            stop,
+        );
+        for round in 0..2 {
+            let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+                .await
+                .expect("connect")
+                .unwrap();
+            // A heartbeat arrives on every connection.
+            let mut fb = FrameBuffer::new();
+            let mut buf = [0u8; 512];
+            let got = tokio::time::timeout(Duration::from_secs(3), async {
+                loop {
+                    let n = s.read(&mut buf).await.unwrap();
+                    assert!(n > 0, "round {round}: closed");
+                    if fb
+                        .push(&buf[..n])
+                        .iter()
+                        .any(|(_, m)| mavlink::Message::message_id(m) == 0)
+                    {
+                        break;
+                    }
+                }
+            })
+            .await;
+            assert!(got.is_ok(), "round {round}: no heartbeat");
+            drop(s); // the autopilot side drops the link
+        }
+        let mut connected = 0;
+        let mut dropped = 0;
+        while let Ok(Some(ev)) =
+            tokio::time::timeout(Duration::from_millis(200), link.events.recv()).await
+        {
+            match ev {
+                LinkEvent::Connected { .. } => connected += 1,
+                LinkEvent::Disconnected { .. } => dropped += 1,
+                _ => {}
+            }
+        }
+        assert!(
+            connected >= 2 && dropped >= 1,
+            "connected {connected}, dropped {dropped}"
+        );
     }
 }
