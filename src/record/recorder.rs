@@ -45,6 +45,15 @@ pub struct Recorder;
 impl Recorder {
     /// Start the recorder thread (nothing is started when `cfg.enabled` is false).
     pub fn spawn(cfg: RecorderConfig) -> io::Result<RecorderHandle> {
+        Self::spawn_inner(cfg, QUEUE_LEN, None)
+    }
+
+    /// `gate`: the thread waits for it before consuming (tests).
+    fn spawn_inner(
+        cfg: RecorderConfig,
+        queue_len: usize,
+        gate: Option<mpsc::Receiver<()>>,
+    ) -> io::Result<RecorderHandle> {
         let dropped = Arc::new(AtomicU64::new(0));
         if !cfg.enabled {
             return Ok(RecorderHandle {
@@ -57,11 +66,16 @@ impl Recorder {
             .map_err(|(k, r)| io::Error::new(io::ErrorKind::InvalidInput, format!("{k}: {r}")))?;
         let raw_capture = cfg.raw_capture;
         let writer = TlogWriter::new(cfg)?;
-        let (tx, rx) = mpsc::sync_channel(QUEUE_LEN);
+        let (tx, rx) = mpsc::sync_channel(queue_len);
         let d = dropped.clone();
         std::thread::Builder::new()
             .name("reckon-recorder".into())
-            .spawn(move || run(writer, rx, d))?;
+            .spawn(move || {
+                if let Some(g) = gate {
+                    let _ = g.recv();
+                }
+                run(writer, rx, d)
+            })?;
         Ok(RecorderHandle {
             tx: Some(tx),
             dropped,
@@ -374,5 +388,29 @@ mod tests {
         let cfg: RecorderConfig = toml::from_str("dir = \"x\"\nmax_file_bytes = 4096").unwrap();
         assert!(cfg.enabled && cfg.max_file_bytes == 4096);
         assert!(toml::from_str::<RecorderConfig>("bogus = 1").is_err());
+    }
+
+    #[test]
+    fn a_full_queue_drops_and_counts_without_blocking() {
+        let d = tempfile::tempdir().unwrap();
+        let cfg = RecorderConfig {
+            dir: d.path().to_path_buf(),
+            ..Default::default()
+        };
+        let (open, gate) = mpsc::channel();
+        let h = Recorder::spawn_inner(cfg, 4, Some(gate)).unwrap();
+        let t = std::time::Instant::now();
+        let sent: Vec<bool> = (0..10u64)
+            .map(|i| h.record(1_797_113_734_000_000 + i, &hb(i as u8)))
+            .collect();
+        assert!(
+            t.elapsed() < std::time::Duration::from_secs(1),
+            "record() must not block"
+        );
+        assert_eq!(sent.iter().filter(|s| **s).count(), 4);
+        assert_eq!(h.dropped(), 6);
+        open.send(()).unwrap();
+        let s = h.close_blocking().unwrap();
+        assert_eq!((s.writer.records, s.dropped), (4, 6));
     }
 }
