@@ -171,8 +171,16 @@ fn find_tlog(dir: &Path) -> Option<PathBuf> {
         .find(|p| p.extension().is_some_and(|x| x == "tlog"))
 }
 
-#[test]
-fn live_reckon_run_with_a_pymavlink_autopilot_records_a_replayable_log() {
+/// How the live run ends.
+#[derive(Clone, Copy, PartialEq)]
+enum Stop {
+    /// SIGTERM: clean shutdown, the log is synced and closed.
+    Term,
+    /// SIGKILL while recording: the log must replay up to its last whole record.
+    Kill,
+}
+
+fn live_session(duration_s: f64, stop: Stop) {
     let py = require_pymavlink();
     let d = tempfile::tempdir().unwrap();
     let port = free_udp_port();
@@ -208,13 +216,12 @@ dir = "logs"
         ),
     )
     .unwrap();
-    const DURATION_S: f64 = 44.0;
     let ap_json = d.path().join("autopilot.json");
     let mut autopilot = Command::new(&py)
         .arg(root().join("tests/python/rec_autopilot.py"))
         .arg(root().join("dialects/reckon.xml"))
         .arg(port.to_string())
-        .arg(DURATION_S.to_string())
+        .arg(duration_s.to_string())
         .arg(&ap_json)
         .stderr(Stdio::inherit())
         .spawn()
@@ -233,7 +240,7 @@ dir = "logs"
     // Sensors: DVL 5 Hz forward at 1.5/k m/s, heading 30° at 10 Hz, paced by the clock.
     let t0 = Instant::now();
     let mut i = 0u64;
-    while t0.elapsed().as_secs_f64() < DURATION_S - 1.0 {
+    while t0.elapsed().as_secs_f64() < duration_s - 1.0 {
         let t = i as f64 * 0.1;
         if let Some(w) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
             std::thread::sleep(w); // pacing the simulated sensors
@@ -252,15 +259,22 @@ dir = "logs"
         }
         i += 1;
     }
+    if stop == Stop::Kill {
+        // kill -9 while everything is still flowing.
+        reckon.kill().unwrap();
+        let _ = reckon.wait();
+    }
     let st = autopilot.wait().unwrap();
     assert!(st.success(), "rec_autopilot.py failed");
-    // SIGTERM: reckon shuts down cleanly and closes the log.
-    let pid = nix::unistd::Pid::from_raw(reckon.id() as i32);
-    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while reckon.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < deadline, "reckon did not stop");
-        std::thread::sleep(Duration::from_millis(50));
+    if stop == Stop::Term {
+        // SIGTERM: reckon shuts down cleanly and closes the log.
+        let pid = nix::unistd::Pid::from_raw(reckon.id() as i32);
+        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while reckon.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline, "reckon did not stop");
+            std::thread::sleep(Duration::from_millis(50));
+        }
     }
     let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();
 
@@ -285,7 +299,11 @@ dir = "logs"
     let tlog =
         find_tlog(&d.path().join("logs")).unwrap_or_else(|| panic!("no tlog recorded\n{log_text}"));
     let pyr = py_tlog("read", &tlog);
-    assert_eq!(pyr["bad"], 0);
+    // A killed log may end in a cut record, which pymavlink reports as bad data.
+    assert!(
+        pyr["bad"].as_u64().unwrap() <= u64::from(stop == Stop::Kill),
+        "{pyr}"
+    );
     let mine = reckon_counts(&tlog);
     for name in [
         "RECKON_DVL_RAW",
@@ -314,9 +332,17 @@ dir = "logs"
     };
     let report = replay_file(&tlog, &opts, None, |_, _| {}).unwrap();
     let det = &report.determinism;
+    assert_eq!(report.reader.corrupt, 0, "{:?}", report.reader);
+    if stop == Stop::Term {
+        assert_eq!(
+            report.reader.truncated_tail_bytes, None,
+            "a clean shutdown closes the log cleanly"
+        );
+    }
     assert!(report.time_map_exact, "a reckon tlog maps time exactly");
+    let n = duration_s as u64; // DVL 5 Hz, GPS 5 Hz
     assert!(
-        report.inputs.dvl > 100 && report.inputs.gps > 50,
+        report.inputs.dvl > 3 * n && report.inputs.gps > 2 * n,
         "{:?}",
         report.inputs
     );
@@ -326,4 +352,14 @@ dir = "logs"
         "replay differs from the live run: {det:?}\n{log_text}"
     );
     assert!(!report.surfacings.is_empty(), "origin set from the GPS");
+}
+
+#[test]
+fn live_reckon_run_with_a_pymavlink_autopilot_records_a_replayable_log() {
+    live_session(44.0, Stop::Term);
+}
+
+#[test]
+fn live_reckon_run_killed_with_sigkill_replays_up_to_its_last_whole_record() {
+    live_session(20.0, Stop::Kill);
 }
