@@ -324,9 +324,11 @@ dir = "logs"
     }
     let opts = {
         let (nav, mavlink) = reckon::replay::load_config(&config).unwrap();
+        let outputs = reckon::replay::load_outputs_config(&config).unwrap();
         ReplayOptions {
             nav,
             mavlink,
+            outputs,
             ..Default::default()
         }
     };
@@ -352,6 +354,21 @@ dir = "logs"
         "replay differs from the live run: {det:?}\n{log_text}"
     );
     assert!(!report.surfacings.is_empty(), "origin set from the GPS");
+    // The replay's outputs (same [outputs]) would inject what the live run injected.
+    let live_gps = report
+        .recorded_outputs
+        .get("GPS_INPUT")
+        .copied()
+        .unwrap_or(0);
+    let replay_gps = report.outputs.get("GPS_INPUT").copied().unwrap_or(0);
+    assert!(live_gps > 10, "{:?}", report.recorded_outputs);
+    match stop {
+        Stop::Term => assert_eq!(replay_gps, live_gps),
+        Stop::Kill => assert!(
+            replay_gps.abs_diff(live_gps) <= 1,
+            "{replay_gps} vs {live_gps}"
+        ),
+    }
 }
 
 #[test]

@@ -213,6 +213,28 @@ fn cli_replay_writes_json_track_and_plots_and_calibrate_prints_toml() {
         String::from_utf8_lossy(&out.stderr)
     );
 
+    // What other outputs would have injected.
+    let cfg2 = d.path().join("outputs.toml");
+    std::fs::write(&cfg2, "[outputs.gps_input]\nenabled = true\ngps_id = 1\n").unwrap();
+    let out_tlog = d.path().join("would-inject.tlog");
+    let out = Command::new(exe)
+        .args(["replay", path.to_str().unwrap(), "--config"])
+        .arg(&cfg2)
+        .arg("--outputs")
+        .arg(&out_tlog)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let n_gps_input = TlogReader::open(&out_tlog)
+        .unwrap()
+        .filter(|r| r.as_ref().unwrap().header.msg_id == 232)
+        .count();
+    assert!(n_gps_input > 100, "{n_gps_input} GPS_INPUT");
+
     let out = Command::new(exe)
         .args(["calibrate", path.to_str().unwrap()])
         .output()

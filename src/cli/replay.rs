@@ -1,7 +1,10 @@
 //! `reckon replay LOG.tlog`: re-run the navigator over a recorded tlog.
 
 use crate::replay::output::{write_plots, write_track, CsvTrack, TrackFormat};
-use crate::replay::{load_config, replay_file, EventHook, ReplayOptions};
+use crate::replay::{
+    load_config, load_outputs_config, replay_file_with_outputs, EventHook, OutputHook,
+    ReplayOptions,
+};
 use anyhow::Context;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -30,6 +33,10 @@ pub struct Args {
     /// reckon's identity SYS:COMP (default: the sender of the first reckon sample).
     #[arg(long, value_parser = parse_ids)]
     pub reckon: Option<(u8, u8)>,
+    /// Write what the replay's `[outputs]` (from `--config`) would have
+    /// injected into this tlog (reckon's identity, host time mapped to Unix).
+    #[arg(long)]
+    pub outputs: Option<PathBuf>,
     /// Exit with status 1 if the replay differs from the outputs recorded live.
     #[arg(long)]
     pub check: bool,
@@ -52,9 +59,14 @@ pub(crate) fn options(
         Some(p) => load_config(p)?,
         None => Default::default(),
     };
+    let outputs = match config {
+        Some(p) => load_outputs_config(p)?,
+        None => Default::default(),
+    };
     Ok(ReplayOptions {
         nav,
         mavlink,
+        outputs,
         autopilot,
         reckon,
     })
@@ -99,7 +111,14 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let hook: Option<EventHook> = csv
         .as_mut()
         .map(|c| Box::new(move |e: &_| c.event(e)) as EventHook);
-    let report = replay_file(&args.tlog, &opts, hook, |done, len| {
+    let out_msgs = std::cell::RefCell::new(Vec::new());
+    let output_hook: Option<OutputHook> = args.outputs.as_ref().map(|_| {
+        let sink = &out_msgs;
+        Box::new(move |t: u64, m: &crate::link::dialect::AnyMessage| {
+            sink.borrow_mut().push((t, m.clone()))
+        }) as OutputHook
+    });
+    let report = replay_file_with_outputs(&args.tlog, &opts, hook, output_hook, |done, len| {
         pb.set_length(len);
         pb.set_position(done);
     })?;
@@ -112,6 +131,20 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         if TrackFormat::from_path(p) != Some(TrackFormat::Csv) {
             write_track(p, &report)?;
         }
+    }
+    if let Some(p) = &args.outputs {
+        let tm = report
+            .time_map
+            .unwrap_or(crate::replay::TimeMap { unix_offset_us: 0 });
+        let (sys, comp) = report.reckon_id.unwrap_or((1, 191));
+        let mut bytes = Vec::new();
+        for (i, (t, m)) in out_msgs.into_inner().iter().enumerate() {
+            bytes.extend_from_slice(&tm.unix_us(*t).to_be_bytes());
+            bytes.extend(crate::record::frame::build_v2_message(
+                i as u8, sys, comp, m,
+            ));
+        }
+        std::fs::write(p, bytes).with_context(|| format!("cannot write {}", p.display()))?;
     }
     if let Some(dir) = &args.plot {
         write_plots(dir, &report)?;

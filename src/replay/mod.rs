@@ -44,6 +44,9 @@ pub struct ReplayOptions {
     pub nav: NavConfig,
     /// The `[mavlink]` table (GPS instance, depth source, …) the live run used.
     pub mavlink: crate::link::config::MavlinkConfig,
+    /// The `[outputs]` table: what the replay would inject (counted in the
+    /// report, written by `--outputs`).
+    pub outputs: crate::link::config::OutputsConfig,
     /// Autopilot identity `(system, component)`; default: the vehicle found
     /// from its HEARTBEAT, as the live link does.
     pub autopilot: Option<(u8, u8)>,
@@ -192,6 +195,8 @@ pub struct ReplayReport {
     /// Frames neither fed to the navigator nor compared (other senders, other messages).
     pub other_frames: u64,
     pub time_map: Option<TimeMap>,
+    /// reckon's identity `(system, component)` in the log.
+    pub reckon_id: Option<(u8, u8)>,
     /// Whether every reckon sample gave the same time offset (a reckon tlog).
     pub time_map_exact: bool,
     /// Largest deviation of a sample's offset from the time map (µs).
@@ -208,6 +213,10 @@ pub struct ReplayReport {
     pub final_solution: Option<NavSolution>,
     pub warnings: u64,
     pub determinism: Determinism,
+    /// Messages the replay's `[outputs]` would have injected, by name.
+    pub outputs: std::collections::BTreeMap<String, u64>,
+    /// Messages reckon injected in the live run (other frames from reckon), by name.
+    pub recorded_outputs: std::collections::BTreeMap<String, u64>,
     /// Displacement baselines the navigator formed (surface legs, dives).
     pub baselines_formed: u64,
     #[serde(skip)]
@@ -223,6 +232,9 @@ pub type ReadStatsJson = ReadStats;
 /// Observer of every event (for a full-rate CSV track, tests, …).
 pub type EventHook<'a> = Box<dyn FnMut(&NavEvent) + 'a>;
 
+/// Observer of every message the replay's outputs would inject, with its host time.
+pub type OutputHook<'a> = Box<dyn FnMut(u64, &crate::link::dialect::AnyMessage) + 'a>;
+
 /// The replay engine: feed it records in order.
 pub struct Replayer<'a> {
     nav: Navigator,
@@ -234,6 +246,9 @@ pub struct Replayer<'a> {
     autopilot: autopilot::AutopilotDecoder,
     attitude_heading: crate::link::config::AttitudeHeading,
     last_serial_heading_us: Option<u64>,
+    outputs: Option<crate::link::outbound::Outputs>,
+    utc: crate::link::gps_time::UtcClock,
+    output_hook: Option<OutputHook<'a>>,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
     recent_cal: VecDeque<CalibrationMsg>,
@@ -262,8 +277,15 @@ impl<'a> Replayer<'a> {
             autopilot,
             attitude_heading: opts.mavlink.attitude_heading,
             last_serial_heading_us: None,
+            outputs: opts
+                .outputs
+                .any_enabled()
+                .then(|| crate::link::outbound::Outputs::new(opts.outputs.clone())),
+            utc: Default::default(),
+            output_hook: None,
             report: ReplayReport {
                 time_map: Some(scan.time_map),
+                reckon_id: Some(reckon),
                 time_map_exact: true,
                 ..Default::default()
             },
@@ -273,6 +295,11 @@ impl<'a> Replayer<'a> {
             last_track_us: None,
             hook: None,
         })
+    }
+
+    /// Call `hook` for every message the outputs would inject.
+    pub fn on_output(&mut self, hook: OutputHook<'a>) {
+        self.output_hook = Some(hook);
     }
 
     /// Call `hook` for every navigator event.
@@ -315,11 +342,26 @@ impl<'a> Replayer<'a> {
             }
             // Other frames of reckon's: what it injected (not inputs).
             self.report.other_frames += 1;
+            {
+                use mavlink::Message;
+                let name = crate::link::dialect::AnyMessage::default_message_from_id(h.msg_id)
+                    .map(|m| m.message_name().to_string())
+                    .unwrap_or_else(|| format!("UNKNOWN_{}", h.msg_id));
+                *self.report.recorded_outputs.entry(name).or_insert(0) += 1;
+            }
             return;
         }
         if !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
             let t = self.time_map.host_us(rec.time_unix_us);
-            let mut inputs = self.autopilot.decode(t, &h, rec.payload());
+            let (mut inputs, news) = self.autopilot.decode_all(t, &h, rec.payload());
+            if let Some(o) = self.outputs.as_mut() {
+                for n in news {
+                    match n {
+                        autopilot::AutopilotNews::EkfOrigin(origin) => o.on_ekf_origin(origin),
+                        autopilot::AutopilotNews::Rebooted => o.on_reboot(),
+                    }
+                }
+            }
             // ATTITUDE as heading, by the live bridge's rule.
             if let Some(att) = inputs.iter().position(|i| matches!(i, Input::Heading(_))) {
                 let Input::Heading(hd) = inputs[att] else {
@@ -367,6 +409,16 @@ impl<'a> Replayer<'a> {
     /// Feed one sample to the navigator and digest its events.
     pub fn feed(&mut self, input: &Input) {
         let t = input.time_us();
+        if self.report.first_time_us.is_none() {
+            // As the live bridge: host UTC until SYSTEM_TIME arrives.
+            self.utc.update(crate::sample::UtcSample {
+                time_us: t,
+                unix_time_us: self.time_map.unix_us(t),
+            });
+        }
+        if let Input::Utc(u) = input {
+            self.utc.update(*u);
+        }
         self.report.first_time_us.get_or_insert(t);
         self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
         let events = self.nav.push(input);
@@ -406,6 +458,22 @@ impl<'a> Replayer<'a> {
                     });
                 }
                 self.report.final_solution = Some(*s);
+                if let Some(o) = self.outputs.as_mut() {
+                    let ctx = crate::link::outbound::AutopilotContext {
+                        vehicle_system_id: self.autopilot.vehicle_system_id(),
+                        unix_time_us: self.utc.unix_us_at(s.time_us),
+                    };
+                    for m in o.on_solution(s, &ctx) {
+                        *self
+                            .report
+                            .outputs
+                            .entry(crate::link::protocol::name(&m).to_string())
+                            .or_insert(0) += 1;
+                        if let Some(h) = self.output_hook.as_mut() {
+                            h(s.time_us, &m);
+                        }
+                    }
+                }
             }
             NavEvent::OriginReset {
                 time_us,
@@ -541,6 +609,17 @@ pub fn replay_file<'a>(
     path: &Path,
     opts: &ReplayOptions,
     hook: Option<EventHook<'a>>,
+    progress: impl FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    replay_file_with_outputs(path, opts, hook, None, progress)
+}
+
+/// [`replay_file`], also observing the messages the outputs would inject.
+pub fn replay_file_with_outputs<'a>(
+    path: &Path,
+    opts: &ReplayOptions,
+    hook: Option<EventHook<'a>>,
+    output_hook: Option<OutputHook<'a>>,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
     let len = std::fs::metadata(path)
@@ -555,6 +634,9 @@ pub fn replay_file<'a>(
     let mut rp = Replayer::new(opts, scan)?;
     if let Some(h) = hook {
         rp.on_event(h);
+    }
+    if let Some(h) = output_hook {
+        rp.on_output(h);
     }
     let mut reader = TlogReader::open(path)?;
     let mut n = 0u64;
@@ -594,4 +676,20 @@ pub fn load_config(path: &Path) -> anyhow::Result<(NavConfig, crate::link::confi
         None => Default::default(),
     };
     Ok((nav, mavlink))
+}
+
+/// The `[outputs]` table of a reckon TOML configuration (defaults if absent).
+pub fn load_outputs_config(path: &Path) -> anyhow::Result<crate::link::config::OutputsConfig> {
+    use anyhow::Context;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let value: toml::Table =
+        toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
+    match value.get("outputs") {
+        Some(v) => v
+            .clone()
+            .try_into()
+            .with_context(|| format!("{}: invalid [outputs] table", path.display())),
+        None => Ok(Default::default()),
+    }
 }
