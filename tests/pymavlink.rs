@@ -210,6 +210,7 @@ gps_id = 1
 fix3_max_sigma_m = 5.0
 [recorder]
 dir = "logs"
+raw_capture = true
 "#,
             dvl = dvl.slave_path.display(),
             hdg = hdg.slave_path.display()
@@ -298,6 +299,21 @@ dir = "logs"
     // The recording: pymavlink reads it, reckon replays it and reproduces it.
     let tlog =
         find_tlog(&d.path().join("logs")).unwrap_or_else(|| panic!("no tlog recorded\n{log_text}"));
+    // Raw serial capture: one file per port, the bytes as read.
+    let mut raw_text = String::new();
+    for e in std::fs::read_dir(d.path().join("logs")).unwrap().flatten() {
+        if e.path().extension().is_some_and(|x| x == "raw") {
+            let (chunks, _cut) = reckon::record::raw_capture::read_capture(&e.path()).unwrap();
+            for (_, b) in chunks {
+                raw_text.push_str(&String::from_utf8_lossy(&b));
+            }
+        }
+    }
+    assert!(
+        raw_text.contains("wrz,") && raw_text.contains("$HEHDT,30.00"),
+        "raw capture: {} bytes",
+        raw_text.len()
+    );
     let pyr = py_tlog("read", &tlog);
     // A killed log may end in a cut record, which pymavlink reports as bad data.
     assert!(

@@ -412,28 +412,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         shutdown.clone(),
     );
 
-    let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
-    let mut sensors = Vec::new();
-    let c = clock.clone();
-    sensors.push(crate::sensors::serial::spawn_serial(
-        cfg.dvl.clone(),
-        move || c(),
-        sensor_tx.clone(),
-        None,
-    ));
-    if let Some(h) = &cfg.heading {
-        let c = clock.clone();
-        sensors.push(crate::sensors::serial::spawn_serial(
-            h.clone(),
-            move || c(),
-            sensor_tx.clone(),
-            None,
-        ));
-    }
-    drop(sensor_tx);
-
     // Flight recorder (record::RunRecorder): every sample, autopilot frame
-    // and injected message; the bridge is fed the samples as recorded.
+    // and injected message; the bridge is fed the samples as recorded;
+    // with recorder.raw_capture, the serial ports' raw bytes too.
     let mut rec = crate::record::RunRecorder::start(
         &cfg.recorder,
         clock(),
@@ -441,6 +422,26 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         cfg.mavlink.component_id,
     )
     .map_err(|e| anyhow::anyhow!("recorder: {e}"))?;
+
+    let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
+    let mut sensors = Vec::new();
+    let c = clock.clone();
+    sensors.push(crate::sensors::serial::spawn_serial(
+        cfg.dvl.clone(),
+        move || c(),
+        sensor_tx.clone(),
+        rec.raw_tap(&cfg.dvl.path),
+    ));
+    if let Some(h) = &cfg.heading {
+        let c = clock.clone();
+        sensors.push(crate::sensors::serial::spawn_serial(
+            h.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            rec.raw_tap(&h.path),
+        ));
+    }
+    drop(sensor_tx);
 
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

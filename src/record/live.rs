@@ -28,6 +28,7 @@ use crate::link::protocol::{ProtocolEvent, PROVISIONAL_SYSTEM_ID};
 use crate::link::task::LinkEvent;
 use crate::nav::Navigator;
 use crate::sample::Input;
+use crate::sensors::serial::RawChunk;
 use crate::sensors::Decoded;
 use mavlink::{MavlinkVersion, Message};
 
@@ -39,6 +40,7 @@ pub struct RunRecorder {
     system_id: u8,
     component_id: u8,
     seq_in: u8,
+    raw_capture: bool,
     seq_out: u8,
     last_status: Option<(u8, bool, u8)>,
 }
@@ -66,6 +68,7 @@ impl RunRecorder {
             system_id: sys,
             component_id,
             seq_in: 0,
+            raw_capture: cfg.enabled && cfg.raw_capture,
             seq_out: 0,
             last_status: None,
         })
@@ -169,6 +172,25 @@ impl RunRecorder {
                 self.log.frame(s.time_us, &f);
             }
         }
+    }
+
+    /// With `raw_capture` on, a channel for a serial task's raw bytes
+    /// (`sensors::serial::spawn_serial`'s `raw`), forwarded to the port's
+    /// capture file by a small task; `None` otherwise. Call within a tokio runtime.
+    pub fn raw_tap(&self, port: &str) -> Option<tokio::sync::mpsc::Sender<RawChunk>> {
+        if !self.raw_capture {
+            return None;
+        }
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<RawChunk>(256);
+        let handle = self.handle.clone();
+        let tb = self.time_base;
+        let port = port.to_string();
+        tokio::spawn(async move {
+            while let Some(c) = rx.recv().await {
+                handle.capture_raw(&port, tb.to_unix_us(c.time_us), &c.bytes);
+            }
+        });
+        Some(tx)
     }
 
     /// Records dropped because the recorder could not keep up.
