@@ -155,6 +155,16 @@ fn reckon_replays_a_tlog_written_by_pymavlink_with_foreign_traffic() {
     );
 }
 
+/// A child process killed and reaped however the test ends.
+struct Reaped(std::process::Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
@@ -218,26 +228,30 @@ raw_capture = true
     )
     .unwrap();
     let ap_json = d.path().join("autopilot.json");
-    let mut autopilot = Command::new(&py)
-        .arg(root().join("tests/python/rec_autopilot.py"))
-        .arg(root().join("dialects/reckon.xml"))
-        .arg(port.to_string())
-        .arg(duration_s.to_string())
-        .arg(&ap_json)
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+    let mut autopilot = Reaped(
+        Command::new(&py)
+            .arg(root().join("tests/python/rec_autopilot.py"))
+            .arg(root().join("dialects/reckon.xml"))
+            .arg(port.to_string())
+            .arg(duration_s.to_string())
+            .arg(&ap_json)
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap(),
+    );
     // Let pymavlink bind (mavgen takes a moment); reckon retries anyway.
     std::thread::sleep(Duration::from_millis(300));
     let log_path = d.path().join("reckon.log");
-    let mut reckon = Command::new(env!("CARGO_BIN_EXE_reckon"))
-        .args(["--log", "info", "run", "--config"])
-        .arg(&config)
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&log_path).unwrap())
-        .spawn()
-        .unwrap();
+    let mut reckon = Reaped(
+        Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["--log", "info", "run", "--config"])
+            .arg(&config)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(&log_path).unwrap())
+            .spawn()
+            .unwrap(),
+    );
     // Sensors: DVL 5 Hz forward at 1.5/k m/s, heading 30° at 10 Hz, paced by the clock.
     let t0 = Instant::now();
     let mut i = 0u64;
@@ -262,17 +276,17 @@ raw_capture = true
     }
     if stop == Stop::Kill {
         // kill -9 while everything is still flowing.
-        reckon.kill().unwrap();
-        let _ = reckon.wait();
+        reckon.0.kill().unwrap();
+        let _ = reckon.0.wait();
     }
-    let st = autopilot.wait().unwrap();
+    let st = autopilot.0.wait().unwrap();
     assert!(st.success(), "rec_autopilot.py failed");
     if stop == Stop::Term {
         // SIGTERM: reckon shuts down cleanly and closes the log.
-        let pid = nix::unistd::Pid::from_raw(reckon.id() as i32);
+        let pid = nix::unistd::Pid::from_raw(reckon.0.id() as i32);
         nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
         let deadline = Instant::now() + Duration::from_secs(10);
-        while reckon.try_wait().unwrap().is_none() {
+        while reckon.0.try_wait().unwrap().is_none() {
             assert!(Instant::now() < deadline, "reckon did not stop");
             std::thread::sleep(Duration::from_millis(50));
         }
