@@ -373,3 +373,46 @@ fn kill_9_while_recording_loses_at_most_the_last_second_and_reads_cleanly() {
         st.truncated_tail_bytes
     );
 }
+
+#[test]
+fn a_rotated_log_replays_as_one_stream_from_its_directory() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = RecorderConfig {
+        dir: d.path().to_path_buf(),
+        max_file_bytes: 64 * 1024,
+        ..Default::default()
+    };
+    let w = TlogWriter::new(cfg).unwrap();
+    let (live, w) = live_run(
+        &Mission::default(),
+        NavConfig::default(),
+        MavlinkConfig::default(),
+        w,
+    );
+    w.close().unwrap();
+    let files = reckon::replay::expand_logs(&[d.path().to_path_buf()]).unwrap();
+    assert!(files.len() > 5, "{} files", files.len());
+    let events = RefCell::new(Vec::new());
+    let hook: EventHook = Box::new(|e: &NavEvent| events.borrow_mut().push(e.clone()));
+    let report = reckon::replay::replay_files(
+        &files,
+        &ReplayOptions::default(),
+        Some(hook),
+        None,
+        |_, _| {},
+    )
+    .unwrap();
+    assert!(events.into_inner() == live);
+    assert!(report.determinism.identical(), "{:?}", report.determinism);
+    assert_eq!(report.logs.len(), files.len());
+    let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .args(["replay", "--check"])
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -6,15 +6,14 @@
 use crate::cli::replay::{options, parse_ids, progress_bar};
 use crate::nav::calib::{identify, SolveOptions};
 use crate::nav::CalibrationState;
-use crate::replay::replay_file;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The tlog to calibrate from.
-    #[arg(value_name = "LOG.tlog")]
-    pub tlog: PathBuf,
+    /// The tlog(s) to calibrate from (files of one run, or a directory).
+    #[arg(value_name = "LOG.tlog", required = true)]
+    pub tlog: Vec<PathBuf>,
     /// Configuration to start from (its `[nav]` and `[mavlink]` tables).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -36,7 +35,8 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     // Baselines are formed only while calibration is enabled.
     opts.nav.calibration.enabled = true;
     let pb = progress_bar();
-    let report = replay_file(&args.tlog, &opts, None, |d, n| {
+    let files = crate::replay::expand_logs(&args.tlog)?;
+    let report = crate::replay::replay_files(&files, &opts, None, None, |d, n| {
         pb.set_length(n);
         pb.set_position(d);
     })?;

@@ -1,10 +1,7 @@
 //! `reckon replay LOG.tlog`: re-run the navigator over a recorded tlog.
 
 use crate::replay::output::{write_plots, write_track, CsvTrack, TrackFormat};
-use crate::replay::{
-    load_config, load_outputs_config, replay_file_with_outputs, EventHook, OutputHook,
-    ReplayOptions,
-};
+use crate::replay::{load_config, load_outputs_config, EventHook, OutputHook, ReplayOptions};
 use anyhow::Context;
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -12,9 +9,11 @@ use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The tlog to replay (written by reckon, or by a GCS/MAVProxy with reckon's messages).
-    #[arg(value_name = "LOG.tlog")]
-    pub tlog: PathBuf,
+    /// The tlog to replay (written by reckon, or by a GCS/MAVProxy with
+    /// reckon's messages); several files of one run (rotated) or a directory
+    /// of them are replayed in order as one stream.
+    #[arg(value_name = "LOG.tlog", required = true)]
+    pub tlog: Vec<PathBuf>,
     /// Configuration to replay with (its `[nav]` table); default: the built-in defaults.
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -118,7 +117,8 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
             sink.borrow_mut().push((t, m.clone()))
         }) as OutputHook
     });
-    let report = replay_file_with_outputs(&args.tlog, &opts, hook, output_hook, |done, len| {
+    let files = crate::replay::expand_logs(&args.tlog)?;
+    let report = crate::replay::replay_files(&files, &opts, hook, output_hook, |done, len| {
         pb.set_length(len);
         pb.set_position(done);
     })?;

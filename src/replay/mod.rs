@@ -189,6 +189,8 @@ pub struct TrackPoint {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ReplayReport {
     pub log: PathBuf,
+    /// All files replayed, in order.
+    pub logs: Vec<PathBuf>,
     pub reader: ReadStatsJson,
     pub records: u64,
     pub inputs: InputCounts,
@@ -620,37 +622,111 @@ pub fn replay_file_with_outputs<'a>(
     opts: &ReplayOptions,
     hook: Option<EventHook<'a>>,
     output_hook: Option<OutputHook<'a>>,
+    progress: impl FnMut(u64, u64),
+) -> Result<ReplayReport, ReplayError> {
+    replay_files(&[path.to_path_buf()], opts, hook, output_hook, progress)
+}
+
+/// Replay the files of one run in the order given (e.g. the rotated
+/// `reckon-*.tlog` of a directory, sorted by name) as one stream through one
+/// navigator. Each file's time map is taken from its own first reckon sample.
+pub fn replay_files<'a>(
+    paths: &[PathBuf],
+    opts: &ReplayOptions,
+    hook: Option<EventHook<'a>>,
+    output_hook: Option<OutputHook<'a>>,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<ReplayReport, ReplayError> {
-    let len = std::fs::metadata(path)
-        .map_err(|e| {
-            io::Error::new(
-                e.kind(),
-                format!("cannot open tlog {}: {e}", path.display()),
-            )
-        })?
-        .len();
-    let scan = scan(path)?;
-    let mut rp = Replayer::new(opts, scan)?;
+    let mut total = 0u64;
+    for p in paths {
+        total += std::fs::metadata(p)
+            .map_err(|e| {
+                io::Error::new(e.kind(), format!("cannot open tlog {}: {e}", p.display()))
+            })?
+            .len();
+    }
+    let mut first_scan = None;
+    for p in paths {
+        match scan(p) {
+            Ok(s) => {
+                first_scan = Some(s);
+                break;
+            }
+            Err(ReplayError::NoReckonSamples(_)) => continue,
+            Err(e) => return Err(e),
+        }
+    }
+    let Some(first_scan) = first_scan else {
+        return Err(ReplayError::NoReckonSamples(
+            paths.first().cloned().unwrap_or_default(),
+        ));
+    };
+    let mut rp = Replayer::new(opts, first_scan)?;
     if let Some(h) = hook {
         rp.on_event(h);
     }
     if let Some(h) = output_hook {
         rp.on_output(h);
     }
-    let mut reader = TlogReader::open(path)?;
+    let mut stats = ReadStats::default();
+    let mut done = 0u64;
     let mut n = 0u64;
-    while let Some(rec) = reader.next_record()? {
-        rp.push_record(&rec);
-        n += 1;
-        if n % 4096 == 0 {
-            progress(reader.bytes_read(), len);
+    for (k, p) in paths.iter().enumerate() {
+        if k > 0 {
+            if let Ok(s) = scan(p) {
+                rp.time_map = s.time_map;
+            }
+        }
+        let mut reader = TlogReader::open(p)?;
+        while let Some(rec) = reader.next_record()? {
+            rp.push_record(&rec);
+            n += 1;
+            if n % 4096 == 0 {
+                progress(done + reader.bytes_read(), total);
+            }
+        }
+        done += reader.bytes_read();
+        let st = reader.stats();
+        stats.records += st.records;
+        stats.unverified += st.unverified;
+        stats.corrupt += st.corrupt;
+        stats.garbage_bytes += st.garbage_bytes;
+        stats.resyncs += st.resyncs;
+        if st.truncated_tail_bytes.is_some() {
+            stats.truncated_tail_bytes = st.truncated_tail_bytes;
         }
     }
-    progress(len, len);
-    let mut report = rp.finish(reader.stats().clone());
-    report.log = path.to_path_buf();
+    progress(total, total);
+    let mut report = rp.finish(stats);
+    report.log = paths[0].clone();
+    report.logs = paths.to_vec();
     Ok(report)
+}
+
+/// The reckon tlogs of a directory, oldest first; a file stays itself.
+pub fn expand_logs(paths: &[PathBuf]) -> io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let before = out.len();
+            for (f, _) in crate::record::writer::list_logs(p)? {
+                if f.extension()
+                    .is_some_and(|x| x == crate::record::writer::TLOG_EXT)
+                {
+                    out.push(f);
+                }
+            }
+            if out.len() == before {
+                return Err(io::Error::new(
+                    io::ErrorKind::NotFound,
+                    format!("no reckon-*.tlog in {}", p.display()),
+                ));
+            }
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
 }
 
 /// Load the `[nav]` and `[mavlink]` tables of a reckon TOML configuration
