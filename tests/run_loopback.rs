@@ -726,3 +726,45 @@ fn reckon_dialect_decodes_in_pymavlink() {
     );
     assert_eq!(of_type(&py, "HEARTBEAT").len(), 1);
 }
+
+#[test]
+fn bad_configurations_are_refused_at_start_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let dev = PtyDevice::new();
+    let good = format!(
+        "[mavlink]\nurl = \"udpout:127.0.0.1:9\"\n[dvl]\npath = \"{p}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{p}x\"\nprotocol = \"nmea\"\n",
+        p = dev.slave_path.display()
+    );
+    let cases = [
+        (
+            good.replace("udpout:127.0.0.1:9", "udp:1.2.3.4"),
+            "mavlink.url",
+        ),
+        (
+            good.replace("[dvl]\n", "[dvl]\nparity = \"none\"\n"),
+            "dvl.parity",
+        ),
+        (
+            good.replace("[mavlink]\n", "[mavlink]\ncomponent_id = 0\n"),
+            "mavlink.component_id",
+        ),
+        (good.clone(), "heading.path"), // "<pty>x" does not exist
+    ];
+    for (i, (text, key)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["run", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{key}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+        assert_eq!(lines.len(), 1, "one message expected: {err}");
+        assert!(
+            lines[0].contains(&format!("{}: {key}: ", path.display())),
+            "{key}: {err}"
+        );
+    }
+}
