@@ -10,6 +10,7 @@
 //! [mavlink]            # link::config::MavlinkConfig
 //! [nav]                # nav::NavConfig
 //! [dvl]                # sensors::serial::SerialConfig (path, baud, protocol, mounting, …)
+//! [dvl_tcp]            # or sensors::tcp::TcpConfig (address, protocol = "wl-json", …)
 //! [heading]            # same, optional when mavlink.attitude_heading = "always"
 //! [outputs.gps_input]  # link::config::OutputsConfig …
 //! [recorder]           # dir
@@ -19,6 +20,7 @@ use crate::link::config::{AttitudeHeading, MavlinkConfig, OutputsConfig};
 use crate::link::url::LinkUrl;
 use crate::nav::NavConfig;
 use crate::sensors::serial::SerialConfig;
+use crate::sensors::tcp::TcpConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -42,8 +44,12 @@ pub struct Config {
     pub mavlink: MavlinkConfig,
     #[serde(default)]
     pub nav: NavConfig,
-    /// The DVL's serial port.
-    pub dvl: SerialConfig,
+    /// The DVL's serial port (or use `[dvl_tcp]`).
+    #[serde(default)]
+    pub dvl: Option<SerialConfig>,
+    /// The DVL over TCP (Water Linked JSON on port 16171 by default).
+    #[serde(default)]
+    pub dvl_tcp: Option<TcpConfig>,
     /// The heading sensor's serial port (optional with `mavlink.attitude_heading = "always"`).
     #[serde(default)]
     pub heading: Option<SerialConfig>,
@@ -154,7 +160,34 @@ impl Config {
         self.nav
             .validate()
             .map_err(|e| (format!("nav.{}", e.key), e.reason))?;
-        let mut ports = vec![("dvl", &self.dvl)];
+        match (&self.dvl, &self.dvl_tcp) {
+            (None, None) => {
+                return Err((
+                    "dvl".into(),
+                    "no DVL: configure [dvl] (serial) or [dvl_tcp]".into(),
+                ))
+            }
+            (Some(_), Some(_)) => {
+                return Err((
+                    "dvl_tcp".into(),
+                    "configure [dvl] or [dvl_tcp], not both".into(),
+                ))
+            }
+            (None, Some(t)) => {
+                let a = t.socket_address();
+                let port_ok = a
+                    .rsplit_once(':')
+                    .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok_and(|p| p > 0));
+                if !port_ok {
+                    return Err((
+                        "dvl_tcp.address".into(),
+                        format!("{a:?} is not HOST or HOST:PORT"),
+                    ));
+                }
+            }
+            (Some(_), None) => {}
+        }
+        let mut ports: Vec<(&str, &SerialConfig)> = self.dvl.iter().map(|d| ("dvl", d)).collect();
         if let Some(h) = &self.heading {
             ports.push(("heading", h));
         }
@@ -169,8 +202,8 @@ impl Config {
                 return Err((format!("{name}.path"), format!("{} does not exist", p.path)));
             }
         }
-        if let (Some(h), true) = (&self.heading, ports.len() == 2) {
-            if h.path == self.dvl.path {
+        if let (Some(h), Some(d)) = (&self.heading, &self.dvl) {
+            if h.path == d.path {
                 return Err(("heading.path".into(), "same port as dvl.path".into()));
             }
         }
@@ -287,6 +320,28 @@ gps_id = 1
         // A type error names the key too.
         let (k, _) = err(&MINIMAL.replace("gps_id = 1", "gps_id = \"one\""));
         assert_eq!(k, "outputs.gps_input.gps_id");
+    }
+
+    #[test]
+    fn dvl_over_tcp_or_serial_exactly_one() {
+        let tcp = MINIMAL.replace(
+            "[dvl]\npath = \"/dev/null\"\nprotocol = \"wl-serial\"",
+            "[dvl_tcp]\naddress = \"192.168.194.95\"",
+        );
+        let c = Config::from_toml(&tcp, "t.toml").unwrap();
+        c.validate(true).unwrap();
+        assert_eq!(c.dvl_tcp.unwrap().socket_address(), "192.168.194.95:16171");
+        let both = format!("{MINIMAL}\n[dvl_tcp]\naddress = \"10.0.0.2\"\n");
+        assert_eq!(err(&both).0, "dvl_tcp");
+        let none = MINIMAL.replace(
+            "[dvl]\npath = \"/dev/null\"\nprotocol = \"wl-serial\"\n",
+            "",
+        );
+        assert_eq!(err(&none).0, "dvl");
+        assert_eq!(
+            err(&tcp.replace("192.168.194.95", "host:notaport")).0,
+            "dvl_tcp.address"
+        );
     }
 
     #[test]

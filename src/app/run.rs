@@ -415,12 +415,21 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
     let mut sensors = Vec::new();
     let c = clock.clone();
-    sensors.push(crate::sensors::serial::spawn_serial(
-        cfg.dvl.clone(),
-        move || c(),
-        sensor_tx.clone(),
-        None,
-    ));
+    match (&cfg.dvl, &cfg.dvl_tcp) {
+        (Some(d), _) => sensors.push(crate::sensors::serial::spawn_serial(
+            d.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            None,
+        )),
+        (None, Some(t)) => sensors.push(crate::sensors::tcp::spawn_tcp(
+            t.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            None,
+        )),
+        (None, None) => anyhow::bail!("dvl: no DVL configured"),
+    }
     if let Some(h) = &cfg.heading {
         let c = clock.clone();
         sensors.push(crate::sensors::serial::spawn_serial(

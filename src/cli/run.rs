@@ -17,7 +17,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         version = env!("CARGO_PKG_VERSION"),
         config = %args.config.display(),
         url = %cfg.mavlink.url,
-        dvl = %cfg.dvl.path,
+        dvl = ?cfg.dvl.as_ref().map(|d| d.path.clone()).or(cfg.dvl_tcp.as_ref().map(|t| t.socket_address())),
         heading = ?cfg.heading.as_ref().map(|h| h.path.clone()),
         outputs = ?cfg.outputs,
         "reckon run starting"
