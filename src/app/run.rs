@@ -52,6 +52,9 @@ pub struct BridgeStats {
     pub messages_out: u64,
 }
 
+/// The same navigator warning goes to the GCS at most this often.
+const WARNING_REPEAT_US: u64 = 10_000_000;
+
 /// A serial heading younger than this suppresses the ATTITUDE fallback.
 const SERIAL_HEADING_FRESH_US: u64 = 1_000_000;
 
@@ -66,6 +69,7 @@ pub struct Bridge {
     announce: AnnounceConfig,
     last_serial_heading_us: Option<u64>,
     last_bottom_lock: Option<bool>,
+    last_warning_us: std::collections::HashMap<String, u64>,
     pub stats: BridgeStats,
 }
 
@@ -96,6 +100,7 @@ impl Bridge {
             announce: cfg.outputs.announce.clone(),
             last_serial_heading_us: None,
             last_bottom_lock: None,
+            last_warning_us: std::collections::HashMap::new(),
             stats: BridgeStats::default(),
         })
     }
@@ -248,7 +253,18 @@ impl Bridge {
             }
             NavEvent::Warning { time_us, text } => {
                 tracing::warn!(time_us, %text, "navigator warning");
-                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                // The same warning at most every 10 s on the GCS (it stays in the log).
+                let last = self.last_warning_us.get(&text).copied();
+                if last.map_or(true, |t| {
+                    time_us.saturating_sub(t) >= WARNING_REPEAT_US || time_us < t
+                }) {
+                    self.last_warning_us.insert(text.clone(), time_us);
+                    if self.last_warning_us.len() > 64 {
+                        self.last_warning_us
+                            .retain(|_, t| time_us.saturating_sub(*t) < WARNING_REPEAT_US);
+                    }
+                    self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                }
             }
         }
     }
@@ -511,6 +527,36 @@ protocol = "nmea"
 [outputs.gps_input]
 enabled = true
 "#;
+
+    #[test]
+    fn repeated_warnings_are_rate_limited_on_the_gcs() {
+        let cfg = Config::from_toml(CFG, "t").unwrap();
+        let mut b = Bridge::new(&cfg, None).unwrap();
+        let mut out = Vec::new();
+        let w = |t: u64, s: &str| NavEvent::Warning {
+            time_us: t,
+            text: s.into(),
+        };
+        for (t, s) in [
+            (0, "a"),
+            (1_000_000, "a"),
+            (2_000_000, "b"),
+            (10_000_000, "a"),
+            (10_500_000, "b"),
+        ] {
+            b.on_nav_event(w(t, s), &mut out);
+        }
+        let texts: Vec<String> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Send(AnyMessage::Apm(
+                    crate::link::dialect::apm::MavMessage::STATUSTEXT(s),
+                )) => Some(s.text.to_str().unwrap().to_string()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(texts, ["reckon: a", "reckon: b", "reckon: a"]);
+    }
 
     #[test]
     fn persisted_calibration_is_installed_at_start() {
