@@ -768,3 +768,60 @@ fn bad_configurations_are_refused_at_start_naming_the_key() {
         );
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_validates_and_probes_the_autopilot() {
+    let sim = SimAutopilot::start(
+        SimAutopilotConfig {
+            system_id: 7,
+            ..Default::default()
+        },
+        |_t: f64| {
+            Scenario {
+                surface_until_s: 1e9,
+                lock_lost_from_s: 1e9,
+                end_s: 0.0,
+            }
+            .truth(0.0)
+        },
+    )
+    .await
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
+    let path = dir.path().join("check.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[mavlink]\nurl = \"{}\"\n[dvl]\npath = \"{}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{}\"\nprotocol = \"nmea\"\n[outputs.odometry]\nenabled = true\nflavour = \"ardupilot\"\n",
+            sim.url(),
+            dvl.slave_path.display(),
+            hdg.slave_path.display()
+        ),
+    )
+    .unwrap();
+    let out = tokio::task::spawn_blocking(move || {
+        Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["check", "--probe-s", "10", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("output odometry: ArduPilot: VISO_TYPE=1"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("autopilot: system 7 component 1 (MAV_AUTOPILOT_ARDUPILOTMEGA)"),
+        "{stdout}"
+    );
+    drop((dvl, hdg));
+}

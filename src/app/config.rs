@@ -129,6 +129,11 @@ impl Config {
     /// Read, parse and validate a configuration file. Relative paths in it
     /// (`state_file`, `recorder.dir`) are made relative to the file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
+        Self::load_with(path, true)
+    }
+
+    /// [`Config::load`], optionally without checking that devices exist.
+    pub fn load_with(path: &Path, check_devices: bool) -> Result<Config, ConfigError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
             file: file.clone(),
@@ -146,7 +151,7 @@ impl Config {
                 cfg.recorder.dir = Some(base.join(d));
             }
         }
-        cfg.validate(true)
+        cfg.validate(check_devices)
             .map_err(|(key, reason)| ConfigError::Invalid { file, key, reason })?;
         Ok(cfg)
     }

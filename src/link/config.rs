@@ -378,3 +378,58 @@ impl OutputsConfig {
         Ok(())
     }
 }
+
+impl OutputsConfig {
+    /// The autopilot parameters each enabled output needs (for `reckon check` and the docs).
+    pub fn required_parameters(&self) -> Vec<(&'static str, String)> {
+        let mut v = Vec::new();
+        if self.gps_input.enabled {
+            let n = self.gps_input.gps_id + 1;
+            v.push((
+                "gps_input",
+                format!(
+                    "ArduSub: GPS{n}_TYPE=14 (before 4.7: {}=14), EK3_SRC1_POSXY=3, EK3_SRC1_VELXY=3{}",
+                    if n == 1 { "GPS_TYPE" } else { "GPS_TYPE2" },
+                    if n == 2 { ", GPS_AUTO_SWITCH=1 to use GPS2 when GPS1 has no fix" } else { "" }
+                ),
+            ));
+        }
+        if self.vision_position_delta.enabled {
+            v.push((
+                "vision_position_delta",
+                format!(
+                    "ArduSub: VISO_TYPE=1, EK3_SRC1_VELXY=6, VIS_VERR_MIN={} VIS_VERR_MAX={} (as configured here), VISO_POS_*, VISO_DELAY_MS",
+                    self.vision_position_delta.verr_min_m_s, self.vision_position_delta.verr_max_m_s
+                ),
+            ));
+        }
+        if self.vision_speed_estimate.enabled {
+            v.push((
+                "vision_speed_estimate",
+                "ArduSub: VISO_TYPE=1, EK3_SRC1_VELXY=6, VISO_VEL_M_NSE".into(),
+            ));
+        }
+        if self.vision_position_estimate.enabled || self.global_vision_position_estimate.enabled {
+            v.push((
+                "vision_position_estimate",
+                "ArduSub: VISO_TYPE=1, EK3_SRC1_POSXY=6, VISO_POS_M_NSE; PX4 (local only): EKF2_EV_CTRL bit 0; needs the EKF origin".into(),
+            ));
+        }
+        if self.odometry.enabled {
+            v.push((
+                "odometry",
+                match self.odometry.flavour {
+                    OdometryFlavour::Px4 => "PX4: EKF2_EV_CTRL (bit 0 horizontal position, 2 velocity, 3 yaw), EKF2_EV_DELAY, EKF2_EV_QMIN, EKF2_EV_POS_X/Y/Z".into(),
+                    OdometryFlavour::Ardupilot => "ArduPilot: VISO_TYPE=1, EK3_SRC1_POSXY=6, EK3_SRC1_VELXY=6".into(),
+                },
+            ));
+        }
+        if self.set_gps_global_origin.enabled {
+            v.push((
+                "set_gps_global_origin",
+                "none (sent once per autopilot boot)".into(),
+            ));
+        }
+        v
+    }
+}
