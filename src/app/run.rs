@@ -70,6 +70,7 @@ pub struct Bridge {
     last_serial_heading_us: Option<u64>,
     last_bottom_lock: Option<bool>,
     last_warning_us: std::collections::HashMap<String, u64>,
+    warned_no_ekf_origin: bool,
     pub stats: BridgeStats,
 }
 
@@ -101,6 +102,7 @@ impl Bridge {
             last_serial_heading_us: None,
             last_bottom_lock: None,
             last_warning_us: std::collections::HashMap::new(),
+            warned_no_ekf_origin: false,
             stats: BridgeStats::default(),
         })
     }
@@ -167,6 +169,13 @@ impl Bridge {
                 );
             }
             self.last_bottom_lock = Some(sol.bottom_lock);
+        }
+        let oc = self.outputs.config();
+        let needs_origin =
+            oc.vision_position_estimate.enabled || oc.global_vision_position_estimate.enabled;
+        if needs_origin && self.outputs.ekf_origin().is_none() && !self.warned_no_ekf_origin {
+            self.warned_no_ekf_origin = true;
+            tracing::warn!("VISION_POSITION_ESTIMATE held back: the autopilot's EKF origin is unknown (no GPS_GLOBAL_ORIGIN yet; set outputs.ekf_origin or enable outputs.set_gps_global_origin)");
         }
         self.ctx.unix_time_us = self.utc.unix_us_at(sol.time_us);
         for m in self.outputs.on_solution(sol, &self.ctx) {

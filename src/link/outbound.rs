@@ -426,6 +426,35 @@ pub fn reckon_nav_status(sol: &NavSolution) -> AnyMessage {
     ))
 }
 
+/// RECKON_DVL_RAW for a raw DVL sample (for the recorder / tlog); NaN = not given.
+pub fn reckon_dvl_raw(s: &crate::sample::DvlSample) -> AnyMessage {
+    let v = s.velocity_frd_m_s;
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(
+        reckon::RECKON_DVL_RAW_DATA {
+            time_usec: s.time_us,
+            vx: v[0] as f32,
+            vy: v[1] as f32,
+            vz: v[2] as f32,
+            fom: s.fom_m_s.map_or(f32::NAN, |f| f as f32),
+            altitude: s.altitude_m.map_or(f32::NAN, |a| a as f32),
+            valid: s.valid as u8,
+        },
+    ))
+}
+
+/// RECKON_HEADING_RAW for a raw heading sample (for the recorder / tlog); NaN = not given.
+pub fn reckon_heading_raw(s: &crate::sample::HeadingSample) -> AnyMessage {
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(
+        reckon::RECKON_HEADING_RAW_DATA {
+            time_usec: s.time_us,
+            heading: s.heading_deg as f32,
+            roll: s.roll_deg.map_or(f32::NAN, |r| r as f32),
+            pitch: s.pitch_deg.map_or(f32::NAN, |p| p as f32),
+            valid: s.valid as u8,
+        },
+    ))
+}
+
 pub fn reckon_calibration(time_us: u64, c: &CalibrationState, adopted: bool) -> AnyMessage {
     AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(
         reckon::RECKON_CALIBRATION_DATA {
@@ -967,6 +996,40 @@ pub(crate) mod tests {
             n += out.on_solution(&sol, &ap).len();
         }
         assert_eq!(n, 25);
+    }
+
+    #[test]
+    fn raw_sample_messages_keep_units_and_mark_missing_as_nan() {
+        let d = crate::sample::DvlSample {
+            time_us: 5,
+            velocity_frd_m_s: [0.5, -0.25, 0.125],
+            valid: true,
+            fom_m_s: None,
+            covariance_frd: None,
+            altitude_m: Some(7.5),
+            device_time_of_validity_us: None,
+        };
+        let AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(m)) = reckon_dvl_raw(&d) else {
+            panic!()
+        };
+        assert_eq!(
+            (m.time_usec, m.vx, m.vy, m.vz, m.altitude, m.valid),
+            (5, 0.5, -0.25, 0.125, 7.5, 1)
+        );
+        assert!(m.fom.is_nan());
+        let h = crate::sample::HeadingSample {
+            time_us: 6,
+            heading_deg: 359.5,
+            roll_deg: Some(1.0),
+            pitch_deg: None,
+            valid: false,
+        };
+        let AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(m)) = reckon_heading_raw(&h)
+        else {
+            panic!()
+        };
+        assert_eq!((m.heading, m.roll, m.valid), (359.5, 1.0, 0));
+        assert!(m.pitch.is_nan());
     }
 
     #[test]
