@@ -541,11 +541,32 @@ enabled = true
             rx.iter().any(|r| r.time_s >= end && r.msg_id() == 331)
         })
         .await;
+    // Then the autopilot reboots: reckon sets the origin again (once for the new
+    // boot) and bumps reset_counter.
+    let rebooted = if waited.is_ok() {
+        sim.reboot();
+        sim.wait_for(Duration::from_secs(10), |rx| {
+            let second = rx
+                .iter()
+                .filter(|r| r.msg_id() == 48)
+                .nth(1)
+                .map(|r| r.time_s);
+            second.is_some_and(|t2| rx.iter().any(|r| r.time_s > t2 && r.msg_id() == 331))
+        })
+        .await
+        .is_ok()
+    } else {
+        false
+    };
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
     writer.join().unwrap();
-    let rx = waited
-        .unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
+    waited.unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
+    assert!(
+        rebooted,
+        "no second SET_GPS_GLOBAL_ORIGIN after the reboot:\n{log}"
+    );
+    let rx = sim.received();
     assert!(status.success(), "{status}:\n{log}");
 
     let py = pymavlink_decode(&sim.raw_bytes());
@@ -619,13 +640,35 @@ enabled = true
     let rc: std::collections::BTreeSet<u64> = odo_py
         .iter()
         .zip(&odo)
-        .filter(|(_, (t, _))| *t > sc.surface_until_s)
+        .filter(|(_, (t, _))| *t > sc.surface_until_s && *t < sc.end_s)
         .map(|(p, _)| p["reset_counter"].as_u64().unwrap())
         .collect();
     assert_eq!(
         rc.len(),
         1,
         "reset_counter must not change during the dive: {rc:?}"
+    );
+    // Once per boot: exactly one origin per boot, and the EKF jump is signalled.
+    let origin_times: Vec<f64> = rx
+        .iter()
+        .filter(|r| r.msg_id() == 48)
+        .map(|r| r.time_s)
+        .collect();
+    assert_eq!(
+        origin_times.len(),
+        2,
+        "one SET_GPS_GLOBAL_ORIGIN per boot: {origin_times:?}"
+    );
+    assert!(origin_times[1] > sc.end_s);
+    let before = rc.iter().next().copied().unwrap();
+    let after: Vec<u8> = odo
+        .iter()
+        .filter(|(t, _)| *t > origin_times[1])
+        .map(|(_, d)| d.reset_counter)
+        .collect();
+    assert!(
+        !after.is_empty() && after.iter().all(|r| *r as u64 != before),
+        "reset_counter {before} not bumped after the reboot: {after:?}"
     );
 }
 
