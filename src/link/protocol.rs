@@ -202,7 +202,11 @@ impl LinkProtocol {
             self.last_boot_ms = Some(ms);
         }
         if let MavMessage::COMMAND_ACK(a) = m {
-            if a.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+            // Only acks addressed to us (a GCS asks for intervals too); old
+            // firmware leaves the target fields 0.
+            let to_us = (a.target_system == 0 || a.target_system == self.system_id())
+                && (a.target_component == 0 || a.target_component == self.cfg.component_id);
+            if a.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL && to_us {
                 self.acks_since_request += 1;
                 if self.acks_since_request >= STREAMS.len() {
                     self.streams_pending = false;
@@ -377,10 +381,21 @@ mod tests {
             result: apm::MavResult::MAV_RESULT_ACCEPTED,
             ..Default::default()
         }));
+        // Acks addressed to a GCS do not count.
+        let AnyMessage::Apm(MavMessage::COMMAND_ACK(a)) = &ack else { unreachable!() };
+        let gcs_ack = AnyMessage::Apm(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+            target_system: 255,
+            target_component: 190,
+            ..a.clone()
+        }));
         for _ in STREAMS {
-            p.accept(2_100_000, &hdr(1, 1), &ack);
+            p.accept(2_050_000, &hdr(1, 1), &gcs_ack);
         }
-        assert!(p.poll(4_500_000).0.iter().all(|m| m.message_id() == 0));
+        assert_eq!(cmds(p.poll(4_050_000).0), STREAMS.len(), "still pending");
+        for _ in STREAMS {
+            p.accept(4_100_000, &hdr(1, 1), &ack);
+        }
+        assert!(p.poll(6_500_000).0.iter().all(|m| m.message_id() == 0));
         // Boot time runs forward: no reboot. Backwards: reboot, streams again.
         assert!(p
             .accept(4_600_000, &hdr(1, 1), &systime(60_000))
