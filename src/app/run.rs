@@ -422,6 +422,12 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         });
     }
 
+    let signing = match &cfg.mavlink.signing {
+        Some(s) => Some(Arc::new(
+            s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,
+        )),
+        None => None,
+    };
     let mut link = spawn_link(
         LinkTaskConfig {
             url: url.clone(),
@@ -432,6 +438,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
             },
             reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
+            signing: signing.clone(),
         },
         clock.clone(),
         shutdown.clone(),

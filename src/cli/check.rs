@@ -60,6 +60,12 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let url = cfg
         .validate(!args.skip_devices)
         .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
+    let signing = match &cfg.mavlink.signing {
+        Some(s) => Some(Arc::new(
+            s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,
+        )),
+        None => None,
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -77,6 +83,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                     stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
                 },
                 reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
+                signing: signing.clone(),
             },
             clock,
             stop,

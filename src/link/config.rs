@@ -43,6 +43,47 @@ pub enum AttitudeHeading {
     Always,
 }
 
+/// `[mavlink.signing]`: MAVLink 2 message signing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningToml {
+    /// The 32-byte secret key as 64 hex digits (MAVProxy's `signing setup
+    /// PASSPHRASE` uses SHA-256 of the passphrase).
+    pub key_hex: String,
+    /// Our link id in the signature.
+    #[serde(default)]
+    pub link_id: u8,
+    /// Accept unsigned (and MAVLink 1) frames from the autopilot.
+    #[serde(default)]
+    pub allow_unsigned: bool,
+}
+
+impl SigningToml {
+    pub fn key(&self) -> Result<[u8; 32], ConfigValueError> {
+        let h = self.key_hex.trim();
+        let key_err = || {
+            bad(
+                "mavlink.signing.key_hex",
+                "must be 64 hex digits (32 bytes)",
+            )
+        };
+        if h.len() != 64 || !h.is_ascii() {
+            return Err(key_err());
+        }
+        let mut k = [0u8; 32];
+        for (i, b) in k.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map_err(|_| key_err())?;
+        }
+        Ok(k)
+    }
+
+    pub fn signing_data(&self) -> Result<mavlink::SigningData, ConfigValueError> {
+        Ok(mavlink::SigningData::from_config(
+            mavlink::SigningConfig::new(self.key()?, self.link_id, true, self.allow_unsigned),
+        ))
+    }
+}
+
 /// `[mavlink]`: the autopilot link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -68,6 +109,8 @@ pub struct MavlinkConfig {
     /// Water density (kg/m³): 1025 sea water, 997 fresh water.
     pub water_density_kg_m3: f64,
     pub attitude_heading: AttitudeHeading,
+    /// MAVLink 2 signing of everything we send (and verification of what we receive).
+    pub signing: Option<SigningToml>,
 }
 
 impl Default for MavlinkConfig {
@@ -84,6 +127,7 @@ impl Default for MavlinkConfig {
             surface_pressure_hpa: 1013.25,
             water_density_kg_m3: 1025.0,
             attitude_heading: AttitudeHeading::Off,
+            signing: None,
         }
     }
 }
@@ -132,6 +176,9 @@ impl MavlinkConfig {
                     self.water_density_kg_m3
                 ),
             ));
+        }
+        if let Some(s) = &self.signing {
+            s.key()?;
         }
         Ok(url)
     }
@@ -431,5 +478,36 @@ impl OutputsConfig {
             ));
         }
         v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signing_key_must_be_64_hex_digits() {
+        let ok = SigningToml {
+            key_hex: "00ff".repeat(16),
+            link_id: 2,
+            allow_unsigned: false,
+        };
+        let k = ok.key().unwrap();
+        assert_eq!((k[0], k[1], k[31]), (0x00, 0xff, 0xff));
+        for bad in ["", "abc", &"zz".repeat(32), &"00".repeat(33)] {
+            let s = SigningToml {
+                key_hex: bad.to_string(),
+                ..ok.clone()
+            };
+            assert_eq!(s.key().unwrap_err().key, "mavlink.signing.key_hex");
+        }
+        let cfg = MavlinkConfig {
+            signing: Some(SigningToml {
+                key_hex: "x".into(),
+                ..ok
+            }),
+            ..MavlinkConfig::default()
+        };
+        assert_eq!(cfg.validate().unwrap_err().key, "mavlink.signing.key_hex");
     }
 }

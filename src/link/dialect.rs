@@ -116,13 +116,35 @@ pub fn encode_v2(header: mavlink::MavHeader, msg: &AnyMessage) -> Vec<u8> {
     raw.raw_bytes().to_vec()
 }
 
+/// Serialise one message as a signed MAVLink 2 frame (MAVLink 2 message
+/// signing: link id, 48-bit timestamp, SHA-256 signature).
+pub fn encode_v2_signed(
+    header: mavlink::MavHeader,
+    msg: &AnyMessage,
+    signing: &mavlink::SigningData,
+) -> Vec<u8> {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    raw.serialize_message_for_signing(header, msg);
+    signing.sign_message(&mut raw);
+    raw.raw_bytes().to_vec()
+}
+
 /// Every complete, CRC-valid frame in `bytes` (MAVLink 1 or 2), in order.
 /// Junk and frames of unknown ids are skipped.
 pub fn decode_all(bytes: &[u8]) -> Vec<(mavlink::MavHeader, AnyMessage)> {
+    decode_all_signed(bytes, None)
+}
+
+/// [`decode_all`], verifying MAVLink 2 signatures with `signing` (frames that
+/// fail verification are dropped; unsigned ones per its `allow_unsigned`).
+pub fn decode_all_signed(
+    bytes: &[u8],
+    signing: Option<&mavlink::SigningData>,
+) -> Vec<(mavlink::MavHeader, AnyMessage)> {
     let mut reader = mavlink::MavlinkReader::new(bytes);
     let mut out = Vec::new();
     loop {
-        match reader.read_any_message::<AnyMessage>() {
+        match reader.read_any_message_signed::<AnyMessage>(signing) {
             Ok(m) => out.push(m),
             Err(mavlink::error::MessageReadError::Parse(_)) => continue,
             Err(mavlink::error::MessageReadError::Io(_)) => break,
@@ -232,6 +254,37 @@ mod tests {
                 Some(m.message_id())
             );
         }
+    }
+
+    #[test]
+    fn signed_frames_verify_and_tampering_or_a_wrong_key_is_refused() {
+        use mavlink::{SigningConfig, SigningData};
+        let h = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: 0,
+        };
+        let m = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default()));
+        let key = [7u8; 32];
+        let tx = SigningData::from_config(SigningConfig::new(key, 3, true, false));
+        let f = encode_v2_signed(h, &m, &tx);
+        assert_eq!(f.len(), encode_v2(h, &m).len() + 13, "13 signature bytes");
+        assert_eq!(f[2] & 0x01, 1, "IFLAG_SIGNED");
+        let rx = SigningData::from_config(SigningConfig::new(key, 0, true, false));
+        assert_eq!(decode_all_signed(&f, Some(&rx)).len(), 1);
+        // Replaying the same frame (same timestamp) is refused.
+        assert_eq!(decode_all_signed(&f, Some(&rx)).len(), 0);
+        let wrong = SigningData::from_config(SigningConfig::new([8u8; 32], 0, true, false));
+        assert_eq!(
+            decode_all_signed(&encode_v2_signed(h, &m, &tx), Some(&wrong)).len(),
+            0
+        );
+        // Unsigned frames only when allowed.
+        assert_eq!(decode_all_signed(&encode_v2(h, &m), Some(&rx)).len(), 0);
+        let lax = SigningData::from_config(SigningConfig::new(key, 0, true, true));
+        assert_eq!(decode_all_signed(&encode_v2(h, &m), Some(&lax)).len(), 1);
+        // Without signing data, signed frames still decode (verification skipped).
+        assert_eq!(decode_all(&encode_v2_signed(h, &m, &tx)).len(), 1);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! frames out. Split frames wait for their rest; junk and CRC failures are
 //! skipped one byte at a time so an embedded start marker is not lost.
 
-use crate::link::dialect::{decode_all, AnyMessage};
+use crate::link::dialect::{decode_all_signed, AnyMessage};
 use mavlink::MavHeader;
 
 const STX_V1: u8 = 0xFE;
@@ -10,11 +10,14 @@ const STX_V2: u8 = 0xFD;
 /// Never hold more than this many undecoded bytes.
 const MAX_BUFFER: usize = 64 * 1024;
 
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct FrameBuffer {
     buf: Vec<u8>,
+    signing: Option<std::sync::Arc<mavlink::SigningData>>,
     /// Bytes skipped as junk or bad frames.
     pub skipped_bytes: u64,
+    /// CRC-valid frames dropped whole (signature verification failed, bad enum value).
+    pub dropped_frames: u64,
 }
 
 fn frame_len(b: &[u8]) -> Option<usize> {
@@ -51,6 +54,14 @@ impl FrameBuffer {
         Self::default()
     }
 
+    /// Verify MAVLink 2 signatures with `signing`.
+    pub fn with_signing(signing: Option<std::sync::Arc<mavlink::SigningData>>) -> Self {
+        FrameBuffer {
+            signing,
+            ..Self::default()
+        }
+    }
+
     /// Feed bytes; returns every frame they complete.
     pub fn push(&mut self, bytes: &[u8]) -> Vec<(MavHeader, AnyMessage)> {
         self.buf.extend_from_slice(bytes);
@@ -69,18 +80,19 @@ impl FrameBuffer {
             }
             // The candidate must be one CRC-valid frame starting here: a stray
             // start marker must not swallow the real frames that follow it.
-            let frames = if crc_ok(&b[..n]) {
-                decode_all(&b[..n])
-            } else {
-                Vec::new()
-            };
-            if frames.len() == 1 {
+            if crc_ok(&b[..n]) {
+                // A whole frame: decoded, or dropped whole (signature
+                // verification failed, or a field the dialect refuses).
+                let frames = decode_all_signed(&b[..n], self.signing.as_deref());
+                if frames.is_empty() {
+                    self.dropped_frames += 1;
+                }
                 out.extend(frames);
                 start += n;
-            } else {
-                start += 1;
-                self.skipped_bytes += 1;
+                continue;
             }
+            start += 1;
+            self.skipped_bytes += 1;
         }
         self.buf.drain(..start);
         if self.buf.len() > MAX_BUFFER {
@@ -128,6 +140,38 @@ mod tests {
         assert_eq!(got, vec![1, 2, 4]);
         assert!(fb.skipped_bytes > 0);
         assert!(fb.buf.is_empty());
+    }
+
+    #[test]
+    fn signed_stream_verified_and_a_bad_signature_drops_only_that_frame() {
+        use crate::link::dialect::encode_v2_signed;
+        use mavlink::{SigningConfig, SigningData};
+        let key = [42u8; 32];
+        let tx = SigningData::from_config(SigningConfig::new(key, 1, true, false));
+        let h = |s| MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: s,
+        };
+        let m = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default()));
+        let mut bytes = encode_v2_signed(h(1), &m, &tx);
+        let mut forged = encode_v2_signed(h(2), &m, &tx);
+        let n = forged.len();
+        forged[n - 1] ^= 1; // last signature byte: CRC still fine, signature not
+        bytes.extend(forged);
+        bytes.extend(encode_v2_signed(h(3), &m, &tx));
+        bytes.extend(frame(4)); // unsigned
+        let rx = std::sync::Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 0, true, false,
+        )));
+        let mut fb = FrameBuffer::with_signing(Some(rx));
+        let got: Vec<u8> = fb
+            .push(&bytes)
+            .into_iter()
+            .map(|(h, _)| h.sequence)
+            .collect();
+        assert_eq!(got, vec![1, 3]);
+        assert_eq!(fb.dropped_frames, 2);
     }
 
     #[test]

@@ -382,7 +382,9 @@ mod tests {
             ..Default::default()
         }));
         // Acks addressed to a GCS do not count.
-        let AnyMessage::Apm(MavMessage::COMMAND_ACK(a)) = &ack else { unreachable!() };
+        let AnyMessage::Apm(MavMessage::COMMAND_ACK(a)) = &ack else {
+            unreachable!()
+        };
         let gcs_ack = AnyMessage::Apm(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
             target_system: 255,
             target_component: 190,

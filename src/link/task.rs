@@ -23,11 +23,13 @@ use tokio::sync::{mpsc, watch};
 /// Injected clock: host monotonic time in µs.
 pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
 
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct LinkTaskConfig {
     pub url: LinkUrl,
     pub protocol: ProtocolConfig,
     pub reconnect_max: Duration,
+    /// MAVLink 2 signing: sign everything sent, verify what is received.
+    pub signing: Option<Arc<mavlink::SigningData>>,
 }
 
 #[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
@@ -112,7 +114,11 @@ struct Listener {
     tcp: Option<TcpListener>,
 }
 
-async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Transport, String)> {
+async fn connect(
+    url: &LinkUrl,
+    listener: &mut Listener,
+    signing: &Option<Arc<mavlink::SigningData>>,
+) -> std::io::Result<(Transport, String)> {
     match url {
         LinkUrl::UdpIn(addr) => {
             let sock = UdpSocket::bind(addr).await?;
@@ -151,7 +157,7 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
                 Transport::Stream {
                     read: Box::new(r),
                     write: Box::new(w),
-                    frames: FrameBuffer::new(),
+                    frames: FrameBuffer::with_signing(signing.clone()),
                 },
                 format!("tcpout {peer}"),
             ))
@@ -168,7 +174,7 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
                 Transport::Stream {
                     read: Box::new(r),
                     write: Box::new(w),
-                    frames: FrameBuffer::new(),
+                    frames: FrameBuffer::with_signing(signing.clone()),
                 },
                 format!("tcpin client {peer}"),
             ))
@@ -183,7 +189,7 @@ async fn connect(url: &LinkUrl, listener: &mut Listener) -> std::io::Result<(Tra
                 Transport::Stream {
                     read: Box::new(r),
                     write: Box::new(w),
-                    frames: FrameBuffer::new(),
+                    frames: FrameBuffer::with_signing(signing.clone()),
                 },
                 format!("serial {path}@{baud}"),
             ))
@@ -222,7 +228,7 @@ async fn supervise(
             return;
         }
         let attempt = tokio::select! {
-            r = connect(&cfg.url, &mut listener) => Some(r),
+            r = connect(&cfg.url, &mut listener, &cfg.signing) => Some(r),
             _ = shutdown.changed() => None,
         };
         match attempt {
@@ -242,6 +248,7 @@ async fn supervise(
                     &events,
                     &mut outgoing,
                     &mut shutdown,
+                    &cfg.signing,
                 )
                 .await;
                 match reason {
@@ -278,6 +285,7 @@ async fn session(
     events: &mpsc::Sender<LinkEvent>,
     outgoing: &mut mpsc::Receiver<AnyMessage>,
     shutdown: &mut watch::Receiver<bool>,
+    signing: &Option<Arc<mavlink::SigningData>>,
 ) -> Option<String> {
     protocol.on_connected(clock());
     let mut tick = tokio::time::interval(TICK);
@@ -295,7 +303,7 @@ async fn session(
                     }
                 }
                 for m in msgs {
-                    let bytes = encode_v2(protocol.next_header(), &m);
+                    let bytes = encode(signing, protocol.next_header(), &m);
                     if let Err(e) = t.send(&bytes).await {
                         if !is_transient(&e) {
                             return Some(format!("send: {e}"));
@@ -306,7 +314,7 @@ async fn session(
             }
             m = outgoing.recv() => {
                 let m = m?;
-                let bytes = encode_v2(protocol.next_header(), &m);
+                let bytes = encode(signing, protocol.next_header(), &m);
                 tracing::trace!(msg = m_name(&m), "mavlink send");
                 if let Err(e) = t.send(&bytes).await {
                     if !is_transient(&e) {
@@ -315,7 +323,7 @@ async fn session(
                 }
                 continue;
             }
-            r = read(&mut t, &mut buf) => match r {
+            r = read(&mut t, &mut buf, signing) => match r {
                 Ok(frames) => frames,
                 Err(e) if is_transient(&e) => continue,
                 Err(e) => return Some(format!("receive: {e}")),
@@ -352,13 +360,28 @@ async fn session(
     }
 }
 
+fn encode(
+    signing: &Option<Arc<mavlink::SigningData>>,
+    header: MavHeader,
+    m: &AnyMessage,
+) -> Vec<u8> {
+    match signing {
+        Some(s) => crate::link::dialect::encode_v2_signed(header, m, s),
+        None => encode_v2(header, m),
+    }
+}
+
 fn m_name(m: &AnyMessage) -> &'static str {
     use mavlink::Message;
     m.message_name()
 }
 
 /// Read once from the transport (cancel-safe: no bytes are lost if dropped).
-async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
+async fn read(
+    t: &mut Transport,
+    buf: &mut [u8],
+    signing: &Option<Arc<mavlink::SigningData>>,
+) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
     match t {
         Transport::Udp {
             sock,
@@ -371,7 +394,10 @@ async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<(MavHead
             } else if Some(from) != *peer {
                 return Ok(Vec::new());
             }
-            Ok(crate::link::dialect::decode_all(&buf[..n]))
+            Ok(crate::link::dialect::decode_all_signed(
+                &buf[..n],
+                signing.as_deref(),
+            ))
         }
         Transport::Stream { read, frames, .. } => {
             let n = read.read(buf).await?;
@@ -403,6 +429,7 @@ mod tests {
                 stream_interval_us: 100_000,
             },
             reconnect_max: Duration::from_millis(500),
+            signing: None,
         }
     }
 
@@ -560,5 +587,83 @@ mod tests {
             connected >= 2 && dropped >= 1,
             "connected {connected}, dropped {dropped}"
         );
+    }
+
+    #[tokio::test]
+    async fn signed_link_signs_everything_and_ignores_unsigned_autopilot_frames() {
+        use crate::link::dialect::{apm, encode_v2_signed};
+        use mavlink::{SigningConfig, SigningData};
+        let key = [5u8; 32];
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut c = cfg(LinkUrl::TcpOut {
+            host: "127.0.0.1".into(),
+            port,
+        });
+        c.signing = Some(Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 9, true, false,
+        ))));
+        let mut link = spawn_link(c, clock(), stop);
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+            .await
+            .unwrap()
+            .unwrap();
+        // What reckon sends verifies with the key (and only with it).
+        let verify = Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 0, true, false,
+        )));
+        let mut good = FrameBuffer::with_signing(Some(verify));
+        let mut wrong = FrameBuffer::with_signing(Some(Arc::new(SigningData::from_config(
+            SigningConfig::new([6u8; 32], 0, true, false),
+        ))));
+        let mut buf = [0u8; 1024];
+        let n = tokio::time::timeout(Duration::from_secs(3), s.read(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            good.push(&buf[..n]).len(),
+            1,
+            "heartbeat signed with the key"
+        );
+        assert!(wrong.push(&buf[..n]).is_empty());
+        // An unsigned vehicle heartbeat is ignored, a signed one is taken.
+        let hb = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            ..Default::default()
+        }));
+        let h = MavHeader {
+            system_id: 4,
+            component_id: 1,
+            sequence: 0,
+        };
+        s.write_all(&encode_v2(h, &hb)).await.unwrap();
+        let autopilot = SigningData::from_config(SigningConfig::new(key, 1, true, false));
+        let found = tokio::time::timeout(Duration::from_secs(3), async {
+            let mut sent_signed = false;
+            loop {
+                if let Ok(Some(ev)) =
+                    tokio::time::timeout(Duration::from_millis(500), link.events.recv()).await
+                {
+                    if let LinkEvent::Protocol {
+                        event: ProtocolEvent::VehicleFound(v),
+                        ..
+                    } = ev
+                    {
+                        return (sent_signed, v.system_id);
+                    }
+                } else if !sent_signed {
+                    s.write_all(&encode_v2_signed(h, &hb, &autopilot))
+                        .await
+                        .unwrap();
+                    sent_signed = true;
+                }
+            }
+        })
+        .await
+        .expect("vehicle found from the signed heartbeat");
+        assert_eq!(found, (true, 4), "the unsigned heartbeat must not count");
     }
 }
