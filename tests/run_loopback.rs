@@ -541,11 +541,32 @@ enabled = true
             rx.iter().any(|r| r.time_s >= end && r.msg_id() == 331)
         })
         .await;
+    // Then the autopilot reboots: reckon sets the origin again (once for the new
+    // boot) and bumps reset_counter.
+    let rebooted = if waited.is_ok() {
+        sim.reboot();
+        sim.wait_for(Duration::from_secs(10), |rx| {
+            let second = rx
+                .iter()
+                .filter(|r| r.msg_id() == 48)
+                .nth(1)
+                .map(|r| r.time_s);
+            second.is_some_and(|t2| rx.iter().any(|r| r.time_s > t2 && r.msg_id() == 331))
+        })
+        .await
+        .is_ok()
+    } else {
+        false
+    };
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
     writer.join().unwrap();
-    let rx = waited
-        .unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
+    waited.unwrap_or_else(|rx| panic!("no ODOMETRY by t={end} s ({} frames):\n{log}", rx.len()));
+    assert!(
+        rebooted,
+        "no second SET_GPS_GLOBAL_ORIGIN after the reboot:\n{log}"
+    );
+    let rx = sim.received();
     assert!(status.success(), "{status}:\n{log}");
 
     let py = pymavlink_decode(&sim.raw_bytes());
@@ -619,13 +640,35 @@ enabled = true
     let rc: std::collections::BTreeSet<u64> = odo_py
         .iter()
         .zip(&odo)
-        .filter(|(_, (t, _))| *t > sc.surface_until_s)
+        .filter(|(_, (t, _))| *t > sc.surface_until_s && *t < sc.end_s)
         .map(|(p, _)| p["reset_counter"].as_u64().unwrap())
         .collect();
     assert_eq!(
         rc.len(),
         1,
         "reset_counter must not change during the dive: {rc:?}"
+    );
+    // Once per boot: exactly one origin per boot, and the EKF jump is signalled.
+    let origin_times: Vec<f64> = rx
+        .iter()
+        .filter(|r| r.msg_id() == 48)
+        .map(|r| r.time_s)
+        .collect();
+    assert_eq!(
+        origin_times.len(),
+        2,
+        "one SET_GPS_GLOBAL_ORIGIN per boot: {origin_times:?}"
+    );
+    assert!(origin_times[1] > sc.end_s);
+    let before = rc.iter().next().copied().unwrap();
+    let after: Vec<u8> = odo
+        .iter()
+        .filter(|(t, _)| *t > origin_times[1])
+        .map(|(_, d)| d.reset_counter)
+        .collect();
+    assert!(
+        !after.is_empty() && after.iter().all(|r| *r as u64 != before),
+        "reset_counter {before} not bumped after the reboot: {after:?}"
     );
 }
 
@@ -725,4 +768,103 @@ fn reckon_dialect_decodes_in_pymavlink() {
         (Some(42903), Some(3), Some(9), 1234.5)
     );
     assert_eq!(of_type(&py, "HEARTBEAT").len(), 1);
+}
+
+#[test]
+fn bad_configurations_are_refused_at_start_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let dev = PtyDevice::new();
+    let good = format!(
+        "[mavlink]\nurl = \"udpout:127.0.0.1:9\"\n[dvl]\npath = \"{p}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{p}x\"\nprotocol = \"nmea\"\n",
+        p = dev.slave_path.display()
+    );
+    let cases = [
+        (
+            good.replace("udpout:127.0.0.1:9", "udp:1.2.3.4"),
+            "mavlink.url",
+        ),
+        (
+            good.replace("[dvl]\n", "[dvl]\nparity = \"none\"\n"),
+            "dvl.parity",
+        ),
+        (
+            good.replace("[mavlink]\n", "[mavlink]\ncomponent_id = 0\n"),
+            "mavlink.component_id",
+        ),
+        (good.clone(), "heading.path"), // "<pty>x" does not exist
+    ];
+    for (i, (text, key)) in cases.iter().enumerate() {
+        let path = dir.path().join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["run", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{key}: {err}");
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains("error")).collect();
+        assert_eq!(lines.len(), 1, "one message expected: {err}");
+        assert!(
+            lines[0].contains(&format!("{}: {key}: ", path.display())),
+            "{key}: {err}"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_validates_and_probes_the_autopilot() {
+    let sim = SimAutopilot::start(
+        SimAutopilotConfig {
+            system_id: 7,
+            ..Default::default()
+        },
+        |_t: f64| {
+            Scenario {
+                surface_until_s: 1e9,
+                lock_lost_from_s: 1e9,
+                end_s: 0.0,
+            }
+            .truth(0.0)
+        },
+    )
+    .await
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
+    let path = dir.path().join("check.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[mavlink]\nurl = \"{}\"\n[dvl]\npath = \"{}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{}\"\nprotocol = \"nmea\"\n[outputs.odometry]\nenabled = true\nflavour = \"ardupilot\"\n",
+            sim.url(),
+            dvl.slave_path.display(),
+            hdg.slave_path.display()
+        ),
+    )
+    .unwrap();
+    let out = tokio::task::spawn_blocking(move || {
+        Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["check", "--probe-s", "10", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("output odometry: ArduPilot: VISO_TYPE=1"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("autopilot: system 7 component 1 (MAV_AUTOPILOT_ARDUPILOTMEGA)"),
+        "{stdout}"
+    );
+    drop((dvl, hdg));
 }

@@ -52,6 +52,9 @@ pub struct BridgeStats {
     pub messages_out: u64,
 }
 
+/// The same navigator warning goes to the GCS at most this often.
+const WARNING_REPEAT_US: u64 = 10_000_000;
+
 /// A serial heading younger than this suppresses the ATTITUDE fallback.
 const SERIAL_HEADING_FRESH_US: u64 = 1_000_000;
 
@@ -66,6 +69,8 @@ pub struct Bridge {
     announce: AnnounceConfig,
     last_serial_heading_us: Option<u64>,
     last_bottom_lock: Option<bool>,
+    last_warning_us: std::collections::HashMap<String, u64>,
+    warned_no_ekf_origin: bool,
     pub stats: BridgeStats,
 }
 
@@ -96,6 +101,8 @@ impl Bridge {
             announce: cfg.outputs.announce.clone(),
             last_serial_heading_us: None,
             last_bottom_lock: None,
+            last_warning_us: std::collections::HashMap::new(),
+            warned_no_ekf_origin: false,
             stats: BridgeStats::default(),
         })
     }
@@ -162,6 +169,13 @@ impl Bridge {
                 );
             }
             self.last_bottom_lock = Some(sol.bottom_lock);
+        }
+        let oc = self.outputs.config();
+        let needs_origin =
+            oc.vision_position_estimate.enabled || oc.global_vision_position_estimate.enabled;
+        if needs_origin && self.outputs.ekf_origin().is_none() && !self.warned_no_ekf_origin {
+            self.warned_no_ekf_origin = true;
+            tracing::warn!("VISION_POSITION_ESTIMATE held back: the autopilot's EKF origin is unknown (no GPS_GLOBAL_ORIGIN yet; set outputs.ekf_origin or enable outputs.set_gps_global_origin)");
         }
         self.ctx.unix_time_us = self.utc.unix_us_at(sol.time_us);
         for m in self.outputs.on_solution(sol, &self.ctx) {
@@ -248,7 +262,18 @@ impl Bridge {
             }
             NavEvent::Warning { time_us, text } => {
                 tracing::warn!(time_us, %text, "navigator warning");
-                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                // The same warning at most every 10 s on the GCS (it stays in the log).
+                let last = self.last_warning_us.get(&text).copied();
+                if last.map_or(true, |t| {
+                    time_us.saturating_sub(t) >= WARNING_REPEAT_US || time_us < t
+                }) {
+                    self.last_warning_us.insert(text.clone(), time_us);
+                    if self.last_warning_us.len() > 64 {
+                        self.last_warning_us
+                            .retain(|_, t| time_us.saturating_sub(*t) < WARNING_REPEAT_US);
+                    }
+                    self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                }
             }
         }
     }
@@ -397,6 +422,12 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         });
     }
 
+    let signing = match &cfg.mavlink.signing {
+        Some(s) => Some(Arc::new(
+            s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,
+        )),
+        None => None,
+    };
     let mut link = spawn_link(
         LinkTaskConfig {
             url: url.clone(),
@@ -407,6 +438,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
             },
             reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
+            signing: signing.clone(),
         },
         clock.clone(),
         shutdown.clone(),
@@ -426,12 +458,21 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
     let mut sensors = Vec::new();
     let c = clock.clone();
-    sensors.push(crate::sensors::serial::spawn_serial(
-        cfg.dvl.clone(),
-        move || c(),
-        sensor_tx.clone(),
-        rec.raw_tap(&cfg.dvl.path),
-    ));
+    match (&cfg.dvl, &cfg.dvl_tcp) {
+        (Some(d), _) => sensors.push(crate::sensors::serial::spawn_serial(
+            d.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            rec.raw_tap(&d.path),
+        )),
+        (None, Some(t)) => sensors.push(crate::sensors::tcp::spawn_tcp(
+            t.clone(),
+            move || c(),
+            sensor_tx.clone(),
+            rec.raw_tap(&t.address),
+        )),
+        (None, None) => anyhow::bail!("dvl: no DVL configured"),
+    }
     if let Some(h) = &cfg.heading {
         let c = clock.clone();
         sensors.push(crate::sensors::serial::spawn_serial(
@@ -529,6 +570,36 @@ protocol = "nmea"
 [outputs.gps_input]
 enabled = true
 "#;
+
+    #[test]
+    fn repeated_warnings_are_rate_limited_on_the_gcs() {
+        let cfg = Config::from_toml(CFG, "t").unwrap();
+        let mut b = Bridge::new(&cfg, None).unwrap();
+        let mut out = Vec::new();
+        let w = |t: u64, s: &str| NavEvent::Warning {
+            time_us: t,
+            text: s.into(),
+        };
+        for (t, s) in [
+            (0, "a"),
+            (1_000_000, "a"),
+            (2_000_000, "b"),
+            (10_000_000, "a"),
+            (10_500_000, "b"),
+        ] {
+            b.on_nav_event(w(t, s), &mut out);
+        }
+        let texts: Vec<String> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Send(AnyMessage::Apm(
+                    crate::link::dialect::apm::MavMessage::STATUSTEXT(s),
+                )) => Some(s.text.to_str().unwrap().to_string()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(texts, ["reckon: a", "reckon: b", "reckon: a"]);
+    }
 
     #[test]
     fn persisted_calibration_is_installed_at_start() {

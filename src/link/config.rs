@@ -43,6 +43,47 @@ pub enum AttitudeHeading {
     Always,
 }
 
+/// `[mavlink.signing]`: MAVLink 2 message signing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SigningToml {
+    /// The 32-byte secret key as 64 hex digits (MAVProxy's `signing setup
+    /// PASSPHRASE` uses SHA-256 of the passphrase).
+    pub key_hex: String,
+    /// Our link id in the signature.
+    #[serde(default)]
+    pub link_id: u8,
+    /// Accept unsigned (and MAVLink 1) frames from the autopilot.
+    #[serde(default)]
+    pub allow_unsigned: bool,
+}
+
+impl SigningToml {
+    pub fn key(&self) -> Result<[u8; 32], ConfigValueError> {
+        let h = self.key_hex.trim();
+        let key_err = || {
+            bad(
+                "mavlink.signing.key_hex",
+                "must be 64 hex digits (32 bytes)",
+            )
+        };
+        if h.len() != 64 || !h.is_ascii() {
+            return Err(key_err());
+        }
+        let mut k = [0u8; 32];
+        for (i, b) in k.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&h[2 * i..2 * i + 2], 16).map_err(|_| key_err())?;
+        }
+        Ok(k)
+    }
+
+    pub fn signing_data(&self) -> Result<mavlink::SigningData, ConfigValueError> {
+        Ok(mavlink::SigningData::from_config(
+            mavlink::SigningConfig::new(self.key()?, self.link_id, true, self.allow_unsigned),
+        ))
+    }
+}
+
 /// `[mavlink]`: the autopilot link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -68,6 +109,8 @@ pub struct MavlinkConfig {
     /// Water density (kg/m³): 1025 sea water, 997 fresh water.
     pub water_density_kg_m3: f64,
     pub attitude_heading: AttitudeHeading,
+    /// MAVLink 2 signing of everything we send (and verification of what we receive).
+    pub signing: Option<SigningToml>,
 }
 
 impl Default for MavlinkConfig {
@@ -84,6 +127,7 @@ impl Default for MavlinkConfig {
             surface_pressure_hpa: 1013.25,
             water_density_kg_m3: 1025.0,
             attitude_heading: AttitudeHeading::Off,
+            signing: None,
         }
     }
 }
@@ -132,6 +176,9 @@ impl MavlinkConfig {
                     self.water_density_kg_m3
                 ),
             ));
+        }
+        if let Some(s) = &self.signing {
+            s.key()?;
         }
         Ok(url)
     }
@@ -376,5 +423,91 @@ impl OutputsConfig {
             lat_lon("outputs.ekf_origin", e.lat_deg, e.lon_deg)?;
         }
         Ok(())
+    }
+}
+
+impl OutputsConfig {
+    /// The autopilot parameters each enabled output needs (for `reckon check` and the docs).
+    pub fn required_parameters(&self) -> Vec<(&'static str, String)> {
+        let mut v = Vec::new();
+        if self.gps_input.enabled {
+            let n = self.gps_input.gps_id + 1;
+            v.push((
+                "gps_input",
+                format!(
+                    "ArduSub: GPS{n}_TYPE=14 (before 4.7: {}=14), EK3_SRC1_POSXY=3, EK3_SRC1_VELXY=3{}",
+                    if n == 1 { "GPS_TYPE" } else { "GPS_TYPE2" },
+                    if n == 2 { ", GPS_AUTO_SWITCH=1 to use GPS2 when GPS1 has no fix" } else { "" }
+                ),
+            ));
+        }
+        if self.vision_position_delta.enabled {
+            v.push((
+                "vision_position_delta",
+                format!(
+                    "ArduSub: VISO_TYPE=1, EK3_SRC1_VELXY=6, VIS_VERR_MIN={} VIS_VERR_MAX={} (as configured here), VISO_POS_*, VISO_DELAY_MS",
+                    self.vision_position_delta.verr_min_m_s, self.vision_position_delta.verr_max_m_s
+                ),
+            ));
+        }
+        if self.vision_speed_estimate.enabled {
+            v.push((
+                "vision_speed_estimate",
+                "ArduSub: VISO_TYPE=1, EK3_SRC1_VELXY=6, VISO_VEL_M_NSE".into(),
+            ));
+        }
+        if self.vision_position_estimate.enabled || self.global_vision_position_estimate.enabled {
+            v.push((
+                "vision_position_estimate",
+                "ArduSub: VISO_TYPE=1, EK3_SRC1_POSXY=6, VISO_POS_M_NSE; PX4 (local only): EKF2_EV_CTRL bit 0; needs the EKF origin".into(),
+            ));
+        }
+        if self.odometry.enabled {
+            v.push((
+                "odometry",
+                match self.odometry.flavour {
+                    OdometryFlavour::Px4 => "PX4: EKF2_EV_CTRL (bit 0 horizontal position, 2 velocity, 3 yaw), EKF2_EV_DELAY, EKF2_EV_QMIN, EKF2_EV_POS_X/Y/Z".into(),
+                    OdometryFlavour::Ardupilot => "ArduPilot: VISO_TYPE=1, EK3_SRC1_POSXY=6, EK3_SRC1_VELXY=6".into(),
+                },
+            ));
+        }
+        if self.set_gps_global_origin.enabled {
+            v.push((
+                "set_gps_global_origin",
+                "none (sent once per autopilot boot)".into(),
+            ));
+        }
+        v
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn signing_key_must_be_64_hex_digits() {
+        let ok = SigningToml {
+            key_hex: "00ff".repeat(16),
+            link_id: 2,
+            allow_unsigned: false,
+        };
+        let k = ok.key().unwrap();
+        assert_eq!((k[0], k[1], k[31]), (0x00, 0xff, 0xff));
+        for bad in ["", "abc", &"zz".repeat(32), &"00".repeat(33)] {
+            let s = SigningToml {
+                key_hex: bad.to_string(),
+                ..ok.clone()
+            };
+            assert_eq!(s.key().unwrap_err().key, "mavlink.signing.key_hex");
+        }
+        let cfg = MavlinkConfig {
+            signing: Some(SigningToml {
+                key_hex: "x".into(),
+                ..ok
+            }),
+            ..MavlinkConfig::default()
+        };
+        assert_eq!(cfg.validate().unwrap_err().key, "mavlink.signing.key_hex");
     }
 }
