@@ -362,4 +362,30 @@ mod tests {
             assert!(st.records <= 20);
         }
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+        /// Garbage (without MAVLink markers) between records, and a final
+        /// cut anywhere: every whole record before the cut is recovered, in order.
+        #[test]
+        fn garbage_between_records_loses_nothing(
+            gaps in proptest::collection::vec(proptest::collection::vec(0u8..0xF0, 0..40), 1..30),
+            cut in 0usize..60,
+        ) {
+            let mut b = Vec::new();
+            let mut ends = Vec::new();
+            for (i, g) in gaps.iter().enumerate() {
+                b.extend_from_slice(g);
+                b.extend(rec(1_000_000 + i as u64, i as u8));
+                ends.push(b.len());
+            }
+            let cut = cut.min(b.len());
+            let b = &b[..b.len() - cut];
+            let whole = ends.iter().filter(|e| **e <= b.len()).count();
+            let (recs, _st) = read_all(b);
+            let seqs: Vec<u8> = recs.iter().map(|r| r.header.seq).collect();
+            proptest::prop_assert_eq!(seqs, (0..whole as u8).collect::<Vec<_>>());
+        }
+    }
 }
