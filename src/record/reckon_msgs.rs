@@ -395,4 +395,32 @@ mod tests {
         let m = ReckonMsg::decode(RECKON_NAV_STATUS_ID, &buf[..n]).unwrap();
         assert_eq!(&m.payload()[..n], &buf[..n]);
     }
+
+    #[test]
+    fn codec_agrees_with_link_outbound_encoders() {
+        use mavlink::{MavlinkVersion, Message};
+        let d = DvlSample {
+            time_us: 123_456,
+            velocity_frd_m_s: [0.7, -0.2, 0.05],
+            valid: true,
+            fom_m_s: None,
+            covariance_frd: None,
+            altitude_m: Some(12.5),
+            device_time_of_validity_us: None,
+        };
+        let h = HeadingSample {
+            time_us: 9,
+            heading_deg: 359.9,
+            roll_deg: None,
+            pitch_deg: Some(2.0),
+            valid: true,
+        };
+        let mut buf = [0u8; 255];
+        let m = crate::link::outbound::reckon_dvl_raw(&d);
+        let n = m.ser(MavlinkVersion::V2, &mut buf);
+        assert_eq!(&ReckonMsg::DvlRaw(d).payload()[..n], &buf[..n]);
+        let m = crate::link::outbound::reckon_heading_raw(&h);
+        let n = m.ser(MavlinkVersion::V2, &mut buf);
+        assert_eq!(&ReckonMsg::HeadingRaw(h).payload()[..n], &buf[..n]);
+    }
 }
