@@ -140,6 +140,14 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigValueError> {
     }
 }
 
+fn within(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigValueError> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(bad(key, format!("must be between {lo} and {hi}, got {v}")))
+    }
+}
+
 impl MavlinkConfig {
     pub fn validate(&self) -> Result<crate::link::url::LinkUrl, ConfigValueError> {
         let url = crate::link::url::LinkUrl::parse(&self.url)
@@ -150,9 +158,14 @@ impl MavlinkConfig {
         if self.component_id == 0 {
             return Err(bad("mavlink.component_id", "0 is the broadcast id"));
         }
-        positive("mavlink.heartbeat_hz", self.heartbeat_hz)?;
-        positive("mavlink.stream_hz", self.stream_hz)?;
-        positive("mavlink.reconnect_max_s", self.reconnect_max_s)?;
+        within("mavlink.heartbeat_hz", self.heartbeat_hz, 0.01, 50.0)?;
+        within("mavlink.stream_hz", self.stream_hz, 0.01, 1000.0)?;
+        within(
+            "mavlink.reconnect_max_s",
+            self.reconnect_max_s,
+            0.01,
+            3600.0,
+        )?;
         if self.gps_instance > 1 {
             return Err(bad(
                 "mavlink.gps_instance",
@@ -379,7 +392,7 @@ impl OutputsConfig {
                     ),
                 ));
             }
-            positive("outputs.gps_input.rate_hz", g.rate_hz)?;
+            within("outputs.gps_input.rate_hz", g.rate_hz, 0.1, 100.0)?;
             positive("outputs.gps_input.fix3_max_sigma_m", g.fix3_max_sigma_m)?;
             positive(
                 "outputs.gps_input.vertical_accuracy_m",

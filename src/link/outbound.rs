@@ -395,7 +395,11 @@ pub fn statustext(severity: apm::MavSeverity, text: &str) -> AnyMessage {
 
 /// NAMED_VALUE_FLOAT (name at most 10 characters).
 pub fn named_value_float(time_boot_ms: u32, name: &str, value: f64) -> AnyMessage {
-    let name = &name[..name.len().min(10)];
+    let mut end = name.len().min(10);
+    while !name.is_char_boundary(end) {
+        end -= 1;
+    }
+    let name = &name[..end];
     AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(apm::NAMED_VALUE_FLOAT_DATA {
         time_boot_ms,
         value: value as f32,
