@@ -868,3 +868,42 @@ async fn check_validates_and_probes_the_autopilot() {
     );
     drop((dvl, hdg));
 }
+
+#[test]
+fn signed_frames_verify_in_pymavlink() {
+    use mavlink::{SigningConfig, SigningData};
+    let key = [0x5au8; 32];
+    let key_hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
+    let signing = SigningData::from_config(SigningConfig::new(key, 1, true, false));
+    let mut bytes = Vec::new();
+    for seq in 0..5u8 {
+        let h = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 191,
+            sequence: seq,
+        };
+        let m = AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(apm::NAMED_VALUE_FLOAT_DATA {
+            time_boot_ms: seq as u32,
+            value: seq as f32,
+            name: "DR_SIG".into(),
+        }));
+        bytes.extend(reckon::link::dialect::encode_v2_signed(h, &m, &signing));
+    }
+    let py = pymavlink_decode_signed(&bytes, Some(&key_hex));
+    let s = of_type(&py, "_SUMMARY")[0];
+    assert_eq!(
+        (
+            s["signed"].as_u64(),
+            s["goodsig"].as_u64(),
+            s["badsig"].as_u64()
+        ),
+        (Some(5), Some(5), Some(0)),
+        "{s}"
+    );
+    assert_eq!(of_type(&py, "NAMED_VALUE_FLOAT").len(), 5);
+    let wrong: String = "11".repeat(32);
+    let py = pymavlink_decode_signed(&bytes, Some(&wrong));
+    let s = of_type(&py, "_SUMMARY")[0];
+    assert_eq!(s["badsig"].as_u64(), Some(5), "{s}");
+    assert!(of_type(&py, "NAMED_VALUE_FLOAT").is_empty());
+}

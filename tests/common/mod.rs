@@ -106,6 +106,11 @@ pub fn require_pymavlink() -> PathBuf {
 /// Decode MAVLink bytes with pymavlink, using bindings generated from
 /// dialects/reckon.xml by pymavlink's own mavgen. One JSON object per message.
 pub fn pymavlink_decode(bytes: &[u8]) -> Vec<serde_json::Value> {
+    pymavlink_decode_signed(bytes, None)
+}
+
+/// [`pymavlink_decode`], verifying MAVLink 2 signatures with `key_hex`.
+pub fn pymavlink_decode_signed(bytes: &[u8], key_hex: Option<&str>) -> Vec<serde_json::Value> {
     let py = require_pymavlink();
     let dir = tempfile::tempdir().expect("tempdir");
     let frames = dir.path().join("frames.bin");
@@ -115,6 +120,7 @@ pub fn pymavlink_decode(bytes: &[u8]) -> Vec<serde_json::Value> {
         .arg(root.join("tests/python/mavgen_reckon.py"))
         .arg(root.join("dialects/reckon.xml"))
         .arg(&frames)
+        .args(key_hex)
         .output()
         .expect("run python");
     assert!(

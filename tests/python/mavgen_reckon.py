@@ -2,7 +2,10 @@
 mavgen, then decode a byte stream (a file of MAVLink 2 frames) and print one
 JSON object per message.
 
-usage: mavgen_reckon.py RECKON_XML FRAMES_FILE
+usage: mavgen_reckon.py RECKON_XML FRAMES_FILE [SIGNING_KEY_HEX]
+
+With a signing key, MAVLink 2 signatures are verified (pymavlink's own
+check) and the summary counts good and bad signatures.
 """
 import importlib.util
 import json
@@ -56,10 +59,13 @@ def clean(v):
 
 def main():
     reckon_xml, frames = sys.argv[1], sys.argv[2]
+    key = bytes.fromhex(sys.argv[3]) if len(sys.argv) > 3 else None
     with tempfile.TemporaryDirectory() as tmp:
         mod = generate(reckon_xml, tmp)
         m = mod.MAVLink(None)
         m.robust_parsing = True
+        if key is not None:
+            m.signing.secret_key = key
         data = open(frames, "rb").read()
         bad = 0
         for msg in m.parse_buffer(data) or []:
@@ -71,7 +77,13 @@ def main():
             d["_sysid"] = msg.get_srcSystem()
             d["_compid"] = msg.get_srcComponent()
             print(json.dumps(d))
-        print(json.dumps({"mavpackettype": "_SUMMARY", "bad": bad}))
+        print(json.dumps({
+            "mavpackettype": "_SUMMARY",
+            "bad": bad,
+            "signed": m.signing.sig_count,
+            "goodsig": m.signing.goodsig_count,
+            "badsig": m.signing.badsig_count,
+        }))
 
 
 if __name__ == "__main__":
