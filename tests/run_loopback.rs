@@ -237,6 +237,11 @@ gps_id = 1
 fix3_max_sigma_m = 5.0
 [outputs.vision_position_delta]
 enabled = true
+[outputs.vision_position_estimate]
+enabled = true
+[outputs.odometry]
+enabled = true
+flavour = "ardupilot"
 [outputs.set_gps_global_origin]
 enabled = true
 "#,
@@ -401,6 +406,52 @@ enabled = true
         .filter(|(t, _)| *t >= sc.lock_lost_from_s + 0.8)
         .count();
     assert_eq!(after, 0, "VISION_POSITION_DELTA sent without bottom lock");
+
+    // VISION_POSITION_ESTIMATE: NED metres from the EKF origin, learned back
+    // from the autopilot's GPS_GLOBAL_ORIGIN after reckon set it.
+    let e = EllipsoidName::Wgs84.ellipsoid();
+    let o = GeoPoint::from_degrees(o_lat, o_lon);
+    let vpe = typed(&rx, |m| match m {
+        MavMessage::VISION_POSITION_ESTIMATE(d) => Some(d.clone()),
+        _ => None,
+    });
+    let vpe_py = of_type(&py, "VISION_POSITION_ESTIMATE");
+    assert_eq!(vpe.len(), vpe_py.len());
+    let mut checked = 0;
+    for ((t, _), p) in vpe.iter().zip(&vpe_py) {
+        if (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t) {
+            checked += 1;
+            let truth = sc.truth(*t);
+            let (n, east) = e
+                .local_ne_m(o, GeoPoint::from_degrees(truth.lat_deg, truth.lon_deg))
+                .unwrap();
+            let err = (f(&p["x"]) - n).hypot(f(&p["y"]) - east);
+            assert!(
+                err < 3.0,
+                "t={t:.1}: VPE ({}, {}) vs ({n:.1}, {east:.1})",
+                p["x"],
+                p["y"]
+            );
+            assert!((f(&p["z"]) - DIVE_DEPTH_M).abs() < 0.2);
+            let c = p["covariance"].as_array().unwrap();
+            assert!(
+                f(&c[0]) > 0.0 && f(&c[6]) == f(&c[0]) && f(&c[11]) > 0.0,
+                "{p}"
+            );
+        }
+    }
+    assert!(
+        checked > 20,
+        "{checked} VISION_POSITION_ESTIMATE while dived"
+    );
+    // ODOMETRY in the ArduPilot flavour: LOCAL_FRD / BODY_FRD, or ArduPilot drops it.
+    let odo = of_type(&py, "ODOMETRY");
+    assert!(odo.len() > 20);
+    assert!(
+        odo.iter()
+            .all(|p| p["frame_id"] == 20 && p["child_frame_id"] == 12),
+        "ODOMETRY frames"
+    );
 
     // Announcements: surfacing, calibration, bottom lock loss.
     let texts: Vec<String> = of_type(&py, "STATUSTEXT")
