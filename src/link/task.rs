@@ -1,0 +1,669 @@
+//! The link task: one tokio task owning the autopilot port. It connects
+//! (reconnecting with capped back-off), runs the sans-IO [`LinkProtocol`]
+//! (heartbeat, stream requests, vehicle and reboot tracking), forwards the
+//! vehicle's frames and sends what the application queues.
+//!
+//! ```text
+//! app ──outgoing (mpsc, bounded)──▶ link task ──bytes──▶ autopilot
+//! app ◀──events (mpsc, bounded)──── link task ◀─bytes── autopilot
+//! ```
+
+use crate::link::dialect::{encode_v2, AnyMessage};
+use crate::link::framing::FrameBuffer;
+use crate::link::protocol::{LinkProtocol, ProtocolConfig, ProtocolEvent};
+use crate::link::url::LinkUrl;
+use mavlink::MavHeader;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream, UdpSocket};
+use tokio::sync::{mpsc, watch};
+
+/// Injected clock: host monotonic time in µs.
+pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
+
+#[derive(Clone)]
+pub struct LinkTaskConfig {
+    pub url: LinkUrl,
+    pub protocol: ProtocolConfig,
+    pub reconnect_max: Duration,
+    /// MAVLink 2 signing: sign everything sent, verify what is received.
+    pub signing: Option<Arc<mavlink::SigningData>>,
+}
+
+#[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
+#[derive(Debug, Clone)]
+pub enum LinkEvent {
+    Connected {
+        peer: String,
+    },
+    Disconnected {
+        reason: String,
+    },
+    /// A frame from the vehicle's autopilot, stamped on receipt.
+    Frame {
+        time_us: u64,
+        header: MavHeader,
+        msg: AnyMessage,
+    },
+    Protocol {
+        time_us: u64,
+        event: ProtocolEvent,
+    },
+}
+
+pub struct LinkHandle {
+    pub events: mpsc::Receiver<LinkEvent>,
+    pub outgoing: mpsc::Sender<AnyMessage>,
+    pub join: tokio::task::JoinHandle<()>,
+}
+
+const CHANNEL_DEPTH: usize = 256;
+const TICK: Duration = Duration::from_millis(20);
+const BACKOFF_START: Duration = Duration::from_millis(200);
+
+type BoxRead = Box<dyn AsyncRead + Unpin + Send>;
+type BoxWrite = Box<dyn AsyncWrite + Unpin + Send>;
+
+enum Transport {
+    Udp {
+        sock: UdpSocket,
+        peer: Option<SocketAddr>,
+        learn_peer: bool,
+    },
+    Stream {
+        read: BoxRead,
+        write: BoxWrite,
+        frames: FrameBuffer,
+    },
+}
+
+impl Transport {
+    async fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        match self {
+            Transport::Udp { sock, peer, .. } => {
+                if let Some(p) = peer {
+                    match sock.send_to(bytes, *p).await {
+                        Ok(_) => {}
+                        // A UDP peer that is not there yet (ICMP unreachable) is not fatal.
+                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
+                        Err(e) => return Err(e),
+                    }
+                }
+                Ok(())
+            }
+            Transport::Stream { write, .. } => {
+                write.write_all(bytes).await?;
+                write.flush().await
+            }
+        }
+    }
+}
+
+/// Whether an I/O error ends the session (else it is retried in place).
+fn is_transient(e: &std::io::Error) -> bool {
+    use std::io::ErrorKind::*;
+    matches!(
+        e.kind(),
+        TimedOut | Interrupted | WouldBlock | ConnectionRefused
+    )
+}
+
+struct Listener {
+    tcp: Option<TcpListener>,
+}
+
+async fn connect(
+    url: &LinkUrl,
+    listener: &mut Listener,
+    signing: &Option<Arc<mavlink::SigningData>>,
+) -> std::io::Result<(Transport, String)> {
+    match url {
+        LinkUrl::UdpIn(addr) => {
+            let sock = UdpSocket::bind(addr).await?;
+            let local = sock.local_addr()?;
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: None,
+                    learn_peer: true,
+                },
+                format!("udpin {local}"),
+            ))
+        }
+        LinkUrl::UdpOut(addr) => {
+            let bind: SocketAddr = if addr.is_ipv4() {
+                "0.0.0.0:0".parse().expect("addr")
+            } else {
+                "[::]:0".parse().expect("addr")
+            };
+            let sock = UdpSocket::bind(bind).await?;
+            Ok((
+                Transport::Udp {
+                    sock,
+                    peer: Some(*addr),
+                    learn_peer: false,
+                },
+                format!("udpout {addr}"),
+            ))
+        }
+        LinkUrl::TcpOut { host, port } => {
+            let s = TcpStream::connect((host.as_str(), *port)).await?;
+            s.set_nodelay(true)?;
+            let peer = s.peer_addr()?.to_string();
+            let (r, w) = s.into_split();
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::with_signing(signing.clone()),
+                },
+                format!("tcpout {peer}"),
+            ))
+        }
+        LinkUrl::TcpIn(addr) => {
+            if listener.tcp.is_none() {
+                listener.tcp = Some(TcpListener::bind(addr).await?);
+            }
+            let l = listener.tcp.as_ref().expect("listener just bound");
+            let (s, peer) = l.accept().await?;
+            s.set_nodelay(true)?;
+            let (r, w) = s.into_split();
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::with_signing(signing.clone()),
+                },
+                format!("tcpin client {peer}"),
+            ))
+        }
+        LinkUrl::Serial { path, baud } => {
+            use tokio_serial::SerialPortBuilderExt;
+            let port = tokio_serial::new(path, *baud)
+                .open_native_async()
+                .map_err(|e| std::io::Error::other(format!("{path}: {e}")))?;
+            let (r, w) = tokio::io::split(port);
+            Ok((
+                Transport::Stream {
+                    read: Box::new(r),
+                    write: Box::new(w),
+                    frames: FrameBuffer::with_signing(signing.clone()),
+                },
+                format!("serial {path}@{baud}"),
+            ))
+        }
+    }
+}
+
+/// Start the link task.
+pub fn spawn_link(
+    cfg: LinkTaskConfig,
+    clock: Clock,
+    shutdown: watch::Receiver<bool>,
+) -> LinkHandle {
+    let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
+    let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
+    let join = tokio::spawn(supervise(cfg, clock, ev_tx, out_rx, shutdown));
+    LinkHandle {
+        events: ev_rx,
+        outgoing: out_tx,
+        join,
+    }
+}
+
+async fn supervise(
+    cfg: LinkTaskConfig,
+    clock: Clock,
+    events: mpsc::Sender<LinkEvent>,
+    mut outgoing: mpsc::Receiver<AnyMessage>,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let mut protocol = LinkProtocol::new(cfg.protocol.clone());
+    let mut listener = Listener { tcp: None };
+    let mut backoff = BACKOFF_START;
+    loop {
+        if *shutdown.borrow() {
+            return;
+        }
+        let attempt = tokio::select! {
+            r = connect(&cfg.url, &mut listener, &cfg.signing) => Some(r),
+            _ = shutdown.changed() => None,
+        };
+        match attempt {
+            None => return,
+            Some(Ok((transport, peer))) => {
+                tracing::info!(url = %cfg.url, %peer, "mavlink connected");
+                backoff = BACKOFF_START;
+                // Whatever queued while disconnected is stale.
+                while outgoing.try_recv().is_ok() {}
+                if events.send(LinkEvent::Connected { peer }).await.is_err() {
+                    return;
+                }
+                let reason = session(
+                    transport,
+                    &mut protocol,
+                    &clock,
+                    &events,
+                    &mut outgoing,
+                    &mut shutdown,
+                    &cfg.signing,
+                )
+                .await;
+                match reason {
+                    None => return,
+                    Some(reason) => {
+                        tracing::warn!(url = %cfg.url, %reason, "mavlink link dropped");
+                        if events
+                            .send(LinkEvent::Disconnected { reason })
+                            .await
+                            .is_err()
+                        {
+                            return;
+                        }
+                    }
+                }
+            }
+            Some(Err(e)) => {
+                tracing::warn!(url = %cfg.url, error = %e, retry_in_ms = backoff.as_millis() as u64, "mavlink connect failed");
+            }
+        }
+        tokio::select! {
+            _ = tokio::time::sleep(backoff) => {}
+            _ = shutdown.changed() => return,
+        }
+        backoff = (backoff * 2).min(cfg.reconnect_max);
+    }
+}
+
+/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
+async fn session(
+    mut t: Transport,
+    protocol: &mut LinkProtocol,
+    clock: &Clock,
+    events: &mpsc::Sender<LinkEvent>,
+    outgoing: &mut mpsc::Receiver<AnyMessage>,
+    shutdown: &mut watch::Receiver<bool>,
+    signing: &Option<Arc<mavlink::SigningData>>,
+) -> Option<String> {
+    protocol.on_connected(clock());
+    let mut tick = tokio::time::interval(TICK);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let frames = tokio::select! {
+            _ = shutdown.changed() => return None,
+            _ = tick.tick() => {
+                let now = clock();
+                let (msgs, evs) = protocol.poll(now);
+                for event in evs {
+                    if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                        return None;
+                    }
+                }
+                for m in msgs {
+                    let bytes = encode(signing, protocol.next_header(), &m);
+                    if let Err(e) = t.send(&bytes).await {
+                        if !is_transient(&e) {
+                            return Some(format!("send: {e}"));
+                        }
+                    }
+                }
+                continue;
+            }
+            m = outgoing.recv() => {
+                let m = m?;
+                let bytes = encode(signing, protocol.next_header(), &m);
+                tracing::trace!(msg = m_name(&m), "mavlink send");
+                if let Err(e) = t.send(&bytes).await {
+                    if !is_transient(&e) {
+                        return Some(format!("send: {e}"));
+                    }
+                }
+                continue;
+            }
+            r = read(&mut t, &mut buf, signing) => match r {
+                Ok(frames) => frames,
+                Err(e) if is_transient(&e) => continue,
+                Err(e) => return Some(format!("receive: {e}")),
+            },
+        };
+        let now = clock();
+        for (header, msg) in frames {
+            let (accepted, evs) = protocol.accept(now, &header, &msg);
+            for event in evs {
+                if events
+                    .send(LinkEvent::Protocol {
+                        time_us: now,
+                        event,
+                    })
+                    .await
+                    .is_err()
+                {
+                    return None;
+                }
+            }
+            if accepted
+                && events
+                    .send(LinkEvent::Frame {
+                        time_us: now,
+                        header,
+                        msg,
+                    })
+                    .await
+                    .is_err()
+            {
+                return None;
+            }
+        }
+    }
+}
+
+fn encode(
+    signing: &Option<Arc<mavlink::SigningData>>,
+    header: MavHeader,
+    m: &AnyMessage,
+) -> Vec<u8> {
+    match signing {
+        Some(s) => crate::link::dialect::encode_v2_signed(header, m, s),
+        None => encode_v2(header, m),
+    }
+}
+
+fn m_name(m: &AnyMessage) -> &'static str {
+    use mavlink::Message;
+    m.message_name()
+}
+
+/// Read once from the transport (cancel-safe: no bytes are lost if dropped).
+async fn read(
+    t: &mut Transport,
+    buf: &mut [u8],
+    signing: &Option<Arc<mavlink::SigningData>>,
+) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
+    match t {
+        Transport::Udp {
+            sock,
+            peer,
+            learn_peer,
+        } => {
+            let (n, from) = sock.recv_from(buf).await?;
+            if *learn_peer {
+                *peer = Some(from);
+            } else if Some(from) != *peer {
+                return Ok(Vec::new());
+            }
+            Ok(crate::link::dialect::decode_all_signed(
+                &buf[..n],
+                signing.as_deref(),
+            ))
+        }
+        Transport::Stream { read, frames, .. } => {
+            let n = read.read(buf).await?;
+            if n == 0 {
+                return Err(std::io::ErrorKind::UnexpectedEof.into());
+            }
+            Ok(frames.push(&buf[..n]))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
+
+    fn clock() -> Clock {
+        let start = std::time::Instant::now();
+        Arc::new(move || start.elapsed().as_micros() as u64)
+    }
+
+    fn cfg(url: LinkUrl) -> LinkTaskConfig {
+        LinkTaskConfig {
+            url,
+            protocol: ProtocolConfig {
+                system_id: None,
+                component_id: 191,
+                heartbeat_period_us: 1_000_000,
+                stream_interval_us: 100_000,
+            },
+            reconnect_max: Duration::from_millis(500),
+            signing: None,
+        }
+    }
+
+    fn still(_t: f64) -> TruthState {
+        TruthState {
+            lat_deg: 1.0,
+            lon_deg: 2.0,
+            depth_m: 5.0,
+            heading_deg: 90.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: 1_767_225_600_000_000,
+        }
+    }
+
+    fn interval_requests(rx: &[crate::sim::autopilot::Received]) -> usize {
+        rx.iter()
+            .filter(|r| {
+                matches!(
+                    &r.msg,
+                    AnyMessage::Apm(crate::link::dialect::apm::MavMessage::COMMAND_LONG(_))
+                )
+            })
+            .count()
+    }
+
+    #[tokio::test]
+    async fn heartbeats_requests_streams_and_again_after_a_reboot() {
+        let sim = SimAutopilot::start(SimAutopilotConfig::default(), still)
+            .await
+            .unwrap();
+        let (stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(cfg(LinkUrl::UdpOut(sim.addr())), clock(), stop);
+        let n = crate::link::protocol::STREAMS.len();
+        let rx = sim
+            .wait_for(Duration::from_secs(5), |rx| {
+                interval_requests(rx) >= n && rx.iter().any(|r| r.msg_id() == 0)
+            })
+            .await
+            .expect("heartbeat and stream requests");
+        // Our heartbeat carries the vehicle's system id once learned.
+        assert!(rx
+            .iter()
+            .filter(|r| r.msg_id() == 0)
+            .all(|r| r.header.component_id == 191));
+        // Drain the events as the navigator task would (a full channel stalls the link).
+        let (ptx, mut prx) = mpsc::unbounded_channel();
+        let mut events = std::mem::replace(&mut link.events, mpsc::channel(1).1);
+        tokio::spawn(async move {
+            while let Some(ev) = events.recv().await {
+                match ev {
+                    LinkEvent::Protocol { event, .. } => {
+                        let _ = ptx.send(Ok(event));
+                    }
+                    LinkEvent::Frame { header, .. } => {
+                        let _ = ptx.send(Err((header.system_id, header.component_id)));
+                    }
+                    _ => {}
+                }
+            }
+        });
+        let (mut found, mut frames) = (false, 0);
+        while !(found && frames > 5) {
+            match tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open")
+            {
+                Ok(ProtocolEvent::VehicleFound(v)) => {
+                    assert_eq!(v.system_id, 1);
+                    found = true;
+                }
+                Err(ids) => {
+                    assert_eq!(ids, (1, 1));
+                    frames += 1;
+                }
+                Ok(_) => {}
+            }
+        }
+        // A real autopilot has been up for seconds before it reboots (backsteps
+        // under 1 s are taken for reordering, not reboots).
+        sim.wait_for(Duration::from_secs(5), |rx| {
+            rx.iter().any(|r| r.time_s > 2.0)
+        })
+        .await
+        .expect("time passes");
+        sim.reboot();
+        sim.wait_for(Duration::from_secs(5), |rx| interval_requests(rx) >= 2 * n)
+            .await
+            .expect("streams re-requested after the reboot");
+        while !matches!(
+            tokio::time::timeout(Duration::from_secs(5), prx.recv())
+                .await
+                .expect("events")
+                .expect("open"),
+            Ok(ProtocolEvent::VehicleRebooted)
+        ) {}
+        stop_tx.send(true).unwrap();
+        tokio::time::timeout(Duration::from_secs(2), link.join)
+            .await
+            .expect("link task ends on shutdown")
+            .unwrap();
+    }
+
+    #[tokio::test]
+    async fn tcp_link_reconnects_after_the_peer_drops_it() {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut link = spawn_link(
+            cfg(LinkUrl::TcpOut {
+                host: "127.0.0.1".into(),
+                port: addr.port(),
+            }),
+            clock(),
+            stop,
+        );
+        for round in 0..2 {
+            let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+                .await
+                .expect("connect")
+                .unwrap();
+            // A heartbeat arrives on every connection.
+            let mut fb = FrameBuffer::new();
+            let mut buf = [0u8; 512];
+            let got = tokio::time::timeout(Duration::from_secs(3), async {
+                loop {
+                    let n = s.read(&mut buf).await.unwrap();
+                    assert!(n > 0, "round {round}: closed");
+                    if fb
+                        .push(&buf[..n])
+                        .iter()
+                        .any(|(_, m)| mavlink::Message::message_id(m) == 0)
+                    {
+                        break;
+                    }
+                }
+            })
+            .await;
+            assert!(got.is_ok(), "round {round}: no heartbeat");
+            drop(s); // the autopilot side drops the link
+        }
+        let mut connected = 0;
+        let mut dropped = 0;
+        while let Ok(Some(ev)) =
+            tokio::time::timeout(Duration::from_millis(200), link.events.recv()).await
+        {
+            match ev {
+                LinkEvent::Connected { .. } => connected += 1,
+                LinkEvent::Disconnected { .. } => dropped += 1,
+                _ => {}
+            }
+        }
+        assert!(
+            connected >= 2 && dropped >= 1,
+            "connected {connected}, dropped {dropped}"
+        );
+    }
+
+    #[tokio::test]
+    async fn signed_link_signs_everything_and_ignores_unsigned_autopilot_frames() {
+        use crate::link::dialect::{apm, encode_v2_signed};
+        use mavlink::{SigningConfig, SigningData};
+        let key = [5u8; 32];
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut c = cfg(LinkUrl::TcpOut {
+            host: "127.0.0.1".into(),
+            port,
+        });
+        c.signing = Some(Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 9, true, false,
+        ))));
+        let mut link = spawn_link(c, clock(), stop);
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+            .await
+            .unwrap()
+            .unwrap();
+        // What reckon sends verifies with the key (and only with it).
+        let verify = Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 0, true, false,
+        )));
+        let mut good = FrameBuffer::with_signing(Some(verify));
+        let mut wrong = FrameBuffer::with_signing(Some(Arc::new(SigningData::from_config(
+            SigningConfig::new([6u8; 32], 0, true, false),
+        ))));
+        let mut buf = [0u8; 1024];
+        let n = tokio::time::timeout(Duration::from_secs(3), s.read(&mut buf))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            good.push(&buf[..n]).len(),
+            1,
+            "heartbeat signed with the key"
+        );
+        assert!(wrong.push(&buf[..n]).is_empty());
+        // An unsigned vehicle heartbeat is ignored, a signed one is taken.
+        let hb = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            ..Default::default()
+        }));
+        let h = MavHeader {
+            system_id: 4,
+            component_id: 1,
+            sequence: 0,
+        };
+        s.write_all(&encode_v2(h, &hb)).await.unwrap();
+        let autopilot = SigningData::from_config(SigningConfig::new(key, 1, true, false));
+        let found = tokio::time::timeout(Duration::from_secs(3), async {
+            let mut sent_signed = false;
+            loop {
+                if let Ok(Some(ev)) =
+                    tokio::time::timeout(Duration::from_millis(500), link.events.recv()).await
+                {
+                    if let LinkEvent::Protocol {
+                        event: ProtocolEvent::VehicleFound(v),
+                        ..
+                    } = ev
+                    {
+                        return (sent_signed, v.system_id);
+                    }
+                } else if !sent_signed {
+                    s.write_all(&encode_v2_signed(h, &hb, &autopilot))
+                        .await
+                        .unwrap();
+                    sent_signed = true;
+                }
+            }
+        })
+        .await
+        .expect("vehicle found from the signed heartbeat");
+        assert_eq!(found, (true, 4), "the unsigned heartbeat must not count");
+    }
+}
