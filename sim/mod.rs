@@ -12,12 +12,15 @@
 //! * [`run`]: the fast run (two navigators fed identical samples), scoring
 //!   against truth, the Table-1 report, Monte Carlo.
 //! * [`plot`]: SVG plots like the paper's Fig. 4–7.
+//! * [`autopilot`]: the simulated MAVLink autopilot endpoint for loopback
+//!   runs (the link engineer's).
 //!
 //! Conventions: NED navigation frame, FRD body frame, headings in degrees
 //! clockwise from true north, time in µs of simulated time. β follows the
 //! paper's eq. 5: the navigator computes the course as gyro heading + β, so
 //! the DVL measures `R(−β)·(v_true_frd / k)`.
 
+pub mod autopilot;
 pub mod decode;
 pub mod plot;
 pub mod run;
@@ -25,7 +28,6 @@ pub mod scenario;
 pub mod simulator;
 pub mod truth;
 pub mod wire;
-// pub mod autopilot; // added by the link engineer (branch `link`)
 
 pub use run::{monte_carlo, run, MonteCarloReport, RunError, RunResult, SimReport};
 pub use scenario::{Scenario, ScenarioError};
