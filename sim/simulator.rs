@@ -59,6 +59,8 @@ pub struct Step {
     pub at_surface: bool,
     /// The latest GPS fix while it is current (None submerged / no fix).
     pub gps_fix: Option<GpsSample>,
+    /// UTC at the requested time (µs since the Unix epoch).
+    pub unix_time_us: u64,
 }
 
 impl Step {
@@ -74,6 +76,26 @@ impl Step {
             }
         }
         out
+    }
+
+    /// The state for the simulated autopilot ([`super::autopilot`]) at this
+    /// step. With `gps_errors`, the position is the simulated GPS fix while
+    /// there is one (so the autopilot's GPS carries the modelled errors),
+    /// the truth otherwise. Roll and pitch are not modelled (0).
+    pub fn autopilot_truth(&self, gps_errors: bool) -> super::autopilot::TruthState {
+        let (lat_deg, lon_deg) = match self.gps_fix.filter(|_| gps_errors) {
+            Some(f) => (f.lat_deg, f.lon_deg),
+            None => (self.truth.lat_deg, self.truth.lon_deg),
+        };
+        super::autopilot::TruthState {
+            lat_deg,
+            lon_deg,
+            depth_m: self.truth.depth_m,
+            heading_deg: self.truth.heading_deg,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: self.unix_time_us,
+        }
     }
 
     /// The autopilot samples (GPS, depth, UTC) due in this step, in time order.
@@ -385,6 +407,7 @@ impl Simulator {
             truth,
             at_surface,
             gps_fix,
+            unix_time_us: self.unix_time_us(end),
         }
     }
 
@@ -749,6 +772,14 @@ mod tests {
         assert!(step.at_surface);
         let fix = step.gps_fix.expect("a current fix");
         assert!((fix.lat_deg - step.truth.lat_deg).abs() < 1e-3);
+        let ap = step.autopilot_truth(true);
+        assert_eq!((ap.lat_deg, ap.lon_deg), (fix.lat_deg, fix.lon_deg));
+        assert_eq!(ap.unix_time_us, 1_767_225_630_000_000);
+        let ap = step.autopilot_truth(false);
+        assert_eq!(
+            (ap.lat_deg, ap.depth_m),
+            (step.truth.lat_deg, step.truth.depth_m)
+        );
     }
 
     /// A loopback driver steps in small wall-clock ticks, the fast run in
