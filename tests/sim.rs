@@ -657,13 +657,12 @@ fn dvl_dropout_bursts_do_not_bias_k() {
 }
 
 /// Found by the simulator (Monte Carlo of `lake-5km`, `lake-2800m`,
-/// `lawnmower`: every run whose k was off by more than 3 %): a loss of
-/// bottom lock inside the first surface leg is absorbed into k by the
-/// surface-leg baseline; after the next dive the DR is so far off that the
-/// GPS glitch gate rejects every fix at resurfacing, so neither the origin
-/// nor the calibration recover before the scored dive.
+/// `lawnmower`: every run whose k was off by more than 3 %) and fixed in the
+/// navigator at 4b7040d: a loss of bottom lock inside the first surface leg
+/// was absorbed into k by the surface-leg baseline; after the next dive the
+/// DR was so far off that the GPS glitch gate rejected every fix at
+/// resurfacing, so neither the origin nor the calibration recovered.
 #[test]
-#[ignore = "navigator issue: a lock gap in the surface leg biases k, then the glitch gate rejects every later fix"]
 fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
     let mut s = clean_lake();
     s.dvl.dropout_windows_s = vec![[220.0, 290.0]];
