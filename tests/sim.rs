@@ -680,6 +680,32 @@ fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
     assert!(r.calibrated.target_relative_error < 0.01, "{r:?}");
 }
 
+/// Still open at main 7b4994d (`lawnmower` seed 64 in the Monte Carlo): a
+/// 43 s loss of bottom lock at the start of the first surface transit
+/// (51–94 s; the vehicle sits still until 60 s). The surface-leg baseline is
+/// adopted with k 1.087 ± 0.012 for a true 1.030, the DR is then ≈ 60 m off
+/// after the calibration dive and the GPS glitch gate rejects every fix of
+/// the next surfacing, so no dive baseline corrects it. Seed-dependent
+/// (seeds 1 and 3 of the same case are fine); no bursts, outages or
+/// multipath here, only the scripted window.
+#[test]
+#[ignore = "navigator issue: a lock gap early in the surface leg biases k, then the glitch gate rejects every later fix"]
+fn a_lock_gap_early_in_the_surface_leg_does_not_bias_k() {
+    let mut s = Scenario::load("lawnmower").unwrap();
+    s.dvl.burst_rate_per_hour = 0.0;
+    s.gps.outage_rate_per_hour = 0.0;
+    s.gps.multipath_probability = 0.0;
+    s.dvl.dropout_windows_s = vec![[51.0, 94.0]];
+    let r = reckon::sim::run(&s, 2).unwrap().report().unwrap();
+    assert!(
+        (r.k_est - r.k_true).abs() < 4.0 * r.k_sigma + 2e-3,
+        "k {} ± {} vs {}",
+        r.k_est,
+        r.k_sigma,
+        r.k_true
+    );
+}
+
 #[test]
 fn cli_writes_the_json_contract() {
     let dir = tempfile::tempdir().unwrap();
