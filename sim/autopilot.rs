@@ -11,7 +11,8 @@
 //! interval; takes SET_GPS_GLOBAL_ORIGIN once per boot and then streams
 //! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
 //! ArduPilot does), so tests can check it is not taken as truth.
-//! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only).
+//! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only),
+//! TIMESYNC requests (tc1 = 0) once a second.
 
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{encode_v2, AnyMessage};
@@ -138,6 +139,7 @@ const MSG_ATTITUDE: u32 = 30;
 const MSG_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_GPS_GLOBAL_ORIGIN: u32 = 49;
 const MSG_SCALED_PRESSURE2: u32 = 137;
+const MSG_TIMESYNC: u32 = 111;
 
 fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -272,6 +274,10 @@ impl Engine {
             interval_s.insert(id, cfg.default_interval_s);
         }
         interval_s.insert(MSG_GPS_GLOBAL_ORIGIN, 1.0);
+        if cfg.flavour == Flavour::Px4 {
+            // PX4 asks companions for TIMESYNC (tc1 = 0) about once a second.
+            interval_s.insert(MSG_TIMESYNC, 1.0);
+        }
         Engine {
             cfg,
             truth,
@@ -370,6 +376,12 @@ impl Engine {
                 temperature_press_diff: 0,
             }),
             MSG_GPS_GLOBAL_ORIGIN => MavMessage::GPS_GLOBAL_ORIGIN(origin?),
+            MSG_TIMESYNC => MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
+                tc1: 0,
+                ts1: self.boot_start.elapsed().as_nanos() as i64,
+                target_system: 0,
+                target_component: 0,
+            }),
             _ => return None,
         })
     }

@@ -629,6 +629,21 @@ enabled = true
     assert!(of_type(&py, "HEARTBEAT")
         .iter()
         .all(|h| h["_compid"] == 197 && h["type"] == 18));
+    // TIMESYNC requests answered: tc1 = reckon's clock (ns), ts1 echoed.
+    let ts = of_type(&py, "TIMESYNC");
+    assert!(ts.len() >= 5, "{} TIMESYNC replies", ts.len());
+    for t in &ts {
+        // (pymavlink 2.4.50 common.xml predates the TIMESYNC target fields.)
+        let ok = t["tc1"].as_i64().unwrap() > 0 && t["ts1"].as_i64().unwrap() >= 0;
+        assert!(ok, "{t}");
+    }
+    let replies = typed(&rx, |m| match m {
+        MavMessage::TIMESYNC(d) => Some(d.clone()),
+        _ => None,
+    });
+    assert!(replies
+        .iter()
+        .all(|(_, d)| d.target_system == 1 && d.target_component == 1));
     let origin = sim
         .ekf_origin()
         .expect("SET_GPS_GLOBAL_ORIGIN accepted by the simulated PX4");

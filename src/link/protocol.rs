@@ -65,6 +65,8 @@ pub struct LinkProtocol {
     acks_since_request: usize,
     sequence: u8,
     boots: u32,
+    /// Replies to send right away (TIMESYNC).
+    replies: Vec<AnyMessage>,
 }
 
 fn is_vehicle_autopilot(hb: &apm::HEARTBEAT_DATA) -> bool {
@@ -99,6 +101,7 @@ impl LinkProtocol {
             acks_since_request: 0,
             sequence: 0,
             boots: 0,
+            replies: Vec::new(),
         }
     }
 
@@ -201,6 +204,20 @@ impl LinkProtocol {
             }
             self.last_boot_ms = Some(ms);
         }
+        // TIMESYNC request (tc1 = 0): answer with our clock (the one that
+        // stamps ODOMETRY/VISION time_usec) in ns, echoing ts1. PX4 converts
+        // our time stamps with it.
+        if let MavMessage::TIMESYNC(ts) = m {
+            if ts.tc1 == 0 {
+                self.replies
+                    .push(AnyMessage::Apm(MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
+                        tc1: (time_us as i64).saturating_mul(1000),
+                        ts1: ts.ts1,
+                        target_system: v.system_id,
+                        target_component: v.component_id,
+                    })));
+            }
+        }
         if let MavMessage::COMMAND_ACK(a) = m {
             // Only acks addressed to us (a GCS asks for intervals too); old
             // firmware leaves the target fields 0.
@@ -214,6 +231,12 @@ impl LinkProtocol {
             }
         }
         (true, events)
+    }
+
+    /// Replies to send immediately (answering TIMESYNC must not wait for a tick:
+    /// PX4 discards round trips over 10 ms).
+    pub fn take_replies(&mut self) -> Vec<AnyMessage> {
+        std::mem::take(&mut self.replies)
     }
 
     /// Messages due at `time_us` (heartbeat, stream requests) and events
@@ -411,6 +434,34 @@ mod tests {
         assert_eq!(ev, vec![ProtocolEvent::VehicleRebooted]);
         assert_eq!(p.boots(), 1);
         assert_eq!(cmds(p.poll(4_800_000).0), STREAMS.len());
+    }
+
+    #[test]
+    fn answers_timesync_requests_with_our_clock_in_ns() {
+        let mut p = LinkProtocol::new(cfg());
+        p.accept(0, &hdr(1, 1), &vehicle_hb());
+        let req = |tc1| {
+            AnyMessage::Apm(MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
+                tc1,
+                ts1: 123_456_789,
+                target_system: 0,
+                target_component: 0,
+            }))
+        };
+        assert!(p.accept(2_500_000, &hdr(1, 1), &req(0)).0);
+        let r = p.take_replies();
+        let [AnyMessage::Apm(MavMessage::TIMESYNC(t))] = r.as_slice() else {
+            panic!("{r:?}")
+        };
+        assert_eq!(
+            (t.tc1, t.ts1, t.target_system, t.target_component),
+            (2_500_000_000, 123_456_789, 1, 1)
+        );
+        assert!(p.take_replies().is_empty());
+        // A reply (tc1 != 0) is not answered; nor a request from another system.
+        p.accept(2_600_000, &hdr(1, 1), &req(5));
+        p.accept(2_600_000, &hdr(9, 1), &req(0));
+        assert!(p.take_replies().is_empty());
     }
 
     #[test]

@@ -332,6 +332,14 @@ async fn session(
         let now = clock();
         for (header, msg) in frames {
             let (accepted, evs) = protocol.accept(now, &header, &msg);
+            for m in protocol.take_replies() {
+                let bytes = encode(signing, protocol.next_header(), &m);
+                if let Err(e) = t.send(&bytes).await {
+                    if !is_transient(&e) {
+                        return Some(format!("send: {e}"));
+                    }
+                }
+            }
             for event in evs {
                 if events
                     .send(LinkEvent::Protocol {
