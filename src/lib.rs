@@ -9,6 +9,8 @@ pub mod cli;
 pub mod geo;
 pub mod link;
 pub mod nav;
+pub mod record;
+pub mod replay;
 pub mod sample;
 pub mod sensors;
 #[path = "../sim/mod.rs"]

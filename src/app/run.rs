@@ -444,6 +444,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         shutdown.clone(),
     );
 
+    // Flight recorder (record::RunRecorder): every sample, autopilot frame
+    // and injected message; the bridge is fed the samples as recorded;
+    // with recorder.raw_capture, the serial ports' raw bytes too.
+    let mut rec = crate::record::RunRecorder::start(
+        &cfg.recorder,
+        clock(),
+        cfg.mavlink.system_id,
+        cfg.mavlink.component_id,
+    )
+    .map_err(|e| anyhow::anyhow!("recorder: {e}"))?;
+
     let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
     let mut sensors = Vec::new();
     let c = clock.clone();
@@ -452,13 +463,13 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             d.clone(),
             move || c(),
             sensor_tx.clone(),
-            None,
+            rec.raw_tap(&d.path),
         )),
         (None, Some(t)) => sensors.push(crate::sensors::tcp::spawn_tcp(
             t.clone(),
             move || c(),
             sensor_tx.clone(),
-            None,
+            rec.raw_tap(&t.address),
         )),
         (None, None) => anyhow::bail!("dvl: no DVL configured"),
     }
@@ -468,7 +479,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             h.clone(),
             move || c(),
             sensor_tx.clone(),
-            None,
+            rec.raw_tap(&h.path),
         ));
     }
     drop(sensor_tx);
@@ -482,12 +493,15 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             biased;
             _ = shutdown.changed() => break,
             d = sensor_rx.recv() => match d {
-                Some(d) => bridge.on_sensor(d, &mut actions),
+                Some(d) => bridge.on_sensor(rec.sensor(d), &mut actions),
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("all sensor tasks ended"),
             },
             ev = link.events.recv() => match ev {
-                Some(ev) => bridge.on_link(ev, &mut actions),
+                Some(ev) => {
+                    rec.link_event(&ev);
+                    bridge.on_link(ev, &mut actions)
+                }
                 // The link task also watches `shutdown` and may end first.
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("the MAVLink link task ended"),
@@ -496,15 +510,18 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         }
         for a in actions.drain(..) {
             match a {
-                Action::Send(m) => match link.outgoing.try_send(m) {
-                    Ok(()) => bridge.stats.messages_out += 1,
-                    Err(_) => {
-                        dropped += 1;
-                        if dropped.is_power_of_two() {
-                            tracing::warn!(dropped, "link queue full: output dropped");
+                Action::Send(m) => {
+                    rec.outgoing(clock(), &m);
+                    match link.outgoing.try_send(m) {
+                        Ok(()) => bridge.stats.messages_out += 1,
+                        Err(_) => {
+                            dropped += 1;
+                            if dropped.is_power_of_two() {
+                                tracing::warn!(dropped, "link queue full: output dropped");
+                            }
                         }
                     }
-                },
+                }
                 Action::PersistCalibration(c) => {
                     if let Some(p) = cfg.state_file.clone() {
                         tokio::task::spawn_blocking(move || match state::save(&p, &c) {
@@ -517,8 +534,18 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 }
             }
         }
+        rec.watch(bridge.navigator());
     }
     tracing::info!(stats = ?bridge.stats, dropped, "shutting down");
+    match rec.close().await {
+        Ok(s) => tracing::info!(
+            records = s.writer.records,
+            files = s.writer.files_opened,
+            dropped = s.dropped,
+            "flight recorder closed"
+        ),
+        Err(e) => tracing::error!(error = %e, "flight recorder: cannot close the log"),
+    }
     drop(sensor_rx);
     for s in sensors {
         s.task.abort();
