@@ -199,6 +199,13 @@ impl SimAutopilot {
         lock(&self.shared).received.clone()
     }
 
+    /// Frames and exact bytes received so far, consistent with each other
+    /// (taken under one lock; bytes of a partial TCP frame aside).
+    pub fn snapshot(&self) -> (Vec<Received>, Vec<u8>) {
+        let g = lock(&self.shared);
+        (g.received.clone(), g.raw.clone())
+    }
+
     /// The exact bytes received so far (MAVLink frames back to back).
     pub fn raw_bytes(&self) -> Vec<u8> {
         lock(&self.shared).raw.clone()
@@ -419,15 +426,9 @@ impl Engine {
     }
 
     /// Handle one frame from reckon; returns replies.
-    fn handle(
-        &mut self,
-        header: MavHeader,
-        msg: AnyMessage,
-        shared: &Mutex<Shared>,
-    ) -> Vec<Vec<u8>> {
+    fn handle(&mut self, header: MavHeader, msg: AnyMessage, g: &mut Shared) -> Vec<MavMessage> {
         let time_s = self.start.elapsed().as_secs_f64();
         let mut replies = Vec::new();
-        let mut g = lock(shared);
         if let AnyMessage::Apm(m) = &msg {
             match m {
                 MavMessage::COMMAND_LONG(c) if c.target_system == self.cfg.system_id => {
@@ -490,7 +491,26 @@ impl Engine {
             header,
             msg,
         });
-        drop(g);
+        replies
+    }
+
+    /// Record one chunk of bytes and handle the frames it completed, under one
+    /// lock (so a snapshot never sees bytes without their frames); returns
+    /// the reply frames.
+    fn handle_chunk(
+        &mut self,
+        bytes: &[u8],
+        frames: Vec<(MavHeader, AnyMessage)>,
+        shared: &Mutex<Shared>,
+    ) -> Vec<Vec<u8>> {
+        let replies: Vec<MavMessage> = {
+            let mut g = lock(shared);
+            g.raw.extend_from_slice(bytes);
+            frames
+                .into_iter()
+                .flat_map(|(h, m)| self.handle(h, m, &mut g))
+                .collect()
+        };
         replies.into_iter().map(|m| self.frame(m)).collect()
     }
 }
@@ -518,11 +538,9 @@ async fn run(
                 r = sock.recv_from(&mut buf) => {
                     let Ok((n, from)) = r else { continue };
                     peer = Some(from);
-                    lock(&shared).raw.extend_from_slice(&buf[..n]);
-                    for (h, m) in crate::link::dialect::decode_all(&buf[..n]) {
-                        for f in engine.handle(h, m, &shared) {
-                            let _ = sock.send_to(&f, from).await;
-                        }
+                    let frames = crate::link::dialect::decode_all(&buf[..n]);
+                    for f in engine.handle_chunk(&buf[..n], frames, &shared) {
+                        let _ = sock.send_to(&f, from).await;
                     }
                     notify.notify_waiters();
                 }
@@ -547,11 +565,9 @@ async fn run(
                     }
                     r = rd.read(&mut buf) => {
                         let n = match r { Ok(0) | Err(_) => break, Ok(n) => n };
-                        lock(&shared).raw.extend_from_slice(&buf[..n]);
-                        for (h, m) in frames.push(&buf[..n]) {
-                            for f in engine.handle(h, m, &shared) {
-                                let _ = wr.write_all(&f).await;
-                            }
+                        let done = frames.push(&buf[..n]);
+                        for f in engine.handle_chunk(&buf[..n], done, &shared) {
+                            let _ = wr.write_all(&f).await;
                         }
                         notify.notify_waiters();
                     }

@@ -266,15 +266,16 @@ enabled = true
     let (status, log) = reckon.stop();
     // Keep the ptys open: the restart below opens them again.
     let _devices = writer.join().unwrap();
-    let rx = waited
-        .unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
+    waited.unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
     assert!(
         status.success(),
         "reckon exited with {status} after SIGTERM:\n{log}"
     );
 
     // Everything reckon sent decodes with pymavlink, reckon's own messages included.
-    let py = pymavlink_decode(&sim.raw_bytes());
+    // (A consistent snapshot after reckon exited: frames and their bytes.)
+    let (rx, raw) = sim.snapshot();
+    let py = pymavlink_decode(&raw);
     let summary = of_type(&py, "_SUMMARY");
     assert_eq!(summary[0]["bad"], 0, "pymavlink found bad data");
     assert_eq!(
@@ -617,10 +618,10 @@ enabled = true
         rebooted,
         "no second SET_GPS_GLOBAL_ORIGIN after the reboot:\n{log}"
     );
-    let rx = sim.received();
+    let (rx, raw) = sim.snapshot();
     assert!(status.success(), "{status}:\n{log}");
 
-    let py = pymavlink_decode(&sim.raw_bytes());
+    let py = pymavlink_decode(&raw);
     assert_eq!(of_type(&py, "_SUMMARY")[0]["bad"], 0);
     assert!(
         of_type(&py, "GPS_INPUT").is_empty(),
