@@ -205,3 +205,47 @@ proptest! {
         prop_assert!((est.beta_rad - b).abs() < 1e-9);
     }
 }
+
+/// The embedded reference values are exactly what GeographicLib computes:
+/// re-run the generator script (needs the test venv's `geographiclib`).
+#[test]
+fn embedded_reference_values_match_geographiclib_script() {
+    let manifest = env!("CARGO_MANIFEST_DIR");
+    let python =
+        std::env::var("RECKON_PYTHON").unwrap_or_else(|_| format!("{manifest}/.venv/bin/python"));
+    let out = std::process::Command::new(&python)
+        .arg(format!("{manifest}/tests/python/geodesy_reference.py"))
+        .output()
+        .unwrap_or_else(|e| {
+            panic!("cannot run {python} (run scripts/test.sh to create the venv): {e}")
+        });
+    assert!(
+        out.status.success(),
+        "geodesy_reference.py failed (geographiclib installed?): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .filter(|l| l.starts_with('('))
+        .map(|l| {
+            l.trim_matches(|c| c == '(' || c == ')' || c == ',')
+                .split(',')
+                .map(|x| x.trim().parse::<f64>().unwrap())
+                .collect()
+        })
+        .collect();
+    let embedded: Vec<Vec<f64>> = RADII
+        .iter()
+        .map(|r| vec![r.0, r.1, r.2])
+        .chain(DISTANCES.iter().map(|r| vec![r.0, r.1, r.2, r.3, r.4]))
+        .chain(DIRECT.iter().map(|r| vec![r.0, r.1, r.2, r.3, r.4, r.5]))
+        .collect();
+    assert_eq!(rows.len(), embedded.len());
+    for (a, b) in rows.iter().zip(&embedded) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() < 1e-6, "{a:?} vs {b:?}");
+        }
+    }
+}
