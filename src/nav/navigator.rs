@@ -379,6 +379,9 @@ impl NavConfig {
 /// Baselines kept for re-identification (oldest dropped first).
 pub const MAX_BASELINES: usize = 64;
 
+/// Consecutive, mutually consistent fixes that override the DR glitch gate.
+const DR_GATE_OVERRIDE_FIXES: usize = 5;
+
 /// Heading samples kept for interpolation.
 const HEADING_BUFFER: usize = 256;
 
@@ -443,6 +446,8 @@ pub struct Navigator {
     /// Dive start waiting for a clean fix after resurfacing.
     pending_dive: Option<FixSnapshot>,
     lock_gap_open: bool,
+    /// Recent fixes refused by the DR glitch gate (bounded).
+    dr_gate_rejects: Vec<(u64, GeoPoint)>,
     bottom_lock: bool,
     heading_ok: bool,
     rejected_dvl: u64,
@@ -497,6 +502,7 @@ impl Navigator {
             dive_start: None,
             pending_dive: None,
             lock_gap_open: false,
+            dr_gate_rejects: Vec::with_capacity(DR_GATE_OVERRIDE_FIXES),
             bottom_lock: false,
             heading_ok: true,
             rejected_dvl: 0,
@@ -722,13 +728,38 @@ impl Navigator {
                 let limit = self.cfg.gps_gate_m.max(4.0 * sigma_dr.hypot(sigma));
                 let d = self.ell.distance_m(dr.position(), p);
                 if d > limit {
-                    ev.push(NavEvent::Warning {
-                        time_us: g.time_us,
-                        text: format!(
-                            "GPS fix {d:.0} m from the dead-reckoned position (limit {limit:.0} m): rejected as a glitch"
-                        ),
-                    });
-                    return;
+                    // A run of mutually consistent fixes means the dead
+                    // reckoning drifted, not the GPS: believe the GPS.
+                    let consistent = self
+                        .dr_gate_rejects
+                        .last()
+                        .is_none_or(|(_, q)| self.ell.distance_m(*q, p) <= self.cfg.gps_gate_m);
+                    if !consistent {
+                        self.dr_gate_rejects.clear();
+                    }
+                    self.dr_gate_rejects.push((g.time_us, p));
+                    if self.dr_gate_rejects.len() < DR_GATE_OVERRIDE_FIXES {
+                        ev.push(NavEvent::Warning {
+                            time_us: g.time_us,
+                            text: format!(
+                                "GPS fix {d:.0} m from the dead-reckoned position (limit {limit:.0} m): rejected as a glitch"
+                            ),
+                        });
+                        return;
+                    }
+                    if self.dr_gate_rejects.len() == DR_GATE_OVERRIDE_FIXES {
+                        ev.push(NavEvent::Warning {
+                            time_us: g.time_us,
+                            text: format!(
+                                "{DR_GATE_OVERRIDE_FIXES} consistent GPS fixes {d:.0} m from the dead-reckoned position: the dead reckoning drifted, accepting GPS"
+                            ),
+                        });
+                    }
+                    // Bounded: keep only the latest fix once latched.
+                    let keep = self.dr_gate_rejects.len() - DR_GATE_OVERRIDE_FIXES;
+                    self.dr_gate_rejects.drain(..keep);
+                } else {
+                    self.dr_gate_rejects.clear();
                 }
             }
         }
@@ -1365,6 +1396,58 @@ mod tests {
         for c in &cals {
             assert!((c.k - K_TRUE).abs() < 0.004, "biased k {c:?}");
         }
+    }
+
+    #[test]
+    fn consistent_fixes_override_a_drifted_dead_reckoning() {
+        // A wrong calibration claimed as well determined: the DR is far off
+        // at resurfacing, beyond its own 4σ gate. The GPS must win.
+        let mut w = World::new();
+        w.run(100.0, 1.5, 0.0, true);
+        w.depth_m = 10.0;
+        w.run(1200.0, 1.5, 0.0, false);
+        w.depth_m = 0.0;
+        w.run(40.0, 0.5, 0.0, true);
+        let mut cfg = NavConfig::default();
+        cfg.calibration.enabled = false;
+        let mut nav = Navigator::new(cfg).unwrap();
+        nav.set_calibration(CalibrationState {
+            k: 1.15,
+            beta_deg: 0.0,
+            k_sigma: 0.001,
+            beta_sigma_deg: 0.05,
+            baselines: 3,
+        });
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        let rejected = events
+            .iter()
+            .filter(|e| matches!(e, NavEvent::Warning { text, .. } if text.contains("rejected as a glitch")))
+            .count();
+        assert!(
+            (1..DR_GATE_OVERRIDE_FIXES).contains(&rejected),
+            "{rejected} rejected"
+        );
+        let resets = events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    NavEvent::OriginReset {
+                        dr_error_m: Some(_),
+                        ..
+                    }
+                )
+            })
+            .count();
+        assert_eq!(resets, 1);
+        let sol = nav.solution().unwrap();
+        let d = w
+            .ell
+            .distance_m(GeoPoint::from_degrees(sol.lat_deg, sol.lon_deg), w.pos);
+        assert!(d < 3.0, "{d}");
     }
 
     #[test]
