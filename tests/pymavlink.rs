@@ -261,7 +261,7 @@ raw_capture = true
             std::thread::sleep(w); // pacing the simulated sensors
         }
         hdg.send(hehdt(30.0).as_bytes());
-        if i % 2 == 0 {
+        if i.is_multiple_of(2) {
             dvl.send(
                 wrz(
                     [1.5 / 1.02, 0.0, 0.0],

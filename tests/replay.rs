@@ -321,7 +321,7 @@ fn crash_child() {
         } else {
             std::thread::sleep(std::time::Duration::from_micros(200));
         }
-        if n % 64 == 0 {
+        if n.is_multiple_of(64) {
             std::thread::sleep(std::time::Duration::from_micros(100));
         }
     }

@@ -86,7 +86,7 @@ fn spawn_sensors(
                 std::thread::sleep(wait); // pacing the simulated sensors, not synchronisation
             }
             hdg.send(hehdt(HEADING_DEG).as_bytes());
-            if i % 2 == 0 {
+            if i.is_multiple_of(2) {
                 let lock = sc.bottom_lock(t);
                 let v = if lock {
                     [SPEED_M_S / K_TRUE, 0.0, 0.0]

@@ -264,9 +264,9 @@ impl Bridge {
                 tracing::warn!(time_us, %text, "navigator warning");
                 // The same warning at most every 10 s on the GCS (it stays in the log).
                 let last = self.last_warning_us.get(&text).copied();
-                if last.map_or(true, |t| {
-                    time_us.saturating_sub(t) >= WARNING_REPEAT_US || time_us < t
-                }) {
+                if last
+                    .is_none_or(|t| time_us.saturating_sub(t) >= WARNING_REPEAT_US || time_us < t)
+                {
                     self.last_warning_us.insert(text.clone(), time_us);
                     if self.last_warning_us.len() > 64 {
                         self.last_warning_us
@@ -326,7 +326,7 @@ impl Bridge {
                                 AttitudeHeading::Off => false,
                                 AttitudeHeading::Always => true,
                                 AttitudeHeading::Fallback => {
-                                    self.last_serial_heading_us.map_or(true, |t| {
+                                    self.last_serial_heading_us.is_none_or(|t| {
                                         h.time_us.saturating_sub(t) > SERIAL_HEADING_FRESH_US
                                     })
                                 }

@@ -570,9 +570,9 @@ impl Outputs {
         if g.enabled {
             let period_us = (1e6 / g.rate_hz) as u64;
             // 10% slack so a 5 Hz DVL is not decimated to 2.5 Hz by jitter.
-            let due = self.last_gps_input_us.map_or(true, |t| {
-                sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t
-            });
+            let due = self
+                .last_gps_input_us
+                .is_none_or(|t| sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t);
             if due {
                 out.push(gps_input(sol, g, ap.unix_time_us));
                 self.last_gps_input_us = Some(sol.time_us);

@@ -161,7 +161,7 @@ impl LinkProtocol {
         if let MavMessage::HEARTBEAT(hb) = m {
             let sysid_ok = u8::try_from(header.system_id)
                 .ok()
-                .filter(|s| self.cfg.system_id.map_or(true, |c| c == *s));
+                .filter(|s| self.cfg.system_id.is_none_or(|c| c == *s));
             if let (Some(sysid), true) = (sysid_ok, is_vehicle_autopilot(hb)) {
                 let v = Vehicle {
                     system_id: sysid,

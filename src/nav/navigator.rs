@@ -733,7 +733,7 @@ impl Navigator {
                     let consistent = self
                         .dr_gate_rejects
                         .last()
-                        .map_or(true, |(_, q)| self.ell.distance_m(*q, p) <= self.cfg.gps_gate_m);
+                        .is_none_or(|(_, q)| self.ell.distance_m(*q, p) <= self.cfg.gps_gate_m);
                     if !consistent {
                         self.dr_gate_rejects.clear();
                     }

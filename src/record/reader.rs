@@ -227,7 +227,7 @@ impl<R: Read> TlogReader<R> {
             let plausible = self.in_sync
                 || self
                     .last_time_us
-                    .map_or(true, |t| time_unix_us.abs_diff(t) <= RESYNC_WINDOW_US);
+                    .is_none_or(|t| time_unix_us.abs_diff(t) <= RESYNC_WINDOW_US);
             if !ok || !plausible {
                 self.resync();
                 continue;

@@ -90,7 +90,7 @@ fn run(mut writer: TlogWriter, rx: mpsc::Receiver<Cmd>, dropped: Arc<AtomicU64>)
     let mut failed = 0u64;
     let mut raw_bytes = 0u64;
     let warn = |what: &str, e: &io::Error, n: u64| {
-        if n == 1 || n % 1000 == 0 {
+        if n == 1 || n.is_multiple_of(1000) {
             tracing::warn!(error = %e, count = n, "recorder: {what}");
         }
     };
@@ -238,7 +238,7 @@ impl RecorderHandle {
             Ok(()) => true,
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
                 let n = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
-                if n == 1 || n % 1000 == 0 {
+                if n == 1 || n.is_multiple_of(1000) {
                     tracing::warn!(dropped = n, "recorder queue full: record dropped");
                 }
                 false

@@ -372,9 +372,9 @@ impl<'a> Replayer<'a> {
                 let use_it = match self.attitude_heading {
                     AttitudeHeading::Off => false,
                     AttitudeHeading::Always => true,
-                    AttitudeHeading::Fallback => self.last_serial_heading_us.map_or(true, |l| {
-                        hd.time_us.saturating_sub(l) > SERIAL_HEADING_FRESH_US
-                    }),
+                    AttitudeHeading::Fallback => self
+                        .last_serial_heading_us
+                        .is_none_or(|l| hd.time_us.saturating_sub(l) > SERIAL_HEADING_FRESH_US),
                 };
                 if use_it {
                     self.report.inputs.heading += 1;
@@ -448,7 +448,7 @@ impl<'a> Replayer<'a> {
                 self.recent.push_back(*s);
                 if self
                     .last_track_us
-                    .map_or(true, |l| s.time_us >= l + 1_000_000)
+                    .is_none_or(|l| s.time_us >= l + 1_000_000)
                 {
                     self.last_track_us = Some(s.time_us);
                     self.report.track.push(TrackPoint {
@@ -591,7 +591,7 @@ impl<'a> Replayer<'a> {
             + r.final_solution.map_or(0.0, |s| s.distance_since_reset_m);
         r.final_calibration = Some(self.nav.calibration());
         if let Some(s) = r.final_solution {
-            if r.track.last().map_or(true, |p| p.time_us != s.time_us) {
+            if r.track.last().is_none_or(|p| p.time_us != s.time_us) {
                 r.track.push(TrackPoint {
                     time_us: s.time_us,
                     lat_deg: s.lat_deg,
@@ -681,7 +681,7 @@ pub fn replay_files<'a>(
         while let Some(rec) = reader.next_record()? {
             rp.push_record(&rec);
             n += 1;
-            if n % 4096 == 0 {
+            if n.is_multiple_of(4096) {
                 progress(done + reader.bytes_read(), total);
             }
         }

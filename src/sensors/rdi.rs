@@ -427,9 +427,8 @@ impl Pd0Decoder {
             }
             // Check the offsets received so far (before waiting for more).
             let offsets_ok = (0..ndt).all(|k| {
-                u16_at(h, 6 + 2 * k).map_or(true, |o| {
-                    usize::from(o) + 2 <= n && usize::from(o) >= 6 + 2 * ndt
-                })
+                u16_at(h, 6 + 2 * k)
+                    .is_none_or(|o| usize::from(o) + 2 <= n && usize::from(o) >= 6 + 2 * ndt)
             });
             if !offsets_ok {
                 self.rejects.count(Reject::Malformed);
