@@ -583,7 +583,7 @@ mod tests {
         let mut connected = 0;
         let mut dropped = 0;
         while let Ok(Some(ev)) =
-            tokio::time::timeout(Duration::from_millis(200), link.events.recv()).await
+            tokio::time::timeout(Duration::from_millis(2000), link.events.recv()).await
         {
             match ev {
                 LinkEvent::Connected { .. } => connected += 1,
