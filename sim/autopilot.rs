@@ -11,7 +11,8 @@
 //! interval; takes SET_GPS_GLOBAL_ORIGIN once per boot and then streams
 //! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
 //! ArduPilot does), so tests can check it is not taken as truth.
-//! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only).
+//! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only),
+//! TIMESYNC requests (tc1 = 0) once a second.
 
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{encode_v2, AnyMessage};
@@ -138,6 +139,7 @@ const MSG_ATTITUDE: u32 = 30;
 const MSG_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_GPS_GLOBAL_ORIGIN: u32 = 49;
 const MSG_SCALED_PRESSURE2: u32 = 137;
+const MSG_TIMESYNC: u32 = 111;
 
 fn lock(m: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(|p| p.into_inner())
@@ -195,6 +197,13 @@ impl SimAutopilot {
     /// Every frame received so far.
     pub fn received(&self) -> Vec<Received> {
         lock(&self.shared).received.clone()
+    }
+
+    /// Frames and exact bytes received so far, consistent with each other
+    /// (taken under one lock; bytes of a partial TCP frame aside).
+    pub fn snapshot(&self) -> (Vec<Received>, Vec<u8>) {
+        let g = lock(&self.shared);
+        (g.received.clone(), g.raw.clone())
     }
 
     /// The exact bytes received so far (MAVLink frames back to back).
@@ -272,6 +281,10 @@ impl Engine {
             interval_s.insert(id, cfg.default_interval_s);
         }
         interval_s.insert(MSG_GPS_GLOBAL_ORIGIN, 1.0);
+        if cfg.flavour == Flavour::Px4 {
+            // PX4 asks companions for TIMESYNC (tc1 = 0) about once a second.
+            interval_s.insert(MSG_TIMESYNC, 1.0);
+        }
         Engine {
             cfg,
             truth,
@@ -370,6 +383,12 @@ impl Engine {
                 temperature_press_diff: 0,
             }),
             MSG_GPS_GLOBAL_ORIGIN => MavMessage::GPS_GLOBAL_ORIGIN(origin?),
+            MSG_TIMESYNC => MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
+                tc1: 0,
+                ts1: self.boot_start.elapsed().as_nanos() as i64,
+                target_system: 0,
+                target_component: 0,
+            }),
             _ => return None,
         })
     }
@@ -407,15 +426,9 @@ impl Engine {
     }
 
     /// Handle one frame from reckon; returns replies.
-    fn handle(
-        &mut self,
-        header: MavHeader,
-        msg: AnyMessage,
-        shared: &Mutex<Shared>,
-    ) -> Vec<Vec<u8>> {
+    fn handle(&mut self, header: MavHeader, msg: AnyMessage, g: &mut Shared) -> Vec<MavMessage> {
         let time_s = self.start.elapsed().as_secs_f64();
         let mut replies = Vec::new();
-        let mut g = lock(shared);
         if let AnyMessage::Apm(m) = &msg {
             match m {
                 MavMessage::COMMAND_LONG(c) if c.target_system == self.cfg.system_id => {
@@ -478,7 +491,26 @@ impl Engine {
             header,
             msg,
         });
-        drop(g);
+        replies
+    }
+
+    /// Record one chunk of bytes and handle the frames it completed, under one
+    /// lock (so a snapshot never sees bytes without their frames); returns
+    /// the reply frames.
+    fn handle_chunk(
+        &mut self,
+        bytes: &[u8],
+        frames: Vec<(MavHeader, AnyMessage)>,
+        shared: &Mutex<Shared>,
+    ) -> Vec<Vec<u8>> {
+        let replies: Vec<MavMessage> = {
+            let mut g = lock(shared);
+            g.raw.extend_from_slice(bytes);
+            frames
+                .into_iter()
+                .flat_map(|(h, m)| self.handle(h, m, &mut g))
+                .collect()
+        };
         replies.into_iter().map(|m| self.frame(m)).collect()
     }
 }
@@ -506,11 +538,9 @@ async fn run(
                 r = sock.recv_from(&mut buf) => {
                     let Ok((n, from)) = r else { continue };
                     peer = Some(from);
-                    lock(&shared).raw.extend_from_slice(&buf[..n]);
-                    for (h, m) in crate::link::dialect::decode_all(&buf[..n]) {
-                        for f in engine.handle(h, m, &shared) {
-                            let _ = sock.send_to(&f, from).await;
-                        }
+                    let frames = crate::link::dialect::decode_all(&buf[..n]);
+                    for f in engine.handle_chunk(&buf[..n], frames, &shared) {
+                        let _ = sock.send_to(&f, from).await;
                     }
                     notify.notify_waiters();
                 }
@@ -535,11 +565,9 @@ async fn run(
                     }
                     r = rd.read(&mut buf) => {
                         let n = match r { Ok(0) | Err(_) => break, Ok(n) => n };
-                        lock(&shared).raw.extend_from_slice(&buf[..n]);
-                        for (h, m) in frames.push(&buf[..n]) {
-                            for f in engine.handle(h, m, &shared) {
-                                let _ = wr.write_all(&f).await;
-                            }
+                        let done = frames.push(&buf[..n]);
+                        for f in engine.handle_chunk(&buf[..n], done, &shared) {
+                            let _ = wr.write_all(&f).await;
                         }
                         notify.notify_waiters();
                     }

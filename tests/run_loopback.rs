@@ -86,7 +86,7 @@ fn spawn_sensors(
                 std::thread::sleep(wait); // pacing the simulated sensors, not synchronisation
             }
             hdg.send(hehdt(HEADING_DEG).as_bytes());
-            if i % 2 == 0 {
+            if i.is_multiple_of(2) {
                 let lock = sc.bottom_lock(t);
                 let v = if lock {
                     [SPEED_M_S / K_TRUE, 0.0, 0.0]
@@ -266,15 +266,16 @@ enabled = true
     let (status, log) = reckon.stop();
     // Keep the ptys open: the restart below opens them again.
     let _devices = writer.join().unwrap();
-    let rx = waited
-        .unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
+    waited.unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
     assert!(
         status.success(),
         "reckon exited with {status} after SIGTERM:\n{log}"
     );
 
     // Everything reckon sent decodes with pymavlink, reckon's own messages included.
-    let py = pymavlink_decode(&sim.raw_bytes());
+    // (A consistent snapshot after reckon exited: frames and their bytes.)
+    let (rx, raw) = sim.snapshot();
+    let py = pymavlink_decode(&raw);
     let summary = of_type(&py, "_SUMMARY");
     assert_eq!(summary[0]["bad"], 0, "pymavlink found bad data");
     assert_eq!(
@@ -617,10 +618,10 @@ enabled = true
         rebooted,
         "no second SET_GPS_GLOBAL_ORIGIN after the reboot:\n{log}"
     );
-    let rx = sim.received();
+    let (rx, raw) = sim.snapshot();
     assert!(status.success(), "{status}:\n{log}");
 
-    let py = pymavlink_decode(&sim.raw_bytes());
+    let py = pymavlink_decode(&raw);
     assert_eq!(of_type(&py, "_SUMMARY")[0]["bad"], 0);
     assert!(
         of_type(&py, "GPS_INPUT").is_empty(),
@@ -629,6 +630,21 @@ enabled = true
     assert!(of_type(&py, "HEARTBEAT")
         .iter()
         .all(|h| h["_compid"] == 197 && h["type"] == 18));
+    // TIMESYNC requests answered: tc1 = reckon's clock (ns), ts1 echoed.
+    let ts = of_type(&py, "TIMESYNC");
+    assert!(ts.len() >= 5, "{} TIMESYNC replies", ts.len());
+    for t in &ts {
+        // (pymavlink 2.4.50 common.xml predates the TIMESYNC target fields.)
+        let ok = t["tc1"].as_i64().unwrap() > 0 && t["ts1"].as_i64().unwrap() >= 0;
+        assert!(ok, "{t}");
+    }
+    let replies = typed(&rx, |m| match m {
+        MavMessage::TIMESYNC(d) => Some(d.clone()),
+        _ => None,
+    });
+    assert!(replies
+        .iter()
+        .all(|(_, d)| d.target_system == 1 && d.target_component == 1));
     let origin = sim
         .ekf_origin()
         .expect("SET_GPS_GLOBAL_ORIGIN accepted by the simulated PX4");

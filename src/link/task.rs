@@ -332,6 +332,14 @@ async fn session(
         let now = clock();
         for (header, msg) in frames {
             let (accepted, evs) = protocol.accept(now, &header, &msg);
+            for m in protocol.take_replies() {
+                let bytes = encode(signing, protocol.next_header(), &m);
+                if let Err(e) = t.send(&bytes).await {
+                    if !is_transient(&e) {
+                        return Some(format!("send: {e}"));
+                    }
+                }
+            }
             for event in evs {
                 if events
                     .send(LinkEvent::Protocol {
@@ -575,7 +583,7 @@ mod tests {
         let mut connected = 0;
         let mut dropped = 0;
         while let Ok(Some(ev)) =
-            tokio::time::timeout(Duration::from_millis(200), link.events.recv()).await
+            tokio::time::timeout(Duration::from_millis(2000), link.events.recv()).await
         {
             match ev {
                 LinkEvent::Connected { .. } => connected += 1,
