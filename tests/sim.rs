@@ -680,16 +680,15 @@ fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
     assert!(r.calibrated.target_relative_error < 0.01, "{r:?}");
 }
 
-/// Still open at main 7b4994d (`lawnmower` seed 64 in the Monte Carlo): a
-/// 43 s loss of bottom lock at the start of the first surface transit
-/// (51–94 s; the vehicle sits still until 60 s). The surface-leg baseline is
-/// adopted with k 1.087 ± 0.012 for a true 1.030, the DR is then ≈ 60 m off
-/// after the calibration dive and the GPS glitch gate rejects every fix of
-/// the next surfacing, so no dive baseline corrects it. Seed-dependent
-/// (seeds 1 and 3 of the same case are fine); no bursts, outages or
-/// multipath here, only the scripted window.
+/// Found by the Monte Carlo (`lawnmower` seed 64) and fixed in the navigator
+/// at e42ee8f (consistent fixes override the DR glitch gate): a 43 s loss of
+/// bottom lock at the start of the first surface transit (51–94 s; the
+/// vehicle sits still until 60 s) gave a surface-leg k of 1.087 ± 0.012 for
+/// a true 1.030; the DR was then ≈ 60 m off after the calibration dive and
+/// the glitch gate rejected every fix of the next surfacing, so no dive
+/// baseline corrected it. Only the scripted window here (no bursts, outages
+/// or multipath); seed 2 reproduced it.
 #[test]
-#[ignore = "navigator issue: a lock gap early in the surface leg biases k, then the glitch gate rejects every later fix"]
 fn a_lock_gap_early_in_the_surface_leg_does_not_bias_k() {
     let mut s = Scenario::load("lawnmower").unwrap();
     s.dvl.burst_rate_per_hour = 0.0;
