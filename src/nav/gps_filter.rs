@@ -10,8 +10,11 @@
 //! [`crate::nav::rls`]). The filtered position is `φ(t_now)ᵀθ̂`.
 //!
 //! A fix whose innovation exceeds `gate_m` (after the filter has settled) is
-//! rejected as a glitch (multipath jump); several consecutive rejections mean
-//! the vehicle really moved and the filter restarts on the new fixes.
+//! rejected as a glitch (multipath jump). Only when every fix has been
+//! rejected for [`RESTART_AFTER_US`] (and at least
+//! [`MIN_CONSECUTIVE_REJECTS`] fixes) does the filter conclude that the GPS,
+//! not the filter, is right and restart on the new fixes — at 5 Hz, five
+//! fixes would be a single second of multipath.
 
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::rls::{Rls, PAPER_ALPHA};
@@ -19,8 +22,10 @@ use nalgebra::Vector2;
 
 /// Fixes before the innovation gate is armed.
 const SETTLE_FIXES: u64 = 3;
-/// Consecutive gated fixes that force a restart.
-const MAX_CONSECUTIVE_REJECTS: u32 = 5;
+/// Consecutive gated fixes needed before a restart…
+pub const MIN_CONSECUTIVE_REJECTS: u32 = 5;
+/// …spanning at least this long (µs).
+pub const RESTART_AFTER_US: u64 = 30_000_000;
 
 #[derive(Debug, Clone)]
 pub struct GpsFilter {
@@ -34,7 +39,10 @@ pub struct GpsFilter {
     last_time_us: u64,
     last_sigma_m: f64,
     consecutive_rejects: u32,
+    first_reject_us: u64,
     rejected: u64,
+    /// Distance of the latest rejected fix from the prediction (m).
+    last_innovation_m: f64,
 }
 
 /// What happened to one fix.
@@ -66,7 +74,9 @@ impl GpsFilter {
             last_time_us: 0,
             last_sigma_m: f64::INFINITY,
             consecutive_rejects: 0,
+            first_reject_us: 0,
             rejected: 0,
+            last_innovation_m: 0.0,
         }
     }
 
@@ -84,6 +94,16 @@ impl GpsFilter {
     pub fn rejected(&self) -> u64 {
         self.rejected
     }
+    /// While fixes are being rejected: how far the latest one was from the
+    /// prediction (m); 0 otherwise.
+    pub fn disagreement_m(&self) -> f64 {
+        if self.consecutive_rejects > 0 {
+            self.last_innovation_m
+        } else {
+            0.0
+        }
+    }
+
     /// True once the innovation gate is armed.
     pub fn settled(&self) -> bool {
         self.north.updates() >= SETTLE_FIXES
@@ -113,9 +133,15 @@ impl GpsFilter {
             let dn = n - self.north.predict(&phi);
             let de = e - self.east.predict(&phi);
             if dn.hypot(de) > self.gate_m.max(4.0 * sigma_m) {
+                if self.consecutive_rejects == 0 {
+                    self.first_reject_us = time_us;
+                }
                 self.consecutive_rejects += 1;
                 self.rejected += 1;
-                if self.consecutive_rejects < MAX_CONSECUTIVE_REJECTS {
+                self.last_innovation_m = dn.hypot(de);
+                if self.consecutive_rejects < MIN_CONSECUTIVE_REJECTS
+                    || time_us.saturating_sub(self.first_reject_us) < RESTART_AFTER_US
+                {
                     return FixOutcome::Rejected;
                 }
                 self.reset();
@@ -216,14 +242,25 @@ mod tests {
         assert_eq!(f.push(10_000_000, jumped, 2.0), FixOutcome::Rejected);
         let (_, p, _) = f.position().unwrap();
         assert!(ell.distance_m(p, o) < 1.0);
+        assert!((f.disagreement_m() - 50.0).abs() < 1.0);
+        // A 5 Hz receiver stuck 50 m off for 10 s is still a glitch…
+        for i in 0..50 {
+            assert_eq!(
+                f.push(10_200_000 + i * 200_000, jumped, 2.0),
+                FixOutcome::Rejected
+            );
+        }
+        // …but after 30 s of it, the GPS wins.
         let mut last = FixOutcome::Rejected;
-        for i in 11..20 {
+        for i in 21..45 {
             last = f.push(i * 1_000_000, jumped, 2.0);
             if last == FixOutcome::Restarted {
+                assert!(i >= 40, "restarted after {} s", i - 10);
                 break;
             }
         }
         assert_eq!(last, FixOutcome::Restarted);
+        assert_eq!(f.disagreement_m(), 0.0);
         let (_, p, _) = f.position().unwrap();
         assert!(ell.distance_m(p, jumped) < 1.0);
     }

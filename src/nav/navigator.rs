@@ -448,6 +448,9 @@ pub struct Navigator {
     lock_gap_open: bool,
     /// Recent fixes refused by the DR glitch gate (bounded).
     dr_gate_rejects: Vec<(u64, GeoPoint)>,
+    /// While surface fixes are refused: their distance from our position (m).
+    /// Reported uncertainty covers it, whichever side is right.
+    gps_disagreement_m: f64,
     bottom_lock: bool,
     heading_ok: bool,
     rejected_dvl: u64,
@@ -503,6 +506,7 @@ impl Navigator {
             pending_dive: None,
             lock_gap_open: false,
             dr_gate_rejects: Vec::with_capacity(DR_GATE_OVERRIDE_FIXES),
+            gps_disagreement_m: 0.0,
             bottom_lock: false,
             heading_ok: true,
             rejected_dvl: 0,
@@ -612,6 +616,7 @@ impl Navigator {
         self.pending_dive = None;
         self.dive_start = self.last_clean_fix;
         self.gps.reset();
+        self.gps_disagreement_m = 0.0;
     }
 
     fn baseline(&self, kind: BaselineKind, a: &FixSnapshot, b: &FixSnapshot) -> Baseline {
@@ -738,6 +743,7 @@ impl Navigator {
                         self.dr_gate_rejects.clear();
                     }
                     self.dr_gate_rejects.push((g.time_us, p));
+                    self.gps_disagreement_m = d;
                     if self.dr_gate_rejects.len() < DR_GATE_OVERRIDE_FIXES {
                         ev.push(NavEvent::Warning {
                             time_us: g.time_us,
@@ -764,6 +770,7 @@ impl Navigator {
             }
         }
         let outcome = self.gps.push(g.time_us, p, sigma);
+        self.gps_disagreement_m = self.gps.disagreement_m();
         if outcome == FixOutcome::Rejected {
             ev.push(NavEvent::Warning {
                 time_us: g.time_us,
@@ -1052,7 +1059,7 @@ impl Navigator {
             heading_deg: wrap_360(heading_rad.to_degrees()),
             roll_deg: self.roll_pitch_deg.0,
             pitch_deg: self.roll_pitch_deg.1,
-            horizontal_sigma_m: dr.sigma_m(noise),
+            horizontal_sigma_m: dr.sigma_m(noise).hypot(0.5 * self.gps_disagreement_m),
             velocity_sigma_m_s,
             bottom_lock: usable,
             reset_counter: self.reset_counter,
@@ -1497,7 +1504,7 @@ mod tests {
     }
 
     fn glitch_world(
-        jump_at_s: Option<f64>,
+        jump_s: Option<(f64, f64)>,
         lose_fix: Option<(f64, f64)>,
     ) -> (Vec<NavEvent>, Navigator, World) {
         let mut w = World::new();
@@ -1518,8 +1525,8 @@ mod tests {
                         return false;
                     }
                 }
-                if let Some(j) = jump_at_s {
-                    if (t_s - j).abs() < 0.5 {
+                if let Some((a, b)) = jump_s {
+                    if t_s >= a && t_s < b {
                         let p = ell
                             .offset(GeoPoint::from_degrees(g.lat_deg, g.lon_deg), 50.0, 0.0)
                             .unwrap();
@@ -1540,7 +1547,7 @@ mod tests {
 
     #[test]
     fn a_50_m_gps_jump_is_rejected_while_surfaced() {
-        let (events, nav, w) = glitch_world(Some(60.0), None);
+        let (events, nav, w) = glitch_world(Some((59.5, 60.5)), None);
         assert!(events
             .iter()
             .any(|e| matches!(e, NavEvent::Warning { text, .. } if text.contains("glitch"))));
@@ -1563,6 +1570,29 @@ mod tests {
                 prev = Some(*s);
             }
         }
+    }
+
+    #[test]
+    fn a_persistent_jump_is_refused_for_30_s_with_an_honest_sigma() {
+        // 50 m off for 20 s: refused throughout, and while it lasts the
+        // reported σ covers the disagreement.
+        let (events, nav, w) = glitch_world(Some((40.0, 60.0)), None);
+        let mut max_sigma: f64 = 0.0;
+        for e in &events {
+            if let NavEvent::Solution(s) = e {
+                max_sigma = max_sigma.max(s.horizontal_sigma_m);
+            }
+        }
+        assert!(max_sigma >= 24.0, "σ during the disagreement {max_sigma}");
+        let sol = nav.solution().unwrap();
+        let d = w
+            .ell
+            .distance_m(GeoPoint::from_degrees(sol.lat_deg, sol.lon_deg), w.pos);
+        assert!(
+            d < 3.0 && sol.horizontal_sigma_m < 5.0,
+            "{d} {}",
+            sol.horizontal_sigma_m
+        );
     }
 
     #[test]
