@@ -143,6 +143,16 @@ impl Config {
         if cfg.recorder.dir.is_relative() {
             cfg.recorder.dir = base.join(&cfg.recorder.dir);
         }
+        if let Some(k) = cfg
+            .mavlink
+            .signing
+            .as_mut()
+            .and_then(|s| s.key_file.as_mut())
+        {
+            if k.is_relative() {
+                *k = base.join(&*k);
+            }
+        }
         cfg.validate(check_devices)
             .map_err(|(key, reason)| ConfigError::Invalid { file, key, reason })?;
         Ok(cfg)
