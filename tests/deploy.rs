@@ -483,3 +483,41 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn systemd_unit_is_hardened_and_its_command_lines_parse() {
+    let unit = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/reckon.service"),
+    )
+    .unwrap();
+    for d in [
+        "User=reckon",
+        "SupplementaryGroups=dialout",
+        "NoNewPrivileges=yes",
+        "ProtectSystem=strict",
+        "ReadWritePaths=/var/lib/reckon /var/log/reckon",
+        "Restart=on-failure",
+        "CapabilityBoundingSet=\n",
+    ] {
+        assert!(unit.contains(d), "missing {d:?}");
+    }
+    // ExecStart/ExecStartPre are valid reckon command lines: with a missing
+    // configuration they fail reading it (exit 2), not on an unknown flag.
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("reckon.toml");
+    let mut n = 0;
+    for line in unit.lines().filter(|l| l.starts_with("ExecStart")) {
+        let cmd = line.split_once('=').unwrap().1;
+        let mut words = cmd.split_whitespace();
+        assert_eq!(words.next(), Some("/usr/local/bin/reckon"));
+        let args: Vec<String> = words
+            .map(|w| w.replace("/etc/reckon/reckon.toml", &missing.display().to_string()))
+            .collect();
+        let out = reckon().args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{cmd}: {err}");
+        assert!(err.contains("cannot read"), "{cmd}: {err}");
+        n += 1;
+    }
+    assert_eq!(n, 2);
+}
