@@ -114,6 +114,8 @@ struct Shared {
     /// SET_GPS_GLOBAL_ORIGIN accepted in the current boot.
     origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
     origin_attempts_refused: u32,
+    /// Parameters answered to PARAM_REQUEST_READ (see [`SimAutopilot::set_param`]).
+    params: Vec<(String, f32)>,
 }
 
 /// A running simulated autopilot. Dropping it stops it.
@@ -186,6 +188,17 @@ impl SimAutopilot {
         match self.transport {
             SimTransport::Udp => format!("udpout:{}", self.addr),
             SimTransport::Tcp => format!("tcpout:{}", self.addr),
+        }
+    }
+
+    /// Give the autopilot a parameter: PARAM_REQUEST_READ for it (by name)
+    /// is answered with PARAM_VALUE; unknown names get no answer, as
+    /// ArduPilot and PX4 do.
+    pub fn set_param(&self, name: &str, value: f32) {
+        let mut g = lock(&self.shared);
+        match g.params.iter_mut().find(|(n, _)| n == name) {
+            Some(p) => p.1 = value,
+            None => g.params.push((name.to_string(), value)),
         }
     }
 
@@ -467,6 +480,9 @@ impl Engine {
                         self.next_due_s.remove(&MSG_GPS_GLOBAL_ORIGIN);
                     }
                 }
+                MavMessage::PARAM_REQUEST_READ(r) if r.target_system == self.cfg.system_id => {
+                    replies.extend(param_value(&g.params, r));
+                }
                 MavMessage::GPS_INPUT(gi)
                     if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
                 {
@@ -575,6 +591,25 @@ async fn run(
             }
         },
     }
+}
+
+/// PARAM_VALUE for a PARAM_REQUEST_READ (by name, or by index when
+/// `param_index` ≥ 0); `None` for an unknown parameter.
+fn param_value(params: &[(String, f32)], r: &apm::PARAM_REQUEST_READ_DATA) -> Option<MavMessage> {
+    let index = if r.param_index >= 0 {
+        r.param_index as usize
+    } else {
+        let id = r.param_id.to_str().ok()?.trim_end_matches('\0');
+        params.iter().position(|(n, _)| n == id)?
+    };
+    let (name, value) = params.get(index)?;
+    Some(MavMessage::PARAM_VALUE(apm::PARAM_VALUE_DATA {
+        param_value: *value,
+        param_count: params.len() as u16,
+        param_index: index as u16,
+        param_id: name.as_str().into(),
+        param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
+    }))
 }
 
 /// Count of received messages with this id.

@@ -521,3 +521,122 @@ fn systemd_unit_is_hardened_and_its_command_lines_parse() {
     }
     assert_eq!(n, 2);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_reads_parameters_and_reports_devices() {
+    let sim = SimAutopilot::start(
+        SimAutopilotConfig {
+            system_id: 5,
+            ..Default::default()
+        },
+        truth,
+    )
+    .await
+    .unwrap();
+    sim.set_param("GPS2_TYPE", 14.0);
+    sim.set_param("EK3_SRC1_POSXY", 3.0);
+    sim.set_param("EK3_SRC1_VELXY", 0.0); // wrong for GPS_INPUT
+    let dir = tempfile::tempdir().unwrap();
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
+    let path = dir.path().join("check.toml");
+    std::fs::write(
+        &path,
+        config_text(
+            &sim.url(),
+            &dvl.slave_path,
+            &hdg.slave_path,
+            "",
+            &dir.path().join("rec"),
+        )
+        .replace("protocol = \"wl-serial\"", "protocol = \"auto\""),
+    )
+    .unwrap();
+    let run = |path: PathBuf, mut dvl: PtyDevice, mut hdg: PtyDevice, heading_talks: bool| {
+        std::thread::spawn(move || {
+            let mut child = reckon()
+                .args(["check", "--probe-s", "3", "--devices-s", "2", "--config"])
+                .arg(&path)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            let t0 = Instant::now();
+            let mut i = 0u64;
+            while child.try_wait().unwrap().is_none() && t0.elapsed() < Duration::from_secs(20) {
+                let unix = 1_767_225_600_000_000 + i * 100_000;
+                dvl.send(wrz([0.5, 0.0, 0.0], true, 5.0, unix).as_bytes());
+                if i % 5 == 0 {
+                    // A corrupted line: counted as a reject.
+                    dvl.send(
+                        wrz([0.5, 0.0, 0.0], true, 5.0, unix)
+                            .replace("wrz,0.5", "wrz,0.6")
+                            .as_bytes(),
+                    );
+                }
+                if heading_talks {
+                    hdg.send(hehdt(30.0).as_bytes());
+                }
+                i += 1;
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            (child.wait_with_output().unwrap(), dvl, hdg)
+        })
+    };
+    let (out, dvl, hdg) =
+        tokio::task::spawn_blocking(move || run(path.clone(), dvl, hdg, false).join().unwrap())
+            .await
+            .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    let why = format!("{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{why}");
+    assert!(stdout.contains("autopilot: system 5"), "{why}");
+    assert!(stdout.contains("param GPS2_TYPE = 14: ok"), "{why}");
+    assert!(stdout.contains("param EK3_SRC1_POSXY = 3: ok"), "{why}");
+    assert!(
+        stdout.contains("param EK3_SRC1_VELXY = 0: WRONG, gps_input needs 3"),
+        "{why}"
+    );
+    let dvl_line = stdout
+        .lines()
+        .find(|l| l.contains("device dvl "))
+        .expect(&why);
+    assert!(
+        dvl_line.contains("detected format wl-serial (configured auto)")
+            && dvl_line.contains("bad_checksum"),
+        "{dvl_line}"
+    );
+    let samples: u64 = dvl_line
+        .split(": ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(samples >= 5, "{dvl_line}");
+    let hdg_line = stdout
+        .lines()
+        .find(|l| l.contains("device heading "))
+        .expect(&why);
+    assert!(
+        hdg_line.contains("0 samples") && hdg_line.contains("NO SAMPLE"),
+        "{hdg_line}"
+    );
+
+    // Everything right: exit 0.
+    sim.set_param("EK3_SRC1_VELXY", 3.0);
+    let path = dir.path().join("check.toml");
+    let (out, _, _) =
+        tokio::task::spawn_blocking(move || run(path, dvl, hdg, true).join().unwrap())
+            .await
+            .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("param EK3_SRC1_VELXY = 3: ok"), "{stdout}");
+    assert!(!stdout.contains("NO SAMPLE"), "{stdout}");
+}

@@ -1,11 +1,22 @@
-//! `reckon check --config FILE [--probe-s N]`: validate a configuration
-//! (refusing it with one message naming the key, as `run` does), print what
-//! it will do and which autopilot parameters its outputs need, and
-//! optionally probe the autopilot link for a vehicle heartbeat.
+//! `reckon check --config FILE [--probe-s N] [--devices-s N]`: validate a
+//! configuration (refusing it with one message naming the key, as `run`
+//! does), print what it will do and which autopilot parameters its outputs
+//! need; optionally probe the autopilot link for a vehicle heartbeat and read
+//! those parameters (PARAM_REQUEST_READ → PARAM_VALUE: set / wrong / no
+//! answer), and open the sensor ports to report what each device says
+//! (samples decoded, rejects, detected format).
+//!
+//! Exit status: 0 all good, 1 a probe failed (no heartbeat, a parameter
+//! set wrong, a device that delivered no sample), 2 a bad configuration.
 
 use crate::app::config::Config;
-use crate::link::protocol::{ProtocolConfig, ProtocolEvent};
+use crate::link::config::{OdometryFlavour, OutputsConfig};
+use crate::link::dialect::apm::{self, MavMessage};
+use crate::link::dialect::AnyMessage;
+use crate::link::protocol::{ProtocolConfig, ProtocolEvent, Vehicle};
 use crate::link::task::{spawn_link, Clock, LinkEvent, LinkTaskConfig};
+use crate::sensors::serial::{SensorHandle, SerialConfig};
+use crate::sensors::{Decoded, Format};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -22,6 +33,9 @@ pub struct Args {
     /// Do not require the serial devices to exist (checking a config for another machine).
     #[arg(long)]
     pub skip_devices: bool,
+    /// Also open the sensor ports (serial / TCP) for this long (s) and report what each says.
+    #[arg(long, default_value_t = 0.0)]
+    pub devices_s: f64,
 }
 
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
@@ -54,7 +68,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(s) = &cfg.state_file {
         println!("  state file: {}", s.display());
     }
-    if args.probe_s <= 0.0 {
+    if args.probe_s <= 0.0 && args.devices_s <= 0.0 {
         return Ok(ExitCode::SUCCESS);
     }
     let url = cfg
@@ -69,51 +83,516 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
-    let found = rt.block_on(async move {
+    let (devices, autopilot) = rt.block_on(async {
         let start = Instant::now();
         let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
-        let (_stop_tx, stop) = tokio::sync::watch::channel(false);
-        let mut link = spawn_link(
-            LinkTaskConfig {
-                url,
-                protocol: ProtocolConfig {
-                    system_id: cfg.mavlink.system_id,
-                    component_id: cfg.mavlink.component_id,
-                    heartbeat_period_us: (1e6 / cfg.mavlink.heartbeat_hz) as u64,
-                    stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
-                },
-                reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
-                signing: signing.clone(),
-            },
-            clock,
-            stop,
-        );
-        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(args.probe_s);
-        loop {
-            match tokio::time::timeout_at(deadline, link.events.recv()).await {
-                Ok(Some(LinkEvent::Protocol {
-                    event: ProtocolEvent::VehicleFound(v),
-                    ..
-                })) => return Some(v),
-                Ok(Some(_)) => {}
-                Ok(None) | Err(_) => return None,
+        let devices = async {
+            if args.devices_s > 0.0 {
+                probe_devices(&cfg, Duration::from_secs_f64(args.devices_s), clock.clone()).await
+            } else {
+                Vec::new()
             }
-        }
-    });
-    match found {
-        Some(v) => {
-            println!(
-                "  autopilot: system {} component {} ({:?})",
-                v.system_id, v.component_id, v.autopilot
+        };
+        let autopilot = async {
+            if args.probe_s <= 0.0 {
+                return None;
+            }
+            let (_stop_tx, stop) = tokio::sync::watch::channel(false);
+            let link = spawn_link(
+                LinkTaskConfig {
+                    url,
+                    protocol: ProtocolConfig {
+                        system_id: cfg.mavlink.system_id,
+                        component_id: cfg.mavlink.component_id,
+                        heartbeat_period_us: (1e6 / cfg.mavlink.heartbeat_hz) as u64,
+                        stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
+                    },
+                    reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
+                    signing: signing.clone(),
+                },
+                clock.clone(),
+                stop,
             );
-            Ok(ExitCode::SUCCESS)
-        }
-        None => {
+            Some(probe_autopilot(link, &cfg.outputs, Duration::from_secs_f64(args.probe_s)).await)
+        };
+        tokio::join!(devices, autopilot)
+    });
+    let mut ok = true;
+    for d in &devices {
+        println!("  {}", d.line());
+        ok &= d.samples > 0;
+    }
+    match autopilot {
+        None => {}
+        Some(AutopilotReport { vehicle: None, .. }) => {
             println!(
                 "  autopilot: no vehicle heartbeat within {} s",
                 args.probe_s
             );
-            Ok(ExitCode::from(1))
+            ok = false;
         }
+        Some(AutopilotReport {
+            vehicle: Some(v),
+            params,
+        }) => {
+            println!(
+                "  autopilot: system {} component {} ({:?})",
+                v.system_id, v.component_id, v.autopilot
+            );
+            for (want, value) in &params {
+                let verdict = want.judge(value.clone());
+                ok &= verdict != Verdict::Wrong;
+                println!("  param {}", want.line(value.clone(), verdict));
+            }
+        }
+    }
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+// ---- sensor devices ----
+
+/// What one sensor port said during the probe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceReport {
+    pub name: &'static str,
+    pub address: String,
+    pub configured: Format,
+    pub samples: u64,
+    pub other_items: u64,
+    pub rejects: crate::sensors::Rejects,
+    pub bytes: u64,
+    pub detected: Option<Format>,
+    pub state: String,
+    pub last_error: Option<String>,
+}
+
+impl DeviceReport {
+    pub fn line(&self) -> String {
+        let rejects: Vec<String> = self
+            .rejects
+            .by_reason()
+            .iter()
+            .filter(|(_, n)| *n > 0)
+            .map(|(r, n)| format!("{r} {n}"))
+            .collect();
+        let fmt = |f: Option<Format>| {
+            f.map_or("none".to_string(), |f| {
+                serde_json::to_value(f)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_else(|| format!("{f:?}"))
+            })
+        };
+        let mut s = format!(
+            "device {} {}: {} samples, {} other items, {} bytes, rejects: {}, detected format {} (configured {}), {}",
+            self.name,
+            self.address,
+            self.samples,
+            self.other_items,
+            self.bytes,
+            if rejects.is_empty() { "none".into() } else { rejects.join(", ") },
+            fmt(self.detected),
+            fmt(Some(self.configured)),
+            self.state
+        );
+        if let Some(e) = &self.last_error {
+            s.push_str(&format!(", last error: {e}"));
+        }
+        if self.samples == 0 {
+            s.push_str(" — NO SAMPLE");
+        }
+        s
+    }
+}
+
+/// A sensor port being probed: name, address, configured format, its task,
+/// decoded items and raw bytes.
+type Probe = (
+    &'static str,
+    String,
+    Format,
+    SensorHandle,
+    tokio::sync::mpsc::Receiver<Decoded>,
+    tokio::sync::mpsc::Receiver<crate::sensors::serial::RawChunk>,
+);
+
+/// Open every configured sensor port with the same task `reckon run` uses
+/// (start-up commands included) and listen for `window`.
+async fn probe_devices(cfg: &Config, window: Duration, clock: Clock) -> Vec<DeviceReport> {
+    use tokio::sync::mpsc;
+    let mut ports: Vec<Probe> = Vec::new();
+    let open_serial = |name: &'static str, c: &SerialConfig| {
+        let (tx, rx) = mpsc::channel(256);
+        let (raw_tx, raw_rx) = mpsc::channel(64);
+        let k = clock.clone();
+        let h = crate::sensors::serial::spawn_serial(c.clone(), move || k(), tx, Some(raw_tx));
+        (name, c.path.clone(), c.protocol, h, rx, raw_rx)
+    };
+    if let Some(d) = &cfg.dvl {
+        ports.push(open_serial("dvl", d));
+    }
+    if let Some(h) = &cfg.heading {
+        ports.push(open_serial("heading", h));
+    }
+    if let Some(t) = &cfg.dvl_tcp {
+        let (tx, rx) = mpsc::channel(256);
+        let (raw_tx, raw_rx) = mpsc::channel(64);
+        let k = clock.clone();
+        let h = crate::sensors::tcp::spawn_tcp(t.clone(), move || k(), tx, Some(raw_tx));
+        ports.push(("dvl_tcp", t.socket_address(), t.protocol, h, rx, raw_rx));
+    }
+    let listen = ports.into_iter().map(
+        |(name, address, configured, h, mut rx, mut raw_rx)| async move {
+            let deadline = tokio::time::Instant::now() + window;
+            // The first bytes, for format detection (bounded).
+            let mut head: Vec<u8> = Vec::new();
+            loop {
+                tokio::select! {
+                    _ = tokio::time::sleep_until(deadline) => break,
+                    d = rx.recv() => if d.is_none() { break },
+                    r = raw_rx.recv() => match r {
+                        Some(c) if head.len() < 64 * 1024 => head.extend_from_slice(&c.bytes),
+                        Some(_) => {}
+                        None => break,
+                    },
+                }
+            }
+            let health = h.health.borrow().clone();
+            h.task.abort();
+            DeviceReport {
+                name,
+                address,
+                configured,
+                samples: health.samples,
+                other_items: health.other_items,
+                rejects: health.rejects,
+                bytes: health.bytes,
+                detected: crate::sensors::detect::detect_format(&head),
+                state: format!("{:?}", health.state).to_lowercase(),
+                last_error: health.last_error,
+            }
+        },
+    );
+    let mut out = Vec::new();
+    for f in listen.collect::<Vec<_>>() {
+        out.push(f.await);
+    }
+    out
+}
+
+// ---- autopilot parameters ----
+
+/// What a parameter must be for the configured outputs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Want {
+    /// One of these values.
+    OneOf(Vec<i64>),
+    /// These bits set.
+    Bits(u32),
+}
+
+/// One parameter to read, what it must be and for which output.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamWant {
+    /// Names to try in order (renamed parameters: the current name first).
+    pub names: Vec<String>,
+    pub want: Want,
+    pub why: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    Ok,
+    Wrong,
+    /// No PARAM_VALUE: unknown on this firmware (or the link lost it).
+    NoAnswer,
+}
+
+impl ParamWant {
+    fn new(names: &[&str], want: Want, why: &str) -> ParamWant {
+        ParamWant {
+            names: names.iter().map(|s| s.to_string()).collect(),
+            want,
+            why: why.to_string(),
+        }
+    }
+
+    pub fn judge(&self, value: Option<(String, f32)>) -> Verdict {
+        let Some((_, v)) = value else {
+            return Verdict::NoAnswer;
+        };
+        let good = match &self.want {
+            Want::OneOf(vals) => vals.iter().any(|w| (*w as f32 - v).abs() < 0.5),
+            Want::Bits(mask) => v >= 0.0 && (v.round() as u32) & mask == *mask,
+        };
+        if good {
+            Verdict::Ok
+        } else {
+            Verdict::Wrong
+        }
+    }
+
+    fn wanted(&self) -> String {
+        match &self.want {
+            Want::OneOf(v) => v
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(" or "),
+            Want::Bits(m) => format!("bits {m:#b} set"),
+        }
+    }
+
+    pub fn line(&self, value: Option<(String, f32)>, verdict: Verdict) -> String {
+        match (value, verdict) {
+            (Some((name, v)), Verdict::Ok) => format!("{name} = {v}: ok ({})", self.why),
+            (Some((name, v)), _) => {
+                format!("{name} = {v}: WRONG, {} needs {}", self.why, self.wanted())
+            }
+            (None, _) => format!(
+                "{}: no answer (not on this firmware?), {} needs {}",
+                self.names.join(" / "),
+                self.why,
+                self.wanted()
+            ),
+        }
+    }
+}
+
+/// Merge the wants of several outputs on one parameter: any of their values.
+fn add(v: &mut Vec<ParamWant>, w: ParamWant) {
+    if let Some(e) = v.iter_mut().find(|e| e.names == w.names) {
+        if let (Want::OneOf(a), Want::OneOf(b)) = (&mut e.want, &w.want) {
+            for x in b {
+                if !a.contains(x) {
+                    a.push(*x);
+                }
+            }
+        } else if let (Want::Bits(a), Want::Bits(b)) = (&mut e.want, &w.want) {
+            *a |= b;
+        }
+        if !e.why.contains(&w.why) {
+            e.why = format!("{}, {}", e.why, w.why);
+        }
+    } else {
+        v.push(w);
+    }
+}
+
+/// The parameters to read for these outputs on this kind of autopilot.
+pub fn wanted_params(o: &OutputsConfig, px4: bool) -> Vec<ParamWant> {
+    let mut v = Vec::new();
+    if px4 {
+        let mut bits = 0u32;
+        if o.odometry.enabled && o.odometry.flavour == OdometryFlavour::Px4 {
+            bits |= 0b101; // horizontal position + velocity
+        }
+        if o.vision_position_estimate.enabled {
+            bits |= 0b1;
+        }
+        if bits != 0 {
+            add(
+                &mut v,
+                ParamWant::new(&["EKF2_EV_CTRL"], Want::Bits(bits), "external vision"),
+            );
+        }
+        return v;
+    }
+    if o.gps_input.enabled {
+        let (new, old) = if o.gps_input.gps_id == 0 {
+            ("GPS1_TYPE", "GPS_TYPE")
+        } else {
+            ("GPS2_TYPE", "GPS_TYPE2")
+        };
+        add(
+            &mut v,
+            ParamWant::new(&[new, old], Want::OneOf(vec![14]), "gps_input"),
+        );
+        add(
+            &mut v,
+            ParamWant::new(&["EK3_SRC1_POSXY"], Want::OneOf(vec![3]), "gps_input"),
+        );
+        add(
+            &mut v,
+            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![3]), "gps_input"),
+        );
+    }
+    let vel = o.vision_position_delta.enabled || o.vision_speed_estimate.enabled;
+    let pos = o.vision_position_estimate.enabled || o.global_vision_position_estimate.enabled;
+    let odo = o.odometry.enabled && o.odometry.flavour == OdometryFlavour::Ardupilot;
+    if vel || pos || odo {
+        let why = if odo {
+            "odometry"
+        } else if pos {
+            "vision_position_estimate"
+        } else {
+            "vision velocity"
+        };
+        add(
+            &mut v,
+            ParamWant::new(&["VISO_TYPE"], Want::OneOf(vec![1]), why),
+        );
+    }
+    if vel {
+        add(
+            &mut v,
+            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![6]), "vision velocity"),
+        );
+    }
+    if pos || odo {
+        let why = if odo {
+            "odometry"
+        } else {
+            "vision_position_estimate"
+        };
+        add(
+            &mut v,
+            ParamWant::new(&["EK3_SRC1_POSXY"], Want::OneOf(vec![6]), why),
+        );
+    }
+    if odo {
+        add(
+            &mut v,
+            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![6]), "odometry"),
+        );
+    }
+    v
+}
+
+fn param_id(name: &str) -> String {
+    name.chars().take(16).collect()
+}
+
+/// What the autopilot probe found.
+pub struct AutopilotReport {
+    pub vehicle: Option<Vehicle>,
+    /// Each wanted parameter with the (name, value) that answered.
+    pub params: Vec<(ParamWant, Option<(String, f32)>)>,
+}
+
+async fn probe_autopilot(
+    mut link: crate::link::task::LinkHandle,
+    outputs: &OutputsConfig,
+    window: Duration,
+) -> AutopilotReport {
+    let deadline = tokio::time::Instant::now() + window;
+    let vehicle = loop {
+        match tokio::time::timeout_at(deadline, link.events.recv()).await {
+            Ok(Some(LinkEvent::Protocol {
+                event: ProtocolEvent::VehicleFound(v),
+                ..
+            })) => break Some(v),
+            Ok(Some(_)) => {}
+            Ok(None) | Err(_) => break None,
+        }
+    };
+    let Some(v) = vehicle else {
+        return AutopilotReport {
+            vehicle: None,
+            params: Vec::new(),
+        };
+    };
+    let px4 = v.autopilot == apm::MavAutopilot::MAV_AUTOPILOT_PX4;
+    let wants = wanted_params(outputs, px4);
+    let mut values: std::collections::HashMap<String, f32> = std::collections::HashMap::new();
+    let names: Vec<String> = wants.iter().flat_map(|w| w.names.clone()).collect();
+    // Ask for each (again every second until answered, up to the window, at
+    // least 3 s after the heartbeat).
+    let param_deadline = deadline.max(tokio::time::Instant::now() + Duration::from_secs(3));
+    let mut ask = tokio::time::interval(Duration::from_secs(1));
+    'outer: loop {
+        let done = |values: &std::collections::HashMap<String, f32>| {
+            wants
+                .iter()
+                .all(|w| w.names.iter().any(|n| values.contains_key(n)))
+        };
+        if done(&values) {
+            break;
+        }
+        tokio::select! {
+            _ = tokio::time::sleep_until(param_deadline) => break 'outer,
+            _ = ask.tick() => {
+                for n in names.iter().filter(|n| !values.contains_key(*n)) {
+                    let m = AnyMessage::Apm(MavMessage::PARAM_REQUEST_READ(apm::PARAM_REQUEST_READ_DATA {
+                        param_index: -1,
+                        target_system: v.system_id,
+                        target_component: v.component_id,
+                        param_id: param_id(n).as_str().into(),
+                    }));
+                    let _ = link.outgoing.try_send(m);
+                }
+            }
+            ev = link.events.recv() => match ev {
+                Some(LinkEvent::Frame { msg: AnyMessage::Apm(MavMessage::PARAM_VALUE(p)), .. }) => {
+                    if let Ok(id) = p.param_id.to_str() {
+                        let id = id.trim_end_matches('\0').to_string();
+                        if names.contains(&id) {
+                            values.insert(id, p.param_value);
+                        }
+                    }
+                }
+                Some(_) => {}
+                None => break 'outer,
+            },
+        }
+    }
+    let params = wants
+        .into_iter()
+        .map(|w| {
+            let got = w
+                .names
+                .iter()
+                .find_map(|n| values.get(n).map(|v| (n.clone(), *v)));
+            (w, got)
+        })
+        .collect();
+    AutopilotReport {
+        vehicle: Some(v),
+        params,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wanted_parameters_follow_the_outputs_and_the_autopilot() {
+        let mut o = OutputsConfig::default();
+        o.gps_input.enabled = true;
+        o.gps_input.gps_id = 1;
+        let w = wanted_params(&o, false);
+        assert_eq!(w[0].names, ["GPS2_TYPE", "GPS_TYPE2"]);
+        assert_eq!(w[0].want, Want::OneOf(vec![14]));
+        assert!(
+            wanted_params(&o, true).is_empty(),
+            "PX4 has no GPS_INPUT params here"
+        );
+        // GPS_INPUT and VISION_POSITION_DELTA together: velocity from either.
+        o.vision_position_delta.enabled = true;
+        let w = wanted_params(&o, false);
+        let vel = w.iter().find(|p| p.names == ["EK3_SRC1_VELXY"]).unwrap();
+        assert_eq!(vel.want, Want::OneOf(vec![3, 6]));
+        assert_eq!(vel.judge(Some(("EK3_SRC1_VELXY".into(), 6.0))), Verdict::Ok);
+        assert_eq!(
+            vel.judge(Some(("EK3_SRC1_VELXY".into(), 0.0))),
+            Verdict::Wrong
+        );
+        assert_eq!(vel.judge(None), Verdict::NoAnswer);
+        let mut px4 = OutputsConfig::default();
+        px4.odometry.enabled = true;
+        let w = wanted_params(&px4, true);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w[0].judge(Some(("EKF2_EV_CTRL".into(), 15.0))), Verdict::Ok);
+        assert_eq!(
+            w[0].judge(Some(("EKF2_EV_CTRL".into(), 4.0))),
+            Verdict::Wrong
+        );
+        let line = w[0].line(Some(("EKF2_EV_CTRL".into(), 4.0)), Verdict::Wrong);
+        assert!(line.contains("WRONG") && line.contains("0b101"), "{line}");
     }
 }
