@@ -397,15 +397,17 @@ async fn read(
             learn_peer,
         } => {
             let (n, from) = sock.recv_from(buf).await?;
-            if *learn_peer {
-                *peer = Some(from);
-            } else if Some(from) != *peer {
+            if !*learn_peer && Some(from) != *peer {
                 return Ok(Vec::new());
             }
-            Ok(crate::link::dialect::decode_all_signed(
-                &buf[..n],
-                signing.as_deref(),
-            ))
+            let frames = crate::link::dialect::decode_all_signed(&buf[..n], signing.as_deref());
+            // udpin: the peer is whoever last sent a frame that decoded (and,
+            // with signing, verified): a stray or forged datagram cannot
+            // redirect the outputs.
+            if *learn_peer && !frames.is_empty() {
+                *peer = Some(from);
+            }
+            Ok(frames)
         }
         Transport::Stream { read, frames, .. } => {
             let n = read.read(buf).await?;
@@ -673,5 +675,64 @@ mod tests {
         .await
         .expect("vehicle found from the signed heartbeat");
         assert_eq!(found, (true, 4), "the unsigned heartbeat must not count");
+    }
+
+    #[tokio::test]
+    async fn udpin_learns_its_peer_only_from_verified_frames() {
+        use crate::link::dialect::{apm, encode_v2_signed};
+        use mavlink::{SigningConfig, SigningData};
+        let key = [7u8; 32];
+        let (_stop_tx, stop) = watch::channel(false);
+        let mut c = cfg(LinkUrl::UdpIn("127.0.0.1:0".parse().unwrap()));
+        c.signing = Some(Arc::new(SigningData::from_config(SigningConfig::new(
+            key, 2, true, false,
+        ))));
+        let mut link = spawn_link(c, clock(), stop);
+        let port: u16 = loop {
+            match tokio::time::timeout(Duration::from_secs(3), link.events.recv()).await {
+                Ok(Some(LinkEvent::Connected { peer })) => {
+                    break peer.rsplit(':').next().unwrap().parse().unwrap()
+                }
+                Ok(Some(_)) => {}
+                other => panic!("no Connected event: {other:?}"),
+            }
+        };
+        let to = format!("127.0.0.1:{port}");
+        let vehicle = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let intruder = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+        let hb = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            ..Default::default()
+        }));
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        let signed = encode_v2_signed(
+            h,
+            &hb,
+            &SigningData::from_config(SigningConfig::new(key, 1, true, false)),
+        );
+        vehicle.send_to(&signed, &to).await.unwrap();
+        // Later: garbage and an unsigned heartbeat from another host.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        intruder.send_to(b"\xfd\x09garbage", &to).await.unwrap();
+        intruder.send_to(&encode_v2(h, &hb), &to).await.unwrap();
+        let mut buf = [0u8; 512];
+        // Drain what was sent before the intruder spoke, then the next
+        // heartbeat (1 Hz) must still reach the vehicle, none the intruder.
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        while vehicle.try_recv_from(&mut buf).is_ok() {}
+        let (n, _) = tokio::time::timeout(Duration::from_secs(3), vehicle.recv_from(&mut buf))
+            .await
+            .expect("reckon keeps sending to the verified peer")
+            .unwrap();
+        assert!(n > 0);
+        assert!(
+            intruder.try_recv_from(&mut buf).is_err(),
+            "nothing goes to the intruder"
+        );
     }
 }
