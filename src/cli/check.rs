@@ -277,9 +277,13 @@ async fn probe_devices(cfg: &Config, window: Duration, clock: Clock) -> Vec<Devi
             }
         },
     );
+    // All ports listen over the same window.
+    let tasks: Vec<_> = listen.map(tokio::spawn).collect();
     let mut out = Vec::new();
-    for f in listen.collect::<Vec<_>>() {
-        out.push(f.await);
+    for t in tasks {
+        if let Ok(r) = t.await {
+            out.push(r);
+        }
     }
     out
 }
