@@ -640,3 +640,57 @@ async fn check_reads_parameters_and_reports_devices() {
     assert!(stdout.contains("param EK3_SRC1_VELXY = 3: ok"), "{stdout}");
     assert!(!stdout.contains("NO SAMPLE"), "{stdout}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_reads_px4_parameters_for_px4() {
+    use reckon::sim::autopilot::{Flavour, SimTransport};
+    let sim = SimAutopilot::start(
+        SimAutopilotConfig {
+            flavour: Flavour::Px4,
+            transport: SimTransport::Tcp,
+            ..Default::default()
+        },
+        truth,
+    )
+    .await
+    .unwrap();
+    sim.set_param("EKF2_EV_CTRL", 4.0); // velocity only: position bit missing
+    sim.set_param("GPS2_TYPE", 0.0); // an ArduPilot name: must not be asked for
+    let dir = tempfile::tempdir().unwrap();
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
+    let path = dir.path().join("px4.toml");
+    std::fs::write(
+        &path,
+        config_text(
+            &sim.url(),
+            &dvl.slave_path,
+            &hdg.slave_path,
+            "",
+            &dir.path().join("rec"),
+        )
+        .replace(
+            "[outputs.gps_input]\nenabled = true\n",
+            "[outputs.odometry]\nenabled = true\nflavour = \"px4\"\n",
+        ),
+    )
+    .unwrap();
+    let out = tokio::task::spawn_blocking(move || {
+        reckon()
+            .args(["check", "--probe-s", "3", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let why = format!("{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(1), "{why}");
+    assert!(stdout.contains("(MAV_AUTOPILOT_PX4)"), "{why}");
+    assert!(
+        stdout.contains("param EKF2_EV_CTRL = 4: WRONG, external vision needs bits 0b101 set"),
+        "{why}"
+    );
+    assert_eq!(stdout.matches("param ").count(), 1, "{why}");
+    drop((dvl, hdg));
+}
