@@ -694,3 +694,60 @@ async fn check_reads_px4_parameters_for_px4() {
     assert_eq!(stdout.matches("param ").count(), 1, "{why}");
     drop((dvl, hdg));
 }
+
+#[test]
+fn check_reports_a_dvl_over_tcp() {
+    use std::io::Write;
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = std::thread::spawn(move || {
+        let (mut s, _) = listener.accept().unwrap();
+        let t0 = Instant::now();
+        let mut i = 0u64;
+        while t0.elapsed() < Duration::from_secs(4) {
+            let line = format!(
+                "{{\"time\":100.0,\"vx\":0.5,\"vy\":0.0,\"vz\":0.0,\"fom\":0.002,\"covariance\":[[1e-6,0,0],[0,1e-6,0],[0,0,1e-6]],\"altitude\":3.2,\"transducers\":[],\"velocity_valid\":true,\"status\":0,\"format\":\"json_v3.1\",\"type\":\"velocity\",\"time_of_validity\":{t},\"time_of_transmission\":{t}}}\n",
+                t = 1_767_225_600_000_000u64 + i * 100_000
+            );
+            if s.write_all(line.as_bytes()).is_err() {
+                break;
+            }
+            i += 1;
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tcp.toml");
+    std::fs::write(
+        &path,
+        format!("[mavlink]\nurl = \"udpout:127.0.0.1:9\"\nattitude_heading = \"always\"\n[dvl_tcp]\naddress = \"{addr}\"\n"),
+    )
+    .unwrap();
+    let out = reckon()
+        .args(["check", "--devices-s", "1.5", "--config"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let why = format!("{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{why}");
+    let line = stdout
+        .lines()
+        .find(|l| l.contains(&format!("device dvl_tcp {addr}: ")))
+        .expect(&why);
+    assert!(
+        line.contains("detected format wl-json (configured wl-json)"),
+        "{line}"
+    );
+    let samples: u64 = line
+        .split(": ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(samples >= 5, "{line}");
+    drop(server);
+}
