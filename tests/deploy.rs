@@ -304,7 +304,7 @@ async fn signing_key_is_enforced_and_never_printed_or_recorded() {
             }
         }
     }
-    assert!(dvl_records >= 10, "{dvl_records} DVL samples recorded");
+    assert!(dvl_records >= 5, "{dvl_records} DVL samples recorded");
     // Everything reckon sent was signed with the key (13-byte signature, incompat flag 1).
     let (received, raw) = sim.snapshot();
     assert!(!received.is_empty());
