@@ -114,6 +114,23 @@ struct Shared {
     /// SET_GPS_GLOBAL_ORIGIN accepted in the current boot.
     origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
     origin_attempts_refused: u32,
+    faults: Faults,
+}
+
+/// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
+/// [`SimAutopilot::set_storm`], [`SimAutopilot::drop_connection`]).
+#[derive(Default)]
+struct Faults {
+    /// Added to the true position in GPS_RAW_INT (north, east; m).
+    gps_offset_ne_m: (f64, f64),
+    /// GPS_RAW_INT reports no fix even at the surface.
+    gps_no_fix: bool,
+    /// Frames sent to reckon at this rate (per second), cycling through `storm`.
+    storm_per_s: f64,
+    storm: Vec<Vec<u8>>,
+    storm_sent: u64,
+    /// Close the current TCP connection (the listener stays).
+    drop_connection: bool,
 }
 
 /// A running simulated autopilot. Dropping it stops it.
@@ -151,17 +168,27 @@ impl SimAutopilot {
         cfg: SimAutopilotConfig,
         truth: impl Truth,
     ) -> std::io::Result<SimAutopilot> {
+        Self::start_at(cfg, truth, "127.0.0.1:0".parse().expect("address")).await
+    }
+
+    /// [`SimAutopilot::start`] on a given address: a new autopilot on the
+    /// port a stopped one used (the link-loss tests).
+    pub async fn start_at(
+        cfg: SimAutopilotConfig,
+        truth: impl Truth,
+        bind: SocketAddr,
+    ) -> std::io::Result<SimAutopilot> {
         let shared = Arc::new(Mutex::new(Shared::default()));
         let notify = Arc::new(Notify::new());
         let (stop, stop_rx) = watch::channel(false);
         let start = Instant::now();
         let (addr, io) = match cfg.transport {
             SimTransport::Udp => {
-                let s = tokio::net::UdpSocket::bind("127.0.0.1:0").await?;
+                let s = tokio::net::UdpSocket::bind(bind).await?;
                 (s.local_addr()?, Io::Udp(s, None))
             }
             SimTransport::Tcp => {
-                let l = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let l = tokio::net::TcpListener::bind(bind).await?;
                 (l.local_addr()?, Io::TcpListening(l))
             }
         };
@@ -226,6 +253,34 @@ impl SimAutopilot {
         lock(&self.shared).origin_attempts_refused
     }
 
+    // --- Fault hooks (tests/faults.rs) ---
+
+    /// GPS glitches: offset the reported fix by (north, east) metres, and/or
+    /// report no fix even at the surface.
+    pub fn set_gps_fault(&self, offset_ne_m: (f64, f64), no_fix: bool) {
+        let mut g = lock(&self.shared);
+        g.faults.gps_offset_ne_m = offset_ne_m;
+        g.faults.gps_no_fix = no_fix;
+    }
+
+    /// A message storm: send `frames` (complete MAVLink frames, cycled) to
+    /// reckon at `per_s` frames a second besides the normal streams; 0 stops.
+    pub fn set_storm(&self, per_s: f64, frames: Vec<Vec<u8>>) {
+        let mut g = lock(&self.shared);
+        g.faults.storm_per_s = per_s;
+        g.faults.storm = frames;
+    }
+
+    /// Storm frames sent so far.
+    pub fn storm_sent(&self) -> u64 {
+        lock(&self.shared).faults.storm_sent
+    }
+
+    /// TCP: close the current connection (reckon must reconnect).
+    pub fn drop_connection(&self) {
+        lock(&self.shared).faults.drop_connection = true;
+    }
+
     /// Wait until `pred` holds over everything received, or time out.
     pub async fn wait_for<F>(
         &self,
@@ -265,6 +320,8 @@ struct Engine {
     seq: u8,
     interval_s: HashMap<u32, f64>,
     next_due_s: HashMap<u32, f64>,
+    storm_since_s: Option<f64>,
+    storm_done: u64,
 }
 
 impl Engine {
@@ -293,6 +350,8 @@ impl Engine {
             seq: 0,
             interval_s,
             next_due_s: HashMap::new(),
+            storm_since_s: None,
+            storm_done: 0,
         }
     }
 
@@ -315,9 +374,20 @@ impl Engine {
         id: u32,
         s: &TruthState,
         origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
+        gps_fault: ((f64, f64), bool),
     ) -> Option<MavMessage> {
         let boot_ms = self.boot_ms();
         let surfaced = s.depth_m <= self.cfg.surface_depth_m;
+        let ((off_n, off_e), no_fix) = gps_fault;
+        let gps_fix = surfaced && !no_fix;
+        let (gps_lat, gps_lon) = if off_n != 0.0 || off_e != 0.0 {
+            let e = crate::geo::EllipsoidName::Wgs84.ellipsoid();
+            let p = crate::geo::GeoPoint::from_degrees(s.lat_deg, s.lon_deg);
+            let q = e.direct(p, off_e.atan2(off_n).to_degrees(), off_n.hypot(off_e));
+            (q.lat_deg(), q.lon_deg())
+        } else {
+            (s.lat_deg, s.lon_deg)
+        };
         let e7 = |d: f64| (d * 1e7).round() as i32;
         Some(match id {
             MSG_HEARTBEAT => MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
@@ -337,20 +407,20 @@ impl Engine {
             }),
             MSG_GPS_RAW_INT => MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
                 time_usec: s.unix_time_us,
-                lat: if surfaced { e7(s.lat_deg) } else { 0 },
-                lon: if surfaced { e7(s.lon_deg) } else { 0 },
+                lat: if gps_fix { e7(gps_lat) } else { 0 },
+                lon: if gps_fix { e7(gps_lon) } else { 0 },
                 alt: 0,
-                eph: if surfaced { 80 } else { u16::MAX },
+                eph: if gps_fix { 80 } else { u16::MAX },
                 epv: u16::MAX,
                 vel: 0,
                 cog: 0,
-                fix_type: if surfaced {
+                fix_type: if gps_fix {
                     apm::GpsFixType::GPS_FIX_TYPE_3D_FIX
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
                 },
-                satellites_visible: if surfaced { 12 } else { 0 },
-                h_acc: if surfaced { 800 } else { 0 },
+                satellites_visible: if gps_fix { 12 } else { 0 },
+                h_acc: if gps_fix { 800 } else { 0 },
                 ..Default::default()
             }),
             MSG_ATTITUDE => MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
@@ -396,14 +466,17 @@ impl Engine {
     /// Streams due now.
     fn due(&mut self, shared: &Mutex<Shared>) -> Vec<Vec<u8>> {
         let now_s = self.start.elapsed().as_secs_f64();
-        let origin = {
+        let (origin, gps_fault) = {
             let mut g = lock(shared);
             if g.reboot_requested {
                 g.reboot_requested = false;
                 g.origin = None;
                 self.boot_start = Instant::now();
             }
-            g.origin.clone()
+            (
+                g.origin.clone(),
+                (g.faults.gps_offset_ne_m, g.faults.gps_no_fix),
+            )
         };
         let s = self.truth.state(now_s);
         let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
@@ -417,12 +490,38 @@ impl Engine {
             let due = self.next_due_s.get(&id).copied().unwrap_or(0.0);
             if now_s >= due {
                 self.next_due_s.insert(id, now_s + iv);
-                if let Some(m) = self.message(id, &s, origin.clone()) {
+                if let Some(m) = self.message(id, &s, origin.clone(), gps_fault) {
                     out.push(self.frame(m));
                 }
             }
         }
+        out.extend(self.storm(shared, now_s));
         out
+    }
+
+    /// Storm frames due now (fault hook).
+    fn storm(&mut self, shared: &Mutex<Shared>, now_s: f64) -> Vec<Vec<u8>> {
+        let mut g = lock(shared);
+        let f = &mut g.faults;
+        if f.storm_per_s <= 0.0 || f.storm.is_empty() {
+            self.storm_since_s = None;
+            self.storm_done = 0;
+            return Vec::new();
+        }
+        let since = *self.storm_since_s.get_or_insert(now_s);
+        let due = ((now_s - since) * f.storm_per_s) as u64;
+        let n = due.saturating_sub(self.storm_done).min(10_000);
+        let out: Vec<Vec<u8>> = (0..n)
+            .map(|i| f.storm[((self.storm_done + i) % f.storm.len() as u64) as usize].clone())
+            .collect();
+        self.storm_done += n;
+        f.storm_sent += n;
+        out
+    }
+
+    /// The drop-connection fault, taken once.
+    fn take_drop(&self, shared: &Mutex<Shared>) -> bool {
+        std::mem::take(&mut lock(shared).faults.drop_connection)
     }
 
     /// Handle one frame from reckon; returns replies.
@@ -557,6 +656,7 @@ async fn run(
                 tokio::select! {
                     _ = stop.changed() => return,
                     _ = tick.tick() => {
+                        if engine.take_drop(&shared) { break; }
                         let mut failed = false;
                         for f in engine.due(&shared) {
                             failed |= wr.write_all(&f).await.is_err();

@@ -27,6 +27,7 @@ use crate::nav::{
     CalibrationState, NavConfigError, NavEvent, NavSolution, Navigator, SurfaceState,
 };
 use crate::sample::{Input, UtcSample};
+use crate::sensors::serial::PortState;
 use crate::sensors::Decoded;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -71,6 +72,8 @@ pub struct Bridge {
     last_bottom_lock: Option<bool>,
     last_warning_us: std::collections::HashMap<String, u64>,
     warned_no_ekf_origin: bool,
+    /// Last announced state of each sensor port (by name).
+    port_states: std::collections::HashMap<String, PortState>,
     pub stats: BridgeStats,
 }
 
@@ -103,6 +106,7 @@ impl Bridge {
             last_bottom_lock: None,
             last_warning_us: std::collections::HashMap::new(),
             warned_no_ekf_origin: false,
+            port_states: std::collections::HashMap::new(),
             stats: BridgeStats::default(),
         })
     }
@@ -370,6 +374,26 @@ impl Bridge {
         }
     }
 
+    /// A sensor port's health state (polled once a second): a port going
+    /// silent or disconnected, and its recovery, are announced once each.
+    pub fn on_port_state(&mut self, name: &str, state: PortState, out: &mut Vec<Action>) {
+        let prev = self.port_states.insert(name.to_string(), state);
+        let bad = |s: PortState| matches!(s, PortState::Silent | PortState::Disconnected);
+        let (sev, text) = match (prev, state) {
+            (p, s) if p == Some(s) => return,
+            (_, PortState::Silent) => (MavSeverity::MAV_SEVERITY_WARNING, "silent"),
+            (_, PortState::Disconnected) => {
+                (MavSeverity::MAV_SEVERITY_WARNING, "disconnected")
+            }
+            (Some(p), PortState::Receiving) if bad(p) => {
+                (MavSeverity::MAV_SEVERITY_INFO, "receiving again")
+            }
+            _ => return,
+        };
+        tracing::warn!(port = name, ?state, "sensor port {text}");
+        self.text(out, sev, format!("{name} {text}"));
+    }
+
     /// Use the host's UTC until the autopilot's SYSTEM_TIME arrives.
     pub fn seed_utc(&mut self, s: UtcSample) {
         if !self.utc.is_set() {
@@ -457,6 +481,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
 
     let (sensor_tx, mut sensor_rx) = mpsc::channel::<Decoded>(256);
     let mut sensors = Vec::new();
+    let mut port_names: Vec<&'static str> = vec!["DVL"];
     let c = clock.clone();
     match (&cfg.dvl, &cfg.dvl_tcp) {
         (Some(d), _) => sensors.push(crate::sensors::serial::spawn_serial(
@@ -474,6 +499,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         (None, None) => anyhow::bail!("dvl: no DVL configured"),
     }
     if let Some(h) = &cfg.heading {
+        port_names.push("heading");
         let c = clock.clone();
         sensors.push(crate::sensors::serial::spawn_serial(
             h.clone(),
@@ -506,7 +532,13 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("the MAVLink link task ended"),
             },
-            _ = status.tick() => bridge.on_status_tick(&mut actions),
+            _ = status.tick() => {
+                bridge.on_status_tick(&mut actions);
+                for (s, name) in sensors.iter().zip(&port_names) {
+                    let state = s.health.borrow().state;
+                    bridge.on_port_state(name, state, &mut actions);
+                }
+            }
         }
         for a in actions.drain(..) {
             match a {
