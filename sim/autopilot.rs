@@ -125,6 +125,9 @@ struct Faults {
     gps_offset_ne_m: (f64, f64),
     /// GPS_RAW_INT reports no fix even at the surface.
     gps_no_fix: bool,
+    /// The next this many GPS_RAW_INT are offset by `glitch_ne_m`.
+    glitch_fixes_left: u32,
+    glitch_ne_m: (f64, f64),
     /// Frames sent to reckon at this rate (per second), cycling through `storm`.
     storm_per_s: f64,
     storm: Vec<Vec<u8>>,
@@ -261,6 +264,19 @@ impl SimAutopilot {
         let mut g = lock(&self.shared);
         g.faults.gps_offset_ne_m = offset_ne_m;
         g.faults.gps_no_fix = no_fix;
+    }
+
+    /// A short GPS glitch: the next `fixes` GPS_RAW_INT are offset by
+    /// (north, east) metres, then the fix is true again.
+    pub fn gps_glitch(&self, offset_ne_m: (f64, f64), fixes: u32) {
+        let mut g = lock(&self.shared);
+        g.faults.glitch_ne_m = offset_ne_m;
+        g.faults.glitch_fixes_left = fixes;
+    }
+
+    /// GPS_RAW_INT sent with a glitch offset so far (see [`Self::gps_glitch`]).
+    pub fn glitch_fixes_left(&self) -> u32 {
+        lock(&self.shared).faults.glitch_fixes_left
     }
 
     /// A message storm: send `frames` (complete MAVLink frames, cycled) to
@@ -473,10 +489,13 @@ impl Engine {
                 g.origin = None;
                 self.boot_start = Instant::now();
             }
-            (
-                g.origin.clone(),
-                (g.faults.gps_offset_ne_m, g.faults.gps_no_fix),
-            )
+            let f = &g.faults;
+            let offset = if f.glitch_fixes_left > 0 {
+                f.glitch_ne_m
+            } else {
+                f.gps_offset_ne_m
+            };
+            (g.origin.clone(), (offset, f.gps_no_fix))
         };
         let s = self.truth.state(now_s);
         let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
@@ -492,6 +511,10 @@ impl Engine {
                 self.next_due_s.insert(id, now_s + iv);
                 if let Some(m) = self.message(id, &s, origin.clone(), gps_fault) {
                     out.push(self.frame(m));
+                    if id == MSG_GPS_RAW_INT {
+                        let mut g = lock(shared);
+                        g.faults.glitch_fixes_left = g.faults.glitch_fixes_left.saturating_sub(1);
+                    }
                 }
             }
         }

@@ -382,9 +382,7 @@ impl Bridge {
         let (sev, text) = match (prev, state) {
             (p, s) if p == Some(s) => return,
             (_, PortState::Silent) => (MavSeverity::MAV_SEVERITY_WARNING, "silent"),
-            (_, PortState::Disconnected) => {
-                (MavSeverity::MAV_SEVERITY_WARNING, "disconnected")
-            }
+            (_, PortState::Disconnected) => (MavSeverity::MAV_SEVERITY_WARNING, "disconnected"),
             (Some(p), PortState::Receiving) if bad(p) => {
                 (MavSeverity::MAV_SEVERITY_INFO, "receiving again")
             }
