@@ -776,9 +776,11 @@ async fn f03_udp_link_lost_and_restored() {
         g.fix_type == 3
     })
     .await;
-    h.wait("HEARTBEAT on the new endpoint", 10.0, |rx| {
-        rx.iter().any(|r| r.msg_id() == 0)
-    })
+    h.wait(
+        "HEARTBEAT and stream requests on the new endpoint",
+        15.0,
+        |rx| rx.iter().any(|r| r.msg_id() == 0) && rx.iter().any(|r| r.msg_id() == COMMAND_LONG),
+    )
     .await;
     assert!(h.records() > rec0);
     h.finish().await;
@@ -826,6 +828,13 @@ async fn f04_autopilot_reboot() {
     );
     let rec0 = h.records();
     let t_reboot = h.now_s();
+    let quiet = h
+        .sim()
+        .received()
+        .iter()
+        .filter(|r| r.time_s > DIVE_AT_S + 1.0 && r.msg_id() == COMMAND_LONG)
+        .count();
+    assert_eq!(quiet, 0, "streams re-requested without a reboot");
     h.sim().reboot();
     // Streams requested again and the origin sent again, once.
     let rx = h

@@ -375,20 +375,31 @@ impl Bridge {
     }
 
     /// A sensor port's health state (polled once a second): a port going
-    /// silent or disconnected, and its recovery, are announced once each.
+    /// silent or disconnected, and its recovery, are announced once each
+    /// (the reopen attempts in between, `Opening`/`Open`, are not).
     pub fn on_port_state(&mut self, name: &str, state: PortState, out: &mut Vec<Action>) {
-        let prev = self.port_states.insert(name.to_string(), state);
-        let bad = |s: PortState| matches!(s, PortState::Silent | PortState::Disconnected);
-        let (sev, text) = match (prev, state) {
-            (p, s) if p == Some(s) => return,
-            (_, PortState::Silent) => (MavSeverity::MAV_SEVERITY_WARNING, "silent"),
-            (_, PortState::Disconnected) => (MavSeverity::MAV_SEVERITY_WARNING, "disconnected"),
-            (Some(p), PortState::Receiving) if bad(p) => {
+        let last = self.port_states.get(name).copied();
+        let (sev, text) = match state {
+            PortState::Silent | PortState::Disconnected if last == Some(state) => return,
+            PortState::Silent => (MavSeverity::MAV_SEVERITY_WARNING, "silent"),
+            PortState::Disconnected => (MavSeverity::MAV_SEVERITY_WARNING, "disconnected"),
+            PortState::Receiving
+                if matches!(last, Some(PortState::Silent | PortState::Disconnected)) =>
+            {
                 (MavSeverity::MAV_SEVERITY_INFO, "receiving again")
             }
-            _ => return,
+            PortState::Receiving => {
+                self.port_states.insert(name.to_string(), state);
+                return;
+            }
+            PortState::Opening | PortState::Open => return,
         };
-        tracing::warn!(port = name, ?state, "sensor port {text}");
+        self.port_states.insert(name.to_string(), state);
+        if state == PortState::Receiving {
+            tracing::info!(port = name, "sensor port {text}");
+        } else {
+            tracing::warn!(port = name, ?state, "sensor port {text}");
+        }
         self.text(out, sev, format!("{name} {text}"));
     }
 
@@ -600,6 +611,46 @@ protocol = "nmea"
 [outputs.gps_input]
 enabled = true
 "#;
+
+    #[test]
+    fn sensor_ports_going_silent_and_back_are_announced_once() {
+        let cfg = Config::from_toml(CFG, "t").unwrap();
+        let mut b = Bridge::new(&cfg, None).unwrap();
+        let mut out = Vec::new();
+        for s in [
+            PortState::Opening,
+            PortState::Open,
+            PortState::Receiving,
+            PortState::Silent,
+            PortState::Silent,
+            PortState::Receiving,
+            PortState::Disconnected,
+            PortState::Opening,
+            PortState::Disconnected,
+            PortState::Open,
+            PortState::Receiving,
+        ] {
+            b.on_port_state("DVL", s, &mut out);
+        }
+        let texts: Vec<String> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Send(AnyMessage::Apm(
+                    crate::link::dialect::apm::MavMessage::STATUSTEXT(s),
+                )) => Some(s.text.to_str().unwrap().to_string()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            texts,
+            [
+                "reckon: DVL silent",
+                "reckon: DVL receiving again",
+                "reckon: DVL disconnected",
+                "reckon: DVL receiving again"
+            ]
+        );
+    }
 
     #[test]
     fn repeated_warnings_are_rate_limited_on_the_gcs() {
