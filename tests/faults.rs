@@ -54,7 +54,7 @@ struct Ctl {
     bottom_lock: bool,
     /// Added to the heading written in $HEHDT (deg).
     hdg_offset_deg: f64,
-    /// Random bytes at line rate (115200 baud) on the DVL port.
+    /// Random bytes at line rate (115200 baud) on both sensor ports.
     garbage: bool,
     /// Surfaced after the first dive (a resurfacing).
     resurfaced: bool,
@@ -161,8 +161,8 @@ impl Rng {
 type Slot = Arc<Mutex<Option<Dev>>>;
 
 /// Writes heading (10 Hz) and DVL (5 Hz) sentences paced by the truth clock,
-/// as the controls say; with `garbage`, 1152 random bytes every 0.1 s on the
-/// DVL port (115200 baud, 8N1) around the valid sentences.
+/// as the controls say; with `garbage`, 1152 random bytes every 0.1 s on
+/// each port (115200 baud, 8N1) around the valid sentences.
 fn spawn_sensors(
     t0: Instant,
     ctl: Arc<Mutex<Ctl>>,
@@ -181,6 +181,13 @@ fn spawn_sensors(
             let c = ctl.lock().unwrap().clone();
             if c.hdg_on {
                 if let Some(d) = hdg.lock().unwrap().as_mut() {
+                    if c.garbage {
+                        let junk: Vec<u8> = (0..1152).map(|_| rng.next() as u8).collect();
+                        d.send(&junk);
+                        if rng.next() % 2 == 0 {
+                            d.send(b"\r\n");
+                        }
+                    }
                     d.send(hehdt(HEADING_DEG + c.hdg_offset_deg).as_bytes());
                 }
             }
@@ -1234,7 +1241,7 @@ async fn f08_utc_step() {
 // 9. Garbage at line rate on the DVL port.
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn f09_garbage_flood_on_the_dvl_port() {
+async fn f09_garbage_flood_on_the_sensor_ports() {
     let mut h = Harness::start(SimTransport::Udp, "").await;
     h.steady().await;
     let rec0 = h.records();
@@ -1253,7 +1260,10 @@ async fn f09_garbage_flood_on_the_dvl_port() {
     let good = between(&rx, t_flood + 1.0, t_flood + 8.0)
         .filter(|r| gps_input(r).is_some_and(|g| g.ignore_flags & IGNORE_VEL == 0))
         .count();
-    assert!(good >= 12, "{good} bottom-locked GPS_INPUT in 7 s of flood");
+    eprintln!(
+        "flood: {good} bottom-locked GPS_INPUT in 7 s (35 without junk); RSS {rss0} → {rss1} kB"
+    );
+    assert!(good >= 8, "{good} bottom-locked GPS_INPUT in 7 s of flood");
     assert!(
         rss1 < rss0 + 20_000,
         "memory grew from {rss0} kB to {rss1} kB under the flood"
@@ -1268,8 +1278,9 @@ async fn f09_garbage_flood_on_the_dvl_port() {
 // 10. A message storm on the MAVLink link.
 
 fn storm_frames() -> Vec<Vec<u8>> {
-    // Irrelevant messages from the autopilot, and a different system claiming
-    // a GPS fix 1 km away and a UTC in 2030 (must not be taken).
+    // Irrelevant messages from the autopilot, and a different system (an
+    // autopilot HEARTBEAT) claiming a GPS fix 1 km away and a UTC in 2030
+    // (must not be taken).
     let hdr = |sys: u32, seq: u8| mavlink::MavHeader {
         system_id: sys,
         component_id: 1,
@@ -1284,7 +1295,7 @@ fn storm_frames() -> Vec<Vec<u8>> {
         let mut blob = Vec::new();
         for j in 0..20u8 {
             let seq = i.wrapping_mul(20).wrapping_add(j);
-            let m = match j % 4 {
+            let m = match j % 5 {
                 0 => (1, MavMessage::SERVO_OUTPUT_RAW(Default::default())),
                 1 => (1, MavMessage::RAW_IMU(Default::default())),
                 2 => (
@@ -1296,6 +1307,15 @@ fn storm_frames() -> Vec<Vec<u8>> {
                         eph: 80,
                         satellites_visible: 12,
                         h_acc: 500,
+                        ..Default::default()
+                    }),
+                ),
+                3 => (
+                    7,
+                    MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+                        mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+                        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                        mavlink_version: 3,
                         ..Default::default()
                     }),
                 ),
@@ -1317,7 +1337,9 @@ fn storm_frames() -> Vec<Vec<u8>> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn f10_mavlink_message_storm() {
     let mut h = Harness::start(SimTransport::Udp, "").await;
-    h.steady().await;
+    // Surfaced with a good fix: a GPS_RAW_INT taken from system 7 would move
+    // the injected position 1 km (caught by the invariant).
+    resurfaced(&mut h).await;
     let rec0 = h.records();
     let rss0 = h.reckon.rss_kb();
     let t_before = h.now_s();
