@@ -739,11 +739,10 @@ async fn f02_dvl_silent_then_heading_silent() {
     h.set(|c| c.hdg_on = false);
     h.wait_text("heading silent", t_h, 15.0).await;
     h.wait_text("unusable without heading", t_h, 15.0).await;
-    let rx = h
-        .wait_gps_input("degraded GPS_INPUT without heading", t_h, 3, 15.0, |g| {
-            g.ignore_flags & IGNORE_VEL == IGNORE_VEL && g.fix_type <= 2
-        })
-        .await;
+    h.wait_gps_input("degraded GPS_INPUT without heading", t_h, 3, 15.0, |g| {
+        g.ignore_flags & IGNORE_VEL == IGNORE_VEL && g.fix_type <= 2
+    })
+    .await;
     let t_h_back = h.now_s();
     h.set(|c| c.hdg_on = true);
     h.wait_text("heading receiving again", t_h_back, 15.0).await;
@@ -753,7 +752,9 @@ async fn f02_dvl_silent_then_heading_silent() {
         g.ignore_flags & IGNORE_VEL == 0 && g.fix_type >= 2
     })
     .await;
-    // No velocity was sent while the heading was missing.
+    // No velocity was sent while the heading was missing (heading_max_age
+    // 0.5 s, silent after 1.5 s: from t_h + 2 s on).
+    let rx = h.sim().received();
     for r in between(&rx, t_h + 2.0, t_h_back) {
         if let Some(g) = gps_input(r) {
             assert_eq!(
