@@ -629,6 +629,9 @@ dir = "logs"
             w.join().unwrap();
         }
         assert!(status.success(), "reckon exited with {status}:\n{log}");
+        if std::env::var_os("FAULTS_PRINT_LOG").is_some() {
+            eprintln!("reckon log:\n{log}");
+        }
         let (rx, _) = self.sim().snapshot();
         let ctl = self.ctl.clone();
         let mut checked = 0;
@@ -785,9 +788,13 @@ async fn f03_udp_link_lost_and_restored() {
     })
     .await;
     h.wait(
-        "HEARTBEAT and stream requests on the new endpoint",
+        "HEARTBEAT, stream requests, origin on the new endpoint (a new boot)",
         15.0,
-        |rx| rx.iter().any(|r| r.msg_id() == 0) && rx.iter().any(|r| r.msg_id() == COMMAND_LONG),
+        |rx| {
+            rx.iter().any(|r| r.msg_id() == 0)
+                && rx.iter().any(|r| r.msg_id() == COMMAND_LONG)
+                && rx.iter().any(|r| r.msg_id() == SET_GPS_GLOBAL_ORIGIN)
+        },
     )
     .await;
     assert!(h.records() > rec0);
