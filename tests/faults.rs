@@ -275,14 +275,23 @@ impl Reckon {
     fn stop(&mut self) -> (std::process::ExitStatus, String) {
         let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
         let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-        let deadline = Instant::now() + Duration::from_secs(10);
+        // Generous: closing the recorder syncs the tlog to disk, which can
+        // take seconds on a loaded CI machine.
+        let t = Instant::now();
+        let deadline = t + Duration::from_secs(30);
         loop {
             if let Some(st) = self.child.try_wait().expect("wait") {
+                if t.elapsed() > Duration::from_secs(5) {
+                    eprintln!(
+                        "reckon took {:.1} s to exit after SIGTERM",
+                        t.elapsed().as_secs_f64()
+                    );
+                }
                 return (st, self.log_text());
             }
             assert!(
                 Instant::now() < deadline,
-                "reckon did not exit after SIGTERM:\n{}",
+                "reckon did not exit 30 s after SIGTERM:\n{}",
                 self.log_text()
             );
             std::thread::sleep(Duration::from_millis(50));
