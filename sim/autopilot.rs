@@ -116,6 +116,26 @@ struct Shared {
     origin_attempts_refused: u32,
     /// Parameters answered to PARAM_REQUEST_READ (see [`SimAutopilot::set_param`]).
     params: Vec<(String, f32)>,
+    faults: Faults,
+}
+
+/// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
+/// [`SimAutopilot::set_storm`], [`SimAutopilot::drop_connection`]).
+#[derive(Default)]
+struct Faults {
+    /// Added to the true position in GPS_RAW_INT (north, east; m).
+    gps_offset_ne_m: (f64, f64),
+    /// GPS_RAW_INT reports no fix even at the surface.
+    gps_no_fix: bool,
+    /// The next this many GPS_RAW_INT are offset by `glitch_ne_m`.
+    glitch_fixes_left: u32,
+    glitch_ne_m: (f64, f64),
+    /// Frames sent to reckon at this rate (per second), cycling through `storm`.
+    storm_per_s: f64,
+    storm: Vec<Vec<u8>>,
+    storm_sent: u64,
+    /// Close the current TCP connection (the listener stays).
+    drop_connection: bool,
 }
 
 /// A running simulated autopilot. Dropping it stops it.
@@ -153,17 +173,27 @@ impl SimAutopilot {
         cfg: SimAutopilotConfig,
         truth: impl Truth,
     ) -> std::io::Result<SimAutopilot> {
+        Self::start_at(cfg, truth, "127.0.0.1:0".parse().expect("address")).await
+    }
+
+    /// [`SimAutopilot::start`] on a given address: a new autopilot on the
+    /// port a stopped one used (the link-loss tests).
+    pub async fn start_at(
+        cfg: SimAutopilotConfig,
+        truth: impl Truth,
+        bind: SocketAddr,
+    ) -> std::io::Result<SimAutopilot> {
         let shared = Arc::new(Mutex::new(Shared::default()));
         let notify = Arc::new(Notify::new());
         let (stop, stop_rx) = watch::channel(false);
         let start = Instant::now();
         let (addr, io) = match cfg.transport {
             SimTransport::Udp => {
-                let s = tokio::net::UdpSocket::bind("127.0.0.1:0").await?;
+                let s = tokio::net::UdpSocket::bind(bind).await?;
                 (s.local_addr()?, Io::Udp(s, None))
             }
             SimTransport::Tcp => {
-                let l = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+                let l = tokio::net::TcpListener::bind(bind).await?;
                 (l.local_addr()?, Io::TcpListening(l))
             }
         };
@@ -239,6 +269,47 @@ impl SimAutopilot {
         lock(&self.shared).origin_attempts_refused
     }
 
+    // --- Fault hooks (tests/faults.rs) ---
+
+    /// GPS glitches: offset the reported fix by (north, east) metres, and/or
+    /// report no fix even at the surface.
+    pub fn set_gps_fault(&self, offset_ne_m: (f64, f64), no_fix: bool) {
+        let mut g = lock(&self.shared);
+        g.faults.gps_offset_ne_m = offset_ne_m;
+        g.faults.gps_no_fix = no_fix;
+    }
+
+    /// A short GPS glitch: the next `fixes` GPS_RAW_INT are offset by
+    /// (north, east) metres, then the fix is true again.
+    pub fn gps_glitch(&self, offset_ne_m: (f64, f64), fixes: u32) {
+        let mut g = lock(&self.shared);
+        g.faults.glitch_ne_m = offset_ne_m;
+        g.faults.glitch_fixes_left = fixes;
+    }
+
+    /// GPS_RAW_INT sent with a glitch offset so far (see [`Self::gps_glitch`]).
+    pub fn glitch_fixes_left(&self) -> u32 {
+        lock(&self.shared).faults.glitch_fixes_left
+    }
+
+    /// A message storm: send `frames` (complete MAVLink frames, cycled) to
+    /// reckon at `per_s` frames a second besides the normal streams; 0 stops.
+    pub fn set_storm(&self, per_s: f64, frames: Vec<Vec<u8>>) {
+        let mut g = lock(&self.shared);
+        g.faults.storm_per_s = per_s;
+        g.faults.storm = frames;
+    }
+
+    /// Storm frames sent so far.
+    pub fn storm_sent(&self) -> u64 {
+        lock(&self.shared).faults.storm_sent
+    }
+
+    /// TCP: close the current connection (reckon must reconnect).
+    pub fn drop_connection(&self) {
+        lock(&self.shared).faults.drop_connection = true;
+    }
+
     /// Wait until `pred` holds over everything received, or time out.
     pub async fn wait_for<F>(
         &self,
@@ -278,6 +349,8 @@ struct Engine {
     seq: u8,
     interval_s: HashMap<u32, f64>,
     next_due_s: HashMap<u32, f64>,
+    storm_since_s: Option<f64>,
+    storm_done: u64,
 }
 
 impl Engine {
@@ -306,6 +379,8 @@ impl Engine {
             seq: 0,
             interval_s,
             next_due_s: HashMap::new(),
+            storm_since_s: None,
+            storm_done: 0,
         }
     }
 
@@ -328,9 +403,20 @@ impl Engine {
         id: u32,
         s: &TruthState,
         origin: Option<apm::GPS_GLOBAL_ORIGIN_DATA>,
+        gps_fault: ((f64, f64), bool),
     ) -> Option<MavMessage> {
         let boot_ms = self.boot_ms();
         let surfaced = s.depth_m <= self.cfg.surface_depth_m;
+        let ((off_n, off_e), no_fix) = gps_fault;
+        let gps_fix = surfaced && !no_fix;
+        let (gps_lat, gps_lon) = if off_n != 0.0 || off_e != 0.0 {
+            let e = crate::geo::EllipsoidName::Wgs84.ellipsoid();
+            let p = crate::geo::GeoPoint::from_degrees(s.lat_deg, s.lon_deg);
+            let q = e.direct(p, off_e.atan2(off_n).to_degrees(), off_n.hypot(off_e));
+            (q.lat_deg(), q.lon_deg())
+        } else {
+            (s.lat_deg, s.lon_deg)
+        };
         let e7 = |d: f64| (d * 1e7).round() as i32;
         Some(match id {
             MSG_HEARTBEAT => MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
@@ -350,20 +436,20 @@ impl Engine {
             }),
             MSG_GPS_RAW_INT => MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
                 time_usec: s.unix_time_us,
-                lat: if surfaced { e7(s.lat_deg) } else { 0 },
-                lon: if surfaced { e7(s.lon_deg) } else { 0 },
+                lat: if gps_fix { e7(gps_lat) } else { 0 },
+                lon: if gps_fix { e7(gps_lon) } else { 0 },
                 alt: 0,
-                eph: if surfaced { 80 } else { u16::MAX },
+                eph: if gps_fix { 80 } else { u16::MAX },
                 epv: u16::MAX,
                 vel: 0,
                 cog: 0,
-                fix_type: if surfaced {
+                fix_type: if gps_fix {
                     apm::GpsFixType::GPS_FIX_TYPE_3D_FIX
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
                 },
-                satellites_visible: if surfaced { 12 } else { 0 },
-                h_acc: if surfaced { 800 } else { 0 },
+                satellites_visible: if gps_fix { 12 } else { 0 },
+                h_acc: if gps_fix { 800 } else { 0 },
                 ..Default::default()
             }),
             MSG_ATTITUDE => MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
@@ -409,14 +495,20 @@ impl Engine {
     /// Streams due now.
     fn due(&mut self, shared: &Mutex<Shared>) -> Vec<Vec<u8>> {
         let now_s = self.start.elapsed().as_secs_f64();
-        let origin = {
+        let (origin, gps_fault) = {
             let mut g = lock(shared);
             if g.reboot_requested {
                 g.reboot_requested = false;
                 g.origin = None;
                 self.boot_start = Instant::now();
             }
-            g.origin.clone()
+            let f = &g.faults;
+            let offset = if f.glitch_fixes_left > 0 {
+                f.glitch_ne_m
+            } else {
+                f.gps_offset_ne_m
+            };
+            (g.origin.clone(), (offset, f.gps_no_fix))
         };
         let s = self.truth.state(now_s);
         let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
@@ -430,12 +522,42 @@ impl Engine {
             let due = self.next_due_s.get(&id).copied().unwrap_or(0.0);
             if now_s >= due {
                 self.next_due_s.insert(id, now_s + iv);
-                if let Some(m) = self.message(id, &s, origin.clone()) {
+                if let Some(m) = self.message(id, &s, origin.clone(), gps_fault) {
                     out.push(self.frame(m));
+                    if id == MSG_GPS_RAW_INT {
+                        let mut g = lock(shared);
+                        g.faults.glitch_fixes_left = g.faults.glitch_fixes_left.saturating_sub(1);
+                    }
                 }
             }
         }
+        out.extend(self.storm(shared, now_s));
         out
+    }
+
+    /// Storm frames due now (fault hook).
+    fn storm(&mut self, shared: &Mutex<Shared>, now_s: f64) -> Vec<Vec<u8>> {
+        let mut g = lock(shared);
+        let f = &mut g.faults;
+        if f.storm_per_s <= 0.0 || f.storm.is_empty() {
+            self.storm_since_s = None;
+            self.storm_done = 0;
+            return Vec::new();
+        }
+        let since = *self.storm_since_s.get_or_insert(now_s);
+        let due = ((now_s - since) * f.storm_per_s) as u64;
+        let n = due.saturating_sub(self.storm_done).min(10_000);
+        let out: Vec<Vec<u8>> = (0..n)
+            .map(|i| f.storm[((self.storm_done + i) % f.storm.len() as u64) as usize].clone())
+            .collect();
+        self.storm_done += n;
+        f.storm_sent += n;
+        out
+    }
+
+    /// The drop-connection fault, taken once.
+    fn take_drop(&self, shared: &Mutex<Shared>) -> bool {
+        std::mem::take(&mut lock(shared).faults.drop_connection)
     }
 
     /// Handle one frame from reckon; returns replies.
@@ -573,6 +695,7 @@ async fn run(
                 tokio::select! {
                     _ = stop.changed() => return,
                     _ = tick.tick() => {
+                        if engine.take_drop(&shared) { break; }
                         let mut failed = false;
                         for f in engine.due(&shared) {
                             failed |= wr.write_all(&f).await.is_err();
