@@ -137,7 +137,7 @@ fn autopilot_frames(i: u64, t_s: f64, seq: &mut u8, out: &mut Vec<u8>) {
     let tr = truth(t_s);
     let boot_ms = (t_s * 1000.0) as u32;
     let mut msgs = Vec::new();
-    if i % 10 == 0 {
+    if i.is_multiple_of(10) {
         msgs.push(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
             autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
             mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
@@ -154,7 +154,7 @@ fn autopilot_frames(i: u64, t_s: f64, seq: &mut u8, out: &mut Vec<u8>) {
             time_usec: 0,
         }));
     }
-    if i % 2 == 0 {
+    if i.is_multiple_of(2) {
         let press = 1013.25 + 1025.0 * 9.80665 * tr.depth_m / 100.0;
         msgs.push(MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
             time_boot_ms: boot_ms,

@@ -565,7 +565,7 @@ async fn check_reads_parameters_and_reports_devices() {
             while child.try_wait().unwrap().is_none() && t0.elapsed() < Duration::from_secs(20) {
                 let unix = 1_767_225_600_000_000 + i * 100_000;
                 dvl.send(wrz([0.5, 0.0, 0.0], true, 5.0, unix).as_bytes());
-                if i % 5 == 0 {
+                if i.is_multiple_of(5) {
                     // A corrupted line: counted as a reject.
                     dvl.send(
                         wrz([0.5, 0.0, 0.0], true, 5.0, unix)

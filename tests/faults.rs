@@ -184,7 +184,7 @@ fn spawn_sensors(
                     if c.garbage {
                         let junk: Vec<u8> = (0..1152).map(|_| rng.next() as u8).collect();
                         d.send(&junk);
-                        if rng.next() % 2 == 0 {
+                        if rng.next().is_multiple_of(2) {
                             d.send(b"\r\n");
                         }
                     }
@@ -196,13 +196,13 @@ fn spawn_sensors(
                     let junk: Vec<u8> = (0..1152).map(|_| rng.next() as u8).collect();
                     d.send(&junk);
                 }
-                if c.garbage && rng.next() % 2 == 0 {
+                if c.garbage && rng.next().is_multiple_of(2) {
                     // End the junk's partial line half of the time, as a
                     // pause on a noisy line would; otherwise the sentence
                     // follows the junk directly.
                     d.send(b"\n");
                 }
-                if c.dvl_on && i % 2 == 0 {
+                if c.dvl_on && i.is_multiple_of(2) {
                     let v = if c.bottom_lock {
                         [SPEED_M_S, 0.0, 0.0]
                     } else {
