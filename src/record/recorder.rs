@@ -163,7 +163,11 @@ fn run(mut writer: TlogWriter, rx: mpsc::Receiver<Cmd>, dropped: Arc<AtomicU64>)
                 let _ = done.send(());
             }
             Ok(Cmd::Close(done)) => {
-                let _ = done.send(finish(writer, &mut raws, failed, raw_bytes));
+                let summary = finish(writer, &mut raws, failed, raw_bytes);
+                // Refuse (and count) every later record before answering, so
+                // that once `flush_and_close` returns nothing is accepted.
+                drop(rx);
+                let _ = done.send(summary);
                 return;
             }
             Err(RecvTimeoutError::Timeout) => {}
