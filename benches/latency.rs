@@ -7,8 +7,8 @@
 //! Besides criterion's report, prints median and p99 of per-sample timings.
 
 use criterion::{black_box, Criterion};
+use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::app::config::Config;
-use reckon::app::run::{Action, Bridge};
 use reckon::link::dialect::{apm, encode_v2, AnyMessage};
 use reckon::link::task::LinkEvent;
 use reckon::sample::{DepthSample, GpsSample, HeadingSample, Input, UtcSample};
@@ -54,7 +54,7 @@ struct Rig {
 impl Rig {
     fn new() -> Rig {
         let cfg = Config::from_toml(CONFIG, "bench").expect("config");
-        let mut bridge = Bridge::new(&cfg, None).expect("bridge");
+        let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), None).expect("bridge");
         let mut out = Vec::new();
         // The vehicle is known, UTC is known, a surface fix gives the origin, then it dives.
         bridge.on_link(

@@ -9,11 +9,13 @@
 use criterion::{Criterion, Throughput};
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;
-use reckon::record::synth::{live_run, Mission};
+#[path = "../tests/support/synth.rs"]
+mod synth;
 use reckon::record::TlogReader;
 use reckon::replay::{replay_file, ReplayOptions};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+use synth::{live_run, Mission};
 
 fn write_tlog(path: &Path) -> u64 {
     // ~1 h of mission: 9 dives.

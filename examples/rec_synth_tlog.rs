@@ -3,7 +3,9 @@
 
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;
-use reckon::record::synth::{live_run, Mission};
+#[path = "../tests/support/synth.rs"]
+mod synth;
+use synth::{live_run, Mission};
 
 fn main() -> anyhow::Result<()> {
     let mut args = std::env::args().skip(1);

@@ -12,14 +12,15 @@
 //!
 //! `cargo run --release --example soak -- [HOURS]`
 
+use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::app::config::Config;
-use reckon::app::run::{Action, Bridge};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{encode_v2, encode_v2_signed, AnyMessage};
 use reckon::link::framing::FrameBuffer;
 use reckon::link::protocol::{ProtocolEvent, Vehicle};
 use reckon::link::task::LinkEvent;
-use reckon::record::live::RunRecorder;
+use reckon::link::task::{Direction, FrameTap};
+use reckon::record::{LinkTap, Recorder, Tap, TimeBase};
 use reckon::sensors::wl::crc8;
 use reckon::sensors::{build_decoder, Decoded, DecoderOptions, Format};
 use std::time::Instant;
@@ -283,8 +284,18 @@ fn main() -> anyhow::Result<()> {
 
     // The full pipeline.
     let (rss_start, _) = rss_kb();
-    let mut rec = RunRecorder::start(&cfg.recorder, 0, None, cfg.mavlink.component_id)?;
-    let mut bridge = Bridge::new(&cfg, None).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let recorder = Recorder::spawn(cfg.recorder.clone())?;
+    let time_base = TimeBase::from_wall_clock(0);
+    let link_tap = LinkTap::new(recorder.clone(), time_base);
+    let mut tap = Tap::new(
+        recorder.clone(),
+        time_base,
+        Some(1),
+        1,
+        cfg.mavlink.component_id,
+    );
+    let mut bridge =
+        Bridge::new(&BridgeConfig::from(&cfg), None).map_err(|e| anyhow::anyhow!("{e}"))?;
     let (mut dec_dvl, mut dec_hdg) = (
         build_decoder(Format::WlSerial, &DecoderOptions::default()),
         build_decoder(Format::Nmea, &DecoderOptions::default()),
@@ -319,35 +330,43 @@ fn main() -> anyhow::Result<()> {
         dec_dvl.push_into(dvl_txt.as_bytes(), t_us, &mut items);
         dec_hdg.push_into(hdg_txt.as_bytes(), t_us, &mut items);
         for d in items.drain(..) {
-            let d = rec.sensor(d);
+            match &d {
+                Decoded::Dvl(s) => tap.dvl(s),
+                Decoded::Heading(s) => tap.heading(s),
+                _ => {}
+            }
             bridge.on_sensor(d, &mut actions);
         }
-        for (header, msg) in frames_in.push(&ap_bytes) {
+        for f in frames_in.push(&ap_bytes) {
+            link_tap.frame(t_us, Direction::Received, &f.raw);
             let ev = LinkEvent::Frame {
                 time_us: t_us,
-                header,
-                msg,
+                header: f.header,
+                msg: f.msg,
             };
-            rec.link_event(&ev);
             bridge.on_link(ev, &mut actions);
         }
         if i % 10 == 0 {
             bridge.on_status_tick(&mut actions);
         }
         for a in actions.drain(..) {
-            if let Action::Send(m) = a {
-                rec.outgoing(t_us, &m);
-                messages_out += 1;
-                out_seq = out_seq.wrapping_add(1);
-                let h = mavlink::MavHeader {
-                    system_id: 1,
-                    component_id: 191,
-                    sequence: out_seq,
-                };
-                out_bytes += encode_v2_signed(h, &m, &signing).len() as u64;
+            match a {
+                Action::Send(m) => {
+                    messages_out += 1;
+                    out_seq = out_seq.wrapping_add(1);
+                    let h = mavlink::MavHeader {
+                        system_id: 1,
+                        component_id: 191,
+                        sequence: out_seq,
+                    };
+                    let f = encode_v2_signed(h, &m, &signing);
+                    link_tap.frame(t_us, Direction::Sent, &f);
+                    out_bytes += f.len() as u64;
+                }
+                Action::Log { time_us, msg } => tap.log(time_us, &msg),
+                Action::PersistCalibration(_) => {}
             }
         }
-        rec.watch(bridge.navigator());
         // At thousands of times real time the recorder thread (bounded queue,
         // drops rather than blocks) needs the odd pause to keep up; paused
         // time is wall time, not CPU time, so the CPU figures are unaffected.
@@ -361,8 +380,9 @@ fn main() -> anyhow::Result<()> {
     let full_cpu = cpu_s() - c1;
     let main_cpu = thread_cpu_s() - t1;
     let full_wall = w1.elapsed().as_secs_f64();
-    let dropped = rec.dropped();
-    let summary = rt.block_on(rec.close())?;
+    let dropped = recorder.dropped();
+    drop((tap, link_tap));
+    let summary = rt.block_on(recorder.flush_and_close())?;
     let (_, hwm) = rss_kb();
     let s = bridge.stats;
     let disk: u64 = std::fs::read_dir(rec_dir.path())?

@@ -638,7 +638,7 @@ impl Engine {
     fn handle_chunk(
         &mut self,
         bytes: &[u8],
-        frames: Vec<(MavHeader, AnyMessage)>,
+        frames: Vec<crate::link::framing::ReceivedFrame>,
         shared: &Mutex<Shared>,
     ) -> Vec<Vec<u8>> {
         let replies: Vec<MavMessage> = {
@@ -646,7 +646,7 @@ impl Engine {
             g.raw.extend_from_slice(bytes);
             frames
                 .into_iter()
-                .flat_map(|(h, m)| self.handle(h, m, &mut g))
+                .flat_map(|f| self.handle(f.header, f.msg, &mut g))
                 .collect()
         };
         replies.into_iter().map(|m| self.frame(m)).collect()
@@ -676,7 +676,7 @@ async fn run(
                 r = sock.recv_from(&mut buf) => {
                     let Ok((n, from)) = r else { continue };
                     peer = Some(from);
-                    let frames = crate::link::dialect::decode_all(&buf[..n]);
+                    let frames = crate::link::framing::frames_in(&buf[..n], None);
                     for f in engine.handle_chunk(&buf[..n], frames, &shared) {
                         let _ = sock.send_to(&f, from).await;
                     }

@@ -902,8 +902,8 @@ async fn f04_autopilot_reboot() {
 
 mod bridge_lock_loss {
     use super::*;
+    use reckon::app::bridge::{Action, Bridge, BridgeConfig};
     use reckon::app::config::Config;
-    use reckon::app::run::{Action, Bridge};
     use reckon::sample::{DepthSample, DvlSample, GpsSample, HeadingSample, Input, UtcSample};
 
     fn gps_inputs(out: &[Action]) -> Vec<Gi> {
@@ -939,7 +939,7 @@ enabled = true
             "t",
         )
         .unwrap();
-        let mut b = Bridge::new(&cfg, None).unwrap();
+        let mut b = Bridge::new(&BridgeConfig::from(&cfg), None).unwrap();
         let e = EllipsoidName::Wgs84.ellipsoid();
         let (lost_from, lost_to, end) = (40.0, 100.0, 130.0);
         let mut out = Vec::new();

@@ -12,13 +12,15 @@ mod common;
 use common::{hehdt, require_pymavlink, wrz, PtyDevice};
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;
-use reckon::record::synth::{live_run, Mission};
+#[path = "support/synth.rs"]
+mod synth;
 use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
 use reckon::replay::{replay_file, ReplayOptions};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+use synth::{live_run, Mission};
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -99,13 +101,11 @@ fn pymavlink_reads_reckon_tlogs_with_the_dialect() {
     let mut r = TlogReader::open(&path).unwrap();
     let (t_first, dvl) = loop {
         let rec = r.next_record().unwrap().unwrap();
-        if rec.header.msg_id == reckon::record::reckon_msgs::RECKON_DVL_RAW_ID {
-            let Some(reckon::record::reckon_msgs::ReckonMsg::DvlRaw(s)) =
-                reckon::record::reckon_msgs::ReckonMsg::decode(rec.header.msg_id, rec.payload())
-            else {
-                panic!()
-            };
-            break (rec.time_unix_us, s);
+        use reckon::link::dialect::{reckon as rk, AnyMessage};
+        if let Some(AnyMessage::Reckon(rk::MavMessage::RECKON_DVL_RAW(m))) =
+            reckon::link::framing::decode(&rec.header, rec.frame)
+        {
+            break (rec.time_unix_us, reckon::sample::DvlSample::from(&m));
         }
     };
     let fd = &py["first_dvl"];

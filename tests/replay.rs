@@ -4,12 +4,14 @@
 
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::{NavConfig, NavEvent};
-use reckon::record::synth::{live_run, Mission};
+#[path = "support/synth.rs"]
+mod synth;
 use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
 use reckon::replay::{replay_file, EventHook, ReplayOptions};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use synth::{live_run, Mission};
 
 fn record_mission(dir: &Path, mission: &Mission) -> (Vec<NavEvent>, PathBuf) {
     let cfg = RecorderConfig {
@@ -298,24 +300,21 @@ fn crash_child() {
     let mut n: u64 = 0;
     loop {
         let seq = (n % 256) as u8;
-        let f = reckon::record::frame::build_v2(
-            seq,
-            1,
-            1,
-            0,
-            50,
-            &[
-                (n & 0xff) as u8,
-                (n >> 8) as u8,
-                (n >> 16) as u8,
-                0,
-                12,
-                3,
-                81,
-                4,
-                3,
-            ],
-        );
+        use reckon::link::dialect::{apm, encode_v2, AnyMessage};
+        let hb = apm::HEARTBEAT_DATA {
+            custom_mode: (n & 0xFF_FFFF) as u32,
+            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: apm::MavModeFlag::from_bits_truncate(81),
+            system_status: apm::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        };
+        let header = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        let f = encode_v2(header, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(hb)));
         if handle.record(1_797_113_734_000_000 + n, &f) {
             n += 1;
         } else {

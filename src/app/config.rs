@@ -98,26 +98,59 @@ fn key_at(text: &str, offset: usize) -> String {
     }
 }
 
+/// Parse TOML text into `T`, naming the dotted key and line of any error.
+fn parse_toml<T: serde::de::DeserializeOwned>(text: &str, file: &str) -> Result<T, ConfigError> {
+    toml::from_str::<T>(text).map_err(|e| {
+        let key = e
+            .span()
+            .map_or_else(|| "(top level)".to_string(), |s| key_at(text, s.start));
+        let line = e
+            .span()
+            .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
+        let reason = match line {
+            Some(l) => format!("{} (line {l})", e.message()),
+            None => e.message().to_string(),
+        };
+        ConfigError::Invalid {
+            file: file.to_string(),
+            key,
+            reason,
+        }
+    })
+}
+
+/// The tables of a configuration file that the bridge uses, for a replay:
+/// `[nav]`, `[mavlink]`, `[outputs]`, each optional (defaults), each as
+/// strict as for `reckon run`; other tables are not the replay's business.
+#[derive(Debug, Deserialize)]
+struct BridgeTables {
+    #[serde(default)]
+    mavlink: MavlinkConfig,
+    #[serde(default)]
+    nav: NavConfig,
+    #[serde(default)]
+    outputs: OutputsConfig,
+}
+
+/// Read the bridge's tables of a configuration file (see [`BridgeTables`]).
+pub fn load_bridge_config(path: &Path) -> Result<crate::app::bridge::BridgeConfig, ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    let t: BridgeTables = parse_toml(&text, &file)?;
+    Ok(crate::app::bridge::BridgeConfig {
+        nav: t.nav,
+        mavlink: t.mavlink,
+        outputs: t.outputs,
+    })
+}
+
 impl Config {
     /// Parse TOML text (`file` is only used in messages).
     pub fn from_toml(text: &str, file: &str) -> Result<Config, ConfigError> {
-        toml::from_str::<Config>(text).map_err(|e| {
-            let key = e
-                .span()
-                .map_or_else(|| "(top level)".to_string(), |s| key_at(text, s.start));
-            let line = e
-                .span()
-                .map(|s| text[..s.start.min(text.len())].lines().count().max(1));
-            let reason = match line {
-                Some(l) => format!("{} (line {l})", e.message()),
-                None => e.message().to_string(),
-            };
-            ConfigError::Invalid {
-                file: file.to_string(),
-                key,
-                reason,
-            }
-        })
+        parse_toml(text, file)
     }
 
     /// Read, parse and validate a configuration file. Relative paths in it

@@ -1,5 +1,7 @@
-//! The live application: configuration, persisted state, the run loop.
+//! The live application: configuration, the pure [`bridge::Bridge`]
+//! (inputs → navigator → outputs), persisted state, the run loop.
 
+pub mod bridge;
 pub mod config;
 pub mod run;
 pub mod state;

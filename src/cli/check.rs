@@ -14,7 +14,7 @@ use crate::link::config::{OdometryFlavour, OutputsConfig};
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::AnyMessage;
 use crate::link::protocol::{ProtocolConfig, ProtocolEvent, Vehicle};
-use crate::link::task::{spawn_link, Clock, LinkEvent, LinkTaskConfig};
+use crate::link::task::{link_task, Clock, LinkEvent, LinkTaskConfig};
 use crate::sensors::serial::{SensorHandle, SerialConfig};
 use crate::sensors::{Decoded, Format};
 use std::path::PathBuf;
@@ -98,7 +98,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                 return None;
             }
             let (_stop_tx, stop) = tokio::sync::watch::channel(false);
-            let link = spawn_link(
+            let (link, link_future) = link_task(
                 LinkTaskConfig {
                     url,
                     protocol: ProtocolConfig {
@@ -109,11 +109,16 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                     },
                     reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
                     signing: signing.clone(),
+                    tap: None,
                 },
                 clock.clone(),
                 stop,
             );
-            Some(probe_autopilot(link, &cfg.outputs, Duration::from_secs_f64(args.probe_s)).await)
+            let link_join = tokio::spawn(link_future);
+            let window = Duration::from_secs_f64(args.probe_s);
+            let report = probe_autopilot(link, &cfg.outputs, window).await;
+            link_join.abort();
+            Some(report)
         };
         tokio::join!(devices, autopilot)
     });

@@ -140,9 +140,12 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         let mut bytes = Vec::new();
         for (i, (t, m)) in out_msgs.into_inner().iter().enumerate() {
             bytes.extend_from_slice(&tm.unix_us(*t).to_be_bytes());
-            bytes.extend(crate::record::frame::build_v2_message(
-                i as u8, sys, comp, m,
-            ));
+            let header = mavlink::MavHeader {
+                system_id: sys as u32,
+                component_id: comp,
+                sequence: i as u8,
+            };
+            bytes.extend(crate::link::dialect::encode_v2(header, m));
         }
         std::fs::write(p, bytes).with_context(|| format!("cannot write {}", p.display()))?;
     }

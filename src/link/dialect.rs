@@ -4,6 +4,8 @@
 //! `build.rs` generates [`reckon`] from a copy of the XML without its
 //! `<include>`; the ardupilotmega part comes from the `mavlink` crate.
 
+use crate::nav::{CalibrationState, NavSolution, SurfaceState};
+use crate::sample::{DvlSample, HeadingSample};
 use mavlink::{MavlinkVersion, Message};
 use mavlink_core::error::ParserError;
 
@@ -109,6 +111,142 @@ impl Message for AnyMessage {
     }
 }
 
+// ---------------------------------------------------------------------------
+// reckon's own messages ↔ the navigator's types. The generated bindings are
+// the only codec; these conversions are the only place a sample, a
+// calibration or a solution becomes one of reckon's messages and back.
+// ---------------------------------------------------------------------------
+
+fn opt_f32(v: Option<f64>) -> f32 {
+    v.map_or(f32::NAN, |x| x as f32)
+}
+
+fn from_f32(v: f32) -> Option<f64> {
+    (!v.is_nan()).then_some(v as f64)
+}
+
+impl From<SurfaceState> for reckon::ReckonSurfaceState {
+    fn from(s: SurfaceState) -> Self {
+        use reckon::ReckonSurfaceState::*;
+        match s {
+            SurfaceState::Unknown => RECKON_SURFACE_STATE_UNKNOWN,
+            SurfaceState::Submerged => RECKON_SURFACE_STATE_SUBMERGED,
+            SurfaceState::Surfaced => RECKON_SURFACE_STATE_SURFACED,
+            SurfaceState::SurfacedGoodFix => RECKON_SURFACE_STATE_SURFACED_GOOD_FIX,
+        }
+    }
+}
+
+impl From<reckon::ReckonSurfaceState> for SurfaceState {
+    fn from(s: reckon::ReckonSurfaceState) -> Self {
+        use reckon::ReckonSurfaceState::*;
+        match s {
+            RECKON_SURFACE_STATE_UNKNOWN => SurfaceState::Unknown,
+            RECKON_SURFACE_STATE_SUBMERGED => SurfaceState::Submerged,
+            RECKON_SURFACE_STATE_SURFACED => SurfaceState::Surfaced,
+            RECKON_SURFACE_STATE_SURFACED_GOOD_FIX => SurfaceState::SurfacedGoodFix,
+        }
+    }
+}
+
+/// `RECKON_DVL_RAW`: velocities, figure of merit and altitude as `float`
+/// (NaN = not given). The covariance and the device's own time are not carried.
+impl From<&DvlSample> for reckon::RECKON_DVL_RAW_DATA {
+    fn from(s: &DvlSample) -> Self {
+        let v = s.velocity_frd_m_s;
+        reckon::RECKON_DVL_RAW_DATA {
+            time_usec: s.time_us,
+            vx: v[0] as f32,
+            vy: v[1] as f32,
+            vz: v[2] as f32,
+            fom: opt_f32(s.fom_m_s),
+            altitude: opt_f32(s.altitude_m),
+            valid: s.valid as u8,
+        }
+    }
+}
+
+impl From<&reckon::RECKON_DVL_RAW_DATA> for DvlSample {
+    fn from(m: &reckon::RECKON_DVL_RAW_DATA) -> Self {
+        DvlSample {
+            time_us: m.time_usec,
+            velocity_frd_m_s: [m.vx as f64, m.vy as f64, m.vz as f64],
+            valid: m.valid != 0,
+            fom_m_s: from_f32(m.fom),
+            covariance_frd: None,
+            altitude_m: from_f32(m.altitude),
+            device_time_of_validity_us: None,
+        }
+    }
+}
+
+/// `RECKON_HEADING_RAW`: heading, roll and pitch as `float` (NaN = not given).
+impl From<&HeadingSample> for reckon::RECKON_HEADING_RAW_DATA {
+    fn from(s: &HeadingSample) -> Self {
+        reckon::RECKON_HEADING_RAW_DATA {
+            time_usec: s.time_us,
+            heading: s.heading_deg as f32,
+            roll: opt_f32(s.roll_deg),
+            pitch: opt_f32(s.pitch_deg),
+            valid: s.valid as u8,
+        }
+    }
+}
+
+impl From<&reckon::RECKON_HEADING_RAW_DATA> for HeadingSample {
+    fn from(m: &reckon::RECKON_HEADING_RAW_DATA) -> Self {
+        HeadingSample {
+            time_us: m.time_usec,
+            heading_deg: m.heading as f64,
+            roll_deg: from_f32(m.roll),
+            pitch_deg: from_f32(m.pitch),
+            valid: m.valid != 0,
+        }
+    }
+}
+
+/// `RECKON_NAV_STATUS` describing a solution.
+impl From<&NavSolution> for reckon::RECKON_NAV_STATUS_DATA {
+    fn from(s: &NavSolution) -> Self {
+        reckon::RECKON_NAV_STATUS_DATA {
+            time_usec: s.time_us,
+            horizontal_sigma: s.horizontal_sigma_m as f32,
+            distance: s.distance_since_reset_m as f32,
+            surface_state: s.surface_state.into(),
+            bottom_lock: s.bottom_lock as u8,
+            reset_counter: s.reset_counter,
+        }
+    }
+}
+
+/// `RECKON_CALIBRATION` for a calibration estimate at `time_us`.
+pub fn calibration_data(
+    time_us: u64,
+    c: &CalibrationState,
+    adopted: bool,
+) -> reckon::RECKON_CALIBRATION_DATA {
+    reckon::RECKON_CALIBRATION_DATA {
+        time_usec: time_us,
+        k: c.k as f32,
+        beta: c.beta_deg as f32,
+        k_sigma: c.k_sigma as f32,
+        beta_sigma: c.beta_sigma_deg as f32,
+        baselines: c.baselines,
+        adopted: adopted as u8,
+    }
+}
+
+/// The DVL sample exactly as its `RECKON_DVL_RAW` carries it (f32 values,
+/// no covariance): what the navigator is fed, live and in replay alike.
+pub fn dvl_as_carried(s: &DvlSample) -> DvlSample {
+    DvlSample::from(&reckon::RECKON_DVL_RAW_DATA::from(s))
+}
+
+/// The heading sample exactly as its `RECKON_HEADING_RAW` carries it.
+pub fn heading_as_carried(s: &HeadingSample) -> HeadingSample {
+    HeadingSample::from(&reckon::RECKON_HEADING_RAW_DATA::from(s))
+}
+
 /// Serialise one message as a MAVLink 2 frame.
 pub fn encode_v2(header: mavlink::MavHeader, msg: &AnyMessage) -> Vec<u8> {
     let mut raw = mavlink::MAVLinkV2MessageRaw::new();
@@ -141,16 +279,10 @@ pub fn decode_all_signed(
     bytes: &[u8],
     signing: Option<&mavlink::SigningData>,
 ) -> Vec<(mavlink::MavHeader, AnyMessage)> {
-    let mut reader = mavlink::MavlinkReader::new(bytes);
-    let mut out = Vec::new();
-    loop {
-        match reader.read_any_message_signed::<AnyMessage>(signing) {
-            Ok(m) => out.push(m),
-            Err(mavlink::error::MessageReadError::Parse(_)) => continue,
-            Err(mavlink::error::MessageReadError::Io(_)) => break,
-        }
-    }
-    out
+    crate::link::framing::frames_in(bytes, signing)
+        .into_iter()
+        .map(|f| (f.header, f.msg))
+        .collect()
 }
 
 #[cfg(test)]

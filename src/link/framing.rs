@@ -1,15 +1,204 @@
-//! Sans-IO MAVLink framing for byte streams (TCP, serial): bytes in, typed
-//! frames out. Split frames wait for their rest; junk and CRC failures are
-//! skipped one byte at a time so an embedded start marker is not lost.
+//! The one sans-IO MAVLink framer, used by the link (streams and
+//! datagrams), the tlog reader and the tests alike: locate a frame's
+//! fields ([`parse_header`]), check its CRC and decode it ([`check`],
+//! [`decode`]), and split a byte stream into frames ([`FrameBuffer`]).
+//!
+//! The CRC and signature checks are mavlink-core's own
+//! ([`mavlink::MAVLinkV1MessageRaw`], [`mavlink::MAVLinkV2MessageRaw`],
+//! [`mavlink::SigningData::verify_signature`]). mavlink-core's readers are
+//! not used for the frame boundaries because they pull from a `Read` and
+//! give no way to keep a partial frame between two reads without losing
+//! it, nor to learn a frame's length and header before its id is known
+//! (the tlog reader must step over records of messages this build does not
+//! know, and resynchronise one byte at a time inside a damaged file).
 
-use crate::link::dialect::{decode_all_signed, AnyMessage};
-use mavlink::MavHeader;
+use crate::link::dialect::AnyMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
 
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
+/// MAVLink 1 start-of-frame marker.
+pub const STX_V1: u8 = 0xFE;
+/// MAVLink 2 start-of-frame marker.
+pub const STX_V2: u8 = 0xFD;
+/// Largest MAVLink 2 frame (header, payload, CRC, signature).
+pub const MAX_FRAME_LEN: usize = 1 + 9 + 255 + 2 + 13;
+/// MAVLink 2 incompatibility flag: the frame carries a 13-byte signature.
+const IFLAG_SIGNED: u8 = 0x01;
 /// Never hold more than this many undecoded bytes.
 const MAX_BUFFER: usize = 64 * 1024;
 
+/// Header fields of one framed MAVLink message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameHeader {
+    /// 1 or 2.
+    pub version: u8,
+    pub seq: u8,
+    pub sys_id: u8,
+    pub comp_id: u8,
+    pub msg_id: u32,
+    /// Offset of the payload inside the frame.
+    pub payload_offset: usize,
+    pub payload_len: usize,
+    /// Whole frame length including CRC and signature.
+    pub frame_len: usize,
+    /// MAVLink 2 frame with a signature.
+    pub signed: bool,
+}
+
+/// Why a candidate is not a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameProblem {
+    /// Not enough bytes yet; the number is how many the frame needs in total.
+    Incomplete(usize),
+    /// First byte is not a MAVLink marker.
+    NoMarker,
+    /// MAVLink 2 incompatibility flags this reader does not understand.
+    UnsupportedFlags,
+}
+
+/// The outcome of a frame's checksum test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Crc {
+    Valid,
+    Invalid,
+    /// A message id this build does not know: the CRC cannot be checked.
+    UnknownId,
+}
+
+/// Parse the header of the frame starting at `bytes[0]`.
+pub fn parse_header(bytes: &[u8]) -> Result<FrameHeader, FrameProblem> {
+    let Some(&stx) = bytes.first() else {
+        return Err(FrameProblem::Incomplete(1));
+    };
+    match stx {
+        STX_V1 => {
+            if bytes.len() < 6 {
+                return Err(FrameProblem::Incomplete(6));
+            }
+            let payload_len = bytes[1] as usize;
+            Ok(FrameHeader {
+                version: 1,
+                seq: bytes[2],
+                sys_id: bytes[3],
+                comp_id: bytes[4],
+                msg_id: bytes[5] as u32,
+                payload_offset: 6,
+                payload_len,
+                frame_len: 6 + payload_len + 2,
+                signed: false,
+            })
+        }
+        STX_V2 => {
+            if bytes.len() < 10 {
+                return Err(FrameProblem::Incomplete(10));
+            }
+            let incompat = bytes[2];
+            if incompat & !IFLAG_SIGNED != 0 {
+                return Err(FrameProblem::UnsupportedFlags);
+            }
+            let payload_len = bytes[1] as usize;
+            let signed = incompat & IFLAG_SIGNED != 0;
+            Ok(FrameHeader {
+                version: 2,
+                seq: bytes[4],
+                sys_id: bytes[5],
+                comp_id: bytes[6],
+                msg_id: u32::from_le_bytes([bytes[7], bytes[8], bytes[9], 0]),
+                payload_offset: 10,
+                payload_len,
+                frame_len: 10 + payload_len + 2 + if signed { 13 } else { 0 },
+                signed,
+            })
+        }
+        _ => Err(FrameProblem::NoMarker),
+    }
+}
+
+impl FrameHeader {
+    /// The payload slice of `frame` (which must hold the whole frame).
+    pub fn payload<'a>(&self, frame: &'a [u8]) -> &'a [u8] {
+        let end = (self.payload_offset + self.payload_len).min(frame.len());
+        &frame[self.payload_offset.min(end)..end]
+    }
+
+    pub fn mavlink_version(&self) -> MavlinkVersion {
+        if self.version == 1 {
+            MavlinkVersion::V1
+        } else {
+            MavlinkVersion::V2
+        }
+    }
+
+    pub fn mav_header(&self) -> MavHeader {
+        MavHeader {
+            system_id: self.sys_id as u32,
+            component_id: self.comp_id,
+            sequence: self.seq,
+        }
+    }
+}
+
+/// True when this build knows the message id (ardupilotmega, common, reckon).
+pub fn is_known_id(msg_id: u32) -> bool {
+    AnyMessage::default_message_from_id(msg_id).is_some()
+}
+
+fn raw_v2(frame: &[u8]) -> mavlink::MAVLinkV2MessageRaw {
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    let n = frame.len().min(raw.as_slice().len());
+    raw.as_mut_slice()[..n].copy_from_slice(&frame[..n]);
+    raw
+}
+
+/// Check the CRC of `frame` (exactly one whole frame described by `h`) with
+/// mavlink-core's raw frame types and the dialect's `CRC_EXTRA`.
+pub fn check(h: &FrameHeader, frame: &[u8]) -> Crc {
+    if frame.len() < h.frame_len {
+        return Crc::Invalid;
+    }
+    if !is_known_id(h.msg_id) {
+        return Crc::UnknownId;
+    }
+    let ok = if h.version == 1 {
+        let mut raw = mavlink::MAVLinkV1MessageRaw::new();
+        raw.as_mut_slice()[..h.frame_len].copy_from_slice(&frame[..h.frame_len]);
+        raw.has_valid_crc::<AnyMessage>()
+    } else {
+        raw_v2(frame).has_valid_crc::<AnyMessage>()
+    };
+    if ok {
+        Crc::Valid
+    } else {
+        Crc::Invalid
+    }
+}
+
+/// Decode the message of a whole, CRC-checked frame.
+pub fn decode(h: &FrameHeader, frame: &[u8]) -> Option<AnyMessage> {
+    AnyMessage::parse(h.mavlink_version(), h.msg_id, h.payload(frame)).ok()
+}
+
+/// Whether the frame passes MAVLink 2 signature verification with
+/// `signing` (MAVLink 1 and unsigned frames per its `allow_unsigned`).
+pub fn signature_ok(h: &FrameHeader, frame: &[u8], signing: &mavlink::SigningData) -> bool {
+    if h.version == 1 {
+        // An unsigned frame: mavlink-core answers its `allow_unsigned`.
+        return signing.verify_signature(&mavlink::MAVLinkV2MessageRaw::new());
+    }
+    signing.verify_signature(&raw_v2(frame))
+}
+
+/// One frame received from a byte stream or a datagram: the decoded
+/// message and the frame exactly as it arrived (signature included).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReceivedFrame {
+    pub header: MavHeader,
+    pub msg: AnyMessage,
+    pub raw: Vec<u8>,
+}
+
+/// Splits a byte stream (TCP, serial, or one UDP datagram) into frames.
+/// Split frames wait for their rest; junk and CRC failures are skipped one
+/// byte at a time so an embedded start marker is not lost.
 #[derive(Default)]
 pub struct FrameBuffer {
     buf: Vec<u8>,
@@ -18,35 +207,6 @@ pub struct FrameBuffer {
     pub skipped_bytes: u64,
     /// CRC-valid frames dropped whole (signature verification failed, bad enum value).
     pub dropped_frames: u64,
-}
-
-fn frame_len(b: &[u8]) -> Option<usize> {
-    match *b.first()? {
-        STX_V2 => {
-            let len = *b.get(1)? as usize;
-            let incompat = *b.get(2)?;
-            let signed = if incompat & 0x01 != 0 { 13 } else { 0 };
-            Some(10 + len + 2 + signed)
-        }
-        STX_V1 => Some(6 + *b.get(1)? as usize + 2),
-        _ => None,
-    }
-}
-
-/// Whether `f` (exactly one candidate frame) carries a valid checksum.
-fn crc_ok(f: &[u8]) -> bool {
-    use mavlink::Message;
-    let (hdr_end, msgid) = match f[0] {
-        STX_V2 if f.len() >= 12 => (10, u32::from_le_bytes([f[7], f[8], f[9], 0])),
-        STX_V1 if f.len() >= 8 => (6, u32::from(f[5])),
-        _ => return false,
-    };
-    let end = hdr_end + f[1] as usize;
-    if f.len() < end + 2 {
-        return false;
-    }
-    let want = u16::from_le_bytes([f[end], f[end + 1]]);
-    mavlink::calculate_crc(&f[1..end], AnyMessage::extra_crc(msgid)) == want
 }
 
 impl FrameBuffer {
@@ -63,43 +223,106 @@ impl FrameBuffer {
     }
 
     /// Feed bytes; returns every frame they complete.
-    pub fn push(&mut self, bytes: &[u8]) -> Vec<(MavHeader, AnyMessage)> {
+    pub fn push(&mut self, bytes: &[u8]) -> Vec<ReceivedFrame> {
         self.buf.extend_from_slice(bytes);
         let mut out = Vec::new();
-        let mut start = 0;
-        while start < self.buf.len() {
-            let b = &self.buf[start..];
-            if b[0] != STX_V1 && b[0] != STX_V2 {
-                start += 1;
-                self.skipped_bytes += 1;
-                continue;
-            }
-            let Some(n) = frame_len(b) else { break };
-            if b.len() < n {
-                break;
-            }
-            // The candidate must be one CRC-valid frame starting here: a stray
-            // start marker must not swallow the real frames that follow it.
-            if crc_ok(&b[..n]) {
-                // A whole frame: decoded, or dropped whole (signature
-                // verification failed, or a field the dialect refuses).
-                let frames = decode_all_signed(&b[..n], self.signing.as_deref());
-                if frames.is_empty() {
-                    self.dropped_frames += 1;
-                }
-                out.extend(frames);
-                start += n;
-                continue;
-            }
-            start += 1;
-            self.skipped_bytes += 1;
-        }
-        self.buf.drain(..start);
+        let used = split_frames(
+            &self.buf,
+            self.signing.as_deref(),
+            &mut out,
+            &mut self.skipped_bytes,
+            &mut self.dropped_frames,
+        );
+        self.buf.drain(..used);
         if self.buf.len() > MAX_BUFFER {
             self.skipped_bytes += self.buf.len() as u64;
             self.buf.clear();
         }
         out
+    }
+}
+
+/// Every whole frame of `bytes` into `out`; returns how many bytes were
+/// consumed (the rest is the start of an incomplete frame).
+fn split_frames(
+    bytes: &[u8],
+    signing: Option<&mavlink::SigningData>,
+    out: &mut Vec<ReceivedFrame>,
+    skipped_bytes: &mut u64,
+    dropped_frames: &mut u64,
+) -> usize {
+    let mut start = 0;
+    while start < bytes.len() {
+        let b = &bytes[start..];
+        let h = match parse_header(b) {
+            Ok(h) => h,
+            Err(FrameProblem::Incomplete(_)) => break,
+            Err(_) => {
+                start += 1;
+                *skipped_bytes += 1;
+                continue;
+            }
+        };
+        if b.len() < h.frame_len {
+            break;
+        }
+        let f = &b[..h.frame_len];
+        // The candidate must be one CRC-valid frame starting here: a stray
+        // start marker must not swallow the real frames that follow it.
+        if check(&h, f) != Crc::Valid {
+            start += 1;
+            *skipped_bytes += 1;
+            continue;
+        }
+        // A whole frame: decoded, or dropped whole (signature verification
+        // failed, or a field the dialect refuses).
+        let verified = signing.is_none_or(|s| signature_ok(&h, f, s));
+        match decode(&h, f).filter(|_| verified) {
+            Some(msg) => out.push(ReceivedFrame {
+                header: h.mav_header(),
+                msg,
+                raw: f.to_vec(),
+            }),
+            None => *dropped_frames += 1,
+        }
+        start += h.frame_len;
+    }
+    start
+}
+
+/// Every complete, CRC-valid frame in `bytes` (MAVLink 1 or 2), in order,
+/// verifying MAVLink 2 signatures with `signing` when given (frames that
+/// fail are dropped; unsigned ones per its `allow_unsigned`). Junk and
+/// frames of unknown ids are skipped; an incomplete last frame is ignored.
+pub fn frames_in(bytes: &[u8], signing: Option<&mavlink::SigningData>) -> Vec<ReceivedFrame> {
+    let mut out = Vec::new();
+    let (mut skipped, mut dropped) = (0, 0);
+    split_frames(bytes, signing, &mut out, &mut skipped, &mut dropped);
+    out
+}
+
+/// Frames for the unit tests of the modules that read and write frames.
+#[cfg(test)]
+pub mod test_support {
+    use super::*;
+    use crate::link::dialect::{apm, encode_v2};
+
+    /// An ArduSub HEARTBEAT from system 1, component 1 (21 bytes).
+    pub fn heartbeat(seq: u8) -> Vec<u8> {
+        let hb = apm::HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: apm::MavModeFlag::from_bits_truncate(81),
+            system_status: apm::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        };
+        let h = MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        };
+        encode_v2(h, &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(hb)))
     }
 }
 
@@ -135,7 +358,7 @@ mod tests {
         all.extend(frame(4));
         let mut got = Vec::new();
         for chunk in all.chunks(5) {
-            got.extend(fb.push(chunk).into_iter().map(|(h, _)| h.sequence));
+            got.extend(fb.push(chunk).into_iter().map(|f| f.header.sequence));
         }
         assert_eq!(got, vec![1, 2, 4]);
         assert!(fb.skipped_bytes > 0);
@@ -168,7 +391,7 @@ mod tests {
         let got: Vec<u8> = fb
             .push(&bytes)
             .into_iter()
-            .map(|(h, _)| h.sequence)
+            .map(|f| f.header.sequence)
             .collect();
         assert_eq!(got, vec![1, 3]);
         assert_eq!(fb.dropped_frames, 2);
@@ -183,5 +406,52 @@ mod tests {
             n += fb.push(std::slice::from_ref(b)).len();
         }
         assert_eq!(n, 1);
+    }
+
+    #[test]
+    fn headers_of_both_versions_and_bad_candidates() {
+        let f = frame(7);
+        let h = parse_header(&f).unwrap();
+        assert_eq!(
+            (h.version, h.seq, h.sys_id, h.comp_id, h.msg_id),
+            (2, 7, 1, 1, 2)
+        );
+        assert_eq!(h.frame_len, f.len());
+        assert_eq!(check(&h, &f), Crc::Valid);
+        let mut bad = f.clone();
+        bad[10] ^= 1;
+        assert_eq!(check(&h, &bad), Crc::Invalid);
+        assert_eq!(parse_header(&f[..5]), Err(FrameProblem::Incomplete(10)));
+        assert_eq!(parse_header(&[0x00, 1]), Err(FrameProblem::NoMarker));
+        let mut flags = f.clone();
+        flags[2] = 0x04;
+        assert_eq!(parse_header(&flags), Err(FrameProblem::UnsupportedFlags));
+        // MAVLink 1, built by mavlink-core.
+        let mut v1 = mavlink::MAVLinkV1MessageRaw::new();
+        v1.serialize_message(
+            MavHeader {
+                system_id: 3,
+                component_id: 4,
+                sequence: 5,
+            },
+            &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())),
+        );
+        let v1 = v1.raw_bytes().to_vec();
+        let h1 = parse_header(&v1).unwrap();
+        assert_eq!((h1.version, h1.seq, h1.sys_id, h1.msg_id), (1, 5, 3, 0));
+        assert_eq!(check(&h1, &v1), Crc::Valid);
+        let mut fb = FrameBuffer::new();
+        let got = fb.push(&v1);
+        assert_eq!(got.len(), 1);
+        assert_eq!(got[0].raw, v1, "the frame as it arrived");
+        // An unknown id cannot be checked.
+        let mut unknown = f.clone();
+        unknown[7] = 0xFF;
+        unknown[8] = 0xFF;
+        unknown[9] = 0x0F;
+        assert_eq!(
+            check(&parse_header(&unknown).unwrap(), &unknown),
+            Crc::UnknownId
+        );
     }
 }

@@ -15,7 +15,7 @@ use crate::link::config::{GpsInputConfig, OdometryFlavour, OutputsConfig, Vision
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{reckon, AnyMessage};
 use crate::link::gps_time::gps_week_time_from_unix_us;
-use crate::nav::{CalibrationState, NavSolution, SurfaceState};
+use crate::nav::{CalibrationState, NavSolution};
 
 /// A geodetic origin (the autopilot's EKF origin).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -407,69 +407,25 @@ pub fn named_value_float(time_boot_ms: u32, name: &str, value: f64) -> AnyMessag
     }))
 }
 
-pub fn reckon_surface_state(s: SurfaceState) -> reckon::ReckonSurfaceState {
-    use reckon::ReckonSurfaceState::*;
-    match s {
-        SurfaceState::Unknown => RECKON_SURFACE_STATE_UNKNOWN,
-        SurfaceState::Submerged => RECKON_SURFACE_STATE_SUBMERGED,
-        SurfaceState::Surfaced => RECKON_SURFACE_STATE_SURFACED,
-        SurfaceState::SurfacedGoodFix => RECKON_SURFACE_STATE_SURFACED_GOOD_FIX,
-    }
-}
-
+/// `RECKON_NAV_STATUS` for a solution (the conversion lives with the dialect).
 pub fn reckon_nav_status(sol: &NavSolution) -> AnyMessage {
-    AnyMessage::Reckon(reckon::MavMessage::RECKON_NAV_STATUS(
-        reckon::RECKON_NAV_STATUS_DATA {
-            time_usec: sol.time_us,
-            horizontal_sigma: sol.horizontal_sigma_m as f32,
-            distance: sol.distance_since_reset_m as f32,
-            surface_state: reckon_surface_state(sol.surface_state),
-            bottom_lock: sol.bottom_lock as u8,
-            reset_counter: sol.reset_counter,
-        },
-    ))
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_NAV_STATUS(sol.into()))
 }
 
-/// RECKON_DVL_RAW for a raw DVL sample (for the recorder / tlog); NaN = not given.
+/// `RECKON_DVL_RAW` for a DVL sample; NaN = not given.
 pub fn reckon_dvl_raw(s: &crate::sample::DvlSample) -> AnyMessage {
-    let v = s.velocity_frd_m_s;
-    AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(
-        reckon::RECKON_DVL_RAW_DATA {
-            time_usec: s.time_us,
-            vx: v[0] as f32,
-            vy: v[1] as f32,
-            vz: v[2] as f32,
-            fom: s.fom_m_s.map_or(f32::NAN, |f| f as f32),
-            altitude: s.altitude_m.map_or(f32::NAN, |a| a as f32),
-            valid: s.valid as u8,
-        },
-    ))
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(s.into()))
 }
 
-/// RECKON_HEADING_RAW for a raw heading sample (for the recorder / tlog); NaN = not given.
+/// `RECKON_HEADING_RAW` for a heading sample; NaN = not given.
 pub fn reckon_heading_raw(s: &crate::sample::HeadingSample) -> AnyMessage {
-    AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(
-        reckon::RECKON_HEADING_RAW_DATA {
-            time_usec: s.time_us,
-            heading: s.heading_deg as f32,
-            roll: s.roll_deg.map_or(f32::NAN, |r| r as f32),
-            pitch: s.pitch_deg.map_or(f32::NAN, |p| p as f32),
-            valid: s.valid as u8,
-        },
-    ))
+    AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(s.into()))
 }
 
+/// `RECKON_CALIBRATION` for a calibration estimate.
 pub fn reckon_calibration(time_us: u64, c: &CalibrationState, adopted: bool) -> AnyMessage {
     AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(
-        reckon::RECKON_CALIBRATION_DATA {
-            time_usec: time_us,
-            k: c.k as f32,
-            beta: c.beta_deg as f32,
-            k_sigma: c.k_sigma as f32,
-            beta_sigma: c.beta_sigma_deg as f32,
-            baselines: c.baselines,
-            adopted: adopted as u8,
-        },
+        crate::link::dialect::calibration_data(time_us, c, adopted),
     ))
 }
 
@@ -615,6 +571,7 @@ impl Outputs {
 pub(crate) mod tests {
     use super::*;
     use crate::link::config::{SetOriginConfig, Toggle};
+    use crate::nav::SurfaceState;
     use mavlink::Message;
 
     pub(crate) fn solution() -> NavSolution {

@@ -6,10 +6,17 @@
 //! ```text
 //! app ──outgoing (mpsc, bounded)──▶ link task ──bytes──▶ autopilot
 //! app ◀──events (mpsc, bounded)──── link task ◀─bytes── autopilot
+//!                                        │
+//!                                        └──▶ FrameTap (recorder): every frame
+//!                                             received, as it arrived, and every
+//!                                             frame handed to the transport
 //! ```
+//!
+//! [`link_task`] returns the channels and the task's future; the caller
+//! (the application) spawns it.
 
 use crate::link::dialect::{encode_v2, AnyMessage};
-use crate::link::framing::FrameBuffer;
+use crate::link::framing::{FrameBuffer, ReceivedFrame};
 use crate::link::protocol::{LinkProtocol, ProtocolConfig, ProtocolEvent};
 use crate::link::url::LinkUrl;
 use mavlink::MavHeader;
@@ -30,6 +37,25 @@ pub struct LinkTaskConfig {
     pub reconnect_max: Duration,
     /// MAVLink 2 signing: sign everything sent, verify what is received.
     pub signing: Option<Arc<mavlink::SigningData>>,
+    /// Who is told of every frame received and sent (the flight recorder).
+    pub tap: Option<Arc<dyn FrameTap>>,
+}
+
+/// Which way a frame went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// Read from the autopilot link (every frame that decoded and, with
+    /// signing, verified), stamped with the time its samples get.
+    Received,
+    /// Handed to the transport (written to the stream, or sent to a known
+    /// UDP peer). A message dropped before that is never published.
+    Sent,
+}
+
+/// A subscriber to the frames on the link. Called on the link task: it must
+/// never block (the recorder queues without waiting and counts drops).
+pub trait FrameTap: Send + Sync {
+    fn frame(&self, time_us: u64, direction: Direction, frame: &[u8]);
 }
 
 #[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
@@ -56,7 +82,6 @@ pub enum LinkEvent {
 pub struct LinkHandle {
     pub events: mpsc::Receiver<LinkEvent>,
     pub outgoing: mpsc::Sender<AnyMessage>,
-    pub join: tokio::task::JoinHandle<()>,
 }
 
 const CHANNEL_DEPTH: usize = 256;
@@ -80,22 +105,23 @@ enum Transport {
 }
 
 impl Transport {
-    async fn send(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+    /// Send one frame; `Ok(false)` when there is nobody to send it to yet
+    /// (udpin before the first frame arrived, an ICMP-unreachable UDP peer).
+    async fn send(&mut self, bytes: &[u8]) -> std::io::Result<bool> {
         match self {
             Transport::Udp { sock, peer, .. } => {
-                if let Some(p) = peer {
-                    match sock.send_to(bytes, *p).await {
-                        Ok(_) => {}
-                        // A UDP peer that is not there yet (ICMP unreachable) is not fatal.
-                        Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => {}
-                        Err(e) => return Err(e),
-                    }
+                let Some(p) = peer else { return Ok(false) };
+                match sock.send_to(bytes, *p).await {
+                    Ok(_) => Ok(true),
+                    // A UDP peer that is not there yet (ICMP unreachable) is not fatal.
+                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => Ok(false),
+                    Err(e) => Err(e),
                 }
-                Ok(())
             }
             Transport::Stream { write, .. } => {
                 write.write_all(bytes).await?;
-                write.flush().await
+                write.flush().await?;
+                Ok(true)
             }
         }
     }
@@ -197,20 +223,24 @@ async fn connect(
     }
 }
 
-/// Start the link task.
-pub fn spawn_link(
+/// The link task: its channels, and the future to spawn.
+pub fn link_task(
     cfg: LinkTaskConfig,
     clock: Clock,
     shutdown: watch::Receiver<bool>,
-) -> LinkHandle {
+) -> (
+    LinkHandle,
+    impl std::future::Future<Output = ()> + Send + 'static,
+) {
     let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
     let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
-    let join = tokio::spawn(supervise(cfg, clock, ev_tx, out_rx, shutdown));
-    LinkHandle {
-        events: ev_rx,
-        outgoing: out_tx,
-        join,
-    }
+    (
+        LinkHandle {
+            events: ev_rx,
+            outgoing: out_tx,
+        },
+        supervise(cfg, clock, ev_tx, out_rx, shutdown),
+    )
 }
 
 async fn supervise(
@@ -241,16 +271,16 @@ async fn supervise(
                 if events.send(LinkEvent::Connected { peer }).await.is_err() {
                     return;
                 }
-                let reason = session(
-                    transport,
-                    &mut protocol,
-                    &clock,
-                    &events,
-                    &mut outgoing,
-                    &mut shutdown,
-                    &cfg.signing,
-                )
-                .await;
+                let io = SessionIo {
+                    protocol: &mut protocol,
+                    clock: &clock,
+                    events: &events,
+                    outgoing: &mut outgoing,
+                    shutdown: &mut shutdown,
+                    signing: &cfg.signing,
+                    tap: &cfg.tap,
+                };
+                let reason = session(transport, io).await;
                 match reason {
                     None => return,
                     Some(reason) => {
@@ -277,95 +307,142 @@ async fn supervise(
     }
 }
 
-/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
-async fn session(
-    mut t: Transport,
-    protocol: &mut LinkProtocol,
+/// Send one frame and publish it to the tap once it was handed to the
+/// transport. `Some(reason)` when the link must be dropped.
+async fn send_frame(
+    t: &mut Transport,
+    tap: &Option<Arc<dyn FrameTap>>,
     clock: &Clock,
-    events: &mpsc::Sender<LinkEvent>,
-    outgoing: &mut mpsc::Receiver<AnyMessage>,
-    shutdown: &mut watch::Receiver<bool>,
-    signing: &Option<Arc<mavlink::SigningData>>,
+    bytes: &[u8],
 ) -> Option<String> {
-    protocol.on_connected(clock());
+    match t.send(bytes).await {
+        Ok(true) => {
+            if let Some(tap) = tap {
+                tap.frame(clock(), Direction::Sent, bytes);
+            }
+            None
+        }
+        Ok(false) => None,
+        Err(e) if is_transient(&e) => None,
+        Err(e) => Some(format!("send: {e}")),
+    }
+}
+
+/// What one session borrows from the supervisor.
+struct SessionIo<'a> {
+    protocol: &'a mut LinkProtocol,
+    clock: &'a Clock,
+    events: &'a mpsc::Sender<LinkEvent>,
+    outgoing: &'a mut mpsc::Receiver<AnyMessage>,
+    shutdown: &'a mut watch::Receiver<bool>,
+    signing: &'a Option<Arc<mavlink::SigningData>>,
+    tap: &'a Option<Arc<dyn FrameTap>>,
+}
+
+/// Why a session step ended the session: `None` inside means shut down.
+type End = Option<String>;
+
+/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
+async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
+    io.protocol.on_connected((io.clock)());
     let mut tick = tokio::time::interval(TICK);
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut buf = vec![0u8; 4096];
     loop {
         let frames = tokio::select! {
-            _ = shutdown.changed() => return None,
+            _ = io.shutdown.changed() => return None,
             _ = tick.tick() => {
-                let now = clock();
-                let (msgs, evs) = protocol.poll(now);
+                let now = (io.clock)();
+                let (msgs, evs) = io.protocol.poll(now);
                 for event in evs {
-                    if events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                    if io.events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
                         return None;
                     }
                 }
                 for m in msgs {
-                    let bytes = encode(signing, protocol.next_header(), &m);
-                    if let Err(e) = t.send(&bytes).await {
-                        if !is_transient(&e) {
-                            return Some(format!("send: {e}"));
-                        }
+                    let bytes = encode(io.signing, io.protocol.next_header(), &m);
+                    if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
+                        return Some(reason);
                     }
                 }
                 continue;
             }
-            m = outgoing.recv() => {
+            m = io.outgoing.recv() => {
                 let m = m?;
-                let bytes = encode(signing, protocol.next_header(), &m);
+                let bytes = encode(io.signing, io.protocol.next_header(), &m);
                 tracing::trace!(msg = m_name(&m), "mavlink send");
-                if let Err(e) = t.send(&bytes).await {
-                    if !is_transient(&e) {
-                        return Some(format!("send: {e}"));
-                    }
+                if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
+                    return Some(reason);
                 }
                 continue;
             }
-            r = read(&mut t, &mut buf, signing) => match r {
+            r = read(&mut t, &mut buf, io.signing) => match r {
                 Ok(frames) => frames,
                 Err(e) if is_transient(&e) => continue,
                 Err(e) => return Some(format!("receive: {e}")),
             },
         };
-        let now = clock();
-        for (header, msg) in frames {
-            let (accepted, evs) = protocol.accept(now, &header, &msg);
-            for m in protocol.take_replies() {
-                let bytes = encode(signing, protocol.next_header(), &m);
-                if let Err(e) = t.send(&bytes).await {
-                    if !is_transient(&e) {
-                        return Some(format!("send: {e}"));
-                    }
-                }
-            }
-            for event in evs {
-                if events
-                    .send(LinkEvent::Protocol {
-                        time_us: now,
-                        event,
-                    })
-                    .await
-                    .is_err()
-                {
-                    return None;
-                }
-            }
-            if accepted
-                && events
-                    .send(LinkEvent::Frame {
-                        time_us: now,
-                        header,
-                        msg,
-                    })
-                    .await
-                    .is_err()
-            {
-                return None;
+        let now = (io.clock)();
+        for f in frames {
+            if let Some(end) = on_frame(&mut t, &mut io, now, f).await {
+                return end;
             }
         }
     }
+}
+
+/// One received frame: published to the tap as it arrived, run through the
+/// protocol (replies sent), forwarded to the application when it is the
+/// vehicle's. `Some(end)` ends the session.
+async fn on_frame(
+    t: &mut Transport,
+    io: &mut SessionIo<'_>,
+    now: u64,
+    f: ReceivedFrame,
+) -> Option<End> {
+    if let Some(tap) = io.tap {
+        tap.frame(now, Direction::Received, &f.raw);
+    }
+    let evs = link_events_for(io.protocol, now, f.header, f.msg);
+    for m in io.protocol.take_replies() {
+        let bytes = encode(io.signing, io.protocol.next_header(), &m);
+        if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
+            return Some(Some(reason));
+        }
+    }
+    for ev in evs {
+        if io.events.send(ev).await.is_err() {
+            return Some(None);
+        }
+    }
+    None
+}
+
+/// The link task's rule for one received frame, sans-IO: the protocol's
+/// events (vehicle found, lost, rebooted) first, then the frame itself if
+/// it is the vehicle's. The replay applies the same rule to recorded frames.
+pub fn link_events_for(
+    protocol: &mut LinkProtocol,
+    now: u64,
+    header: MavHeader,
+    msg: AnyMessage,
+) -> Vec<LinkEvent> {
+    let (accepted, evs) = protocol.accept(now, &header, &msg);
+    let mut out: Vec<LinkEvent> = evs
+        .into_iter()
+        .map(|event| LinkEvent::Protocol {
+            time_us: now,
+            event,
+        })
+        .collect();
+    if accepted {
+        out.push(LinkEvent::Frame {
+            time_us: now,
+            header,
+            msg,
+        });
+    }
+    out
 }
 
 fn encode(
@@ -389,7 +466,7 @@ async fn read(
     t: &mut Transport,
     buf: &mut [u8],
     signing: &Option<Arc<mavlink::SigningData>>,
-) -> std::io::Result<Vec<(MavHeader, AnyMessage)>> {
+) -> std::io::Result<Vec<ReceivedFrame>> {
     match t {
         Transport::Udp {
             sock,
@@ -400,7 +477,7 @@ async fn read(
             if !*learn_peer && Some(from) != *peer {
                 return Ok(Vec::new());
             }
-            let frames = crate::link::dialect::decode_all_signed(&buf[..n], signing.as_deref());
+            let frames = crate::link::framing::frames_in(&buf[..n], signing.as_deref());
             // udpin: the peer is whoever last sent a frame that decoded (and,
             // with signing, verified): a stray or forged datagram cannot
             // redirect the outputs.
@@ -422,6 +499,23 @@ async fn read(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    struct TestLink {
+        events: mpsc::Receiver<LinkEvent>,
+        #[allow(dead_code)] // kept open: a dropped sender ends the session
+        outgoing: mpsc::Sender<AnyMessage>,
+        join: tokio::task::JoinHandle<()>,
+    }
+
+    /// Tests spawn the link task themselves, as the application does.
+    fn spawn_for_test(cfg: LinkTaskConfig, clock: Clock, stop: watch::Receiver<bool>) -> TestLink {
+        let (h, fut) = link_task(cfg, clock, stop);
+        TestLink {
+            events: h.events,
+            outgoing: h.outgoing,
+            join: tokio::spawn(fut),
+        }
+    }
     use crate::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
 
     fn clock() -> Clock {
@@ -440,6 +534,7 @@ mod tests {
             },
             reconnect_max: Duration::from_millis(500),
             signing: None,
+            tap: None,
         }
     }
 
@@ -472,7 +567,7 @@ mod tests {
             .await
             .unwrap();
         let (stop_tx, stop) = watch::channel(false);
-        let mut link = spawn_link(cfg(LinkUrl::UdpOut(sim.addr())), clock(), stop);
+        let mut link = spawn_for_test(cfg(LinkUrl::UdpOut(sim.addr())), clock(), stop);
         let n = crate::link::protocol::STREAMS.len();
         let rx = sim
             .wait_for(Duration::from_secs(5), |rx| {
@@ -549,7 +644,7 @@ mod tests {
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
         let (_stop_tx, stop) = watch::channel(false);
-        let mut link = spawn_link(
+        let mut link = spawn_for_test(
             cfg(LinkUrl::TcpOut {
                 host: "127.0.0.1".into(),
                 port: addr.port(),
@@ -572,7 +667,7 @@ mod tests {
                     if fb
                         .push(&buf[..n])
                         .iter()
-                        .any(|(_, m)| mavlink::Message::message_id(m) == 0)
+                        .any(|f| mavlink::Message::message_id(&f.msg) == 0)
                     {
                         break;
                     }
@@ -614,7 +709,7 @@ mod tests {
         c.signing = Some(Arc::new(SigningData::from_config(SigningConfig::new(
             key, 9, true, false,
         ))));
-        let mut link = spawn_link(c, clock(), stop);
+        let mut link = spawn_for_test(c, clock(), stop);
         let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
             .await
             .unwrap()
@@ -687,7 +782,7 @@ mod tests {
         c.signing = Some(Arc::new(SigningData::from_config(SigningConfig::new(
             key, 2, true, false,
         ))));
-        let mut link = spawn_link(c, clock(), stop);
+        let mut link = spawn_for_test(c, clock(), stop);
         let port: u16 = loop {
             match tokio::time::timeout(Duration::from_secs(3), link.events.recv()).await {
                 Ok(Some(LinkEvent::Connected { peer })) => {

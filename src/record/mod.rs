@@ -4,26 +4,23 @@
 //!
 //! * [`TlogWriter`]: synchronous core (rotation, disk budget, flushing);
 //! * [`Recorder::spawn`] → [`RecorderHandle`]: a recorder thread behind a
-//!   bounded queue, `record()` never blocks;
-//! * [`NavLog`]: what the live loop calls so that a replay is exact;
-//! * [`TlogReader`]: `(time_unix_us, frame)` records, CRC-checked.
+//!   bounded queue, `record()` never blocks (drops are counted);
+//! * [`tap`]: how the link task and the application publish to it — a tap
+//!   on what was received and sent, never a stage in the data path;
+//! * [`TlogReader`]: `(time_unix_us, frame)` records, CRC-checked with the
+//!   link's one framer (`link::framing`).
 
 pub mod config;
-pub mod frame;
-pub mod live;
-pub mod navlog;
 pub mod raw_capture;
 pub mod reader;
-pub mod reckon_msgs;
 pub mod recorder;
-pub mod synth;
+pub mod tap;
 pub mod time;
 pub mod writer;
 
 pub use config::RecorderConfig;
-pub use live::RunRecorder;
-pub use navlog::{NavLog, RecordSink};
 pub use reader::{ReadStats, Record, RecordRef, TlogReader};
 pub use recorder::{Recorder, RecorderHandle, RecorderSummary};
+pub use tap::{LinkTap, RecordSink, Tap};
 pub use time::TimeBase;
 pub use writer::{TlogWriter, WriterStats};

@@ -2,8 +2,8 @@
 //! garbage skipped and counted, a truncated tail detected. Bounded memory
 //! (one fixed buffer), never panics on any input.
 
-use super::frame::{
-    known_extra_crc, parse_header, FrameHeader, FrameProblem, MAX_FRAME_LEN, STX_V1, STX_V2,
+use crate::link::framing::{
+    check, parse_header, Crc, FrameHeader, FrameProblem, MAX_FRAME_LEN, STX_V1, STX_V2,
 };
 use serde::{Deserialize, Serialize};
 use std::io::{self, Read};
@@ -219,10 +219,11 @@ impl<R: Read> TlogReader<R> {
             let rec = &self.buf[self.start..self.start + need];
             let time_unix_us = u64::from_be_bytes(rec[..8].try_into().expect("8 bytes"));
             let frame = &rec[8..];
-            let (ok, verified) = match known_extra_crc(header.msg_id) {
-                Some(extra) => (header.crc_ok(frame, extra), true),
+            let (ok, verified) = match check(&header, frame) {
+                Crc::Valid => (true, true),
+                Crc::Invalid => (false, true),
                 // Unknown message: accept only while in sync (its framing fits).
-                None => (self.in_sync, false),
+                Crc::UnknownId => (self.in_sync, false),
             };
             let plausible = self.in_sync
                 || self
@@ -280,12 +281,12 @@ impl<R: Read> Iterator for TlogReader<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::frame::build_v2;
+    use crate::link::framing::test_support::heartbeat;
 
     fn rec(t: u64, seq: u8) -> Vec<u8> {
         let mut v = t.to_be_bytes().to_vec();
         // HEARTBEAT (id 0, extra 50)
-        v.extend(build_v2(seq, 1, 1, 0, 50, &[0, 0, 0, 0, 12, 3, 81, 4, 3]));
+        v.extend(heartbeat(seq));
         v
     }
 

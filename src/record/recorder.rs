@@ -317,13 +317,13 @@ impl RecorderHandle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::frame::build_v2;
+    use crate::link::framing::test_support::heartbeat;
     use crate::record::raw_capture::read_capture;
     use crate::record::writer::list_logs;
     use crate::record::TlogReader;
 
     fn hb(seq: u8) -> Vec<u8> {
-        build_v2(seq, 1, 1, 0, 50, &[0, 0, 0, 0, 12, 3, 81, 4, 3])
+        heartbeat(seq)
     }
 
     #[tokio::test]

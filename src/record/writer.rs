@@ -82,7 +82,7 @@ impl TlogWriter {
 
     /// Append one record. A frame larger than a MAVLink frame is refused.
     pub fn write_record(&mut self, time_unix_us: u64, frame: &[u8]) -> io::Result<()> {
-        if frame.is_empty() || frame.len() > super::frame::MAX_FRAME_LEN {
+        if frame.is_empty() || frame.len() > crate::link::framing::MAX_FRAME_LEN {
             return Err(io::Error::new(
                 io::ErrorKind::InvalidInput,
                 format!("not a MAVLink frame ({} bytes)", frame.len()),
@@ -98,7 +98,7 @@ impl TlogWriter {
         let cur = self.current.as_mut().expect("file open");
         // One write_all per record into the buffer: a crash can only cut the
         // last record, which the reader detects and skips.
-        let mut rec = [0u8; 8 + super::frame::MAX_FRAME_LEN];
+        let mut rec = [0u8; 8 + crate::link::framing::MAX_FRAME_LEN];
         rec[..8].copy_from_slice(&time_unix_us.to_be_bytes());
         rec[8..8 + frame.len()].copy_from_slice(frame);
         if let Err(e) = cur.out.write_all(&rec[..len as usize]) {
@@ -262,11 +262,11 @@ pub fn enforce_budget(dir: &Path, max_total_bytes: u64, keep: Option<&Path>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::frame::build_v2;
+    use crate::link::framing::test_support::heartbeat;
     use crate::record::TlogReader;
 
     fn hb(seq: u8) -> Vec<u8> {
-        build_v2(seq, 1, 1, 0, 50, &[0, 0, 0, 0, 12, 3, 81, 4, 3])
+        heartbeat(seq)
     }
     fn cfg(dir: &Path) -> RecorderConfig {
         RecorderConfig {

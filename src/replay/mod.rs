@@ -4,23 +4,26 @@
 //! The replay reads reckon's own messages (`RECKON_DVL_RAW`,
 //! `RECKON_HEADING_RAW`: the samples exactly as the live navigator saw
 //! them) and the autopilot's frames (GPS, depth, time), maps the tlog's Unix
-//! timestamps back to reckon's host clock with a [`TimeMap`], feeds a fresh
-//! [`Navigator`] in record order and collects a [`ReplayReport`]. Recorded
-//! outputs (`RECKON_NAV_STATUS`, `RECKON_CALIBRATION`) are compared with the
+//! timestamps back to reckon's host clock with a [`TimeMap`], and drives the
+//! live run's own [`Bridge`] in record order: autopilot frames become link
+//! events by the link task's rule (`link::task::link_events_for`), samples
+//! become sensor items, and the bridge applies every rule the live run
+//! applies (the replay keeps none of its own). Recorded outputs
+//! (`RECKON_NAV_STATUS`, `RECKON_CALIBRATION`) are compared with the
 //! replayed ones: in a reckon tlog replayed with the live configuration they
 //! must all match ([`Determinism`]).
 
-pub mod autopilot;
 pub mod output;
 
-use crate::link::config::AttitudeHeading;
+use crate::app::bridge::{Action, Bridge, BridgeConfig};
+use crate::link::dialect::{self, reckon, AnyMessage};
+use crate::link::framing;
+use crate::link::protocol::{LinkProtocol, ProtocolConfig};
+use crate::link::task::{link_events_for, LinkEvent};
 use crate::nav::{CalibrationState, NavConfig, NavEvent, NavSolution, Navigator};
-use crate::record::navlog::nav_status_of;
-use crate::record::reckon_msgs::{
-    CalibrationMsg, ReckonMsg, RECKON_DVL_RAW_ID, RECKON_HEADING_RAW_ID, RECKON_NAV_STATUS_ID,
-};
 use crate::record::{ReadStats, RecordRef, TlogReader};
-use crate::sample::Input;
+use crate::sample::UtcSample;
+use crate::sensors::Decoded;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::io;
@@ -89,38 +92,32 @@ pub struct LogScan {
 pub fn scan(path: &Path) -> Result<LogScan, ReplayError> {
     let mut r = TlogReader::open(path)?;
     while let Some(rec) = r.next_record()? {
-        let id = rec.header.msg_id;
-        if id == RECKON_DVL_RAW_ID || id == RECKON_HEADING_RAW_ID {
-            if let Some(t) = sample_time(&rec) {
-                return Ok(LogScan {
-                    time_map: TimeMap {
-                        unix_offset_us: rec.time_unix_us as i64 - t as i64,
-                    },
-                    reckon: (rec.header.sys_id, rec.header.comp_id),
-                });
-            }
+        if let Some(t) = sample_time(&rec) {
+            return Ok(LogScan {
+                time_map: TimeMap {
+                    unix_offset_us: rec.time_unix_us as i64 - t as i64,
+                },
+                reckon: (rec.header.sys_id, rec.header.comp_id),
+            });
         }
     }
     Err(ReplayError::NoReckonSamples(path.to_path_buf()))
 }
 
+/// The time of a reckon sample message (`RECKON_DVL_RAW` / `RECKON_HEADING_RAW`).
 fn sample_time(rec: &RecordRef) -> Option<u64> {
-    match ReckonMsg::decode(rec.header.msg_id, rec.payload())? {
-        ReckonMsg::DvlRaw(s) => Some(s.time_us),
-        ReckonMsg::HeadingRaw(s) => Some(s.time_us),
+    if !dialect::is_reckon_id(rec.header.msg_id) {
+        return None;
+    }
+    match framing::decode(&rec.header, rec.frame)? {
+        AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(m)) => Some(m.time_usec),
+        AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(m)) => Some(m.time_usec),
         _ => None,
     }
 }
 
 /// Counts of samples fed to the navigator.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct InputCounts {
-    pub dvl: u64,
-    pub heading: u64,
-    pub gps: u64,
-    pub depth: u64,
-    pub utc: u64,
-}
+pub use crate::app::bridge::InputCounts;
 
 /// One surfacing: the DR origin reset to the GPS fix.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -239,51 +236,54 @@ pub type OutputHook<'a> = Box<dyn FnMut(u64, &crate::link::dialect::AnyMessage) 
 
 /// The replay engine: feed it records in order.
 pub struct Replayer<'a> {
-    nav: Navigator,
+    bridge: Bridge,
+    /// The link task's protocol state (vehicle tracking, reboots).
+    protocol: LinkProtocol,
+    /// Take only this sender as the autopilot (`--autopilot`).
+    fixed_autopilot: Option<(u8, u8)>,
     time_map: TimeMap,
     reckon: (u8, u8),
     /// Match reckon's frames on the component id only (its system id is the
     /// vehicle's, learned live, so it may change during a log).
     reckon_any_system: bool,
-    autopilot: autopilot::AutopilotDecoder,
-    attitude_heading: crate::link::config::AttitudeHeading,
-    last_serial_heading_us: Option<u64>,
-    outputs: Option<crate::link::outbound::Outputs>,
-    utc: crate::link::gps_time::UtcClock,
+    utc_seeded: bool,
+    actions: Vec<Action>,
     output_hook: Option<OutputHook<'a>>,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
-    recent_cal: VecDeque<CalibrationMsg>,
+    recent_cal: VecDeque<reckon::RECKON_CALIBRATION_DATA>,
     distance_before_reset_m: f64,
     last_track_us: Option<u64>,
     hook: Option<EventHook<'a>>,
 }
 
 const RECENT: usize = 512;
-/// Same as the live bridge's: a serial heading younger than this suppresses
-/// the ATTITUDE fallback.
-const SERIAL_HEADING_FRESH_US: u64 = 1_000_000;
 
 impl<'a> Replayer<'a> {
     pub fn new(opts: &ReplayOptions, scan: LogScan) -> Result<Self, ReplayError> {
-        let nav =
-            Navigator::new(opts.nav.clone()).map_err(|e| ReplayError::Config(e.to_string()))?;
+        let cfg = BridgeConfig {
+            nav: opts.nav.clone(),
+            mavlink: opts.mavlink.clone(),
+            outputs: opts.outputs.clone(),
+        };
+        let mut bridge = Bridge::new(&cfg, None).map_err(|e| ReplayError::Config(e.to_string()))?;
+        bridge.keep_events(true);
         let reckon = opts.reckon.unwrap_or(scan.reckon);
-        let autopilot =
-            autopilot::AutopilotDecoder::new(opts.mavlink.clone(), reckon, opts.autopilot);
+        let protocol = LinkProtocol::new(ProtocolConfig {
+            system_id: opts.mavlink.system_id,
+            component_id: reckon.1,
+            heartbeat_period_us: 1_000_000,
+            stream_interval_us: 200_000,
+        });
         Ok(Replayer {
-            nav,
+            bridge,
+            protocol,
+            fixed_autopilot: opts.autopilot,
             time_map: scan.time_map,
             reckon,
             reckon_any_system: opts.reckon.is_none(),
-            autopilot,
-            attitude_heading: opts.mavlink.attitude_heading,
-            last_serial_heading_us: None,
-            outputs: opts
-                .outputs
-                .any_enabled()
-                .then(|| crate::link::outbound::Outputs::new(opts.outputs.clone())),
-            utc: Default::default(),
+            utc_seeded: false,
+            actions: Vec::new(),
             output_hook: None,
             report: ReplayReport {
                 time_map: Some(scan.time_map),
@@ -299,7 +299,7 @@ impl<'a> Replayer<'a> {
         })
     }
 
-    /// Call `hook` for every message the outputs would inject.
+    /// Call `hook` for every message the bridge would send.
     pub fn on_output(&mut self, hook: OutputHook<'a>) {
         self.output_hook = Some(hook);
     }
@@ -310,93 +310,87 @@ impl<'a> Replayer<'a> {
     }
 
     pub fn navigator(&self) -> &Navigator {
-        &self.nav
+        self.bridge.navigator()
     }
 
     /// Process one record.
     pub fn push_record(&mut self, rec: &RecordRef) {
         self.report.records += 1;
         let h = rec.header;
+        let Some(msg) = framing::decode(&h, rec.frame) else {
+            self.report.other_frames += 1;
+            return;
+        };
+        let t = self.time_map.host_us(rec.time_unix_us);
+        if !self.utc_seeded {
+            // As the live bridge: host UTC until SYSTEM_TIME arrives.
+            self.utc_seeded = true;
+            self.bridge.seed_utc(UtcSample {
+                time_us: t,
+                unix_time_us: rec.time_unix_us,
+            });
+        }
+        let inputs_before = self.bridge.stats.inputs.total();
         let ours =
             h.comp_id == self.reckon.1 && (self.reckon_any_system || h.sys_id == self.reckon.0);
         if ours {
-            if let Some(m) = ReckonMsg::decode(h.msg_id, rec.payload()) {
-                match m {
-                    ReckonMsg::DvlRaw(s) => {
-                        self.check_offset(rec.time_unix_us, s.time_us);
-                        self.report.inputs.dvl += 1;
-                        self.feed(&Input::Dvl(s));
-                    }
-                    ReckonMsg::HeadingRaw(s) => {
-                        self.check_offset(rec.time_unix_us, s.time_us);
-                        // As the live bridge: the serial heading is not used
-                        // when ATTITUDE is the heading source.
-                        self.last_serial_heading_us = Some(s.time_us);
-                        if self.attitude_heading != AttitudeHeading::Always {
-                            self.report.inputs.heading += 1;
-                            self.feed(&Input::Heading(s));
-                        }
-                    }
-                    ReckonMsg::NavStatus(n) => self.compare_status(&n),
-                    ReckonMsg::Calibration(c) => self.compare_calibration(&c),
-                }
-                return;
-            }
-            // Other frames of reckon's: what it injected (not inputs).
+            self.push_ours(rec.time_unix_us, msg);
+        } else if dialect::is_reckon_id(h.msg_id) {
             self.report.other_frames += 1;
-            {
-                use mavlink::Message;
-                let name = crate::link::dialect::AnyMessage::default_message_from_id(h.msg_id)
-                    .map(|m| m.message_name().to_string())
-                    .unwrap_or_else(|| format!("UNKNOWN_{}", h.msg_id));
-                *self.report.recorded_outputs.entry(name).or_insert(0) += 1;
+        } else {
+            for ev in self.link_events(t, &h, msg) {
+                self.bridge.on_link(ev, &mut self.actions);
             }
-            return;
-        }
-        if !matches!(h.msg_id, RECKON_DVL_RAW_ID..=RECKON_NAV_STATUS_ID) {
-            let t = self.time_map.host_us(rec.time_unix_us);
-            let (mut inputs, news) = self.autopilot.decode_all(t, &h, rec.payload());
-            if let Some(o) = self.outputs.as_mut() {
-                for n in news {
-                    match n {
-                        autopilot::AutopilotNews::EkfOrigin(origin) => o.on_ekf_origin(origin),
-                        autopilot::AutopilotNews::Rebooted => o.on_reboot(),
-                    }
-                }
-            }
-            // ATTITUDE as heading, by the live bridge's rule.
-            if let Some(att) = inputs.iter().position(|i| matches!(i, Input::Heading(_))) {
-                let Input::Heading(hd) = inputs[att] else {
-                    unreachable!()
-                };
-                let use_it = match self.attitude_heading {
-                    AttitudeHeading::Off => false,
-                    AttitudeHeading::Always => true,
-                    AttitudeHeading::Fallback => self
-                        .last_serial_heading_us
-                        .is_none_or(|l| hd.time_us.saturating_sub(l) > SERIAL_HEADING_FRESH_US),
-                };
-                if use_it {
-                    self.report.inputs.heading += 1;
-                } else {
-                    inputs.remove(att);
-                }
-            }
-            if inputs.is_empty() {
+            if self.bridge.stats.inputs.total() == inputs_before {
                 self.report.other_frames += 1;
             }
-            for i in inputs {
-                match i {
-                    Input::Gps(_) => self.report.inputs.gps += 1,
-                    Input::Depth(_) => self.report.inputs.depth += 1,
-                    Input::Utc(_) => self.report.inputs.utc += 1,
-                    _ => {}
-                }
-                self.feed(&i);
-            }
-            return;
         }
-        self.report.other_frames += 1;
+        if self.bridge.stats.inputs.total() > inputs_before {
+            self.report.first_time_us.get_or_insert(t);
+            self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
+        }
+        self.digest_bridge(t);
+    }
+
+    /// The link events the live link task made of this autopilot frame.
+    fn link_events(&mut self, t: u64, h: &framing::FrameHeader, msg: AnyMessage) -> Vec<LinkEvent> {
+        match self.fixed_autopilot {
+            Some(id) if id == (h.sys_id, h.comp_id) => vec![LinkEvent::Frame {
+                time_us: t,
+                header: h.mav_header(),
+                msg,
+            }],
+            Some(_) => Vec::new(),
+            None => link_events_for(&mut self.protocol, t, h.mav_header(), msg),
+        }
+    }
+
+    /// One of reckon's own frames: a sample, a record to compare, or an output.
+    fn push_ours(&mut self, time_unix_us: u64, msg: AnyMessage) {
+        use reckon::MavMessage as R;
+        match msg {
+            AnyMessage::Reckon(R::RECKON_DVL_RAW(m)) => {
+                self.check_offset(time_unix_us, m.time_usec);
+                self.bridge
+                    .on_sensor(Decoded::Dvl((&m).into()), &mut self.actions);
+            }
+            AnyMessage::Reckon(R::RECKON_HEADING_RAW(m)) => {
+                self.check_offset(time_unix_us, m.time_usec);
+                self.bridge
+                    .on_sensor(Decoded::Heading((&m).into()), &mut self.actions);
+            }
+            AnyMessage::Reckon(R::RECKON_NAV_STATUS(n)) => self.compare_status(&n),
+            AnyMessage::Reckon(R::RECKON_CALIBRATION(c)) => self.compare_calibration(&c),
+            // Other frames of reckon's: what it injected (not inputs).
+            other => {
+                self.report.other_frames += 1;
+                *self
+                    .report
+                    .recorded_outputs
+                    .entry(crate::link::protocol::name(&other).to_string())
+                    .or_insert(0) += 1;
+            }
+        }
     }
 
     fn check_offset(&mut self, time_unix_us: u64, time_us: u64) {
@@ -408,32 +402,32 @@ impl<'a> Replayer<'a> {
         }
     }
 
-    /// Feed one sample to the navigator and digest its events.
-    pub fn feed(&mut self, input: &Input) {
-        let t = input.time_us();
-        if self.report.first_time_us.is_none() {
-            // As the live bridge: host UTC until SYSTEM_TIME arrives.
-            self.utc.update(crate::sample::UtcSample {
-                time_us: t,
-                unix_time_us: self.time_map.unix_us(t),
-            });
+    /// What the bridge did with the record: events into the report, the
+    /// messages it would send counted (and shown to the output hook).
+    fn digest_bridge(&mut self, t: u64) {
+        let events: Vec<NavEvent> = self.bridge.drain_events().collect();
+        for e in &events {
+            self.digest(e);
+            if let Some(h) = self.hook.as_mut() {
+                h(e);
+            }
         }
-        if let Input::Utc(u) = input {
-            self.utc.update(*u);
-        }
-        self.report.first_time_us.get_or_insert(t);
-        self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
-        let events = self.nav.push(input);
-        if let Some(b) = self.nav.baselines().last() {
+        if let Some(b) = self.bridge.navigator().baselines().last() {
             if self.report.baselines.last() != Some(b) {
                 self.report.baselines.push(*b);
                 self.report.baselines_formed += 1;
             }
         }
-        for e in &events {
-            self.digest(e);
-            if let Some(h) = self.hook.as_mut() {
-                h(e);
+        for a in self.actions.drain(..) {
+            if let Action::Send(m) = a {
+                *self
+                    .report
+                    .outputs
+                    .entry(crate::link::protocol::name(&m).to_string())
+                    .or_insert(0) += 1;
+                if let Some(h) = self.output_hook.as_mut() {
+                    h(t, &m);
+                }
             }
         }
     }
@@ -460,22 +454,6 @@ impl<'a> Replayer<'a> {
                     });
                 }
                 self.report.final_solution = Some(*s);
-                if let Some(o) = self.outputs.as_mut() {
-                    let ctx = crate::link::outbound::AutopilotContext {
-                        vehicle_system_id: self.autopilot.vehicle_system_id(),
-                        unix_time_us: self.utc.unix_us_at(s.time_us),
-                    };
-                    for m in o.on_solution(s, &ctx) {
-                        *self
-                            .report
-                            .outputs
-                            .entry(crate::link::protocol::name(&m).to_string())
-                            .or_insert(0) += 1;
-                        if let Some(h) = self.output_hook.as_mut() {
-                            h(s.time_us, &m);
-                        }
-                    }
-                }
             }
             NavEvent::OriginReset {
                 time_us,
@@ -509,7 +487,7 @@ impl<'a> Replayer<'a> {
                 reason,
             } => {
                 self.recent_cal
-                    .push_back(CalibrationMsg::new(*time_us, estimate, *adopted));
+                    .push_back(dialect::calibration_data(*time_us, estimate, *adopted));
                 self.report.calibration.push(CalibrationPoint {
                     time_us: *time_us,
                     k: estimate.k,
@@ -532,19 +510,19 @@ impl<'a> Replayer<'a> {
         }
     }
 
-    fn compare_status(&mut self, n: &crate::record::reckon_msgs::NavStatusMsg) {
+    fn compare_status(&mut self, n: &reckon::RECKON_NAV_STATUS_DATA) {
         let d = &mut self.report.determinism;
         d.nav_status_recorded += 1;
-        match self.recent.iter().rev().find(|s| s.time_us == n.time_us) {
+        match self.recent.iter().rev().find(|s| s.time_us == n.time_usec) {
             Some(s) => {
-                let mine = nav_status_of(s);
+                let mine = reckon::RECKON_NAV_STATUS_DATA::from(s);
                 if mine == *n {
                     d.nav_status_matched += 1;
                 } else {
                     d.nav_status_mismatched += 1;
                     self.mismatch(format!(
                         "RECKON_NAV_STATUS at {}: recorded {n:?}, replayed {mine:?}",
-                        n.time_us
+                        n.time_usec
                     ));
                 }
             }
@@ -552,13 +530,13 @@ impl<'a> Replayer<'a> {
                 d.nav_status_unmatched += 1;
                 self.mismatch(format!(
                     "RECKON_NAV_STATUS at {}: no replayed solution at that time",
-                    n.time_us
+                    n.time_usec
                 ));
             }
         }
     }
 
-    fn compare_calibration(&mut self, c: &CalibrationMsg) {
+    fn compare_calibration(&mut self, c: &reckon::RECKON_CALIBRATION_DATA) {
         self.report.determinism.calibration_recorded += 1;
         // Matched by content among the recent replayed events (the live run
         // may record one event more than once: sent and watched).
@@ -570,12 +548,12 @@ impl<'a> Replayer<'a> {
             .recent_cal
             .iter()
             .rev()
-            .find(|m| m.time_us == c.time_us)
-            .copied();
+            .find(|m| m.time_usec == c.time_usec)
+            .cloned();
         self.report.determinism.calibration_mismatched += 1;
         self.mismatch(format!(
             "RECKON_CALIBRATION at {}: recorded {c:?}, replayed {other:?}",
-            c.time_us
+            c.time_usec
         ));
     }
 
@@ -589,7 +567,8 @@ impl<'a> Replayer<'a> {
         };
         r.distance_m = self.distance_before_reset_m
             + r.final_solution.map_or(0.0, |s| s.distance_since_reset_m);
-        r.final_calibration = Some(self.nav.calibration());
+        r.final_calibration = Some(self.bridge.navigator().calibration());
+        r.inputs = self.bridge.stats.inputs;
         if let Some(s) = r.final_solution {
             if r.track.last().is_none_or(|p| p.time_us != s.time_us) {
                 r.track.push(TrackPoint {
@@ -730,42 +709,13 @@ pub fn expand_logs(paths: &[PathBuf]) -> io::Result<Vec<PathBuf>> {
 }
 
 /// Load the `[nav]` and `[mavlink]` tables of a reckon TOML configuration
-/// (other tables are ignored here); missing tables give the defaults.
+/// (`app::config::load_bridge_config`: missing tables give the defaults).
 pub fn load_config(path: &Path) -> anyhow::Result<(NavConfig, crate::link::config::MavlinkConfig)> {
-    use anyhow::Context;
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let value: toml::Table =
-        toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
-    let nav = match value.get("nav") {
-        Some(v) => v
-            .clone()
-            .try_into()
-            .with_context(|| format!("{}: invalid [nav] table", path.display()))?,
-        None => NavConfig::default(),
-    };
-    let mavlink = match value.get("mavlink") {
-        Some(v) => v
-            .clone()
-            .try_into()
-            .with_context(|| format!("{}: invalid [mavlink] table", path.display()))?,
-        None => Default::default(),
-    };
-    Ok((nav, mavlink))
+    let c = crate::app::config::load_bridge_config(path)?;
+    Ok((c.nav, c.mavlink))
 }
 
 /// The `[outputs]` table of a reckon TOML configuration (defaults if absent).
 pub fn load_outputs_config(path: &Path) -> anyhow::Result<crate::link::config::OutputsConfig> {
-    use anyhow::Context;
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let value: toml::Table =
-        toml::from_str(&text).with_context(|| format!("{}: invalid TOML", path.display()))?;
-    match value.get("outputs") {
-        Some(v) => v
-            .clone()
-            .try_into()
-            .with_context(|| format!("{}: invalid [outputs] table", path.display())),
-        None => Ok(Default::default()),
-    }
+    Ok(crate::app::config::load_bridge_config(path)?.outputs)
 }

@@ -5,16 +5,23 @@
 //! again, repeatedly. The DVL has a scale error and a misalignment so that
 //! calibration has something to find.
 //!
-//! [`live_run`] plays the role of `reckon run`: every sample passes through
-//! [`NavLog`] and the navigator is fed exactly what is recorded.
+//! [`live_run`] plays the role of `reckon run`: it drives the live run's
+//! `app::bridge::Bridge`, records through the recorder's `Tap` as the run
+//! loop does, and turns autopilot frames into link events by the link
+//! task's own rule. Test support (included with `#[path]` by the tests,
+//! benchmarks and examples that use it), not part of the library.
 
-use super::frame::build_v2_message;
-use super::navlog::{NavLog, RecordSink};
-use super::time::TimeBase;
-use crate::link::dialect::apm;
-use crate::nav::{NavConfig, NavEvent, Navigator};
-use crate::replay::autopilot::AutopilotDecoder;
-use crate::sample::{DvlSample, HeadingSample};
+#![allow(dead_code)]
+
+use reckon::app::bridge::{Action, Bridge, BridgeConfig};
+use reckon::link::dialect::{apm, encode_v2, AnyMessage};
+use reckon::link::framing::frames_in;
+use reckon::link::protocol::{LinkProtocol, ProtocolConfig};
+use reckon::link::task::link_events_for;
+use reckon::nav::{NavConfig, NavEvent};
+use reckon::record::{RecordSink, Tap, TimeBase};
+use reckon::sample::{DvlSample, HeadingSample};
+use reckon::sensors::Decoded;
 
 /// Parameters of the synthetic mission.
 #[derive(Debug, Clone)]
@@ -111,7 +118,12 @@ impl Mission {
         let mut seq_ap = 0u8;
         let mut ap = |m: &apm::MavMessage, sys: u8, comp: u8| {
             seq_ap = seq_ap.wrapping_add(1);
-            build_v2_message(seq_ap, sys, comp, m)
+            let header = mavlink::MavHeader {
+                system_id: sys as u32,
+                component_id: comp,
+                sequence: seq_ap,
+            };
+            encode_v2(header, &AnyMessage::Apm(m.clone()))
         };
         // Autopilot.
         let n_ap = (dur * self.autopilot_hz) as u64;
@@ -233,35 +245,64 @@ impl Mission {
     }
 }
 
-/// Run the mission "live": record through a [`NavLog`] into `sink`, feed
-/// the navigator what is recorded, return every event it produced.
+/// Run the mission "live" as `reckon run` would: record into `sink`
+/// through a [`Tap`], drive a [`Bridge`] (status tick once a second of
+/// mission time), return every navigator event.
 pub fn live_run<S: RecordSink>(
     mission: &Mission,
     nav: NavConfig,
-    mavlink: crate::link::config::MavlinkConfig,
+    mavlink: reckon::link::config::MavlinkConfig,
     sink: S,
 ) -> (Vec<NavEvent>, S) {
-    let mut navigator = Navigator::new(nav).expect("valid nav config");
-    let mut log = NavLog::new(sink, mission.time_base, 1, 191);
-    let mut decoder = AutopilotDecoder::new(mavlink, (1, 191), None);
+    let cfg = BridgeConfig {
+        nav,
+        mavlink: mavlink.clone(),
+        outputs: Default::default(),
+    };
+    let mut bridge = Bridge::new(&cfg, None).expect("valid nav config");
+    bridge.keep_events(true);
+    let mut tap = Tap::new(sink, mission.time_base, Some(1), 1, 191);
+    let mut protocol = LinkProtocol::new(ProtocolConfig {
+        system_id: mavlink.system_id,
+        component_id: 191,
+        heartbeat_period_us: 1_000_000,
+        stream_interval_us: 200_000,
+    });
+    let mut actions = Vec::new();
     let mut all = Vec::new();
+    let mut next_tick_us = mission.t0_us + 1_000_000;
     for (t, h) in mission.happenings() {
-        let inputs = match &h {
+        if t >= next_tick_us {
+            bridge.on_status_tick(&mut actions);
+            next_tick_us += 1_000_000;
+        }
+        match &h {
             Happening::Frame(f) => {
-                log.frame(t, f);
-                match super::frame::parse_header(f) {
-                    Ok(hd) => decoder.decode(t, &hd, hd.payload(f)),
-                    Err(_) => Vec::new(),
+                tap.frame(t, f);
+                for rf in frames_in(f, None) {
+                    for ev in link_events_for(&mut protocol, t, rf.header, rf.msg) {
+                        bridge.on_link(ev, &mut actions);
+                    }
                 }
             }
-            Happening::Dvl(s) => vec![log.dvl(s)],
-            Happening::Heading(s) => vec![log.heading(s)],
-        };
-        for i in inputs {
-            let ev = navigator.push(&i);
-            log.events(&ev);
-            all.extend(ev);
+            Happening::Dvl(s) => {
+                tap.dvl(s);
+                bridge.on_sensor(Decoded::Dvl(*s), &mut actions);
+            }
+            Happening::Heading(s) => {
+                tap.heading(s);
+                bridge.on_sensor(Decoded::Heading(*s), &mut actions);
+            }
         }
+        for a in actions.drain(..) {
+            match a {
+                // Sent at once: recorded as on the wire.
+                Action::Send(m) => tap.log(t, &m),
+                Action::Log { time_us, msg } => tap.log(time_us, &msg),
+                Action::PersistCalibration(_) => {}
+            }
+        }
+        all.extend(bridge.drain_events());
     }
-    (all, log.into_sink())
+    (all, tap.into_sink())
 }
