@@ -5,19 +5,14 @@
 
 mod common;
 
-use common::*;
+use common::{process::*, pty::*, wire::*};
 use proptest::prelude::*;
 use reckon::app::config::{Config, ConfigError};
 use reckon::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
-use std::io::Read;
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn reckon() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_reckon"))
-}
 
 /// A key with 32 distinct bytes (so its raw form is a meaningful needle).
 fn test_key() -> ([u8; 32], String) {
@@ -210,7 +205,7 @@ async fn signing_key_is_enforced_and_never_printed_or_recorded() {
     let (key, hex) = test_key();
     // Referred to by a relative path: resolved against the config file.
     write_key(dir.path(), &hex, 0o600);
-    let (mut dvl, mut hdg) = (PtyDevice::new(), PtyDevice::new());
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
     let rec = dir.path().join("rec");
     let cfg = |allow: bool| {
         config_text(
@@ -252,37 +247,20 @@ async fn signing_key_is_enforced_and_never_printed_or_recorded() {
     }
 
     // `reckon run --log trace` with sensors: SIGTERM, exit 0, recorder flushed.
-    let log = dir.path().join("run.log");
-    let mut child = reckon()
-        .args(["--log", "trace", "run", "--config"])
+    let mut cmd = reckon();
+    cmd.args(["--log", "trace", "run", "--config"])
         .arg(&lenient)
-        .stdin(Stdio::null())
-        .stdout(std::fs::File::create(dir.path().join("run.out")).unwrap())
-        .stderr(std::fs::File::create(&log).unwrap())
-        .spawn()
-        .unwrap();
+        .stdout(std::fs::File::create(dir.path().join("run.out")).unwrap());
+    let mut child = Reckon::spawn(cmd, dir.path().join("run.log"));
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_millis(2500) {
         let unix = 1_767_225_600_000_000 + t0.elapsed().as_micros() as u64;
         dvl.send(wrz([0.5, 0.0, 0.0], true, 5.0, unix).as_bytes());
         hdg.send(hehdt(30.0).as_bytes());
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        tokio::time::sleep(Duration::from_millis(100)).await; // pacing the sensors
     }
-    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
-    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        assert!(Instant::now() < deadline, "no exit after SIGTERM");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    };
-    let mut text = Vec::new();
-    std::fs::File::open(&log)
-        .unwrap()
-        .read_to_end(&mut text)
-        .unwrap();
+    let (status, _) = child.stop();
+    let text = child.log_bytes();
     let log_text = String::from_utf8_lossy(&text);
     assert!(status.success(), "{log_text}");
     assert!(log_text.contains("flight recorder closed"), "{log_text}");
@@ -551,7 +529,7 @@ async fn check_reads_parameters_and_reports_devices() {
         .replace("protocol = \"wl-serial\"", "protocol = \"auto\""),
     )
     .unwrap();
-    let run = |path: PathBuf, mut dvl: PtyDevice, mut hdg: PtyDevice, heading_talks: bool| {
+    let run = |path: PathBuf, dvl: PtyDevice, hdg: PtyDevice, heading_talks: bool| {
         std::thread::spawn(move || {
             let mut child = reckon()
                 .args(["check", "--probe-s", "3", "--devices-s", "2", "--config"])

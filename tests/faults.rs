@@ -10,18 +10,13 @@
 
 mod common;
 
-use common::*;
+use common::{frames::*, process::*, pty::*, tlog::*, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{encode_v2, AnyMessage};
 use reckon::sim::autopilot::{
     Flavour, Received, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState,
 };
-use std::fs::File;
-use std::io::{Read, Write};
-use std::os::fd::{AsRawFd, OwnedFd};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -101,52 +96,6 @@ fn truth(t_s: f64, ctl: &Ctl) -> TruthState {
     }
 }
 
-/// A fake serial device: the master side of a pty (non-blocking, so a full
-/// buffer never stalls the writer), the slave reached through a symlink.
-struct Dev {
-    master: File,
-    _slave: OwnedFd,
-    slave_path: PathBuf,
-}
-
-impl Dev {
-    fn new() -> Dev {
-        let pty = nix::pty::openpty(None, None).expect("openpty");
-        let mut t = nix::sys::termios::tcgetattr(&pty.slave).expect("tcgetattr");
-        nix::sys::termios::cfmakeraw(&mut t);
-        nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t)
-            .expect("tcsetattr");
-        let slave_path = nix::unistd::ttyname(&pty.slave).expect("ttyname");
-        let fl = nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFL)
-            .expect("F_GETFL");
-        let fl = nix::fcntl::OFlag::from_bits_truncate(fl) | nix::fcntl::OFlag::O_NONBLOCK;
-        nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(fl))
-            .expect("F_SETFL");
-        // openpty(3) does not set close-on-exec: without it every reckon
-        // process started later would hold this master open, and closing
-        // it here would never look like an unplug.
-        for fd in [pty.master.as_raw_fd(), pty.slave.as_raw_fd()] {
-            nix::fcntl::fcntl(
-                fd,
-                nix::fcntl::FcntlArg::F_SETFD(nix::fcntl::FdFlag::FD_CLOEXEC),
-            )
-            .expect("F_SETFD");
-        }
-        Dev {
-            master: File::from(pty.master),
-            _slave: pty.slave,
-            slave_path,
-        }
-    }
-    fn link_as(&self, link: &Path) {
-        let _ = std::fs::remove_file(link);
-        std::os::unix::fs::symlink(&self.slave_path, link).expect("symlink");
-    }
-    fn send(&mut self, bytes: &[u8]) {
-        let _ = self.master.write_all(bytes);
-    }
-}
-
 /// xorshift64: random garbage without a dependency.
 struct Rng(u64);
 impl Rng {
@@ -158,7 +107,7 @@ impl Rng {
     }
 }
 
-type Slot = Arc<Mutex<Option<Dev>>>;
+type Slot = Arc<Mutex<Option<PtyDevice>>>;
 
 /// Writes heading (10 Hz) and DVL (5 Hz) sentences paced by the truth clock,
 /// as the controls say; with `garbage`, 1152 random bytes every 0.1 s on
@@ -218,95 +167,6 @@ fn spawn_sensors(
 }
 
 // ---------------------------------------------------------------------------
-// The reckon process.
-
-struct Reckon {
-    child: Child,
-    log: PathBuf,
-}
-
-impl Reckon {
-    fn start(config: &Path, log: PathBuf) -> Reckon {
-        let err = File::create(&log).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_reckon"))
-            .args(["--log", "info,reckon=debug", "run", "--config"])
-            .arg(config)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(err)
-            .spawn()
-            .expect("start reckon");
-        Reckon { child, log }
-    }
-    fn log_text(&self) -> String {
-        let mut s = String::new();
-        if let Ok(mut f) = File::open(&self.log) {
-            let _ = f.read_to_string(&mut s);
-        }
-        let mut out = String::with_capacity(s.len());
-        let mut chars = s.chars();
-        while let Some(c) = chars.next() {
-            if c == '\u{1b}' {
-                for c in chars.by_ref() {
-                    if c.is_ascii_alphabetic() {
-                        break;
-                    }
-                }
-            } else {
-                out.push(c);
-            }
-        }
-        out
-    }
-    fn assert_alive(&mut self) {
-        if let Some(st) = self.child.try_wait().expect("wait") {
-            panic!("reckon exited ({st}):\n{}", self.log_text());
-        }
-    }
-    /// Resident memory (kB) from /proc.
-    fn rss_kb(&self) -> u64 {
-        let s = std::fs::read_to_string(format!("/proc/{}/status", self.child.id()))
-            .expect("/proc status");
-        s.lines()
-            .find_map(|l| l.strip_prefix("VmRSS:"))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-            .expect("VmRSS")
-    }
-    fn stop(&mut self) -> (std::process::ExitStatus, String) {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM);
-        // Generous: closing the recorder syncs the tlog to disk, which can
-        // take seconds on a loaded CI machine.
-        let t = Instant::now();
-        let deadline = t + Duration::from_secs(30);
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                if t.elapsed() > Duration::from_secs(5) {
-                    eprintln!(
-                        "reckon took {:.1} s to exit after SIGTERM",
-                        t.elapsed().as_secs_f64()
-                    );
-                }
-                return (st, self.log_text());
-            }
-            assert!(
-                Instant::now() < deadline,
-                "reckon did not exit 30 s after SIGTERM:\n{}",
-                self.log_text()
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Reckon {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-// ---------------------------------------------------------------------------
 // The invariant and the recorder check.
 
 /// The GPS_INPUT fields the tests look at, as plain numbers.
@@ -348,15 +208,6 @@ fn gps_input(r: &Received) -> Option<Gi> {
     }
 }
 
-fn statustext(r: &Received) -> Option<String> {
-    match &r.msg {
-        AnyMessage::Apm(MavMessage::STATUSTEXT(s)) => {
-            Some(s.text.to_str().unwrap_or("").to_string())
-        }
-        _ => None,
-    }
-}
-
 /// The safety invariant, for every GPS_INPUT received: never a wrong position
 /// with a good accuracy claim (distance to the truth at the receive time
 /// ≤ max(3 m, 3 × horiz_accuracy)). `truth_at(time_s)` is the truth at a
@@ -382,24 +233,6 @@ fn assert_honest(rx: &[Received], truth_at: impl Fn(f64) -> TruthState) -> usize
         );
     }
     n
-}
-
-/// Records in all reckon tlogs of `dir`; every file must read to its end
-/// (a cut final record only in the file being written).
-fn tlog_records(dir: &Path) -> u64 {
-    let mut total = 0;
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return 0;
-    };
-    for e in entries {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "tlog") {
-            let mut r = reckon::record::TlogReader::open(&p).expect("open tlog");
-            while r.next_record().expect("read tlog").is_some() {}
-            total += r.stats().records;
-        }
-    }
-    total
 }
 
 // ---------------------------------------------------------------------------
@@ -443,7 +276,7 @@ impl Harness {
         .await
         .unwrap();
         let dir = tempfile::tempdir().unwrap();
-        let (dvl, hdg) = (Dev::new(), Dev::new());
+        let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
         let (dvl_link, hdg_link) = (dir.path().join("dvl"), dir.path().join("hdg"));
         dvl.link_as(&dvl_link);
         hdg.link_as(&hdg_link);
@@ -490,7 +323,7 @@ dir = "logs"
             ),
         )
         .unwrap();
-        let reckon = Reckon::start(&config, dir.path().join("reckon.log"));
+        let reckon = Reckon::run(&config, dir.path().join("reckon.log"));
         let (dvl, hdg) = (
             Arc::new(Mutex::new(Some(dvl))),
             Arc::new(Mutex::new(Some(hdg))),
@@ -537,21 +370,8 @@ dir = "logs"
         timeout_s: f64,
         pred: impl FnMut(&[Received]) -> bool,
     ) -> Vec<Received> {
-        let r = self
-            .sim()
-            .wait_for(Duration::from_secs_f64(timeout_s), pred)
-            .await;
-        match r {
-            Ok(rx) => rx,
-            Err(rx) => {
-                let texts: Vec<String> = rx.iter().filter_map(statustext).collect();
-                panic!(
-                    "timed out waiting for {what} ({} frames; texts {texts:?}):\n{}",
-                    rx.len(),
-                    self.reckon.log_text()
-                )
-            }
-        }
+        let timeout = Duration::from_secs_f64(timeout_s);
+        wait_frames(self.sim(), what, timeout, Some(&self.reckon), pred).await
     }
 
     /// Wait for a STATUSTEXT containing `text` received after `after_s`.
@@ -695,7 +515,7 @@ async fn f01_serial_unplugged_and_back() {
     h.reckon.assert_alive();
     // Replug on a new pty, the symlink re-pointed (as udev does).
     let t_plug = h.now_s();
-    let dev = Dev::new();
+    let dev = PtyDevice::new();
     dev.link_as(&h.dir.path().join("dvl"));
     *h.dvl.lock().unwrap() = Some(dev);
     h.wait_text("DVL receiving again", t_plug, 15.0).await;

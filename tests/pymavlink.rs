@@ -9,53 +9,15 @@
 //! `tests/python/requirements.txt` and `$RECKON_PYTHON`.
 
 mod common;
-use common::{hehdt, require_pymavlink, wrz, PtyDevice};
+use common::{process::*, pty::PtyDevice, python::*, tlog::*, wire::*};
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;
 use reckon::record::synth::{live_run, Mission};
 use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
 use reckon::replay::{replay_file, ReplayOptions};
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn py_tlog(cmd: &str, tlog: &Path) -> serde_json::Value {
-    let py = require_pymavlink();
-    let out = Command::new(&py)
-        .arg(root().join("tests/python/rec_tlog.py"))
-        .arg(cmd)
-        .arg(root().join("dialects/reckon.xml"))
-        .arg(tlog)
-        .output()
-        .expect("run python");
-    assert!(
-        out.status.success(),
-        "rec_tlog.py {cmd} failed ({}):\n{}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stdout)))
-}
-
-/// Message counts by name, as reckon's reader sees a tlog.
-fn reckon_counts(tlog: &Path) -> BTreeMap<String, u64> {
-    use mavlink::Message;
-    let mut counts = BTreeMap::new();
-    let mut r = TlogReader::open(tlog).unwrap();
-    while let Some(rec) = r.next_record().unwrap() {
-        let name = reckon::link::dialect::AnyMessage::default_message_from_id(rec.header.msg_id)
-            .map(|m| m.message_name().to_string())
-            .unwrap_or_else(|| format!("UNKNOWN_{}", rec.header.msg_id));
-        *counts.entry(name).or_insert(0) += 1;
-    }
-    counts
-}
 
 #[test]
 fn pymavlink_reads_reckon_tlogs_with_the_dialect() {
@@ -74,9 +36,9 @@ fn pymavlink_reads_reckon_tlogs_with_the_dialect() {
     let path = w.current_path().unwrap().to_path_buf();
     w.close().unwrap();
 
-    let py = py_tlog("read", &path);
+    let py = rec_tlog("read", &path);
     assert_eq!(py["bad"], 0, "pymavlink found bad data: {py}");
-    let mine = reckon_counts(&path);
+    let mine = tlog_counts(&path);
     for name in [
         "RECKON_DVL_RAW",
         "RECKON_HEADING_RAW",
@@ -124,7 +86,7 @@ fn pymavlink_reads_reckon_tlogs_with_the_dialect() {
 fn reckon_replays_a_tlog_written_by_pymavlink_with_foreign_traffic() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("mavproxy.tlog");
-    let written = py_tlog("write", &path);
+    let written = rec_tlog("write", &path);
     let report = replay_file(&path, &ReplayOptions::default(), None, |_, _| {}).unwrap();
     assert_eq!(report.reader.corrupt, 0, "{:?}", report.reader);
     assert_eq!(
@@ -155,30 +117,12 @@ fn reckon_replays_a_tlog_written_by_pymavlink_with_foreign_traffic() {
     );
 }
 
-/// A child process killed and reaped however the test ends.
-struct Reaped(std::process::Child);
-
-impl Drop for Reaped {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
         .unwrap()
         .port()
-}
-
-fn find_tlog(dir: &Path) -> Option<PathBuf> {
-    std::fs::read_dir(dir)
-        .ok()?
-        .flatten()
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "tlog"))
 }
 
 /// How the live run ends.
@@ -192,9 +136,10 @@ enum Stop {
 
 fn live_session(duration_s: f64, stop: Stop) {
     let py = require_pymavlink();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let d = tempfile::tempdir().unwrap();
     let port = free_udp_port();
-    let (mut dvl, mut hdg) = (PtyDevice::new(), PtyDevice::new());
+    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
     let config = d.path().join("reckon.toml");
     std::fs::write(
         &config,
@@ -230,28 +175,20 @@ raw_capture = true
     let ap_json = d.path().join("autopilot.json");
     let mut autopilot = Reaped(
         Command::new(&py)
-            .arg(root().join("tests/python/rec_autopilot.py"))
-            .arg(root().join("dialects/reckon.xml"))
+            .arg(root.join("tests/python/rec_autopilot.py"))
+            .arg(root.join("dialects/reckon.xml"))
             .arg(port.to_string())
             .arg(duration_s.to_string())
             .arg(&ap_json)
+            .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
             .unwrap(),
     );
-    // Let pymavlink bind (mavgen takes a moment); reckon retries anyway.
-    std::thread::sleep(Duration::from_millis(300));
-    let log_path = d.path().join("reckon.log");
-    let mut reckon = Reaped(
-        Command::new(env!("CARGO_BIN_EXE_reckon"))
-            .args(["--log", "info", "run", "--config"])
-            .arg(&config)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&log_path).unwrap())
-            .spawn()
-            .unwrap(),
-    );
+    // Start reckon once pymavlink listens (mavgen takes a moment).
+    let ready = autopilot.0.stdout.take().unwrap();
+    wait_stdout_line(ready, "listening", Duration::from_secs(120));
+    let mut reckon = Reckon::run(&config, d.path().join("reckon.log"));
     // Sensors: DVL 5 Hz forward at 1.5/k m/s, heading 30° at 10 Hz, paced by the clock.
     let t0 = Instant::now();
     let mut i = 0u64;
@@ -276,22 +213,15 @@ raw_capture = true
     }
     if stop == Stop::Kill {
         // kill -9 while everything is still flowing.
-        reckon.0.kill().unwrap();
-        let _ = reckon.0.wait();
+        reckon.kill();
     }
     let st = autopilot.0.wait().unwrap();
     assert!(st.success(), "rec_autopilot.py failed");
     if stop == Stop::Term {
         // SIGTERM: reckon shuts down cleanly and closes the log.
-        let pid = nix::unistd::Pid::from_raw(reckon.0.id() as i32);
-        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while reckon.0.try_wait().unwrap().is_none() {
-            assert!(Instant::now() < deadline, "reckon did not stop");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        let _ = reckon.stop();
     }
-    let log_text = std::fs::read_to_string(&log_path).unwrap_or_default();
+    let log_text = reckon.log_text();
 
     // What the pymavlink autopilot received from reckon.
     let ap: serde_json::Value = serde_json::from_slice(&std::fs::read(&ap_json).unwrap()).unwrap();
@@ -314,27 +244,19 @@ raw_capture = true
     let tlog =
         find_tlog(&d.path().join("logs")).unwrap_or_else(|| panic!("no tlog recorded\n{log_text}"));
     // Raw serial capture: one file per port, the bytes as read.
-    let mut raw_text = String::new();
-    for e in std::fs::read_dir(d.path().join("logs")).unwrap().flatten() {
-        if e.path().extension().is_some_and(|x| x == "raw") {
-            let (chunks, _cut) = reckon::record::raw_capture::read_capture(&e.path()).unwrap();
-            for (_, b) in chunks {
-                raw_text.push_str(&String::from_utf8_lossy(&b));
-            }
-        }
-    }
+    let raw_text = raw_capture_text(&d.path().join("logs"));
     assert!(
         raw_text.contains("wrz,") && raw_text.contains("$HEHDT,30.00"),
         "raw capture: {} bytes",
         raw_text.len()
     );
-    let pyr = py_tlog("read", &tlog);
+    let pyr = rec_tlog("read", &tlog);
     // A killed log may end in a cut record, which pymavlink reports as bad data.
     assert!(
         pyr["bad"].as_u64().unwrap() <= u64::from(stop == Stop::Kill),
         "{pyr}"
     );
-    let mine = reckon_counts(&tlog);
+    let mine = tlog_counts(&tlog);
     for name in [
         "RECKON_DVL_RAW",
         "RECKON_HEADING_RAW",

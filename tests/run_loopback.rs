@@ -10,16 +10,11 @@
 
 mod common;
 
-use common::*;
+use common::{frames::*, process::*, pty::*, python::*, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{reckon as rk, AnyMessage};
-use reckon::sim::autopilot::{
-    Flavour, Received, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState,
-};
-use std::io::Read;
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -71,8 +66,8 @@ impl Scenario {
 fn spawn_sensors(
     sc: Scenario,
     t0: Instant,
-    mut dvl: PtyDevice,
-    mut hdg: PtyDevice,
+    dvl: PtyDevice,
+    hdg: PtyDevice,
     stop: Arc<AtomicBool>,
 ) -> std::thread::JoinHandle<(PtyDevice, PtyDevice)> {
     std::thread::spawn(move || {
@@ -100,81 +95,6 @@ fn spawn_sensors(
         }
         (dvl, hdg)
     })
-}
-
-struct Reckon {
-    child: Child,
-    log: std::path::PathBuf,
-}
-
-impl Reckon {
-    fn start(config: &Path, log: std::path::PathBuf) -> Reckon {
-        let err = std::fs::File::create(&log).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_reckon"))
-            .args(["--log", "info,reckon=debug", "run", "--config"])
-            .arg(config)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(err)
-            .spawn()
-            .expect("start reckon");
-        Reckon { child, log }
-    }
-    /// The log so far, without ANSI colour sequences.
-    fn log_text(&self) -> String {
-        let mut s = String::new();
-        if let Ok(mut f) = std::fs::File::open(&self.log) {
-            let _ = f.read_to_string(&mut s);
-        }
-        let mut out = String::with_capacity(s.len());
-        let mut chars = s.chars();
-        while let Some(c) = chars.next() {
-            if c == '\u{1b}' {
-                for c in chars.by_ref() {
-                    if c.is_ascii_alphabetic() {
-                        break;
-                    }
-                }
-            } else {
-                out.push(c);
-            }
-        }
-        out
-    }
-    /// SIGTERM, then wait (bounded) for a clean exit.
-    fn stop(mut self) -> (std::process::ExitStatus, String) {
-        let pid = nix::unistd::Pid::from_raw(self.child.id() as i32);
-        nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).expect("SIGTERM");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        loop {
-            if let Some(st) = self.child.try_wait().expect("wait") {
-                let log = self.log_text();
-                return (st, log);
-            }
-            assert!(
-                Instant::now() < deadline,
-                "reckon did not exit after SIGTERM:\n{}",
-                self.log_text()
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Reckon {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn typed<T: Clone>(rx: &[Received], f: impl Fn(&MavMessage) -> Option<T>) -> Vec<(f64, T)> {
-    rx.iter()
-        .filter_map(|r| match &r.msg {
-            AnyMessage::Apm(m) => f(m).map(|d| (r.time_s, d)),
-            _ => None,
-        })
-        .collect()
 }
 
 fn ne_error_m(lat: f64, lon: f64, truth: &TruthState) -> f64 {
@@ -251,7 +171,7 @@ enabled = true
         ),
     )
     .unwrap();
-    let reckon = Reckon::start(&config, dir.path().join("reckon.log"));
+    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
     let stop = Arc::new(AtomicBool::new(false));
     let writer = spawn_sensors(sc, t0, dvl, hdg, stop.clone());
 
@@ -503,22 +423,11 @@ enabled = true
     );
 
     // A restart loads it: synchronise on the start-up log line (bounded).
-    let again = Reckon::start(&config, dir.path().join("reckon2.log"));
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let restored = loop {
-        let log = again.log_text();
-        if let Some(line) = log
-            .lines()
-            .find(|l| l.contains("calibration restored from the state file"))
-        {
-            break line.to_string();
-        }
-        assert!(
-            Instant::now() < deadline,
-            "restart did not restore the calibration:\n{log}"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let mut again = Reckon::run(&config, dir.path().join("reckon2.log"));
+    let restored = again.wait_log_line(
+        "calibration restored from the state file",
+        Duration::from_secs(10),
+    );
     let k: f64 = restored
         .split("k=")
         .nth(1)
@@ -584,7 +493,7 @@ enabled = true
         ),
     )
     .unwrap();
-    let reckon = Reckon::start(&config, dir.path().join("reckon.log"));
+    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
     let stop = Arc::new(AtomicBool::new(false));
     let writer = spawn_sensors(sc, t0, dvl, hdg, stop.clone());
     let end = sc.end_s;
@@ -863,7 +772,7 @@ fn bad_configurations_are_refused_at_start_naming_the_key() {
     for (i, (text, key)) in cases.iter().enumerate() {
         let path = dir.path().join(format!("bad{i}.toml"));
         std::fs::write(&path, text).unwrap();
-        let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+        let out = reckon()
             .args(["run", "--config"])
             .arg(&path)
             .output()
@@ -911,7 +820,7 @@ async fn check_validates_and_probes_the_autopilot() {
     )
     .unwrap();
     let out = tokio::task::spawn_blocking(move || {
-        Command::new(env!("CARGO_BIN_EXE_reckon"))
+        reckon()
             .args(["check", "--probe-s", "10", "--config"])
             .arg(&path)
             .output()

@@ -4,16 +4,14 @@
 //! re-enumerates on a new pty and the symlink is repointed.
 #![cfg(unix)]
 
+mod common;
+
+use common::pty::AsyncPtyDevice;
 use reckon::sensors::serial::{spawn_serial, PortState, SerialConfig};
 use reckon::sensors::{Decoded, Format};
-use std::fs::File;
-use std::io::Write;
-use std::os::fd::{AsRawFd, OwnedFd};
-use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::io::unix::AsyncFd;
 use tokio::sync::mpsc;
 
 async fn within<T>(f: impl std::future::Future<Output = T>) -> T {
@@ -22,68 +20,13 @@ async fn within<T>(f: impl std::future::Future<Output = T>) -> T {
         .expect("timed out")
 }
 
-/// A fake device: the master side of a pty.
-struct Device {
-    master: AsyncFd<File>,
-    _slave: OwnedFd,
-    slave_path: PathBuf,
-}
-
-impl Device {
-    fn new() -> Device {
-        let pty = nix::pty::openpty(None, None).expect("openpty");
-        let mut t = nix::sys::termios::tcgetattr(&pty.slave).unwrap();
-        nix::sys::termios::cfmakeraw(&mut t);
-        nix::sys::termios::tcsetattr(&pty.slave, nix::sys::termios::SetArg::TCSANOW, &t).unwrap();
-        let slave_path = nix::unistd::ttyname(&pty.slave).unwrap();
-        let flags =
-            nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_GETFL).unwrap();
-        let flags = nix::fcntl::OFlag::from_bits_truncate(flags) | nix::fcntl::OFlag::O_NONBLOCK;
-        nix::fcntl::fcntl(pty.master.as_raw_fd(), nix::fcntl::FcntlArg::F_SETFL(flags)).unwrap();
-        // `AsyncFd::new` is deprecated for types that may not own their fd;
-        // a `File` does (and `register` would need `unsafe`).
-        #[allow(deprecated)]
-        let master = AsyncFd::new(File::from(pty.master)).unwrap();
-        Device {
-            master,
-            _slave: pty.slave,
-            slave_path,
-        }
-    }
-
-    fn link_as(&self, link: &Path) {
-        let _ = std::fs::remove_file(link);
-        std::os::unix::fs::symlink(&self.slave_path, link).unwrap();
-    }
-
-    fn send(&self, bytes: &[u8]) {
-        self.master.get_ref().write_all(bytes).unwrap();
-    }
-
-    /// Read until `want` bytes arrived.
-    async fn read_exactly(&self, want: usize) -> Vec<u8> {
-        use std::io::Read;
-        let mut got = Vec::new();
-        while got.len() < want {
-            let mut guard = self.master.readable().await.unwrap();
-            let mut buf = [0u8; 256];
-            match guard.try_io(|f| f.get_ref().read(&mut buf)) {
-                Ok(Ok(n)) => got.extend_from_slice(&buf[..n]),
-                Ok(Err(e)) => panic!("master read: {e}"),
-                Err(_would_block) => continue,
-            }
-        }
-        got
-    }
-}
-
 const WRX: &[u8] = b"wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d2\r\n";
 
 #[tokio::test]
 async fn samples_startup_command_silence_and_reconnect() {
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("dvl");
-    let device = Device::new();
+    let device = AsyncPtyDevice::new();
     device.link_as(&link);
 
     let now_us = Arc::new(AtomicU64::new(1_000));
@@ -103,7 +46,7 @@ async fn samples_startup_command_silence_and_reconnect() {
     // The start-up command, with its CRC, in one piece.
     assert_eq!(within(device.read_exactly(9)).await, b"wcp,3*74\n");
 
-    device.send(WRX);
+    device.send_all(WRX);
     let Decoded::Dvl(s) = within(rx.recv()).await.unwrap() else {
         panic!("expected a DVL sample")
     };
@@ -121,9 +64,9 @@ async fn samples_startup_command_silence_and_reconnect() {
 
     // A line split over two writes, and a bad one.
     now_us.store(2_000, Ordering::SeqCst);
-    device.send(&WRX[..10]);
-    device.send(&WRX[10..]);
-    device.send(b"wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d3\r\n");
+    device.send_all(&WRX[..10]);
+    device.send_all(&WRX[10..]);
+    device.send_all(b"wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d3\r\n");
     let Decoded::Dvl(s) = within(rx.recv()).await.unwrap() else {
         panic!()
     };
@@ -144,11 +87,11 @@ async fn samples_startup_command_silence_and_reconnect() {
         .unwrap();
 
     // Re-enumerated on a new pty behind the same link: reopened, command resent.
-    let device = Device::new();
+    let device = AsyncPtyDevice::new();
     device.link_as(&link);
     assert_eq!(within(device.read_exactly(9)).await, b"wcp,3*74\n");
     now_us.store(3_000, Ordering::SeqCst);
-    device.send(WRX);
+    device.send_all(WRX);
     let Decoded::Dvl(s) = within(rx.recv()).await.unwrap() else {
         panic!()
     };
@@ -180,10 +123,10 @@ async fn missing_port_retries_until_it_appears() {
     )
     .await
     .unwrap();
-    let device = Device::new();
+    let device = AsyncPtyDevice::new();
     device.link_as(&link);
     within(h.health.wait_for(|s| s.opens == 1)).await.unwrap();
-    device.send(b"$HEHDT,116.581,T*25\r\n");
+    device.send_all(b"$HEHDT,116.581,T*25\r\n");
     let Decoded::Heading(hd) = within(rx.recv()).await.unwrap() else {
         panic!()
     };

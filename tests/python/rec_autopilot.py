@@ -35,6 +35,7 @@ def main():
     from pymavlink import mavutil
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:%d" % port, dialect="reckon",
                                       source_system=1, source_component=1)
+    print("listening", flush=True)  # the test starts reckon on this line
     got = {}
     reckon_ids = set()
     first = {}
