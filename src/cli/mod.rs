@@ -11,7 +11,8 @@ pub mod sim;
 /// Logs go to stderr so that stdout stays machine-readable (JSON, tables).
 /// Human-readable logs are coloured only when stderr is a terminal and
 /// `NO_COLOR` is unset or empty (<https://no-color.org>), so `reckon sim 2>&1
-/// | less` or a log file never carries escape codes; `--log-json` lines carry none (JSON has no colour).
+/// | less` or a log file never carries escape codes. `--log-json` is as it
+/// was (JSON lines have no colour).
 pub fn init_logging(filter: &str, json: bool) {
     use std::io::IsTerminal;
     use tracing_subscriber::EnvFilter;

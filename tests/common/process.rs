@@ -61,6 +61,36 @@ pub fn wait_stdout_line(stdout: std::process::ChildStdout, needle: &str, timeout
     }
 }
 
+/// Run `cmd` to its end (within `timeout`) with its stderr on a
+/// pseudo-terminal, stdin and stdout closed; returns the exit status and
+/// what it wrote to the terminal. The terminal is drained while it runs, so
+/// a long log never blocks the child.
+pub fn stderr_on_terminal(mut cmd: Command, timeout: Duration) -> (ExitStatus, Vec<u8>) {
+    let tty = super::pty::PtyDevice::new();
+    let mut child = Reaped(
+        cmd.stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(tty.slave_stdio())
+            .spawn()
+            .expect("start the command"),
+    );
+    let t = Instant::now();
+    let mut out = Vec::new();
+    loop {
+        out.extend(tty.read_available());
+        if let Some(st) = child.0.try_wait().expect("wait") {
+            out.extend(tty.read_available());
+            return (st, out);
+        }
+        assert!(
+            t.elapsed() < timeout,
+            "still running after {timeout:?}; wrote {:?}",
+            String::from_utf8_lossy(&out)
+        );
+        std::thread::sleep(POLL);
+    }
+}
+
 /// A running reckon: stdin and stdout closed (unless the caller set
 /// stdout), stderr — its log — written to a file.
 pub struct Reckon {

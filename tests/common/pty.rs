@@ -16,7 +16,7 @@ use tokio::io::unix::AsyncFd;
 /// this master open, so dropping the device would never look like an unplug.
 pub struct PtyDevice {
     master: File,
-    _slave: OwnedFd,
+    slave: OwnedFd,
     pub slave_path: PathBuf,
 }
 
@@ -49,7 +49,7 @@ impl PtyDevice {
         }
         PtyDevice {
             master: File::from(pty.master),
-            _slave: pty.slave,
+            slave: pty.slave,
             slave_path,
         }
     }
@@ -73,6 +73,29 @@ impl PtyDevice {
             .expect("write to the pty master");
     }
 
+    /// The slave as a child's stdin, stdout or stderr: that stream of the
+    /// child is then a terminal.
+    pub fn slave_stdio(&self) -> std::process::Stdio {
+        std::process::Stdio::from(self.slave.try_clone().expect("dup the pty slave"))
+    }
+
+    /// Everything readable on the master now (what was written to the slave).
+    pub fn read_available(&self) -> Vec<u8> {
+        let mut got = Vec::new();
+        let mut buf = [0u8; 4096];
+        loop {
+            match (&self.master).read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                // WouldBlock: drained. (EIO would mean no slave is open, but
+                // this device holds one.)
+                Err(_) => break,
+            }
+        }
+        got
+    }
+
     /// The device with a tokio-readable master (needs a tokio runtime), for
     /// tests that read what reckon wrote to the port.
     pub fn into_async(self) -> AsyncPtyDevice {
@@ -82,7 +105,7 @@ impl PtyDevice {
         let master = AsyncFd::new(self.master).expect("register the pty master");
         AsyncPtyDevice {
             master,
-            _slave: self._slave,
+            _slave: self.slave,
             slave_path: self.slave_path,
         }
     }
