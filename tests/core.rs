@@ -5,6 +5,8 @@
 //! numerically from short geodesics, distances from `Geodesic.Inverse`, and
 //! end points from `Geodesic.Direct`. None of it shares code with reckon.
 
+mod common;
+
 use proptest::prelude::*;
 use reckon::geo::{Ellipsoid, GeoError, GeoPoint};
 use reckon::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
@@ -211,13 +213,15 @@ proptest! {
 #[test]
 fn embedded_reference_values_match_geographiclib_script() {
     let manifest = env!("CARGO_MANIFEST_DIR");
-    let python =
-        std::env::var("RECKON_PYTHON").unwrap_or_else(|_| format!("{manifest}/.venv/bin/python"));
+    let python = common::python::python();
     let out = std::process::Command::new(&python)
         .arg(format!("{manifest}/tests/python/geodesy_reference.py"))
         .output()
         .unwrap_or_else(|e| {
-            panic!("cannot run {python} (run scripts/test.sh to create the venv): {e}")
+            panic!(
+                "cannot run {} (run scripts/test.sh to create the venv): {e}",
+                python.display()
+            )
         });
     assert!(
         out.status.success(),

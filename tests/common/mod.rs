@@ -1,29 +1,36 @@
-//! The one harness for reckon's process-level tests. Each integration test
-//! crate includes it with `mod common;` and takes what it needs:
+//! The one harness for reckon's process-level tests. A test crate includes
+//! it with `mod common;` and imports the modules it uses, e.g.
+//! `use common::{process::*, pty::*, wire::*};`:
 //!
-//! * [`pty`]: [`PtyDevice`], a fake serial device — the master side of a raw
-//!   pseudo-terminal (non-blocking, close-on-exec), reckon opens the slave,
-//!   directly or through a `/dev/serial/by-id`-style symlink
-//!   ([`PtyDevice::link_as`]); dropping it is an unplug.
-//!   [`PtyDevice::into_async`] gives a tokio-readable master.
-//! * [`wire`]: the sensor sentences the devices write (Water Linked `wrz`
-//!   with its CRC-8, NMEA `$HEHDT`), computed independently of reckon.
-//! * [`process`]: [`reckon`] (a `Command` for the binary) and [`Reckon`], a
-//!   spawned `reckon` whose stderr goes to a log file: read it
-//!   ([`Reckon::log_text`]), wait for a line ([`Reckon::wait_log_line`]),
-//!   stop it with SIGTERM and one deadline ([`SIGTERM_DEADLINE`], 30 s) or
-//!   SIGKILL; killed and reaped on drop however the test ends. [`Reaped`]
-//!   does the same for any other child (the pymavlink autopilot).
-//! * [`frames`]: waiting (with a deadline, never a sleep) for what the
-//!   simulated autopilot (`reckon::sim::autopilot`) received, and picking
-//!   typed messages and STATUSTEXTs out of it.
-//! * [`tlog`]: finding and reading the tlogs and raw captures reckon wrote.
+//! * [`pty`]: `PtyDevice`, a fake serial device — the master side of a raw
+//!   pseudo-terminal, non-blocking (a full buffer drops bytes, never stalls
+//!   the writer) and close-on-exec (so a later child never keeps it open and
+//!   dropping it is an unplug). reckon opens the slave directly or through a
+//!   `/dev/serial/by-id`-style symlink (`link_as`); `into_async` gives a
+//!   tokio-readable master (`AsyncPtyDevice::read_exactly`).
+//! * [`wire`]: the sentences the devices write (Water Linked `wrz` with its
+//!   CRC-8, NMEA `$HEHDT`), computed independently of reckon's decoders.
+//! * [`process`]: `reckon()` (a `Command` for the binary) and `Reckon`, a
+//!   spawned reckon whose stderr goes to a log file: `log_text`,
+//!   `wait_log_line` (polled, with a deadline), `assert_alive`, `rss_kb`,
+//!   `stop` (SIGTERM, then at most `SIGTERM_DEADLINE` = 30 s) and `kill`
+//!   (SIGKILL); killed and reaped on drop however the test ends. `Reaped`
+//!   does the same for any other child, `wait_stdout_line` waits for a
+//!   child's "ready" line, `stderr_on_terminal` runs a command with its
+//!   stderr on a pty.
+//! * [`frames`]: `wait_frames` — wait, woken by every frame and bounded by a
+//!   deadline, until a predicate holds over what the simulated autopilot
+//!   (`reckon::sim::autopilot`) received, failing with the STATUSTEXTs and
+//!   reckon's log — and `typed` / `statustext` to pick messages out.
+//! * [`tlog`]: the tlogs and raw captures reckon recorded (`find_tlog`,
+//!   `tlog_records`, `tlog_counts`, `raw_capture_text`).
 //! * [`python`]: the interpreter with pymavlink (`$RECKON_PYTHON`, else
-//!   `.venv/bin/python`; a missing pymavlink fails, never skips) and
-//!   decoding with pymavlink-generated bindings of `dialects/reckon.xml`.
+//!   `.venv/bin/python`; missing pymavlink fails, never skips), decoding
+//!   with bindings pymavlink's mavgen makes from `dialects/reckon.xml`.
 //!
-//! Every test crate compiles this module separately and uses only part of
-//! it, hence the crate-wide `dead_code` allowance below.
+//! No sleep synchronises anything: every wait is on a condition, with a deadline;
+//! the only sleeps pace simulated sensors. Every test crate compiles this
+//! module on its own and uses part of it, hence the `dead_code` allowance.
 
 #![allow(dead_code)]
 
