@@ -18,8 +18,8 @@ use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{encode_v2, encode_v2_signed, AnyMessage};
 use reckon::link::framing::FrameBuffer;
 use reckon::link::protocol::{ProtocolEvent, Vehicle};
+use reckon::link::task::FrameTap;
 use reckon::link::task::LinkEvent;
-use reckon::link::task::{Direction, FrameTap};
 use reckon::record::{LinkTap, Recorder, Tap, TimeBase};
 use reckon::sensors::wl::crc8;
 use reckon::sensors::{build_decoder, Decoded, DecoderOptions, Format};
@@ -338,11 +338,12 @@ fn main() -> anyhow::Result<()> {
             bridge.on_sensor(d, &mut actions);
         }
         for f in frames_in.push(&ap_bytes) {
-            link_tap.frame(t_us, Direction::Received, &f.raw);
+            tap.frame(t_us, &f.raw);
             let ev = LinkEvent::Frame {
                 time_us: t_us,
                 header: f.header,
                 msg: f.msg,
+                raw: f.raw,
             };
             bridge.on_link(ev, &mut actions);
         }
@@ -360,7 +361,7 @@ fn main() -> anyhow::Result<()> {
                         sequence: out_seq,
                     };
                     let f = encode_v2_signed(h, &m, &signing);
-                    link_tap.frame(t_us, Direction::Sent, &f);
+                    link_tap.sent(t_us, &f);
                     out_bytes += f.len() as u64;
                 }
                 Action::Log { time_us, msg } => tap.log(time_us, &msg),

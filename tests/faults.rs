@@ -1,7 +1,7 @@
 //! Field faults: the real `reckon run` binary against `sim::autopilot` on an
 //! ephemeral port with pseudo-terminal sensors (Water Linked `wrz`, NMEA
 //! `$HEHDT`), one fault per test; a minute-long bottom-lock loss runs
-//! in-process against `app::run::Bridge` on simulated time.
+//! in-process against `app::bridge::Bridge` on simulated time.
 //!
 //! In every test: reckon stays alive and keeps emitting, every GPS_INPUT the
 //! autopilot received is within max(3 m, 3 × horiz_accuracy) of the truth

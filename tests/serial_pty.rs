@@ -7,7 +7,20 @@
 mod common;
 
 use common::pty::AsyncPtyDevice;
-use reckon::sensors::serial::{spawn_serial, PortState, SerialConfig};
+use reckon::sensors::serial::{serial_task, PortState, SensorHandle, SerialConfig};
+
+fn spawn_serial(
+    c: SerialConfig,
+    clock: impl Fn() -> u64 + Send + Sync + 'static,
+    tx: tokio::sync::mpsc::Sender<reckon::sensors::Decoded>,
+    raw: Option<tokio::sync::mpsc::Sender<reckon::sensors::serial::RawChunk>>,
+) -> SensorHandle {
+    let t = serial_task(c, clock, tx, raw);
+    SensorHandle {
+        task: tokio::spawn(t.run),
+        health: t.health,
+    }
+}
 use reckon::sensors::{Decoded, Format};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;

@@ -651,6 +651,7 @@ enabled = true
                 yaw: 1.0,
                 ..Default::default()
             })),
+            raw: Vec::new(),
         };
         for (mode, serial_heading, used) in [
             (AttitudeHeading::Off, false, false),

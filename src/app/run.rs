@@ -4,8 +4,8 @@
 //! [dvl] serial task ─┐ Decoded (mpsc 256)
 //! [heading] task ────┼──────────────▶ navigator task ── AnyMessage (mpsc 256) ──▶ link task ──▶ autopilot
 //! link task ─────────┘ LinkEvent (mpsc 256)   (Bridge: pure)            │
-//!                                   │ samples, Log records               │ frames received / sent
-//!                                   └──────────────▶ recorder ◀──────────┘ (taps; never wait)
+//!                        │ frames as received, samples, Log records      │ frames sent
+//!                        └─────────────────────────▶ recorder ◀──────────┘ (taps; never wait)
 //! ```
 //!
 //! One task per port; the navigator task owns the pure [`Bridge`]
@@ -25,7 +25,7 @@ use crate::link::task::{link_task, Clock, FrameTap, LinkEvent, LinkTaskConfig};
 use crate::nav::CalibrationState;
 use crate::record::{LinkTap, Recorder, RecorderHandle, Tap, TimeBase};
 use crate::sample::UtcSample;
-use crate::sensors::serial::{RawChunk, SensorHandle};
+use crate::sensors::serial::{RawChunk, SensorHandle, SensorTask};
 use crate::sensors::Decoded;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -82,6 +82,14 @@ fn raw_tap(
     Some(tx)
 }
 
+/// Spawn a sensor port's task.
+fn spawn_sensor(t: SensorTask) -> SensorHandle {
+    SensorHandle {
+        task: tokio::spawn(t.run),
+        health: t.health,
+    }
+}
+
 /// The sensor tasks, their names (for announcements) and their channel.
 struct Sensors {
     handles: Vec<(&'static str, SensorHandle)>,
@@ -98,13 +106,13 @@ fn start_sensors(
     let mut handles = Vec::new();
     let c = clock.clone();
     let dvl = match (&cfg.dvl, &cfg.dvl_tcp) {
-        (Some(d), _) => crate::sensors::serial::spawn_serial(
+        (Some(d), _) => crate::sensors::serial::serial_task(
             d.clone(),
             move || c(),
             tx.clone(),
             raw_tap(cfg, rec, time_base, &d.path),
         ),
-        (None, Some(t)) => crate::sensors::tcp::spawn_tcp(
+        (None, Some(t)) => crate::sensors::tcp::tcp_task(
             t.clone(),
             move || c(),
             tx.clone(),
@@ -112,16 +120,16 @@ fn start_sensors(
         ),
         (None, None) => anyhow::bail!("dvl: no DVL configured"),
     };
-    handles.push(("DVL", dvl));
+    handles.push(("DVL", spawn_sensor(dvl)));
     if let Some(h) = &cfg.heading {
         let c = clock.clone();
-        let task = crate::sensors::serial::spawn_serial(
+        let task = crate::sensors::serial::serial_task(
             h.clone(),
             move || c(),
             tx.clone(),
             raw_tap(cfg, rec, time_base, &h.path),
         );
-        handles.push(("heading", task));
+        handles.push(("heading", spawn_sensor(task)));
     }
     Ok(Sensors { handles, rx })
 }
@@ -148,13 +156,18 @@ impl Edges {
         }
     }
 
+    /// A link event: an autopilot frame is recorded as it arrived (a tap),
+    /// then the event is handed to the bridge.
     fn link_event(&mut self, ev: &LinkEvent) {
-        if let LinkEvent::Protocol {
-            event: ProtocolEvent::VehicleFound(v),
-            ..
-        } = ev
-        {
-            self.tap.vehicle_found(v.system_id);
+        match ev {
+            LinkEvent::Protocol {
+                event: ProtocolEvent::VehicleFound(v),
+                ..
+            } => self.tap.vehicle_found(v.system_id),
+            LinkEvent::Frame { time_us, raw, .. } if self.recorder.is_enabled() => {
+                self.tap.frame(*time_us, raw)
+            }
+            _ => {}
         }
     }
 

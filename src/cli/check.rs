@@ -234,7 +234,11 @@ async fn probe_devices(cfg: &Config, window: Duration, clock: Clock) -> Vec<Devi
         let (tx, rx) = mpsc::channel(256);
         let (raw_tx, raw_rx) = mpsc::channel(64);
         let k = clock.clone();
-        let h = crate::sensors::serial::spawn_serial(c.clone(), move || k(), tx, Some(raw_tx));
+        let t = crate::sensors::serial::serial_task(c.clone(), move || k(), tx, Some(raw_tx));
+        let h = SensorHandle {
+            task: tokio::spawn(t.run),
+            health: t.health,
+        };
         (name, c.path.clone(), c.protocol, h, rx, raw_rx)
     };
     if let Some(d) = &cfg.dvl {
@@ -247,7 +251,11 @@ async fn probe_devices(cfg: &Config, window: Duration, clock: Clock) -> Vec<Devi
         let (tx, rx) = mpsc::channel(256);
         let (raw_tx, raw_rx) = mpsc::channel(64);
         let k = clock.clone();
-        let h = crate::sensors::tcp::spawn_tcp(t.clone(), move || k(), tx, Some(raw_tx));
+        let task = crate::sensors::tcp::tcp_task(t.clone(), move || k(), tx, Some(raw_tx));
+        let h = SensorHandle {
+            task: tokio::spawn(task.run),
+            health: task.health,
+        };
         ports.push(("dvl_tcp", t.socket_address(), t.protocol, h, rx, raw_rx));
     }
     let listen = ports.into_iter().map(

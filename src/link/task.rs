@@ -8,9 +8,13 @@
 //! app ◀──events (mpsc, bounded)──── link task ◀─bytes── autopilot
 //!                                        │
 //!                                        └──▶ FrameTap (recorder): every frame
-//!                                             received, as it arrived, and every
-//!                                             frame handed to the transport
+//!                                             handed to the transport
 //! ```
+//!
+//! A frame received from the vehicle travels to the application with its
+//! bytes exactly as they arrived (`LinkEvent::Frame::raw`, MAVLink 1 or 2,
+//! signature kept), so the application records it in the very order in
+//! which the navigator uses it — which is what makes a replay exact.
 //!
 //! [`link_task`] returns the channels and the task's future; the caller
 //! (the application) spawns it.
@@ -41,21 +45,13 @@ pub struct LinkTaskConfig {
     pub tap: Option<Arc<dyn FrameTap>>,
 }
 
-/// Which way a frame went.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Direction {
-    /// Read from the autopilot link (every frame that decoded and, with
-    /// signing, verified), stamped with the time its samples get.
-    Received,
-    /// Handed to the transport (written to the stream, or sent to a known
-    /// UDP peer). A message dropped before that is never published.
-    Sent,
-}
-
-/// A subscriber to the frames on the link. Called on the link task: it must
-/// never block (the recorder queues without waiting and counts drops).
+/// A subscriber to the frames the link task sends: each frame once it was
+/// handed to the transport (written to the stream, or sent to a known UDP
+/// peer); a message dropped before that is never published. Called on the
+/// link task: it must never block (the recorder queues without waiting and
+/// counts drops).
 pub trait FrameTap: Send + Sync {
-    fn frame(&self, time_us: u64, direction: Direction, frame: &[u8]);
+    fn sent(&self, time_us: u64, frame: &[u8]);
 }
 
 #[allow(clippy::large_enum_variant)] // frames move by value; no allocation per frame
@@ -67,11 +63,13 @@ pub enum LinkEvent {
     Disconnected {
         reason: String,
     },
-    /// A frame from the vehicle's autopilot, stamped on receipt.
+    /// A frame from the vehicle's autopilot, stamped on receipt, with its
+    /// bytes as they arrived.
     Frame {
         time_us: u64,
         header: MavHeader,
         msg: AnyMessage,
+        raw: Vec<u8>,
     },
     Protocol {
         time_us: u64,
@@ -318,7 +316,7 @@ async fn send_frame(
     match t.send(bytes).await {
         Ok(true) => {
             if let Some(tap) = tap {
-                tap.frame(clock(), Direction::Sent, bytes);
+                tap.sent(clock(), bytes);
             }
             None
         }
@@ -391,19 +389,16 @@ async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
     }
 }
 
-/// One received frame: published to the tap as it arrived, run through the
-/// protocol (replies sent), forwarded to the application when it is the
-/// vehicle's. `Some(end)` ends the session.
+/// One received frame: run through the protocol (replies sent), forwarded
+/// to the application with its raw bytes when it is the vehicle's.
+/// `Some(end)` ends the session.
 async fn on_frame(
     t: &mut Transport,
     io: &mut SessionIo<'_>,
     now: u64,
     f: ReceivedFrame,
 ) -> Option<End> {
-    if let Some(tap) = io.tap {
-        tap.frame(now, Direction::Received, &f.raw);
-    }
-    let evs = link_events_for(io.protocol, now, f.header, f.msg);
+    let evs = link_events_for(io.protocol, now, f);
     for m in io.protocol.take_replies() {
         let bytes = encode(io.signing, io.protocol.next_header(), &m);
         if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
@@ -421,13 +416,8 @@ async fn on_frame(
 /// The link task's rule for one received frame, sans-IO: the protocol's
 /// events (vehicle found, lost, rebooted) first, then the frame itself if
 /// it is the vehicle's. The replay applies the same rule to recorded frames.
-pub fn link_events_for(
-    protocol: &mut LinkProtocol,
-    now: u64,
-    header: MavHeader,
-    msg: AnyMessage,
-) -> Vec<LinkEvent> {
-    let (accepted, evs) = protocol.accept(now, &header, &msg);
+pub fn link_events_for(protocol: &mut LinkProtocol, now: u64, f: ReceivedFrame) -> Vec<LinkEvent> {
+    let (accepted, evs) = protocol.accept(now, &f.header, &f.msg);
     let mut out: Vec<LinkEvent> = evs
         .into_iter()
         .map(|event| LinkEvent::Protocol {
@@ -438,8 +428,9 @@ pub fn link_events_for(
     if accepted {
         out.push(LinkEvent::Frame {
             time_us: now,
-            header,
-            msg,
+            header: f.header,
+            msg: f.msg,
+            raw: f.raw,
         });
     }
     out
@@ -637,6 +628,88 @@ mod tests {
             .await
             .expect("link task ends on shutdown")
             .unwrap();
+    }
+
+    /// Collects what the link task says it sent.
+    #[derive(Default)]
+    struct SentFrames(std::sync::Mutex<Vec<Vec<u8>>>);
+
+    impl FrameTap for SentFrames {
+        fn sent(&self, _time_us: u64, frame: &[u8]) {
+            self.0.lock().unwrap().push(frame.to_vec());
+        }
+    }
+
+    #[tokio::test]
+    async fn a_message_dropped_on_a_full_queue_never_reaches_the_tap() {
+        use crate::link::dialect::apm;
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (_stop_tx, stop) = watch::channel(false);
+        let tap = Arc::new(SentFrames::default());
+        let mut c = cfg(LinkUrl::TcpOut {
+            host: "127.0.0.1".into(),
+            port: addr.port(),
+        });
+        c.tap = Some(tap.clone());
+        let mut link = spawn_for_test(c, clock(), stop);
+        let (mut s, _) = tokio::time::timeout(Duration::from_secs(5), listener.accept())
+            .await
+            .expect("connect")
+            .unwrap();
+        // Messages queued before the session starts are stale and dropped:
+        // start once the link says it is connected.
+        loop {
+            match tokio::time::timeout(Duration::from_secs(5), link.events.recv()).await {
+                Ok(Some(LinkEvent::Connected { .. })) => break,
+                Ok(Some(_)) => continue,
+                other => panic!("no Connected event: {other:?}"),
+            }
+        }
+        // The autopilot does not read: the socket buffers fill, the link
+        // task blocks in its write, its queue fills, and further messages
+        // are refused at the queue — as the run loop's try_send sees them.
+        let (mut queued, mut dropped) = (0u64, 0u64);
+        for i in 0..200_000u32 {
+            let m = AnyMessage::Apm(apm::MavMessage::NAMED_VALUE_FLOAT(
+                apm::NAMED_VALUE_FLOAT_DATA {
+                    time_boot_ms: i,
+                    value: i as f32,
+                    name: "DR_SIG".into(),
+                },
+            ));
+            match link.outgoing.try_send(m) {
+                Ok(()) => queued += 1,
+                Err(_) => dropped += 1,
+            }
+            if i % 1000 == 0 {
+                tokio::task::yield_now().await;
+            }
+        }
+        assert!(dropped > 0, "the queue never filled ({queued} queued)");
+        // Now read everything that was written.
+        let mut fb = FrameBuffer::new();
+        let mut got = Vec::new();
+        let mut buf = vec![0u8; 65536];
+        let mut sent_values = std::collections::BTreeSet::new();
+        while let Ok(Ok(n)) =
+            tokio::time::timeout(Duration::from_millis(500), s.read(&mut buf)).await
+        {
+            if n == 0 {
+                break;
+            }
+            for f in fb.push(&buf[..n]) {
+                if let AnyMessage::Apm(apm::MavMessage::NAMED_VALUE_FLOAT(v)) = &f.msg {
+                    sent_values.insert(v.time_boot_ms);
+                }
+                got.push(f.raw);
+            }
+        }
+        let tapped = tap.0.lock().unwrap().clone();
+        // What the tap saw is exactly what reached the autopilot, in order:
+        // no dropped message, and every queued one.
+        assert_eq!(tapped, got);
+        assert_eq!(sent_values.len() as u64, queued, "{dropped} dropped");
     }
 
     #[tokio::test]

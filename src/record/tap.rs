@@ -2,16 +2,17 @@
 //! way to the navigator or the autopilot, so recording on or off changes
 //! nothing that is computed or sent.
 //!
-//! * [`LinkTap`]: the link task publishes every frame it received (byte
-//!   for byte as it arrived, MAVLink 1 or 2, signature kept) and every frame
-//!   it handed to the transport (a message dropped on a full queue never
-//!   is); the tap queues them for the recorder thread without waiting.
-//! * [`Tap`]: what the application itself records — the DVL and heading
-//!   samples the sensor tasks decoded (`RECKON_DVL_RAW` /
-//!   `RECKON_HEADING_RAW`, encoded by the dialect's bindings, so exactly
-//!   what the navigator is fed once `Bridge` reduced them to the dialect's
-//!   precision) and the log-only records the bridge asks for
-//!   (`RECKON_NAV_STATUS` on changes, `RECKON_CALIBRATION`).
+//! * [`LinkTap`]: the link task publishes every frame it handed to the
+//!   transport (a message dropped on a full queue never is); the tap
+//!   queues them for the recorder thread without waiting.
+//! * [`Tap`]: what the application records as the navigator task takes it,
+//!   so that the log holds the inputs in the order the navigator used them:
+//!   the autopilot frames exactly as they arrived (`LinkEvent::Frame::raw`:
+//!   MAVLink 1 or 2, signature kept), the DVL and heading samples the sensor
+//!   tasks decoded (`RECKON_DVL_RAW` / `RECKON_HEADING_RAW`, encoded by the
+//!   dialect's bindings — exactly what the navigator is fed once `Bridge`
+//!   reduced them to the dialect's precision) and the log-only records the
+//!   bridge asks for (`RECKON_NAV_STATUS` on changes, `RECKON_CALIBRATION`).
 //!
 //! Every record is stamped `time_base.to_unix_us(time_us)` (see [`super::time`]).
 
@@ -19,7 +20,7 @@ use super::recorder::RecorderHandle;
 use super::time::TimeBase;
 use super::writer::TlogWriter;
 use crate::link::dialect::{encode_v2, reckon, AnyMessage};
-use crate::link::task::{Direction, FrameTap};
+use crate::link::task::FrameTap;
 use crate::sample::{DvlSample, HeadingSample};
 use mavlink::MavHeader;
 
@@ -61,7 +62,7 @@ impl LinkTap {
 }
 
 impl FrameTap for LinkTap {
-    fn frame(&self, time_us: u64, _direction: Direction, frame: &[u8]) {
+    fn sent(&self, time_us: u64, frame: &[u8]) {
         // Never blocks: a full queue drops the record and counts it.
         self.handle
             .record(self.time_base.to_unix_us(time_us), frame);

@@ -338,7 +338,7 @@ impl<'a> Replayer<'a> {
         } else if dialect::is_reckon_id(h.msg_id) {
             self.report.other_frames += 1;
         } else {
-            for ev in self.link_events(t, &h, msg) {
+            for ev in self.link_events(t, rec, msg) {
                 self.bridge.on_link(ev, &mut self.actions);
             }
             if self.bridge.stats.inputs.total() == inputs_before {
@@ -353,15 +353,22 @@ impl<'a> Replayer<'a> {
     }
 
     /// The link events the live link task made of this autopilot frame.
-    fn link_events(&mut self, t: u64, h: &framing::FrameHeader, msg: AnyMessage) -> Vec<LinkEvent> {
+    fn link_events(&mut self, t: u64, rec: &RecordRef, msg: AnyMessage) -> Vec<LinkEvent> {
+        let h = rec.header;
+        let f = framing::ReceivedFrame {
+            header: h.mav_header(),
+            msg,
+            raw: rec.frame.to_vec(),
+        };
         match self.fixed_autopilot {
             Some(id) if id == (h.sys_id, h.comp_id) => vec![LinkEvent::Frame {
                 time_us: t,
-                header: h.mav_header(),
-                msg,
+                header: f.header,
+                msg: f.msg,
+                raw: f.raw,
             }],
             Some(_) => Vec::new(),
-            None => link_events_for(&mut self.protocol, t, h.mav_header(), msg),
+            None => link_events_for(&mut self.protocol, t, f),
         }
     }
 

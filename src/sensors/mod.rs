@@ -38,9 +38,9 @@ pub use mounting::Mounting;
 pub use nmea::NmeaConfig;
 pub use rdi::{Pd0Config, Pd0Decoder};
 pub use serial::{
-    spawn_serial, Clock, PortState, RawChunk, SensorHandle, SensorHealth, SerialConfig,
+    serial_task, Clock, PortState, RawChunk, SensorHandle, SensorHealth, SensorTask, SerialConfig,
 };
-pub use tcp::{spawn_tcp, TcpConfig};
+pub use tcp::{tcp_task, TcpConfig};
 
 /// Longest accepted line for the ASCII formats (bytes, line end excluded).
 pub const MAX_LINE: usize = 512;

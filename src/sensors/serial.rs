@@ -177,6 +177,13 @@ pub struct SensorHandle {
     pub health: watch::Receiver<SensorHealth>,
 }
 
+/// A sensor port's task before it runs: its health channel and the future
+/// that runs the port. The application spawns it (sensors never spawn).
+pub struct SensorTask {
+    pub health: watch::Receiver<SensorHealth>,
+    pub run: std::pin::Pin<Box<dyn Future<Output = ()> + Send + 'static>>,
+}
+
 /// Settings shared by serial and TCP sources.
 #[derive(Debug, Clone)]
 pub(crate) struct SourceSettings {
@@ -202,12 +209,12 @@ pub fn startup_bytes(protocol: Format, command: &str) -> Vec<u8> {
 }
 
 /// Open `config.path` and run the port until `decoded`'s receiver is dropped.
-pub fn spawn_serial(
+pub fn serial_task(
     config: SerialConfig,
     clock: impl Fn() -> u64 + Send + Sync + 'static,
     decoded: mpsc::Sender<Decoded>,
     raw: Option<mpsc::Sender<RawChunk>>,
-) -> SensorHandle {
+) -> SensorTask {
     let settings = config.source();
     let path = config.path.clone();
     let baud = config.baud;
@@ -218,24 +225,26 @@ pub fn spawn_serial(
             tokio_serial::SerialStream::open(&builder).map_err(std::io::Error::from)
         }
     };
-    spawn_source(settings, opener, Arc::new(clock), decoded, raw)
+    source_task(settings, opener, Arc::new(clock), decoded, raw)
 }
 
-pub(crate) fn spawn_source<O, F, S>(
+pub(crate) fn source_task<O, F, S>(
     settings: SourceSettings,
     opener: O,
     clock: Clock,
     decoded: mpsc::Sender<Decoded>,
     raw: Option<mpsc::Sender<RawChunk>>,
-) -> SensorHandle
+) -> SensorTask
 where
     O: FnMut() -> F + Send + 'static,
     F: Future<Output = std::io::Result<S>> + Send + 'static,
     S: AsyncRead + AsyncWrite + Unpin + Send + 'static,
 {
     let (health_tx, health) = watch::channel(SensorHealth::default());
-    let task = tokio::spawn(run_source(settings, opener, clock, decoded, raw, health_tx));
-    SensorHandle { task, health }
+    SensorTask {
+        health,
+        run: Box::pin(run_source(settings, opener, clock, decoded, raw, health_tx)),
+    }
 }
 
 enum End {
@@ -428,6 +437,13 @@ async fn connection<S: AsyncRead + AsyncWrite + Unpin + Send>(
 mod tests {
     use super::*;
 
+    fn spawn(t: SensorTask) -> SensorHandle {
+        SensorHandle {
+            task: tokio::spawn(t.run),
+            health: t.health,
+        }
+    }
+
     #[test]
     fn config_from_toml() {
         let c: SerialConfig = toml::from_str(
@@ -482,7 +498,7 @@ mod tests {
         cfg.startup_commands = vec!["wcp,3".into()];
         let t0 = Instant::now();
         let clock = Arc::new(move || t0.elapsed().as_micros() as u64);
-        let mut h = spawn_source(cfg.source(), opener, clock, tx, None);
+        let mut h = spawn(source_task(cfg.source(), opener, clock, tx, None));
         let mut end = ends_rx.recv().await.unwrap();
         let mut cmd = [0u8; 9];
         end.read_exact(&mut cmd).await.unwrap();

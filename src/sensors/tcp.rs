@@ -2,7 +2,7 @@
 //! the same supervised task as [`super::serial`], over a TCP connection.
 
 use super::mounting::Mounting;
-use super::serial::{secs, spawn_source, RawChunk, SensorHandle, SourceSettings};
+use super::serial::{secs, source_task, RawChunk, SensorTask, SourceSettings};
 use super::wl_json::WL_JSON_PORT;
 use super::{Decoded, DecoderOptions, Format};
 use serde::{Deserialize, Serialize};
@@ -68,12 +68,12 @@ impl TcpConfig {
 }
 
 /// Connect to `config.address` and run until `decoded`'s receiver is dropped.
-pub fn spawn_tcp(
+pub fn tcp_task(
     config: TcpConfig,
     clock: impl Fn() -> u64 + Send + Sync + 'static,
     decoded: mpsc::Sender<Decoded>,
     raw: Option<mpsc::Sender<RawChunk>>,
-) -> SensorHandle {
+) -> SensorTask {
     let address = config.socket_address();
     let settings = SourceSettings {
         name: address.clone(),
@@ -95,7 +95,7 @@ pub fn spawn_tcp(
             Ok(s)
         }
     };
-    spawn_source(settings, opener, Arc::new(clock), decoded, raw)
+    source_task(settings, opener, Arc::new(clock), decoded, raw)
 }
 
 #[cfg(test)]
@@ -117,7 +117,11 @@ mod tests {
         let (tx, mut rx) = mpsc::channel(16);
         let mut cfg = TcpConfig::new(addr);
         cfg.reopen_min_s = 0.01;
-        let mut h = spawn_tcp(cfg, || 1234, tx, None);
+        let t = tcp_task(cfg, || 1234, tx, None);
+        let mut h = crate::sensors::serial::SensorHandle {
+            task: tokio::spawn(t.run),
+            health: t.health,
+        };
         let line =
             b"{\"vx\":0.1,\"vy\":0.2,\"vz\":0.3,\"velocity_valid\":true,\"type\":\"velocity\"}\n";
         for round in 1..=2u64 {

@@ -254,6 +254,19 @@ pub fn live_run<S: RecordSink>(
     mavlink: reckon::link::config::MavlinkConfig,
     sink: S,
 ) -> (Vec<NavEvent>, S) {
+    live_run_with(mission, nav, mavlink, sink, |_, _| {}, |_, _| {})
+}
+
+/// [`live_run`], with each DVL / heading sample changed by `dvl` / `heading`
+/// (given the happening's index) before it is recorded and used.
+pub fn live_run_with<S: RecordSink>(
+    mission: &Mission,
+    nav: NavConfig,
+    mavlink: reckon::link::config::MavlinkConfig,
+    sink: S,
+    mut dvl: impl FnMut(u64, &mut DvlSample),
+    mut heading: impl FnMut(u64, &mut HeadingSample),
+) -> (Vec<NavEvent>, S) {
     let cfg = BridgeConfig {
         nav,
         mavlink: mavlink.clone(),
@@ -271,7 +284,7 @@ pub fn live_run<S: RecordSink>(
     let mut actions = Vec::new();
     let mut all = Vec::new();
     let mut next_tick_us = mission.t0_us + 1_000_000;
-    for (t, h) in mission.happenings() {
+    for (k, (t, h)) in mission.happenings().into_iter().enumerate() {
         if t >= next_tick_us {
             bridge.on_status_tick(&mut actions);
             next_tick_us += 1_000_000;
@@ -280,18 +293,22 @@ pub fn live_run<S: RecordSink>(
             Happening::Frame(f) => {
                 tap.frame(t, f);
                 for rf in frames_in(f, None) {
-                    for ev in link_events_for(&mut protocol, t, rf.header, rf.msg) {
+                    for ev in link_events_for(&mut protocol, t, rf) {
                         bridge.on_link(ev, &mut actions);
                     }
                 }
             }
             Happening::Dvl(s) => {
-                tap.dvl(s);
-                bridge.on_sensor(Decoded::Dvl(*s), &mut actions);
+                let mut s = *s;
+                dvl(k as u64, &mut s);
+                tap.dvl(&s);
+                bridge.on_sensor(Decoded::Dvl(s), &mut actions);
             }
             Happening::Heading(s) => {
-                tap.heading(s);
-                bridge.on_sensor(Decoded::Heading(*s), &mut actions);
+                let mut s = *s;
+                heading(k as u64, &mut s);
+                tap.heading(&s);
+                bridge.on_sensor(Decoded::Heading(s), &mut actions);
             }
         }
         for a in actions.drain(..) {
