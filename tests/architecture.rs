@@ -135,7 +135,7 @@ fn edges(code: &str) -> (BTreeSet<String>, bool) {
         if !name.is_empty() && !preceded_by_dollar {
             used.insert(name);
         }
-        rest = &after[..];
+        rest = after;
     }
     // `use crate::{a, b}` groups.
     let mut rest = code;
