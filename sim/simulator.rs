@@ -722,26 +722,18 @@ impl Simulator {
 
 /// (year, month, day, hour, minute, second, hundredths) of a Unix time.
 pub fn utc_fields(unix_s: f64) -> (u32, u32, u32, u32, u32, u32, u32) {
-    let days = (unix_s / 86_400.0).floor() as i64;
-    let sod = unix_s - days as f64 * 86_400.0;
-    // Civil from days (Howard Hinnant's algorithm).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = if mo <= 2 { y + 1 } else { y };
-    let hh = (sod / 3600.0).floor();
-    let mi = ((sod - hh * 3600.0) / 60.0).floor();
-    let ss = sod - hh * 3600.0 - mi * 60.0;
-    let sec = ss.floor();
-    let cs = ((ss - sec) * 100.0).floor();
+    let secs = unix_s.floor();
+    let t = time::OffsetDateTime::from_unix_timestamp(secs as i64)
+        .unwrap_or(time::OffsetDateTime::UNIX_EPOCH);
+    let cs = ((unix_s - secs) * 100.0).floor();
     (
-        y as u32, mo as u32, d as u32, hh as u32, mi as u32, sec as u32, cs as u32,
+        t.year() as u32,
+        u8::from(t.month()) as u32,
+        t.day() as u32,
+        t.hour() as u32,
+        t.minute() as u32,
+        t.second() as u32,
+        cs as u32,
     )
 }
 

@@ -205,15 +205,13 @@ fn i16_at(b: &[u8], i: usize) -> Option<i16> {
     Some(i16::from_le_bytes([*b.get(i)?, *b.get(i + 1)?]))
 }
 
-/// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).
-fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y - era * 400;
-    let mp = (m + 9) % 12;
-    let doy = (153 * mp + 2) / 5 + d - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
+/// Days since 1970-01-01 of a Gregorian date; `None` for a date that does
+/// not exist (e.g. 30 February).
+fn days_from_civil(y: i64, m: u8, d: u8) -> Option<i64> {
+    let month = time::Month::try_from(m).ok()?;
+    let date = time::Date::from_calendar_date(i32::try_from(y).ok()?, month, d).ok()?;
+    // 1970-01-01 is Julian day 2 440 588.
+    Some(i64::from(date.to_julian_day()) - 2_440_588)
 }
 
 /// The variable leader's real-time clock as Unix µs (the instrument clock,
@@ -231,7 +229,7 @@ fn rtc_unix_us(v: &[u8]) -> Option<u64> {
     if !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || s > 60 || cs > 99 {
         return None;
     }
-    let days = days_from_civil(year, i64::from(mo), i64::from(d));
+    let days = days_from_civil(year, mo, d)?;
     let secs = days * 86_400 + i64::from(h) * 3600 + i64::from(mi) * 60 + i64::from(s);
     u64::try_from(secs)
         .ok()
@@ -586,7 +584,9 @@ pub(crate) mod tests {
         v[59] = 13;
         assert_eq!(rtc_unix_us(&v), None);
         assert_eq!(rtc_unix_us(&[0u8; 8]), None);
-        assert_eq!(days_from_civil(1970, 1, 1), 0);
+        assert_eq!(days_from_civil(1970, 1, 1), Some(0));
+        assert_eq!(days_from_civil(2024, 2, 29), Some(19_782));
+        assert_eq!(days_from_civil(2023, 2, 29), None, "no such day");
     }
 
     #[test]
