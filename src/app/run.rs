@@ -150,8 +150,8 @@ impl Bridge {
 
     fn on_solution(&mut self, sol: &NavSolution, out: &mut Vec<Action>) {
         self.stats.solutions += 1;
-        if self.last_bottom_lock != Some(sol.bottom_lock) {
-            if sol.bottom_lock {
+        if self.last_bottom_lock != Some(sol.velocity_valid) {
+            if sol.velocity_valid {
                 if self.last_bottom_lock.is_some() {
                     tracing::info!(time_us = sol.time_us, "DVL bottom lock regained");
                     self.text(
@@ -172,7 +172,7 @@ impl Bridge {
                     "DVL bottom lock lost".into(),
                 );
             }
-            self.last_bottom_lock = Some(sol.bottom_lock);
+            self.last_bottom_lock = Some(sol.velocity_valid);
         }
         let oc = self.outputs.config();
         let needs_origin =
@@ -264,8 +264,9 @@ impl Bridge {
                     out.push(Action::PersistCalibration(self.nav.calibration()));
                 }
             }
-            NavEvent::Warning { time_us, text } => {
-                tracing::warn!(time_us, %text, "navigator warning");
+            NavEvent::Warning { time_us, warning } => {
+                let text = warning.to_string();
+                tracing::warn!(time_us, kind = warning.kind(), %text, "navigator warning");
                 // The same warning at most every 10 s on the GCS (it stays in the log).
                 let last = self.last_warning_us.get(&text).copied();
                 if last
@@ -657,9 +658,15 @@ enabled = true
         let cfg = Config::from_toml(CFG, "t").unwrap();
         let mut b = Bridge::new(&cfg, None).unwrap();
         let mut out = Vec::new();
+        use crate::nav::NavWarning;
+        // Two different warnings, "a" and "b".
+        let warning = |s: &str| match s {
+            "a" => NavWarning::BottomLockLost,
+            _ => NavWarning::DvlVelocityAbsurd,
+        };
         let w = |t: u64, s: &str| NavEvent::Warning {
             time_us: t,
-            text: s.into(),
+            warning: warning(s),
         };
         for (t, s) in [
             (0, "a"),
@@ -679,7 +686,8 @@ enabled = true
                 _ => None,
             })
             .collect();
-        assert_eq!(texts, ["reckon: a", "reckon: b", "reckon: a"]);
+        let gcs = |s: &str| format!("reckon: {}", warning(s));
+        assert_eq!(texts, [gcs("a"), gcs("b"), gcs("a")]);
     }
 
     #[test]

@@ -55,7 +55,7 @@ pub fn gps_fix_type(sol: &NavSolution, cfg: &GpsInputConfig) -> apm::GpsFixType 
     } else {
         GPS_FIX_TYPE_3D_FIX
     };
-    if !sol.bottom_lock && cfg.degrade_without_bottom_lock && by_sigma == GPS_FIX_TYPE_3D_FIX {
+    if !sol.velocity_valid && cfg.degrade_without_bottom_lock && by_sigma == GPS_FIX_TYPE_3D_FIX {
         GPS_FIX_TYPE_2D_FIX
     } else {
         by_sigma
@@ -91,7 +91,7 @@ pub fn gps_input(sol: &NavSolution, cfg: &GpsInputConfig, unix_time_us: Option<u
         }
     };
     let [vn, ve, vd] = sol.velocity_ned_m_s;
-    let vel_ok = sol.bottom_lock
+    let vel_ok = sol.velocity_valid
         && vn.is_finite()
         && ve.is_finite()
         && vd.is_finite()
@@ -155,7 +155,7 @@ pub fn confidence_percent(velocity_sigma_m_s: f64, cfg: &VisionDeltaConfig) -> f
 /// VISION_POSITION_DELTA (body FRD). `None` without bottom lock: a zero delta
 /// would tell the EKF the vehicle stopped.
 pub fn vision_position_delta(sol: &NavSolution, cfg: &VisionDeltaConfig) -> Option<AnyMessage> {
-    if !sol.bottom_lock
+    if !sol.velocity_valid
         || sol.delta_time_us == 0
         || !sol.delta_position_frd_m.iter().all(|v| v.is_finite())
     {
@@ -176,7 +176,7 @@ pub fn vision_position_delta(sol: &NavSolution, cfg: &VisionDeltaConfig) -> Opti
 /// VISION_SPEED_ESTIMATE (NED). `None` without bottom lock.
 pub fn vision_speed_estimate(sol: &NavSolution) -> Option<AnyMessage> {
     let v = sol.velocity_ned_m_s;
-    if !sol.bottom_lock || !v.iter().all(|x| x.is_finite()) {
+    if !sol.velocity_valid || !v.iter().all(|x| x.is_finite()) {
         return None;
     }
     let var = (sol.velocity_sigma_m_s * sol.velocity_sigma_m_s) as f32;
@@ -319,7 +319,7 @@ pub fn odometry(
     }
     let [roll, pitch, yaw] = rpy_rad(sol);
     let v = sol.velocity_frd_m_s;
-    let vel_ok = sol.bottom_lock && v.iter().all(|x| x.is_finite());
+    let vel_ok = sol.velocity_valid && v.iter().all(|x| x.is_finite());
     let mut vel_cov = [0.0f32; 21];
     if vel_ok {
         let var = (sol.velocity_sigma_m_s * sol.velocity_sigma_m_s) as f32;
@@ -424,7 +424,7 @@ pub fn reckon_nav_status(sol: &NavSolution) -> AnyMessage {
             horizontal_sigma: sol.horizontal_sigma_m as f32,
             distance: sol.distance_since_reset_m as f32,
             surface_state: reckon_surface_state(sol.surface_state),
-            bottom_lock: sol.bottom_lock as u8,
+            bottom_lock: sol.velocity_valid as u8,
             reset_counter: sol.reset_counter,
         },
     ))
@@ -636,7 +636,7 @@ pub(crate) mod tests {
             pitch_deg: Some(-2.0),
             horizontal_sigma_m: 1.2,
             velocity_sigma_m_s: 0.02,
-            bottom_lock: true,
+            velocity_valid: true,
             reset_counter: 3,
             surface_state: SurfaceState::Submerged,
             distance_since_reset_m: 250.0,
@@ -707,7 +707,7 @@ pub(crate) mod tests {
             ..Default::default()
         };
         let sol = NavSolution {
-            bottom_lock: false,
+            velocity_valid: false,
             ..solution()
         };
         let m = gps_input(&sol, &cfg, Some(1_767_225_600_000_000));
@@ -810,7 +810,7 @@ pub(crate) mod tests {
     #[test]
     fn nothing_velocity_like_without_bottom_lock() {
         let sol = NavSolution {
-            bottom_lock: false,
+            velocity_valid: false,
             ..solution()
         };
         assert!(vision_position_delta(&sol, &VisionDeltaConfig::default()).is_none());

@@ -91,7 +91,7 @@ impl Estimate {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
 pub enum CalibError {
     #[error("no usable baseline: net displacement {net_m:.1} m is below the {min_m:.1} m needed to tell k and β from GPS noise")]
     TooShort { net_m: f64, min_m: f64 },

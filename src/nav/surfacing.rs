@@ -8,7 +8,7 @@
 //!   [`MAX_FIX_GAP_US`]) for `dwell_s` before the state becomes
 //!   `SurfacedGoodFix`. A bad fix or a gap drops back to `Surfaced`.
 
-use crate::nav::navigator::SurfacingConfig;
+use crate::nav::config::SurfacingConfig;
 use crate::sample::GpsSample;
 use serde::{Deserialize, Serialize};
 

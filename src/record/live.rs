@@ -161,7 +161,7 @@ impl RunRecorder {
         if let Some(s) = nav.solution() {
             let key = (
                 surface_state_code(s.surface_state),
-                s.bottom_lock,
+                s.velocity_valid,
                 s.reset_counter,
             );
             if self.last_status != Some(key) {

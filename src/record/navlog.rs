@@ -127,7 +127,7 @@ impl<S: RecordSink> NavLog<S> {
                 NavEvent::Solution(s) => {
                     let key = (
                         surface_state_code(s.surface_state),
-                        s.bottom_lock,
+                        s.velocity_valid,
                         s.reset_counter,
                     );
                     let due = match self.last_status {
@@ -155,7 +155,7 @@ pub fn nav_status_of(s: &NavSolution) -> NavStatusMsg {
         horizontal_sigma_m: s.horizontal_sigma_m as f32,
         distance_m: s.distance_since_reset_m as f32,
         surface_state: surface_state_code(s.surface_state),
-        bottom_lock: s.bottom_lock,
+        bottom_lock: s.velocity_valid,
         reset_counter: s.reset_counter,
     }
 }

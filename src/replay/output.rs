@@ -52,7 +52,7 @@ pub fn csv_row(s: &NavSolution) -> String {
         s.velocity_ned_m_s[1],
         s.heading_deg,
         s.horizontal_sigma_m,
-        s.bottom_lock as u8,
+        s.velocity_valid as u8,
         surface_name(s.surface_state),
         s.reset_counter,
         s.distance_since_reset_m,

@@ -1,0 +1,307 @@
+//! Calibration baselines and the adoption rule: snapshots of the DVL
+//! integral at clean filtered fixes, surface-leg and dive baselines formed
+//! between them, re-identification of k and β (batch or recursive, see
+//! `calib`) and the rule that adopts a new estimate only when it is better
+//! determined than the one in use.
+
+use crate::geo::GeoPoint;
+use crate::nav::calib::{identify, Baseline, BaselineKind, CalibError, Estimate, SolveOptions};
+use crate::nav::navigator::{NavEvent, Navigator};
+use crate::nav::warning::{baseline_kind_text, NavWarning};
+use serde::{Deserialize, Serialize};
+
+/// Baselines kept for re-identification (oldest dropped first).
+pub const MAX_BASELINES: usize = 64;
+
+/// The identified calibration with its uncertainty.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationState {
+    pub k: f64,
+    pub beta_deg: f64,
+    pub k_sigma: f64,
+    pub beta_sigma_deg: f64,
+    pub baselines: u32,
+}
+
+impl CalibrationState {
+    /// (σ_k/k)² + σ_β² (β in rad): the spread the adoption rule compares
+    /// with [`Estimate::spread`].
+    fn spread(&self) -> f64 {
+        (self.k_sigma / self.k).powi(2) + self.beta_sigma_deg.to_radians().powi(2)
+    }
+}
+
+/// Snapshot of the accumulated DVL displacement at a filtered fix.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct FixSnapshot {
+    pub(super) time_us: u64,
+    pub(super) position: GeoPoint,
+    pub(super) sigma_m: f64,
+    pub(super) u_ne_m: [f64; 2],
+    pub(super) lever_ne_m: [f64; 2],
+    /// Unbridgeable DVL gaps so far: a baseline is only valid between
+    /// snapshots with the same count.
+    pub(super) breaks: u32,
+    /// The DVL integral was complete at this fix (no lock gap open, DVL not
+    /// silent). Baselines only start and end at clean snapshots: a gap still
+    /// open at a fix would be bridged later, on the wrong side of it.
+    pub(super) clean: bool,
+}
+
+impl Navigator {
+    /// Leaving the surface: close the surface leg, remember the dive start.
+    pub(super) fn on_dive(&mut self, time_us: u64, ev: &mut Vec<NavEvent>) {
+        if let (Some(start), Some(end)) = (self.leg_start.take(), self.last_clean_fix) {
+            if end.time_us > start.time_us && end.breaks == start.breaks {
+                let b = self.baseline(BaselineKind::SurfaceLeg, &start, &end);
+                self.add_baseline_and_identify(time_us, b, ev);
+            }
+        }
+        self.pending_dive = None;
+        self.dive_start = self.last_clean_fix;
+        self.gps.reset();
+        self.gps_disagreement_m = 0.0;
+    }
+
+    /// A clean good fix while surfaced: close the pending dive baseline,
+    /// open the surface leg if none is open, remember the fix.
+    pub(super) fn on_clean_fix(&mut self, time_us: u64, snap: FixSnapshot, ev: &mut Vec<NavEvent>) {
+        if let Some(start) = self.pending_dive.take() {
+            if start.breaks == snap.breaks {
+                let b = self.baseline(BaselineKind::Dive, &start, &snap);
+                self.add_baseline_and_identify(time_us, b, ev);
+            } else {
+                ev.push(NavEvent::Warning {
+                    time_us,
+                    warning: NavWarning::DiveBaselineDiscarded {
+                        bridge_max_s: self.cfg.bridge_max_s,
+                    },
+                });
+            }
+        }
+        if self.leg_start.is_none() {
+            self.leg_start = Some(snap);
+        }
+        self.last_clean_fix = Some(snap);
+    }
+
+    fn baseline(&self, kind: BaselineKind, a: &FixSnapshot, b: &FixSnapshot) -> Baseline {
+        let gps = self
+            .ell
+            .local_ne_m(a.position, b.position)
+            .unwrap_or((f64::NAN, f64::NAN));
+        Baseline {
+            kind,
+            start_time_us: a.time_us,
+            end_time_us: b.time_us,
+            u_ne_m: [b.u_ne_m[0] - a.u_ne_m[0], b.u_ne_m[1] - a.u_ne_m[1]],
+            lever_ne_m: [
+                b.lever_ne_m[0] - a.lever_ne_m[0],
+                b.lever_ne_m[1] - a.lever_ne_m[1],
+            ],
+            gps_ne_m: [gps.0, gps.1],
+            sigma_m: a.sigma_m.hypot(b.sigma_m),
+        }
+    }
+
+    /// Keep a usable baseline, re-identify k and β and apply the adoption rule.
+    fn add_baseline_and_identify(&mut self, time_us: u64, b: Baseline, ev: &mut Vec<NavEvent>) {
+        if !self.cfg.calibration.enabled || !b.gps_ne_m.iter().all(|x| x.is_finite()) {
+            return;
+        }
+        if b.net_m() < self.cfg.calibration.min_baseline_m {
+            ev.push(NavEvent::Warning {
+                time_us,
+                warning: NavWarning::BaselineTooShort {
+                    kind: b.kind,
+                    net_m: b.net_m(),
+                    min_m: self.cfg.calibration.min_baseline_m,
+                },
+            });
+            return;
+        }
+        if self.baselines.len() == MAX_BASELINES {
+            self.baselines.remove(0);
+        }
+        self.baselines.push(b);
+        match self.identify_from_baselines(&b) {
+            Ok(estimate) => self.offer_calibration(time_us, b.kind, estimate, ev),
+            Err(error) => ev.push(NavEvent::Warning {
+                time_us,
+                warning: NavWarning::NotReidentified {
+                    kind: b.kind,
+                    error,
+                },
+            }),
+        }
+    }
+
+    /// Batch re-solve over the kept baselines, or one recursive update with
+    /// the newest baseline `b` (already kept).
+    fn identify_from_baselines(&mut self, b: &Baseline) -> Result<Estimate, CalibError> {
+        match self.recursive.as_mut() {
+            Some(rec) => {
+                rec.add(b);
+                rec.estimate().ok_or(CalibError::Singular)
+            }
+            None => identify(
+                &self.baselines,
+                SolveOptions {
+                    min_baseline_m: self.cfg.calibration.min_baseline_m,
+                    huber_threshold: self.cfg.calibration.huber_threshold,
+                    max_iterations: 20,
+                },
+            ),
+        }
+    }
+
+    /// The adoption rule: a new estimate replaces the calibration in use
+    /// only when its spread is smaller.
+    fn offer_calibration(
+        &mut self,
+        time_us: u64,
+        kind: BaselineKind,
+        e: Estimate,
+        ev: &mut Vec<NavEvent>,
+    ) {
+        let estimate = CalibrationState {
+            k: e.k,
+            beta_deg: e.beta_rad.to_degrees(),
+            k_sigma: e.k_sigma,
+            beta_sigma_deg: e.beta_sigma_rad.to_degrees(),
+            baselines: e.used as u32,
+        };
+        let kind = baseline_kind_text(kind);
+        let adopted = e.spread() < self.cal.spread();
+        let reason = if adopted {
+            format!("{kind}: better determined than the calibration in use")
+        } else {
+            format!("{kind}: not better determined than the calibration in use; kept")
+        };
+        if adopted {
+            self.cal = estimate;
+        }
+        ev.push(NavEvent::Calibration {
+            time_us,
+            estimate,
+            adopted,
+            reason,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::geo::GeoPoint;
+    use crate::nav::test_world::*;
+    use crate::nav::{NavConfig, NavEvent, Navigator};
+    use crate::sample::Input;
+
+    #[test]
+    fn identifies_k_and_beta_and_resets_origin() {
+        let (events, nav, w) = run_mission(NavConfig::default());
+        let resets: Vec<_> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset { dr_error_m, .. } => Some(*dr_error_m),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(resets.len(), 2, "first origin and the resurfacing");
+        assert_eq!(resets[0], None);
+        let cals: Vec<_> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::Calibration {
+                    estimate, adopted, ..
+                } => Some((*estimate, *adopted)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(cals.len(), 2, "surface leg then dive: {events:?}");
+        let (first, adopted) = cals[0];
+        assert!(adopted);
+        assert!((first.k - K_TRUE).abs() < 0.003, "k {}", first.k);
+        assert!(
+            (first.beta_deg - BETA_TRUE_DEG).abs() < 0.2,
+            "β {}",
+            first.beta_deg
+        );
+        // After the dive, with the surface-leg calibration in use, the DR
+        // error at resurfacing is small against a 1.5 km dive.
+        let err = resets[1].unwrap();
+        assert!(err < 3.0, "calibrated dive error {err} m");
+        let cal = nav.calibration();
+        assert!((cal.k - K_TRUE).abs() < 0.002 && (cal.beta_deg - BETA_TRUE_DEG).abs() < 0.1);
+        assert_eq!(cal.baselines, 2);
+        // The solution follows the truth at the end.
+        let sol = nav.solution().unwrap();
+        let d = w
+            .ell
+            .distance_m(GeoPoint::from_degrees(sol.lat_deg, sol.lon_deg), w.pos);
+        assert!(d < 3.0, "final {d}");
+        assert_eq!(sol.reset_counter, 2);
+    }
+
+    #[test]
+    fn uncalibrated_dive_error_is_the_installation_error() {
+        let mut cfg = NavConfig::default();
+        cfg.calibration.enabled = false;
+        let (events, _, _) = run_mission(cfg);
+        let err = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    distance_m,
+                    ..
+                } => Some((*x, *distance_m)),
+                _ => None,
+            })
+            .next()
+            .unwrap();
+        // k = 1.035, β = 2.5°: about 5.5 % of distance travelled (net is
+        // less than travelled on a turning track, so allow a wide band).
+        let rel = err.0 / err.1;
+        assert!(
+            rel > 0.02 && rel < 0.07,
+            "uncalibrated relative error {rel}"
+        );
+        assert!(!events
+            .iter()
+            .any(|e| matches!(e, NavEvent::Calibration { .. })));
+    }
+
+    #[test]
+    fn a_lock_gap_across_the_dive_start_does_not_bias_k() {
+        let mut w = World::new();
+        w.run(400.0, 1.5, 0.0, true);
+        let gap_start = w.t_us - 20_000_000;
+        w.depth_m = 10.0;
+        w.run(600.0, 1.5, 0.1, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        let gap_end = gap_start + 50_000_000;
+        for i in w.inputs.iter_mut() {
+            if let Input::Dvl(d) = i {
+                if (gap_start..gap_end).contains(&d.time_us) {
+                    d.valid = false;
+                    d.velocity_frd_m_s = [0.0; 3];
+                }
+            }
+        }
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut cals = Vec::new();
+        for i in &w.inputs {
+            for e in nav.push(i) {
+                if let NavEvent::Calibration { estimate, .. } = e {
+                    cals.push(estimate);
+                }
+            }
+        }
+        assert!(!cals.is_empty());
+        for c in &cals {
+            assert!((c.k - K_TRUE).abs() < 0.004, "biased k {c:?}");
+        }
+    }
+}

@@ -1,0 +1,414 @@
+//! DVL integration: each DVL sample, at its time of validity (receive time
+//! − `dvl_latency_ms`) and with the heading interpolated to that time, is
+//! checked (bottom lock, plausibility, heading), then integrated by the
+//! trapezoid from the previous valid velocity. While the velocity is
+//! unusable the position coasts on the last valid velocity for at most
+//! `coast_max_s`, then holds, with σ growing at `lost_lock_speed_m_s`. When
+//! it returns within `bridge_max_s` the coasting is undone and the gap is
+//! bridged by interpolating between the velocities either side (position
+//! and calibration integrals); a longer gap breaks the baselines across it.
+
+use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
+use crate::nav::navigator::{NavEvent, Navigator};
+use crate::nav::solution::DvlStep;
+use crate::nav::warning::NavWarning;
+use crate::sample::DvlSample;
+
+/// The previous valid DVL step, kept for trapezoidal integration.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PrevDvl {
+    /// Time of validity (µs).
+    pub(super) time_us: u64,
+    /// Measured velocity rotated by the gyro heading, (north, east).
+    pub(super) u_ne: (f64, f64),
+    /// −R(H)(ω × r), (north, east).
+    pub(super) lever_ne: (f64, f64),
+}
+
+impl Navigator {
+    pub(super) fn on_dvl(&mut self, d: &DvlSample, ev: &mut Vec<NavEvent>) {
+        // Time of validity: the sample carries its receive time.
+        let t = d
+            .time_us
+            .saturating_sub((self.cfg.dvl_latency_ms * 1000.0) as u64);
+        if self.last_dvl_us.is_some_and(|last| t <= last) {
+            self.rejected_dvl += 1;
+            return; // duplicate or out of order
+        }
+        let heading = self.headings.at(t);
+        let usable = self.check_dvl(d, t, heading.is_some(), ev);
+        let sigma_v = d
+            .fom_m_s
+            .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
+            .unwrap_or(self.cfg.dvl_velocity_sigma_m_s);
+        let noise = self.step_noise(sigma_v);
+        let current = heading
+            .filter(|_| usable)
+            .map(|h| self.measured_step(t, d.velocity_frd_m_s, h));
+        let dt_any_s = self
+            .last_dvl_us
+            .map(|l| (t - l) as f64 * 1e-6)
+            .unwrap_or(0.0);
+        self.last_dvl_us = Some(t);
+        let (step_ne_m, step_dt_s) = match (self.prev, current) {
+            (Some(p), Some(c)) => self
+                .integrate_valid(p, c, noise, ev)
+                .unwrap_or(((0.0, 0.0), dt_any_s)),
+            (Some(p), None) => (self.coast(p, t, dt_any_s, noise), dt_any_s),
+            (None, c) => {
+                self.prev = c;
+                ((0.0, 0.0), dt_any_s)
+            }
+        };
+        self.emit_solution(
+            &DvlStep {
+                time_us: t,
+                heading,
+                velocity_frd_m_s: d.velocity_frd_m_s,
+                current,
+                step_ne_m,
+                step_dt_s,
+                white_sigma_m_s: sigma_v,
+                noise,
+            },
+            ev,
+        );
+    }
+
+    /// Is the sample's velocity usable (valid, plausible, with heading)?
+    /// Counts the unusable ones and warns on every change.
+    fn check_dvl(
+        &mut self,
+        d: &DvlSample,
+        t: u64,
+        has_heading: bool,
+        ev: &mut Vec<NavEvent>,
+    ) -> bool {
+        let v = d.velocity_frd_m_s;
+        let speed = v[0].hypot(v[1]);
+        let plausible = v.iter().all(|x| x.is_finite()) && speed <= self.cfg.max_speed_m_s;
+        if !has_heading && self.heading_ok {
+            ev.push(NavEvent::Warning {
+                time_us: t,
+                warning: NavWarning::NoHeadingAtDvlTime,
+            });
+        }
+        self.heading_ok = has_heading;
+        let usable = d.valid && plausible && has_heading;
+        if !usable {
+            self.rejected_dvl += 1;
+        }
+        if usable != self.velocity_valid {
+            let warning = if usable {
+                NavWarning::DvlVelocityValidAgain
+            } else if !d.valid {
+                NavWarning::BottomLockLost
+            } else if !plausible {
+                NavWarning::DvlVelocityAbsurd
+            } else {
+                NavWarning::DvlVelocityWithoutHeading
+            };
+            ev.push(NavEvent::Warning {
+                time_us: t,
+                warning,
+            });
+            self.velocity_valid = usable;
+        }
+        usable
+    }
+
+    /// The measured velocity rotated by the gyro heading, and the lever-arm
+    /// part, at time of validity `t`.
+    fn measured_step(&self, t: u64, v_frd_m_s: [f64; 3], h: HeadingAt) -> PrevDvl {
+        let (u1, u2) = regressors_u(v_frd_m_s, h.heading_rad);
+        let lever_frd = lever_arm_velocity_frd(self.cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s);
+        let (ln, le) = frd_to_ne(lever_frd, h.heading_rad);
+        PrevDvl {
+            time_us: t,
+            u_ne: (u2, u1),
+            lever_ne: (-ln, -le),
+        }
+    }
+
+    /// Calibrated NE velocity (eq. 5) from the measured-rotated `u` and the
+    /// lever-arm part `l`, with the calibration in use.
+    pub(super) fn calibrated_ne(&self, u: (f64, f64), l: (f64, f64)) -> (f64, f64) {
+        let (a1, a2) = (
+            self.cal.k * self.cal.beta_deg.to_radians().cos(),
+            self.cal.k * self.cal.beta_deg.to_radians().sin(),
+        );
+        let (un, ue) = u;
+        (a1 * un - a2 * ue + l.0, a1 * ue + a2 * un + l.1)
+    }
+
+    /// A valid velocity after a valid one: one normal step, the bridge across
+    /// a gap, or — past `bridge_max_s` — a break of the baselines. Returns
+    /// the displacement (north, east, m) and its duration (s) when a step
+    /// was integrated.
+    fn integrate_valid(
+        &mut self,
+        p: PrevDvl,
+        c: PrevDvl,
+        noise: StepNoise,
+        ev: &mut Vec<NavEvent>,
+    ) -> Option<((f64, f64), f64)> {
+        let gap_s = (c.time_us - p.time_us) as f64 * 1e-6;
+        let normal = gap_s * 1000.0 <= self.cfg.dvl_max_gap_ms && self.dr_at_gap.is_none();
+        let step = if normal || gap_s <= self.cfg.bridge_max_s {
+            self.trapezoid(p, c, gap_s, normal, noise, ev)
+        } else {
+            // Too long to bridge: keep the coasted/held position and
+            // break the calibration baselines spanning the gap.
+            self.dr_at_gap = None;
+            self.breaks += 1;
+            ev.push(NavEvent::Warning {
+                time_us: c.time_us,
+                warning: NavWarning::DvlGapNotBridged { gap_s },
+            });
+            None
+        };
+        self.prev = Some(c);
+        self.lock_gap_open = false;
+        step
+    }
+
+    /// Trapezoid between the two valid velocities `p` and `c`, `gap_s` apart,
+    /// into the calibration integrals and the dead reckoner (undoing any
+    /// coasting first). A bridged (not `normal`) step also grows σ at
+    /// `bridge_sigma_m_s`.
+    fn trapezoid(
+        &mut self,
+        p: PrevDvl,
+        c: PrevDvl,
+        gap_s: f64,
+        normal: bool,
+        noise: StepNoise,
+        ev: &mut Vec<NavEvent>,
+    ) -> Option<((f64, f64), f64)> {
+        let t = c.time_us;
+        let u = (0.5 * (p.u_ne.0 + c.u_ne.0), 0.5 * (p.u_ne.1 + c.u_ne.1));
+        let l = (
+            0.5 * (p.lever_ne.0 + c.lever_ne.0),
+            0.5 * (p.lever_ne.1 + c.lever_ne.1),
+        );
+        self.u_total_ne_m[0] += u.0 * gap_s;
+        self.u_total_ne_m[1] += u.1 * gap_s;
+        self.lever_total_ne_m[0] += l.0 * gap_s;
+        self.lever_total_ne_m[1] += l.1 * gap_s;
+        let (vn, ve) = self.calibrated_ne(u, l);
+        // Undo the coasting and apply the bridged displacement,
+        // from the last valid sample or the last reset if later.
+        let since_s = if p.time_us >= self.last_reset_us {
+            gap_s
+        } else {
+            (t.saturating_sub(self.last_reset_us)) as f64 * 1e-6
+        };
+        if let Some(saved) = self.dr_at_gap.take() {
+            self.dr = Some(saved);
+        }
+        let dr = self.dr.as_mut()?;
+        let step = match dr.step(vn, ve, since_s, noise) {
+            Ok(()) => Some(((vn * since_s, ve * since_s), since_s)),
+            Err(e) => {
+                ev.push(NavEvent::Warning {
+                    time_us: t,
+                    warning: NavWarning::DeadReckoningStepRefused {
+                        reason: e.to_string(),
+                    },
+                });
+                None
+            }
+        };
+        if !normal {
+            dr.hold(since_s, self.cfg.bridge_sigma_m_s);
+        }
+        step
+    }
+
+    /// Velocity unusable after valid `p`: save the dead reckoner at the gap
+    /// (for a later bridge), coast on `p` for at most `coast_max_s`, then
+    /// hold; σ grows at `lost_lock_speed_m_s` either way. Returns the
+    /// coasted displacement (north, east, m).
+    fn coast(&mut self, p: PrevDvl, t: u64, dt_any_s: f64, noise: StepNoise) -> (f64, f64) {
+        self.lock_gap_open = true;
+        if self.dr_at_gap.is_none() {
+            self.dr_at_gap = self.dr.clone();
+        }
+        let since_valid_s = (t - p.time_us) as f64 * 1e-6;
+        let (vn, ve) = self.calibrated_ne(p.u_ne, p.lever_ne);
+        let mut step_ne = (0.0, 0.0);
+        if let Some(dr) = self.dr.as_mut() {
+            if since_valid_s <= self.cfg.coast_max_s && dr.step(vn, ve, dt_any_s, noise).is_ok() {
+                step_ne = (vn * dt_any_s, ve * dt_any_s);
+            }
+            dr.hold(dt_any_s, self.cfg.lost_lock_speed_m_s);
+        }
+        step_ne
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::geo::{Ellipsoid, GeoPoint};
+    use crate::nav::test_world::*;
+    use crate::nav::{NavConfig, NavEvent, Navigator};
+    use crate::sample::{DvlSample, HeadingSample, Input};
+
+    #[test]
+    fn bottom_lock_loss_holds_position_and_grows_sigma() {
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        let head = |t| {
+            Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 90.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            })
+        };
+        let dvl = |t, valid| {
+            Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
+                valid,
+                fom_m_s: None,
+                covariance_frd: None,
+                altitude_m: None,
+                device_time_of_validity_us: None,
+            })
+        };
+        let mut last_good = None;
+        for i in 0..20u64 {
+            let t = i * 200_000;
+            nav.push(&head(t));
+            nav.push(&dvl(t, true));
+            last_good = nav.solution().copied();
+        }
+        let good = last_good.unwrap();
+        assert!(good.velocity_valid && (good.velocity_ned_m_s[1] - 1.0).abs() < 1e-9);
+        let mut warned = false;
+        for i in 20..80u64 {
+            let t = i * 200_000;
+            nav.push(&head(t));
+            for e in nav.push(&dvl(t, false)) {
+                if let NavEvent::Warning { warning, .. } = e {
+                    warned |= warning.to_string().contains("bottom lock lost");
+                }
+            }
+        }
+        let lost = *nav.solution().unwrap();
+        assert!(warned);
+        assert!(!lost.velocity_valid);
+        assert!(
+            lost.velocity_ned_m_s.iter().all(|v| v.is_nan()),
+            "no made-up velocity"
+        );
+        // Coasted 10 s east at the last velocity, then held.
+        let ell = Ellipsoid::WGS84;
+        let (dn, de) = ell
+            .local_ne_m(
+                GeoPoint::from_degrees(good.lat_deg, good.lon_deg),
+                GeoPoint::from_degrees(lost.lat_deg, lost.lon_deg),
+            )
+            .unwrap();
+        assert!(dn.abs() < 1e-6 && (de - 10.0).abs() < 1e-6, "{dn} {de}");
+        assert!(lost.horizontal_sigma_m > good.horizontal_sigma_m + 10.0);
+        // Lock returns after 12 s at the same velocity: the gap is bridged.
+        for i in 80..90u64 {
+            let t = i * 200_000;
+            nav.push(&head(t));
+            nav.push(&dvl(t, true));
+        }
+        let back = *nav.solution().unwrap();
+        let (_, de) = ell
+            .local_ne_m(
+                GeoPoint::from_degrees(good.lat_deg, good.lon_deg),
+                GeoPoint::from_degrees(back.lat_deg, back.lon_deg),
+            )
+            .unwrap();
+        assert!((de - 14.0).abs() < 1e-6, "bridged {de}");
+        assert!(back.velocity_valid && back.horizontal_sigma_m < lost.horizontal_sigma_m);
+    }
+
+    #[test]
+    fn single_ping_dropouts_do_not_bias_k() {
+        let mut w = World::new();
+        w.run(400.0, 1.5, 0.0, true);
+        w.depth_m = 10.0;
+        w.run(700.0, 1.5, 0.1, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        // Every 37th ping invalid (≈ 3 % of pings, 5 % of the time unintegrated
+        // without bridging), and one 25 s burst during the dive.
+        let mut n = 0;
+        for i in w.inputs.iter_mut() {
+            if let Input::Dvl(d) = i {
+                n += 1;
+                let burst = (3000..3125).contains(&n);
+                if n % 37 == 0 || burst {
+                    d.valid = false;
+                    d.velocity_frd_m_s = [0.0; 3];
+                }
+            }
+        }
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        let cal = nav.calibration();
+        assert!(
+            (cal.k - K_TRUE).abs() < 0.003,
+            "k {} (events {:?})",
+            cal.k,
+            events.len()
+        );
+        assert!(
+            (cal.beta_deg - BETA_TRUE_DEG).abs() < 0.2,
+            "β {}",
+            cal.beta_deg
+        );
+        let err = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    ..
+                } => Some(*x),
+                _ => None,
+            })
+            .next()
+            .unwrap();
+        assert!(err < 5.0, "dive error with dropouts {err}");
+    }
+
+    #[test]
+    fn absurd_and_nan_dvl_are_rejected() {
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        for (i, v) in [[f64::NAN, 0.0, 0.0], [300.0, 0.0, 0.0]].iter().enumerate() {
+            let t = (i as u64 + 1) * 100_000;
+            nav.push(&Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 0.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            }));
+            nav.push(&Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: *v,
+                valid: true,
+                fom_m_s: None,
+                covariance_frd: None,
+                altitude_m: None,
+                device_time_of_validity_us: None,
+            }));
+            let s = nav.solution().unwrap();
+            assert!(!s.velocity_valid);
+            assert!((s.lat_deg - 10.0).abs() < 1e-12);
+        }
+        assert_eq!(nav.rejected_dvl(), 2);
+    }
+}
