@@ -15,8 +15,10 @@ use serde::{Deserialize, Serialize};
 /// One DVL bottom-track velocity report, normalised to the vehicle FRD frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct DvlSample {
-    /// Host time of validity (µs). Parsers set it to the receive time; the
-    /// navigator subtracts the configured latency.
+    /// Host receive time (µs): when the report arrived (parsers, the
+    /// simulator and replay all fill in the receive time). The time of
+    /// validity is computed by the navigator as `time_us − nav.dvl_latency_ms`
+    /// (`src/nav/dvl_aid.rs`); the heading is interpolated to that time.
     pub time_us: u64,
     /// Velocity of the vehicle over the seabed, FRD (m/s).
     pub velocity_frd_m_s: [f64; 3],
@@ -35,7 +37,8 @@ pub struct DvlSample {
 /// One heading report (true heading).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct HeadingSample {
-    /// Host time of validity (µs).
+    /// Host receive time (µs), used as the time of validity (no latency is
+    /// subtracted for headings).
     pub time_us: u64,
     /// True heading, degrees clockwise from north, in [0, 360).
     pub heading_deg: f64,

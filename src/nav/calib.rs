@@ -207,6 +207,56 @@ pub fn solve_rows(
     })
 }
 
+/// Huber weights from the normalised residual of each baseline; true when
+/// any weight changed.
+fn huber_reweight(
+    usable: &[&Baseline],
+    weights: &mut [f64],
+    a: &Vector2<f64>,
+    huber_threshold: f64,
+) -> bool {
+    let mut changed = false;
+    for (b, w) in usable.iter().zip(weights.iter_mut()) {
+        let r: f64 = rows(b)
+            .iter()
+            .map(|(phi, y)| (y - phi.dot(a)).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / b.sigma_m;
+        let new_w = if r <= huber_threshold {
+            1.0
+        } else {
+            huber_threshold / r
+        };
+        if (new_w - *w).abs() > 1e-9 {
+            changed = true;
+        }
+        *w = new_w;
+    }
+    changed
+}
+
+/// The a-posteriori variance factor to inflate the covariance by, when
+/// there is redundancy and the data scatter more than their stated σ.
+fn variance_factor(usable: &[&Baseline], weights: &[f64], a: &Vector2<f64>) -> Option<f64> {
+    let dof = 2 * usable.len() as i64 - 2;
+    if dof <= 0 {
+        return None;
+    }
+    let chi2: f64 = usable
+        .iter()
+        .zip(weights)
+        .map(|(b, w)| {
+            rows(b)
+                .iter()
+                .map(|(phi, y)| w * (y - phi.dot(a)).powi(2) / (b.sigma_m * b.sigma_m))
+                .sum::<f64>()
+        })
+        .sum();
+    let s2 = chi2 / dof as f64;
+    (s2 > 1.0).then_some(s2)
+}
+
 /// Exact, weighted, robust (Huber IRLS) identification over baselines.
 pub fn identify(baselines: &[Baseline], opts: SolveOptions) -> Result<Estimate, CalibError> {
     let usable: Vec<&Baseline> = baselines
@@ -237,47 +287,13 @@ pub fn identify(baselines: &[Baseline], opts: SolveOptions) -> Result<Estimate, 
         let a_new = cov_a * rhs;
         let converged = (a_new - a).norm() < 1e-12;
         a = a_new;
-        // Huber weights from the normalised residual of each baseline.
-        let mut changed = false;
-        for (b, w) in usable.iter().zip(weights.iter_mut()) {
-            let r: f64 = rows(b)
-                .iter()
-                .map(|(phi, y)| (y - phi.dot(&a)).powi(2))
-                .sum::<f64>()
-                .sqrt()
-                / b.sigma_m;
-            let new_w = if r <= opts.huber_threshold {
-                1.0
-            } else {
-                opts.huber_threshold / r
-            };
-            if (new_w - *w).abs() > 1e-9 {
-                changed = true;
-            }
-            *w = new_w;
-        }
+        let changed = huber_reweight(&usable, &mut weights, &a, opts.huber_threshold);
         if converged && !changed {
             break;
         }
     }
-    // Inflate by the a-posteriori variance factor when there is redundancy
-    // and the data scatter more than their stated σ.
-    let dof = 2 * usable.len() as i64 - 2;
-    if dof > 0 {
-        let chi2: f64 = usable
-            .iter()
-            .zip(&weights)
-            .map(|(b, w)| {
-                rows(b)
-                    .iter()
-                    .map(|(phi, y)| w * (y - phi.dot(&a)).powi(2) / (b.sigma_m * b.sigma_m))
-                    .sum::<f64>()
-            })
-            .sum();
-        let s2 = chi2 / dof as f64;
-        if s2 > 1.0 {
-            cov_a *= s2;
-        }
+    if let Some(s2) = variance_factor(&usable, &weights, &a) {
+        cov_a *= s2;
     }
     let (k, beta_rad, k_sigma, beta_sigma_rad) =
         to_k_beta(a, cov_a, Interpretation::Exact).ok_or(CalibError::Singular)?;

@@ -198,7 +198,7 @@ pub struct DeadReckoner {
     origin_var_m2: f64,
     /// Accumulated white-noise position variance per axis (m²).
     random_walk_var_m2: f64,
-    /// Linear growth while bottom lock was lost (m).
+    /// Linear growth while the velocity was not measured (m).
     lost_lock_sigma_m: f64,
     /// Fraction of distance travelled kept as unmodelled error (1σ).
     unmodelled_fraction: f64,
@@ -256,9 +256,11 @@ impl DeadReckoner {
         Ok(())
     }
 
-    /// Hold position for `dt_s` while bottom lock is lost; uncertainty grows
-    /// as if the vehicle moved at `speed_m_s` in an unknown direction.
-    pub fn hold(&mut self, dt_s: f64, speed_m_s: f64) {
+    /// Grow the uncertainty for `dt_s` of velocity not measured (bottom lock
+    /// lost, or a bridged gap), as if the vehicle moved at `speed_m_s` in an
+    /// unknown direction. The position does not move: the caller coasts it
+    /// with [`DeadReckoner::step`] first when it should.
+    pub fn grow_unmeasured_sigma(&mut self, dt_s: f64, speed_m_s: f64) {
         if dt_s.is_finite() && dt_s > 0.0 && speed_m_s.is_finite() {
             self.lost_lock_sigma_m += speed_m_s.abs() * dt_s;
         }
@@ -276,7 +278,7 @@ impl DeadReckoner {
     /// Honest 1σ horizontal uncertainty per axis (m): origin fix, white
     /// velocity noise, the k and β uncertainty acting on the net displacement
     /// (a k error scales it, a β error rotates it), an unmodelled fraction of
-    /// distance travelled, and growth while bottom lock was lost.
+    /// distance travelled, and growth while the velocity was not measured.
     pub fn sigma_m(&self, noise: StepNoise) -> f64 {
         let net = self.net_ne_m.0.hypot(self.net_ne_m.1);
         let cal_var = 0.5 * (noise.k_rel_sigma.powi(2) + noise.beta_sigma_rad.powi(2)) * net * net;
@@ -448,7 +450,7 @@ mod tests {
             s_good > s0 && s_poor > 10.0 * s_good.min(3.0),
             "{s_good} {s_poor}"
         );
-        dr.hold(10.0, 1.0);
+        dr.grow_unmeasured_sigma(10.0, 1.0);
         assert!(dr.sigma_m(good) > s_good + 5.0);
     }
 

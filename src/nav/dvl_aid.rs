@@ -220,7 +220,7 @@ impl Navigator {
             }
         };
         if !normal {
-            dr.hold(since_s, self.cfg.bridge_sigma_m_s);
+            dr.grow_unmeasured_sigma(since_s, self.cfg.bridge_sigma_m_s);
         }
         step
     }
@@ -241,7 +241,7 @@ impl Navigator {
             if since_valid_s <= self.cfg.coast_max_s && dr.step(vn, ve, dt_any_s, noise).is_ok() {
                 step_ne = (vn * dt_any_s, ve * dt_any_s);
             }
-            dr.hold(dt_any_s, self.cfg.lost_lock_speed_m_s);
+            dr.grow_unmeasured_sigma(dt_any_s, self.cfg.lost_lock_speed_m_s);
         }
         step_ne
     }
