@@ -90,7 +90,7 @@ impl Navigator {
         let sigma_dr = dr.sigma_m(self.step_noise(self.cfg.dvl_velocity_sigma_m_s));
         let limit = self.cfg.gps_gate_m.max(4.0 * sigma_dr.hypot(sigma_m));
         let d = self.ell.distance_m(dr.position(), p);
-        let far = d > limit; // false for NaN, as before
+        let far = d > limit; // a NaN distance is not refused here
         if !far {
             self.dr_gate_rejects.clear();
             return false;

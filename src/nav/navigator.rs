@@ -52,7 +52,6 @@ pub enum NavEvent {
         /// Why (adopted, or why not).
         reason: String,
     },
-    /// A human-readable warning (bad sample, near pole, …).
     /// A warning for a human (bad sample, rejected fix, …); its `Display`
     /// is the log / STATUSTEXT text.
     Warning { time_us: u64, warning: NavWarning },
@@ -103,8 +102,9 @@ pub struct Navigator {
     /// While surface fixes are refused: their distance from our position (m).
     /// Reported uncertainty covers it, whichever side is right.
     pub(super) gps_disagreement_m: f64,
-    /// The last DVL sample gave a usable velocity.
+    /// The last DVL sample's velocity was usable (a warning on each change).
     pub(super) velocity_valid: bool,
+    /// A heading existed at the last DVL sample's time of validity.
     pub(super) heading_ok: bool,
     pub(super) rejected_dvl: u64,
 }
@@ -186,7 +186,8 @@ impl Navigator {
         &self.baselines
     }
 
-    /// DVL samples rejected as invalid, absurd or without heading.
+    /// DVL samples rejected as invalid, absurd, without heading, or out of
+    /// time order (duplicates).
     pub fn rejected_dvl(&self) -> u64 {
         self.rejected_dvl
     }
