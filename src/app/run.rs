@@ -659,10 +659,10 @@ enabled = true
         let mut b = Bridge::new(&cfg, None).unwrap();
         let mut out = Vec::new();
         use crate::nav::NavWarning;
-        // Two different warnings, "a" and "b".
+        // Two different warnings, "a" and "b", short enough for one STATUSTEXT.
         let warning = |s: &str| match s {
-            "a" => NavWarning::BottomLockLost,
-            _ => NavWarning::DvlVelocityAbsurd,
+            "a" => NavWarning::DvlVelocityValidAgain,
+            _ => NavWarning::DvlVelocityWithoutHeading,
         };
         let w = |t: u64, s: &str| NavEvent::Warning {
             time_us: t,
