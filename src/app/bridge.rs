@@ -129,7 +129,8 @@ pub struct Bridge {
     announce: AnnounceConfig,
     last_serial_heading_us: Option<u64>,
     last_bottom_lock: Option<bool>,
-    last_warning_us: std::collections::HashMap<String, u64>,
+    /// When each kind of navigator warning last went to the GCS.
+    last_warning_us: std::collections::HashMap<&'static str, u64>,
     warned_no_ekf_origin: bool,
     /// Last announced state of each sensor port (by name).
     port_states: std::collections::HashMap<String, PortState>,
@@ -233,7 +234,7 @@ impl Bridge {
     /// Log `RECKON_NAV_STATUS` when the surface state, bottom lock or reset
     /// counter changed since the last one logged.
     fn log_status_change(&mut self, sol: &NavSolution, out: &mut Vec<Action>) {
-        let key = (sol.surface_state, sol.bottom_lock, sol.reset_counter);
+        let key = (sol.surface_state, sol.velocity_valid, sol.reset_counter);
         if self.last_logged_status != Some(key) {
             self.last_logged_status = Some(key);
             out.push(Action::Log {
@@ -246,8 +247,8 @@ impl Bridge {
     fn on_solution(&mut self, sol: &NavSolution, out: &mut Vec<Action>) {
         self.stats.solutions += 1;
         self.log_status_change(sol, out);
-        if self.last_bottom_lock != Some(sol.bottom_lock) {
-            if sol.bottom_lock {
+        if self.last_bottom_lock != Some(sol.velocity_valid) {
+            if sol.velocity_valid {
                 if self.last_bottom_lock.is_some() {
                     tracing::info!(time_us = sol.time_us, "DVL bottom lock regained");
                     self.text(
@@ -268,7 +269,7 @@ impl Bridge {
                     "DVL bottom lock lost".into(),
                 );
             }
-            self.last_bottom_lock = Some(sol.bottom_lock);
+            self.last_bottom_lock = Some(sol.velocity_valid);
         }
         let oc = self.outputs.config();
         let needs_origin =
@@ -361,18 +362,17 @@ impl Bridge {
                     out.push(Action::PersistCalibration(self.nav.calibration()));
                 }
             }
-            NavEvent::Warning { time_us, text } => {
-                tracing::warn!(time_us, %text, "navigator warning");
-                // The same warning at most every 10 s on the GCS (it stays in the log).
-                let last = self.last_warning_us.get(&text).copied();
+            NavEvent::Warning { time_us, warning } => {
+                let text = warning.to_string();
+                tracing::warn!(time_us, kind = warning.kind(), %text, "navigator warning");
+                // The same kind of warning at most every 10 s on the GCS
+                // (whatever its numbers; every one stays in the log).
+                let kind = warning.kind();
+                let last = self.last_warning_us.get(kind).copied();
                 if last
                     .is_none_or(|t| time_us.saturating_sub(t) >= WARNING_REPEAT_US || time_us < t)
                 {
-                    self.last_warning_us.insert(text.clone(), time_us);
-                    if self.last_warning_us.len() > 64 {
-                        self.last_warning_us
-                            .retain(|_, t| time_us.saturating_sub(*t) < WARNING_REPEAT_US);
-                    }
+                    self.last_warning_us.insert(kind, time_us);
                     self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
                 }
             }
@@ -596,9 +596,15 @@ enabled = true
         let cfg = bridge_cfg(CFG);
         let mut b = Bridge::new(&cfg, None).unwrap();
         let mut out = Vec::new();
+        use crate::nav::NavWarning;
+        // Two kinds of warning, "a" and "b", short enough for one STATUSTEXT.
+        let warning = |s: &str| match s {
+            "a" => NavWarning::DvlVelocityValidAgain,
+            _ => NavWarning::DvlVelocityWithoutHeading,
+        };
         let w = |t: u64, s: &str| NavEvent::Warning {
             time_us: t,
-            text: s.into(),
+            warning: warning(s),
         };
         for (t, s) in [
             (0, "a"),
@@ -618,7 +624,8 @@ enabled = true
                 _ => None,
             })
             .collect();
-        assert_eq!(texts, ["reckon: a", "reckon: b", "reckon: a"]);
+        let gcs = |s: &str| format!("reckon: {}", warning(s));
+        assert_eq!(texts, [gcs("a"), gcs("b"), gcs("a")]);
     }
 
     #[test]

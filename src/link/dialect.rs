@@ -213,7 +213,7 @@ impl From<&NavSolution> for reckon::RECKON_NAV_STATUS_DATA {
             horizontal_sigma: s.horizontal_sigma_m as f32,
             distance: s.distance_since_reset_m as f32,
             surface_state: s.surface_state.into(),
-            bottom_lock: s.bottom_lock as u8,
+            bottom_lock: s.velocity_valid as u8,
             reset_counter: s.reset_counter,
         }
     }
