@@ -2,11 +2,14 @@
 //! print one JSON object per decoded sample on stdout; a summary of samples
 //! and rejects by reason goes to stderr. See `docs/sensors.md` for the keys.
 
+use crate::sample::DvlSample;
+use crate::sensors::ReplyKind;
 use crate::sensors::{
     build_decoder, Decoded, Decoder, DecoderOptions, Format, Mounting, NmeaConfig, Report,
 };
 use anyhow::Context;
-use serde_json::{json, Map, Value};
+use serde::Serialize;
+use serde_json::Value;
 use std::io::{Read, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -30,118 +33,197 @@ pub struct Args {
     pub all: bool,
 }
 
-fn put(m: &mut Map<String, Value>, key: &str, v: Option<impl Into<Value>>) {
-    if let Some(v) = v {
-        m.insert(key.to_string(), v.into());
+/// A DVL report as printed (bottom track, or water track with `--all`).
+#[derive(Serialize)]
+struct DvlLine {
+    velocity_frd_m_s: [f64; 3],
+    valid: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fom_m_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    covariance_frd: Option<[f64; 9]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    altitude_m: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    time_of_validity_us: Option<u64>,
+}
+
+impl From<&DvlSample> for DvlLine {
+    fn from(s: &DvlSample) -> Self {
+        DvlLine {
+            velocity_frd_m_s: s.velocity_frd_m_s,
+            valid: s.valid,
+            fom_m_s: s.fom_m_s,
+            covariance_frd: s.covariance_frd,
+            altitude_m: s.altitude_m,
+            time_of_validity_us: s.device_time_of_validity_us,
+        }
     }
 }
 
-fn finite(v: f64) -> Option<f64> {
-    v.is_finite().then_some(v)
+/// One printed line: the JSON contract of `reckon decode` (docs/sensors.md).
+/// `type` names the item; absent values are left out.
+#[derive(Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum Line<'a> {
+    Dvl(DvlLine),
+    Heading {
+        heading_deg: f64,
+        valid: bool,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        roll_deg: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pitch_deg: Option<f64>,
+    },
+    Gps {
+        lat_deg: f64,
+        lon_deg: f64,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        alt_m: Option<f64>,
+        fix_type: u8,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        hdop: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        satellites: Option<u8>,
+    },
+    Reply {
+        kind: &'a ReplyKind,
+        fields: &'a str,
+    },
+    Transducer {
+        beam: u8,
+        velocity_m_s: f64,
+        distance_m: f64,
+        rssi_dbm: f64,
+        nsd_dbm: f64,
+    },
+    BeamDistances {
+        distances_m: [f64; 4],
+    },
+    DeadReckoning {
+        device_time_stamp: f64,
+        position_frd_m: [f64; 3],
+        position_std_m: f64,
+        roll_deg: f64,
+        pitch_deg: f64,
+        yaw_deg: f64,
+        status: i64,
+    },
+    WaterTrack(DvlLine),
+    Attitude {
+        #[serde(skip_serializing_if = "Option::is_none")]
+        heading_deg: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        roll_deg: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pitch_deg: Option<f64>,
+    },
+    MagneticHeading {
+        heading_magnetic_deg: f64,
+    },
+    Environment {
+        #[serde(skip_serializing_if = "Option::is_none")]
+        temperature_c: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        depth_m: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        sound_speed_m_s: Option<f64>,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        salinity_ppt: Option<f64>,
+    },
 }
 
-fn dvl_json(kind: &str, s: &crate::sample::DvlSample) -> Value {
-    let mut m = Map::new();
-    m.insert("type".into(), kind.into());
-    m.insert("velocity_frd_m_s".into(), json!(s.velocity_frd_m_s));
-    m.insert("valid".into(), s.valid.into());
-    put(&mut m, "fom_m_s", s.fom_m_s);
-    put(&mut m, "covariance_frd", s.covariance_frd.map(|c| json!(c)));
-    put(&mut m, "altitude_m", s.altitude_m);
-    put(&mut m, "time_of_validity_us", s.device_time_of_validity_us);
-    Value::Object(m)
+fn report_line(r: &Report) -> Line<'_> {
+    match r {
+        Report::Reply { kind, fields, .. } => Line::Reply { kind, fields },
+        &Report::Transducer {
+            beam,
+            velocity_m_s,
+            distance_m,
+            rssi_dbm,
+            nsd_dbm,
+            ..
+        } => Line::Transducer {
+            beam,
+            velocity_m_s,
+            distance_m,
+            rssi_dbm,
+            nsd_dbm,
+        },
+        &Report::BeamDistances { distances_m, .. } => Line::BeamDistances { distances_m },
+        &Report::DeadReckoning {
+            device_time_stamp,
+            position_frd_m,
+            position_std_m,
+            roll_deg,
+            pitch_deg,
+            yaw_deg,
+            status,
+            ..
+        } => Line::DeadReckoning {
+            device_time_stamp,
+            position_frd_m,
+            position_std_m,
+            roll_deg,
+            pitch_deg,
+            yaw_deg,
+            status,
+        },
+        Report::WaterTrack(s) => Line::WaterTrack(s.into()),
+        &Report::Attitude {
+            heading_deg,
+            roll_deg,
+            pitch_deg,
+            ..
+        } => Line::Attitude {
+            heading_deg,
+            roll_deg,
+            pitch_deg,
+        },
+        &Report::MagneticHeading {
+            heading_magnetic_deg,
+            ..
+        } => Line::MagneticHeading {
+            heading_magnetic_deg,
+        },
+        &Report::Environment {
+            temperature_c,
+            depth_m,
+            sound_speed_m_s,
+            salinity_ppt,
+            ..
+        } => Line::Environment {
+            temperature_c,
+            depth_m,
+            sound_speed_m_s,
+            salinity_ppt,
+        },
+    }
 }
 
 /// The JSON object printed for an item (`None`: not printed without `--all`).
+/// Keys come out sorted (serde_json's map), as they always have.
 pub fn to_json(d: &Decoded, all: bool) -> Option<Value> {
-    let v = match d {
-        Decoded::Dvl(s) => dvl_json("dvl", s),
-        Decoded::Heading(h) => {
-            let mut m = Map::new();
-            m.insert("type".into(), "heading".into());
-            m.insert("heading_deg".into(), h.heading_deg.into());
-            m.insert("valid".into(), h.valid.into());
-            put(&mut m, "roll_deg", h.roll_deg);
-            put(&mut m, "pitch_deg", h.pitch_deg);
-            Value::Object(m)
-        }
-        Decoded::Gps(g) => {
-            let mut m = Map::new();
-            m.insert("type".into(), "gps".into());
-            m.insert("lat_deg".into(), g.lat_deg.into());
-            m.insert("lon_deg".into(), g.lon_deg.into());
-            put(&mut m, "alt_m", finite(g.alt_m));
-            m.insert("fix_type".into(), g.fix_type.into());
-            put(&mut m, "hdop", g.hdop);
-            put(&mut m, "satellites", g.satellites);
-            Value::Object(m)
-        }
-        Decoded::Other(_) if !all => return None,
-        Decoded::Other(r) => match r {
-            Report::Reply { kind, fields, .. } => {
-                json!({"type": "reply", "kind": kind, "fields": fields})
-            }
-            Report::Transducer {
-                beam,
-                velocity_m_s,
-                distance_m,
-                rssi_dbm,
-                nsd_dbm,
-                ..
-            } => json!({"type": "transducer", "beam": beam, "velocity_m_s": velocity_m_s,
-                        "distance_m": distance_m, "rssi_dbm": rssi_dbm, "nsd_dbm": nsd_dbm}),
-            Report::BeamDistances { distances_m, .. } => {
-                json!({"type": "beam_distances", "distances_m": distances_m})
-            }
-            Report::DeadReckoning {
-                device_time_stamp,
-                position_frd_m,
-                position_std_m,
-                roll_deg,
-                pitch_deg,
-                yaw_deg,
-                status,
-                ..
-            } => json!({"type": "dead_reckoning", "device_time_stamp": device_time_stamp,
-                        "position_frd_m": position_frd_m, "position_std_m": position_std_m,
-                        "roll_deg": roll_deg, "pitch_deg": pitch_deg, "yaw_deg": yaw_deg,
-                        "status": status}),
-            Report::WaterTrack(s) => dvl_json("water_track", s),
-            Report::Attitude {
-                heading_deg,
-                roll_deg,
-                pitch_deg,
-                ..
-            } => {
-                let mut m = Map::new();
-                m.insert("type".into(), "attitude".into());
-                put(&mut m, "heading_deg", *heading_deg);
-                put(&mut m, "roll_deg", *roll_deg);
-                put(&mut m, "pitch_deg", *pitch_deg);
-                Value::Object(m)
-            }
-            Report::MagneticHeading {
-                heading_magnetic_deg,
-                ..
-            } => json!({"type": "magnetic_heading", "heading_magnetic_deg": heading_magnetic_deg}),
-            Report::Environment {
-                temperature_c,
-                depth_m,
-                sound_speed_m_s,
-                salinity_ppt,
-                ..
-            } => {
-                let mut m = Map::new();
-                m.insert("type".into(), "environment".into());
-                put(&mut m, "temperature_c", *temperature_c);
-                put(&mut m, "depth_m", *depth_m);
-                put(&mut m, "sound_speed_m_s", *sound_speed_m_s);
-                put(&mut m, "salinity_ppt", *salinity_ppt);
-                Value::Object(m)
-            }
+    let line = match d {
+        Decoded::Dvl(s) => Line::Dvl(s.into()),
+        Decoded::Heading(h) => Line::Heading {
+            heading_deg: h.heading_deg,
+            valid: h.valid,
+            roll_deg: h.roll_deg,
+            pitch_deg: h.pitch_deg,
         },
+        Decoded::Gps(g) => Line::Gps {
+            lat_deg: g.lat_deg,
+            lon_deg: g.lon_deg,
+            alt_m: g.alt_m.is_finite().then_some(g.alt_m),
+            fix_type: g.fix_type,
+            hdop: g.hdop,
+            satellites: g.satellites,
+        },
+        Decoded::Other(_) if !all => return None,
+        Decoded::Other(r) => report_line(r),
     };
-    Some(v)
+    serde_json::to_value(line).ok()
 }
 
 #[derive(Default)]
