@@ -133,21 +133,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     if let Some(p) = &args.outputs {
-        let tm = report
-            .time_map
-            .unwrap_or(crate::replay::TimeMap { unix_offset_us: 0 });
-        let (sys, comp) = report.reckon_id.unwrap_or((1, 191));
-        let mut bytes = Vec::new();
-        for (i, (t, m)) in out_msgs.into_inner().iter().enumerate() {
-            bytes.extend_from_slice(&tm.unix_us(*t).to_be_bytes());
-            let header = mavlink::MavHeader {
-                system_id: sys as u32,
-                component_id: comp,
-                sequence: i as u8,
-            };
-            bytes.extend(crate::link::dialect::encode_v2(header, m));
-        }
-        std::fs::write(p, bytes).with_context(|| format!("cannot write {}", p.display()))?;
+        write_outputs(p, &report, &out_msgs.into_inner())?;
     }
     if let Some(dir) = &args.plot {
         write_plots(dir, &report)?;
@@ -160,6 +146,39 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
             std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display()))?;
         }
     }
+    print_summary(&report, elapsed);
+    let d = &report.determinism;
+    if args.check && !d.identical() {
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--outputs`: what the replay would have injected, as a tlog.
+fn write_outputs(
+    p: &std::path::Path,
+    report: &crate::replay::ReplayReport,
+    msgs: &[(u64, crate::link::dialect::AnyMessage)],
+) -> anyhow::Result<()> {
+    let tm = report
+        .time_map
+        .unwrap_or(crate::replay::TimeMap { unix_offset_us: 0 });
+    let (sys, comp) = report.reckon_id.unwrap_or((1, 191));
+    let mut bytes = Vec::new();
+    for (i, (t, m)) in msgs.iter().enumerate() {
+        bytes.extend_from_slice(&tm.unix_us(*t).to_be_bytes());
+        let header = mavlink::MavHeader {
+            system_id: sys as u32,
+            component_id: comp,
+            sequence: i as u8,
+        };
+        bytes.extend(crate::link::dialect::encode_v2(header, m));
+    }
+    std::fs::write(p, bytes).with_context(|| format!("cannot write {}", p.display()))
+}
+
+/// The summary on stderr.
+fn print_summary(report: &crate::replay::ReplayReport, elapsed: f64) {
     let d = &report.determinism;
     let st = &report.reader;
     eprintln!(
@@ -203,8 +222,4 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
             .map(|m| format!("; first difference: {m}"))
             .unwrap_or_default()
     );
-    if args.check && !d.identical() {
-        return Ok(ExitCode::from(1));
-    }
-    Ok(ExitCode::SUCCESS)
 }
