@@ -49,7 +49,6 @@ pub(crate) fn parse(
             if !(0.0..=100.0).contains(&confidence) {
                 return Err(Reject::Malformed);
             }
-            *seen_dvpdl = true;
             let valid = confidence > 0.0 && dt_s > 0.0;
             let v = if valid {
                 let d = [n(6)?, n(7)?, n(8)?];
@@ -57,6 +56,7 @@ pub(crate) fn parse(
             } else {
                 [0.0; 3]
             };
+            *seen_dvpdl = true;
             out.push(Decoded::Dvl(dvl(t, v, valid)));
             Ok(())
         }

@@ -50,6 +50,13 @@ fn nmea_family(line: &[u8]) -> Format {
 }
 
 impl LineParser for AsciiParser {
+    fn is_start(&self, at: &[u8]) -> bool {
+        self.wl.is_start(at)
+            || self.json.is_start(at)
+            || self.pd6.is_start(at)
+            || self.nmea.is_start(at)
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let (format, r) = match line.first() {
             Some(b'w') => (Format::WlSerial, self.wl.parse_line(line, t, out)),
@@ -114,13 +121,7 @@ impl AutoDecoder {
 }
 
 pub(crate) fn add(a: Rejects, b: Rejects) -> Rejects {
-    Rejects {
-        bad_checksum: a.bad_checksum + b.bad_checksum,
-        malformed: a.malformed + b.malformed,
-        overlong: a.overlong + b.overlong,
-        unknown_sentence: a.unknown_sentence + b.unknown_sentence,
-        unsupported: a.unsupported + b.unsupported,
-    }
+    a.add(&b)
 }
 
 impl Decoder for AutoDecoder {

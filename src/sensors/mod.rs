@@ -196,7 +196,8 @@ pub enum Reject {
     BadChecksum,
     /// Framing right but a field missing, unparsable or out of range.
     Malformed,
-    /// A line longer than the cap (discarded up to the next line end).
+    /// A line longer than the cap in which no sentence was found (its last
+    /// `cap` bytes were searched).
     Overlong,
     /// A well-formed line of a sentence this decoder does not know.
     UnknownSentence,
@@ -205,7 +206,10 @@ pub enum Reject {
     Unsupported,
 }
 
-/// Reject counters by reason.
+/// Reject counters by reason, and the line noise skipped.
+///
+/// `junk_bytes` and `resyncs` are not rejects (not in [`Rejects::total`]):
+/// they count what was skipped to find a sentence that was then accepted.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Rejects {
     pub bad_checksum: u64,
@@ -213,6 +217,13 @@ pub struct Rejects {
     pub overlong: u64,
     pub unknown_sentence: u64,
     pub unsupported: u64,
+    /// Bytes skipped before an accepted sentence (line formats: on the
+    /// same line; PD0: before an ensemble's `7F 7F`).
+    #[serde(default)]
+    pub junk_bytes: u64,
+    /// Accepted sentences (ensembles) that had junk skipped before them.
+    #[serde(default)]
+    pub resyncs: u64,
 }
 
 impl Rejects {
@@ -227,6 +238,28 @@ impl Rejects {
         *c = c.saturating_add(1);
     }
 
+    /// Count `bytes` of junk skipped before an accepted sentence (none: no-op).
+    pub fn count_junk(&mut self, bytes: u64) {
+        if bytes > 0 {
+            self.junk_bytes = self.junk_bytes.saturating_add(bytes);
+            self.resyncs = self.resyncs.saturating_add(1);
+        }
+    }
+
+    /// The sum of two sets of counters (e.g. over reconnections).
+    pub fn add(&self, other: &Rejects) -> Rejects {
+        Rejects {
+            bad_checksum: self.bad_checksum.saturating_add(other.bad_checksum),
+            malformed: self.malformed.saturating_add(other.malformed),
+            overlong: self.overlong.saturating_add(other.overlong),
+            unknown_sentence: self.unknown_sentence.saturating_add(other.unknown_sentence),
+            unsupported: self.unsupported.saturating_add(other.unsupported),
+            junk_bytes: self.junk_bytes.saturating_add(other.junk_bytes),
+            resyncs: self.resyncs.saturating_add(other.resyncs),
+        }
+    }
+
+    /// Rejected lines/ensembles (the five reasons; junk is not counted).
     pub fn total(&self) -> u64 {
         self.by_reason().iter().map(|(_, n)| n).sum()
     }

@@ -22,14 +22,22 @@ pub fn nmea_sentence(payload: &str) -> String {
 }
 
 /// Check framing and checksum; return the fields (address first).
+///
+/// `$` and `*` are reserved characters in NMEA 0183: a payload containing
+/// a `$` is malformed (a junk start candidate followed by a real sentence
+/// is therefore never taken for one), and exactly two hex digits must
+/// follow the first `*`.
 pub(crate) fn split_sentence(line: &[u8]) -> Result<Vec<&str>, Reject> {
     let line = line.trim_ascii();
     let rest = match line.split_first() {
         Some((b'$', rest)) => rest,
         _ => return Err(Reject::UnknownSentence),
     };
-    let star = memchr::memrchr(b'*', rest).ok_or(Reject::BadChecksum)?;
+    let star = memchr::memchr(b'*', rest).ok_or(Reject::BadChecksum)?;
     let (payload, cs) = rest.split_at(star);
+    if memchr::memchr(b'$', payload).is_some() {
+        return Err(Reject::Malformed);
+    }
     let want = hex_byte(cs.get(1..).unwrap_or(&[])).ok_or(Reject::BadChecksum)?;
     if nmea_checksum(payload) != want {
         return Err(Reject::BadChecksum);
@@ -326,6 +334,10 @@ impl NmeaParser {
 }
 
 impl LineParser for NmeaParser {
+    fn is_start(&self, at: &[u8]) -> bool {
+        at.first() == Some(&b'$')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let f = split_sentence(line)?;
         let addr = f.first().copied().unwrap_or("");

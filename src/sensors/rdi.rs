@@ -31,8 +31,26 @@ pub fn pd6_decoder() -> Pd6Decoder {
 
 const PD6_BAD: f64 = -32768.0;
 
+/// A PD6 number, strictly: leading spaces (RDI right-aligns its fixed-width
+/// fields), an optional sign, digits, optionally `.` and digits — nothing
+/// else (no exponent, no trailing space, no `inf`).
+fn pd6_num(f: &str) -> Result<f64, Reject> {
+    let s = f.trim_start_matches(' ');
+    let unsigned = s.strip_prefix(['+', '-']).unwrap_or(s);
+    let (int, frac) = match unsigned.split_once('.') {
+        Some((i, f)) => (i, Some(f)),
+        None => (unsigned, None),
+    };
+    let digits = |x: &str| !x.is_empty() && x.bytes().all(|b| b.is_ascii_digit());
+    if digits(int) && frac.is_none_or(digits) {
+        num(s)
+    } else {
+        Err(Reject::Malformed)
+    }
+}
+
 fn pd6_status(f: &str) -> Result<bool, Reject> {
-    match f.trim() {
+    match f {
         "A" => Ok(true),
         "V" => Ok(false),
         _ => Err(Reject::Malformed),
@@ -41,104 +59,142 @@ fn pd6_status(f: &str) -> Result<bool, Reject> {
 
 /// Three velocity components (mm/s) and a status; `valid` false on −32768 or V.
 fn pd6_velocity(f: &[&str]) -> Result<([f64; 3], bool), Reject> {
-    if f.len() < 5 {
-        return Err(Reject::Malformed);
-    }
-    let v = [num(f[1])?, num(f[2])?, num(f[3])?];
+    let v = [pd6_num(f[1])?, pd6_num(f[2])?, pd6_num(f[3])?];
     let ok = pd6_status(f[4])? && v.iter().all(|x| *x != PD6_BAD);
     Ok((v, ok))
 }
 
+/// The fields of each PD6 sentence, id included.
+fn pd6_field_count(id: &str) -> Option<usize> {
+    Some(match id {
+        ":SA" => 4,
+        ":TS" => 7,
+        ":BI" | ":WI" | ":BD" | ":WD" => 6,
+        ":BS" | ":WS" | ":BE" | ":WE" => 5,
+        _ => return None,
+    })
+}
+
+/// What one checked PD6 line says.
+enum Pd6Line {
+    Item(Decoded),
+    /// `:BS`: held until the ensemble's `:BD`.
+    Bottom(DvlSample),
+    /// `:BD` range (m).
+    Range(f64),
+    /// Checked, not used (`:BI :WI :BE :WE :WD`).
+    Checked,
+}
+
+impl Pd6Parser {
+    /// PD6 has no checksum, so a line is accepted only when it has exactly
+    /// the sentence's field count and every field has its strict shape.
+    fn check(id: &str, f: &[&str], t: u64) -> Result<Pd6Line, Reject> {
+        let n = pd6_field_count(id).ok_or(Reject::UnknownSentence)?;
+        if f.len() != n {
+            return Err(Reject::Malformed);
+        }
+        let ship = |(v, ok): ([f64; 3], bool)| {
+            let [t_, l, n] = v;
+            let v = if ok {
+                [l / 1000.0, t_ / 1000.0, -n / 1000.0]
+            } else {
+                [0.0; 3]
+            };
+            dvl(t, v, ok)
+        };
+        Ok(match id {
+            ":SA" => Pd6Line::Item(Decoded::Other(Report::Attitude {
+                time_us: t,
+                pitch_deg: Some(pd6_num(f[1])?),
+                roll_deg: Some(pd6_num(f[2])?),
+                heading_deg: Some(wrap_deg(pd6_num(f[3])?)),
+            })),
+            ":TS" => {
+                // YYMMDDHHmmsshh, then salinity, temperature, depth, sound
+                // speed and the built-in-test result.
+                if f[1].len() != 14 || !f[1].bytes().all(|b| b.is_ascii_digit()) {
+                    return Err(Reject::Malformed);
+                }
+                let bit = f[6].trim_start_matches(' ');
+                if bit.is_empty() || !bit.bytes().all(|b| b.is_ascii_hexdigit()) {
+                    return Err(Reject::Malformed);
+                }
+                Pd6Line::Item(Decoded::Other(Report::Environment {
+                    time_us: t,
+                    salinity_ppt: Some(pd6_num(f[2])?),
+                    temperature_c: Some(pd6_num(f[3])?),
+                    depth_m: Some(pd6_num(f[4])?),
+                    sound_speed_m_s: Some(pd6_num(f[5])?),
+                }))
+            }
+            ":BS" => Pd6Line::Bottom(ship(pd6_velocity(f)?)),
+            ":WS" => Pd6Line::Item(Decoded::Other(Report::WaterTrack(ship(pd6_velocity(f)?)))),
+            ":BI" | ":WI" => {
+                // Instrument frame (X, Y, Z, error): checked, not used (the
+                // ship frame :BS is the navigation sample).
+                for x in &f[1..5] {
+                    pd6_num(x)?;
+                }
+                pd6_status(f[5])?;
+                Pd6Line::Checked
+            }
+            ":BE" | ":WE" => {
+                // Earth frame (E, N, U): checked, not used.
+                pd6_velocity(f)?;
+                Pd6Line::Checked
+            }
+            _ => {
+                // :BD / :WD: E, N, U distances, range, seconds since good.
+                for x in &f[1..4] {
+                    pd6_num(x)?;
+                }
+                let range = pd6_num(f[4])?;
+                pd6_num(f[5])?;
+                if id == ":BD" {
+                    Pd6Line::Range(range)
+                } else {
+                    Pd6Line::Checked
+                }
+            }
+        })
+    }
+}
+
 impl LineParser for Pd6Parser {
+    /// `:` + two capital letters + `,`.
+    fn is_start(&self, at: &[u8]) -> bool {
+        matches!(at, [b':', a, b, b',', ..] if a.is_ascii_uppercase() && b.is_ascii_uppercase())
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
-        if line.first() != Some(&b':') {
+        if !self.is_start(line) {
             return Err(Reject::UnknownSentence);
         }
         let line = std::str::from_utf8(line).map_err(|_| Reject::Malformed)?;
         let f: Vec<&str> = line.trim_end().split(',').collect();
-        let id = f.first().copied().unwrap_or("");
+        let id = f[0];
+        // Checked completely before anything changes: a rejected line
+        // leaves the held sample alone.
+        let checked = Self::check(id, &f, t)?;
         // A new ensemble (or another :BS) ends the previous one.
         if matches!(id, ":SA" | ":TS" | ":WI" | ":BI" | ":BS") {
             if let Some(p) = self.pending.take() {
                 out.push(Decoded::Dvl(p));
             }
         }
-        match id {
-            ":SA" => {
-                if f.len() < 4 {
-                    return Err(Reject::Malformed);
-                }
-                out.push(Decoded::Other(Report::Attitude {
-                    time_us: t,
-                    pitch_deg: Some(num(f[1])?),
-                    roll_deg: Some(num(f[2])?),
-                    heading_deg: Some(wrap_deg(num(f[3])?)),
-                }));
-            }
-            ":TS" => {
-                if f.len() < 7 {
-                    return Err(Reject::Malformed);
-                }
-                out.push(Decoded::Other(Report::Environment {
-                    time_us: t,
-                    salinity_ppt: Some(num(f[2])?),
-                    temperature_c: Some(num(f[3])?),
-                    depth_m: Some(num(f[4])?),
-                    sound_speed_m_s: Some(num(f[5])?),
-                }));
-            }
-            ":BS" => {
-                let ([t_, l, n], ok) = pd6_velocity(&f)?;
-                let v = if ok {
-                    [l / 1000.0, t_ / 1000.0, -n / 1000.0]
-                } else {
-                    [0.0; 3]
-                };
-                self.pending = Some(dvl(t, v, ok));
-            }
-            ":WS" => {
-                let ([t_, l, n], ok) = pd6_velocity(&f)?;
-                let v = if ok {
-                    [l / 1000.0, t_ / 1000.0, -n / 1000.0]
-                } else {
-                    [0.0; 3]
-                };
-                out.push(Decoded::Other(Report::WaterTrack(dvl(t, v, ok))));
-            }
-            ":BI" | ":WI" => {
-                // Instrument frame (X, Y, Z, error): checked, not used (the
-                // ship frame :BS is the navigation sample).
-                if f.len() < 6 {
-                    return Err(Reject::Malformed);
-                }
-                for x in &f[1..5] {
-                    num(x)?;
-                }
-                pd6_status(f[5])?;
-            }
-            ":BE" | ":WE" => {
-                // Earth frame (E, N, U): checked, not used.
-                pd6_velocity(&f)?;
-            }
-            ":BD" | ":WD" => {
-                if f.len() < 6 {
-                    return Err(Reject::Malformed);
-                }
-                for x in &f[1..4] {
-                    num(x)?;
-                }
-                let range = num(f[4])?;
-                num(f[5])?;
-                if id == ":BD" {
-                    if let Some(mut p) = self.pending.take() {
-                        if range > 0.0 {
-                            p.altitude_m = Some(range);
-                        }
-                        out.push(Decoded::Dvl(p));
+        match checked {
+            Pd6Line::Item(d) => out.push(d),
+            Pd6Line::Bottom(s) => self.pending = Some(s),
+            Pd6Line::Range(range) => {
+                if let Some(mut p) = self.pending.take() {
+                    if range > 0.0 {
+                        p.altitude_m = Some(range);
                     }
+                    out.push(Decoded::Dvl(p));
                 }
             }
-            _ => return Err(Reject::UnknownSentence),
+            Pd6Line::Checked => {}
         }
         Ok(())
     }
@@ -194,6 +250,8 @@ pub struct Pd0Decoder {
     buf: Vec<u8>,
     rejects: Rejects,
     skipped_bytes: u64,
+    /// `skipped_bytes` when the last ensemble was accepted.
+    skipped_at_last_ensemble: u64,
     last_time_us: u64,
 }
 
@@ -253,6 +311,7 @@ impl Pd0Decoder {
             buf: Vec::new(),
             rejects: Rejects::default(),
             skipped_bytes: 0,
+            skipped_at_last_ensemble: 0,
             last_time_us: 0,
         }
     }
@@ -451,6 +510,10 @@ impl Pd0Decoder {
                 self.skipped_bytes += 1;
                 continue;
             }
+            // Checksum right: the bytes skipped since the last ensemble were junk.
+            self.rejects
+                .count_junk(self.skipped_bytes - self.skipped_at_last_ensemble);
+            self.skipped_at_last_ensemble = self.skipped_bytes;
             if let Err(r) = self.ensemble(&h[..n], t, out) {
                 self.rejects.count(r);
             }

@@ -107,6 +107,11 @@ fn velocity_report(f: &[&str], t: u64, with_altitude: bool) -> Result<DvlSample,
 }
 
 impl LineParser for WlSerialParser {
+    /// Every line from the DVL starts `wr`.
+    fn is_start(&self, at: &[u8]) -> bool {
+        at.starts_with(b"wr")
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         if line.len() < 3 || line[0] != b'w' {
             return Err(Reject::UnknownSentence);

@@ -82,6 +82,10 @@ fn velocity(m: &Message, t: u64) -> Result<DvlSample, Reject> {
 }
 
 impl LineParser for WlJsonParser {
+    fn is_start(&self, at: &[u8]) -> bool {
+        at.first() == Some(&b'{')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let line = line.trim_ascii();
         if line.first() != Some(&b'{') {
