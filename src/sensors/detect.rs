@@ -149,8 +149,16 @@ impl Decoder for AutoDecoder {
     fn flush(&mut self, out: &mut Vec<Decoded>) {
         match self.lock {
             Some(Lock::Pd0) => self.pd0.flush(out),
-            _ => {
+            Some(Lock::Ascii) => self.ascii.flush(out),
+            None => {
+                // An ensemble may still wait behind a junk header claiming
+                // more bytes than came: PD0's end of stream skips it.
                 let start = out.len();
+                self.pd0.flush(out);
+                if out.len() > start {
+                    self.lock = Some(Lock::Pd0);
+                    return;
+                }
                 self.ascii.flush(out);
                 if out.len() > start {
                     self.lock = Some(Lock::Ascii);
