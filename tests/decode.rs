@@ -206,3 +206,28 @@ fn garbage_input_is_readable_and_prints_nothing() {
         assert!(o.stdout.is_empty(), "{format}");
     }
 }
+
+#[test]
+fn line_noise_before_sentences_is_skipped_and_counted() {
+    // Junk without line breaks glued to the front of each sentence (bytes
+    // 0x00..0xFF except CR/LF, with `$` and `w` among them): both decode,
+    // the junk is counted on stderr, nothing is rejected.
+    let junk: Vec<u8> = (0u8..=255).filter(|b| *b != b'\n' && *b != b'\r').collect();
+    let mut input = junk.clone();
+    input.extend(b"$HEHDT,116.581,T*25\r\n");
+    input.extend(&junk);
+    input.extend(b"wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d2\r\n");
+    let o = run_stdin(&["--format", "auto"], &input);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let l = lines(&o);
+    assert_eq!(l.len(), 2, "{l:?}");
+    assert_eq!(l[0]["heading_deg"], 116.581);
+    close(vec3(&l[1]["velocity_frd_m_s"]), [0.007, 0.017, 0.006]);
+    let e = stderr(&o);
+    assert!(e.contains("(detected nmea)"), "{e}");
+    assert!(e.contains("rejected=0"), "{e}");
+    assert!(
+        e.contains(&format!("junk_bytes={} resyncs=2", 2 * junk.len())),
+        "{e}"
+    );
+}

@@ -211,7 +211,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         .map(|(k, v)| format!("{k}={v}"))
         .collect();
     eprintln!(
-        "reckon decode: format={}{} samples={} (dvl={} heading={} gps={}) other={} rejected={} ({})",
+        "reckon decode: format={}{} samples={} (dvl={} heading={} gps={}) other={} rejected={} ({}) junk_bytes={} resyncs={}",
         format_name(args.format),
         match decoder.detected_format() {
             Some(f) if args.format == Format::Auto => format!(" (detected {})", format_name(f)),
@@ -224,7 +224,9 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         counts.gps,
         counts.other,
         r.total(),
-        reasons.join(" ")
+        reasons.join(" "),
+        r.junk_bytes,
+        r.resyncs
     );
     Ok(ExitCode::SUCCESS)
 }
