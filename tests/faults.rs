@@ -1403,3 +1403,124 @@ async fn f10_mavlink_message_storm() {
     assert!(h.records() > rec0);
     h.finish().await;
 }
+
+// ---------------------------------------------------------------------------
+// 11. Line noise without line breaks on both sensor ports.
+
+/// 1 kB of random bytes without a line end every 0.1 s on each port, for
+/// 10 s, the valid `$HEHDT` (10 Hz) and `wrz` (5 Hz) sentences written right
+/// after the junk, on the same line: the resynchronising line framer finds
+/// them, and GPS_INPUT keeps ≥ 90 % of its clean rate.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f11_line_noise_without_line_breaks() {
+    const NOISE_S: f64 = 10.0;
+    const JUNK_BYTES: usize = 1024;
+    let mut h = Harness::start(SimTransport::Udp, "").await;
+    h.steady().await;
+    let rec0 = h.records();
+    let rss0 = h.reckon.rss_kb();
+    let t_before = h.now_s();
+    h.wait("5 s of clean input", 15.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t_before + 5.0)
+    })
+    .await;
+    // The harness's writer stops writing sentences; this test's writer takes
+    // over both ports with the same rates and contents, plus the junk.
+    let t_noise = h.now_s();
+    h.set(|c| {
+        c.dvl_on = false;
+        c.hdg_on = false;
+    });
+    let stop = Arc::new(AtomicBool::new(false));
+    let writer = {
+        let (dvl, hdg, stop, t0) = (h.dvl.clone(), h._hdg.clone(), stop.clone(), h.t0);
+        std::thread::spawn(move || {
+            let mut rng = Rng(0x0123_4567_89ab_cdef);
+            let junk = |rng: &mut Rng| -> Vec<u8> {
+                let mut v = Vec::with_capacity(JUNK_BYTES);
+                while v.len() < JUNK_BYTES {
+                    let b = rng.next() as u8;
+                    if b != b'\n' && b != b'\r' {
+                        v.push(b);
+                    }
+                }
+                v
+            };
+            let start = t0.elapsed().as_secs_f64();
+            let (mut i, mut junk_sent, mut sentences) = (0u64, 0usize, 0usize);
+            while !stop.load(Ordering::Relaxed) {
+                let t = start + i as f64 * 0.1;
+                if let Some(wait) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
+                    std::thread::sleep(wait); // pacing the simulated sensors
+                }
+                if let Some(d) = hdg.lock().unwrap().as_mut() {
+                    d.send(&junk(&mut rng));
+                    d.send(hehdt(HEADING_DEG).as_bytes());
+                    junk_sent += JUNK_BYTES;
+                    sentences += 1;
+                }
+                if let Some(d) = dvl.lock().unwrap().as_mut() {
+                    d.send(&junk(&mut rng));
+                    junk_sent += JUNK_BYTES;
+                    if i.is_multiple_of(2) {
+                        let v = [SPEED_M_S, 0.0, 0.0];
+                        d.send(wrz(v, true, 10.0, UNIX0_US + (t * 1e6) as u64).as_bytes());
+                        sentences += 1;
+                    }
+                }
+                i += 1;
+            }
+            (junk_sent, sentences)
+        })
+    };
+    let rx = h
+        .wait("10 s of line noise", 30.0, |rx| {
+            rx.last().is_some_and(|r| r.time_s > t_noise + NOISE_S)
+        })
+        .await;
+    stop.store(true, Ordering::Relaxed);
+    let (junk_sent, sentences) = writer.join().unwrap();
+    h.set(|c| {
+        c.dvl_on = true;
+        c.hdg_on = true;
+    });
+    let rss1 = h.reckon.rss_kb();
+    let rate = |a: f64, b: f64, locked_only: bool| {
+        between(&rx, a, b)
+            .filter(|r| {
+                gps_input(r).is_some_and(|g| !locked_only || g.ignore_flags & IGNORE_VEL == 0)
+            })
+            .count() as f64
+            / (b - a)
+    };
+    let clean = rate(t_before, t_noise, false);
+    let clean_locked = rate(t_before, t_noise, true);
+    // From 0.5 s in (the hand-over between the writers) to the end.
+    let (a, b) = (t_noise + 0.5, t_noise + NOISE_S);
+    let (noisy, noisy_locked) = (rate(a, b, false), rate(a, b, true));
+    eprintln!(
+        "line noise: {junk_sent} junk bytes and {sentences} sentences in {NOISE_S} s; \
+         GPS_INPUT {clean:.2} Hz clean, {noisy:.2} Hz in the noise \
+         (bottom-locked {clean_locked:.2} → {noisy_locked:.2} Hz); RSS {rss0} → {rss1} kB"
+    );
+    assert!(
+        clean >= 3.0,
+        "GPS_INPUT only {clean:.2} Hz before the noise"
+    );
+    assert!(
+        noisy >= 0.9 * clean,
+        "GPS_INPUT {noisy:.2} Hz in the noise vs {clean:.2} Hz clean"
+    );
+    assert!(
+        noisy_locked >= 0.9 * clean_locked,
+        "bottom-locked GPS_INPUT {noisy_locked:.2} Hz in the noise vs {clean_locked:.2} Hz clean"
+    );
+    assert!(
+        rss1 < rss0 + 20_000,
+        "memory grew from {rss0} kB to {rss1} kB in the noise"
+    );
+    let log = h.reckon.log_text();
+    assert!(!log.contains("panicked"), "{log}");
+    assert!(h.records() > rec0);
+    h.finish().await;
+}
