@@ -3,6 +3,10 @@
 //! scan for the `7F 7F` header), and for the line formats a fuller one that
 //! also checks UTF-8 and splits fields. Report figures as ratios to them.
 //!
+//! The `noisy` group decodes the same reports with 1 KiB of random bytes
+//! (no line end) glued before every line (PD0: before every ensemble), as
+//! line noise delivers them, against the clean stream in the same run.
+//!
 //! `cargo bench --bench parsers -- --warm-up-time 1 --measurement-time 2`
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
@@ -160,5 +164,95 @@ fn parsers(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, parsers);
+/// Junk glued before each line (PD0: each ensemble): random bytes without
+/// a line end, `junk_per_line` of them.
+fn noisy_stream(format: Format, n: usize, junk_per_line: usize) -> (Vec<u8>, u64) {
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut junk = |out: &mut Vec<u8>| {
+        let mut k = 0;
+        while k < junk_per_line {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let b = rng as u8;
+            if b != b'\n' && b != b'\r' {
+                out.push(b);
+                k += 1;
+            }
+        }
+    };
+    let mut out = Vec::new();
+    let mut junk_bytes = 0u64;
+    for i in 0..n {
+        let report = sample(format, i);
+        if format == Format::Pd0 {
+            junk(&mut out);
+            junk_bytes += junk_per_line as u64;
+            out.extend(report);
+            continue;
+        }
+        for line in report.split_inclusive(|b| *b == b'\n') {
+            junk(&mut out);
+            junk_bytes += junk_per_line as u64;
+            out.extend(line);
+        }
+    }
+    (out, junk_bytes)
+}
+
+fn decode_all(format: Format, bytes: &[u8], out: &mut Vec<Decoded>) -> reckon::sensors::Rejects {
+    let mut d = build_decoder(format, &DecoderOptions::default());
+    out.clear();
+    for chunk in bytes.chunks(4096) {
+        d.push_into(chunk, 0, out);
+    }
+    d.flush(out);
+    d.rejects()
+}
+
+/// Clean vs 1 KiB of junk before every line: the same reports, so the
+/// per-report time ratio is the cost of the resynchronisation.
+fn noisy(c: &mut Criterion) {
+    const JUNK: usize = 1024;
+    let formats = [
+        ("wl-serial", Format::WlSerial),
+        ("pd6", Format::Pd6),
+        ("pd0", Format::Pd0),
+        ("pnorbt", Format::Pnorbt),
+        ("cerulean", Format::Cerulean),
+        ("nmea-hdt", Format::Nmea),
+        ("auto(wl-serial)", Format::Auto),
+    ];
+    let mut g = c.benchmark_group("noisy");
+    for (name, format) in formats {
+        let (clean, n) = stream(format);
+        let (noisy, junk_bytes) = noisy_stream(format, n, JUNK);
+        let mut out: Vec<Decoded> = Vec::with_capacity(n * 8);
+        // Same items, nothing rejected, every junk byte counted.
+        decode_all(format, &clean, &mut out);
+        let want = out.clone();
+        let r = decode_all(format, &noisy, &mut out);
+        assert_eq!(out, want, "{name}: the junk changed what decodes");
+        if format != Format::Pd0 {
+            // (PD0: a `7F 7F` in the junk is a header that fails, counted)
+            assert_eq!(r.total(), 0, "{name}: {r:?}");
+        }
+        assert_eq!(r.junk_bytes, junk_bytes, "{name}");
+        eprintln!(
+            "{name}: {n} reports, clean {} bytes, noisy {} bytes ({junk_bytes} junk)",
+            clean.len(),
+            noisy.len()
+        );
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_function(format!("{name}/clean"), |b| {
+            b.iter(|| decode_all(format, black_box(&clean), &mut out))
+        });
+        g.bench_function(format!("{name}/junk-1k-per-line"), |b| {
+            b.iter(|| decode_all(format, black_box(&noisy), &mut out))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, parsers, noisy);
 criterion_main!(benches);
