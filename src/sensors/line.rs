@@ -8,13 +8,18 @@
 //! decoder tries every *start candidate* — each position where the format's
 //! start pattern occurs ([`LineParser::is_start`]: `wr` for Water Linked,
 //! `$` for NMEA/Nortek/Cerulean, `:` + two capitals + `,` for PD6, `{` for
-//! JSON) — in line order, and accepts the first one from which the rest of
-//! the line is a complete, valid sentence (checksum or CRC right, every
-//! field parsing; PD6, which has no checksum, by its strict field shape).
+//! JSON) — from the line end backwards, and accepts the rightmost one from
+//! which the rest of the line is a complete, valid sentence (checksum or
+//! CRC right, every field parsing; PD6, which has no checksum, by its
+//! strict field shape). Rightmost first, because the real start is the
+//! last candidate of the line unless the sentence itself contains its
+//! format's start pattern: so junk before a sentence is never consulted
+//! (no crafted prefix can extend a valid sentence into another one), and a
+//! prefix full of start characters costs nothing.
 //! The bytes before it are counted in [`Rejects::junk_bytes`] (and the
 //! sentence in `resyncs`); nothing is accepted that would not be accepted
 //! alone on its own line. A line from which nothing decodes counts one
-//! reject: the reason of its last candidate (the one nearest the line end),
+//! reject: the reason of its rightmost candidate (the first tried),
 //! `unknown_sentence` when it had none, `overlong` when it was longer than
 //! the cap.
 //!
@@ -103,6 +108,12 @@ pub trait LineParser: Send {
     /// the first few bytes are looked at.
     fn is_start(&self, at: &[u8]) -> bool;
 
+    /// The byte every start candidate begins with, when there is one (lets
+    /// the candidate search use `memrchr`).
+    fn start_byte(&self) -> Option<u8> {
+        None
+    }
+
     /// Parse one sentence that runs from `line[0]` to the line end, received
     /// at `time_us`; push items to `out`. On `Err` nothing of the line may
     /// be kept (the decoder also truncates `out`).
@@ -117,8 +128,8 @@ pub trait LineParser: Send {
     fn flush(&mut self, _out: &mut Vec<Decoded>) {}
 }
 
-/// The resynchronisation rule: decode the first start candidate of `line`
-/// whose tail is a valid sentence; count junk or one reject.
+/// The resynchronisation rule: decode the rightmost start candidate of
+/// `line` whose tail is a valid sentence; count junk or one reject.
 pub(crate) fn decode_line<P: LineParser + ?Sized>(
     parser: &mut P,
     rejects: &mut Rejects,
@@ -127,8 +138,16 @@ pub(crate) fn decode_line<P: LineParser + ?Sized>(
     time_us: u64,
     out: &mut Vec<Decoded>,
 ) {
-    let mut last_err = None;
-    for i in 0..line.len() {
+    let mut first_err = None;
+    let mut end = line.len();
+    let first = parser.start_byte();
+    loop {
+        let i = match first {
+            Some(b) => memchr::memrchr(b, &line[..end]),
+            None => (0..end).rev().find(|&i| parser.is_start(&line[i..])),
+        };
+        let Some(i) = i else { break };
+        end = i;
         let tail = &line[i..];
         if !parser.is_start(tail) {
             continue;
@@ -141,14 +160,14 @@ pub(crate) fn decode_line<P: LineParser + ?Sized>(
             }
             Err(r) => {
                 out.truncate(mark);
-                last_err = Some(r);
+                first_err.get_or_insert(r);
             }
         }
     }
     rejects.count(if dropped > 0 {
         Reject::Overlong
     } else {
-        last_err.unwrap_or(Reject::UnknownSentence)
+        first_err.unwrap_or(Reject::UnknownSentence)
     });
 }
 
@@ -283,7 +302,7 @@ mod tests {
                 .strip_prefix(b"<")
                 .and_then(|x| x.strip_suffix(b">"))
                 .ok_or(Reject::Malformed)?;
-            if inner.is_empty() || !inner.iter().all(u8::is_ascii_digit) {
+            if inner.is_empty() || !inner.iter().all(|b| b.is_ascii_digit() || *b == b'<') {
                 return Err(Reject::BadChecksum);
             }
             Ok(())
@@ -291,7 +310,7 @@ mod tests {
     }
 
     #[test]
-    fn the_rule_takes_the_first_candidate_whose_tail_is_valid() {
+    fn the_rule_takes_the_rightmost_candidate_whose_tail_is_valid() {
         let mut d = LineDecoder::new(Angle, 16);
         // junk with its own start characters, then a sentence
         let out = d.push(b"x<<a<1<12>\n", 7);
@@ -301,6 +320,13 @@ mod tests {
         // a clean line: no junk counted
         d.push(b"<3>\n", 7);
         assert_eq!(d.rejects().resyncs, 1);
+        // both "<1<2>" and "<2>" are valid here: the rightmost wins
+        d.push(b"<1<2>\n", 7);
+        assert_eq!(d.rejects().junk_bytes, 6 + 2);
+        // a rightmost candidate that fails falls back to an earlier one
+        let out = d.push(b"<1<>\n", 7);
+        assert_eq!(out.len(), 1);
+        assert_eq!(d.rejects().total(), 0);
         // nothing valid: one reject, the last candidate's reason
         let out = d.push(b"<a<b>\nno start\n", 7);
         assert!(out.is_empty());
@@ -312,7 +338,7 @@ mod tests {
         let out = d.push(&long, 7);
         assert_eq!(out.len(), 1);
         // 33 dropped from the head, 11 candidates of the kept 16 bytes tried
-        assert_eq!(d.rejects().junk_bytes, 6 + 33 + 11);
+        assert_eq!(d.rejects().junk_bytes, 6 + 2 + 33 + 11);
         // …and counted overlong when nothing is found
         let out = d.push(&[b'<'; 100], 7);
         assert!(out.is_empty());
@@ -323,6 +349,6 @@ mod tests {
         let mut out = d.push(b"junk<9>", 8);
         d.flush(&mut out);
         assert_eq!(out.len(), 1);
-        assert_eq!(d.rejects().resyncs, 3);
+        assert_eq!(d.rejects().resyncs, 4);
     }
 }

@@ -338,6 +338,10 @@ impl LineParser for NmeaParser {
         at.first() == Some(&b'$')
     }
 
+    fn start_byte(&self) -> Option<u8> {
+        Some(b'$')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let f = split_sentence(line)?;
         let addr = f.first().copied().unwrap_or("");

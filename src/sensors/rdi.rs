@@ -167,6 +167,10 @@ impl LineParser for Pd6Parser {
         matches!(at, [b':', a, b, b',', ..] if a.is_ascii_uppercase() && b.is_ascii_uppercase())
     }
 
+    fn start_byte(&self) -> Option<u8> {
+        Some(b':')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         if !self.is_start(line) {
             return Err(Reject::UnknownSentence);

@@ -112,6 +112,10 @@ impl LineParser for WlSerialParser {
         at.starts_with(b"wr")
     }
 
+    fn start_byte(&self) -> Option<u8> {
+        Some(b'w')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         if line.len() < 3 || line[0] != b'w' {
             return Err(Reject::UnknownSentence);

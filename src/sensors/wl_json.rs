@@ -86,6 +86,10 @@ impl LineParser for WlJsonParser {
         at.first() == Some(&b'{')
     }
 
+    fn start_byte(&self) -> Option<u8> {
+        Some(b'{')
+    }
+
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let line = line.trim_ascii();
         if line.first() != Some(&b'{') {
