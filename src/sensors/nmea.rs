@@ -500,5 +500,15 @@ mod tests {
         assert!(d.push(input.as_bytes(), 0).is_empty());
         let r = d.rejects();
         assert_eq!((r.malformed, r.unknown_sentence), (1, 2), "{r:?}");
+        // `$` is reserved: a payload holding one is malformed even with a
+        // right checksum, so junk `$…` never absorbs the real sentence
+        assert_eq!(
+            split_sentence(nmea_sentence("HEHDT,1$HEHDT,116.581,T").trim().as_bytes()),
+            Err(Reject::Malformed)
+        );
+        let mut d = decoder(NmeaConfig::default());
+        let out = d.push(b"$GPGGA,$x$HEHDT,116.581,T*25\r\n", 0);
+        assert_eq!(heading(&out[0]).heading_deg, 116.581);
+        assert_eq!(d.rejects().junk_bytes, 9);
     }
 }

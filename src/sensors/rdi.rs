@@ -705,6 +705,29 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn pd6_strict_shapes_and_a_rejected_line_changes_nothing() {
+        // extra field, exponent, trailing space in a field, lower-case
+        // status, short time: all malformed (PD6 has no checksum)
+        for bad in [
+            ":BS,  +100,  +500,   -20,A,1",
+            ":BS,  1e2,  +500,   -20,A",
+            ":BS,+100 ,  +500,   -20,A",
+            ":BS,  +100,  +500,   -20,a",
+            ":TS,0901011234567,35.0,+12.5,  10.0,1500.0,  0",
+        ] {
+            let (out, r) = pd6(&format!("{bad}\r\n"));
+            assert!(out.is_empty(), "{bad}: {out:?}");
+            assert_eq!(r.malformed, 1, "{bad}");
+        }
+        // a malformed :SA between :BS and :BD leaves the :BS waiting
+        let (out, r) = pd6(
+            ":BS,  +100,  +500,   -20,A\r\n:SA,x\r\n:BD,  +0.00,  +0.00,  +0.00,  7.50,  0.00\r\n",
+        );
+        let s = dvls(&out);
+        assert_eq!((s.len(), s[0].altitude_m, r.malformed), (1, Some(7.5), 1));
+    }
+
+    #[test]
     fn pd6_invalid_and_unterminated_ensembles() {
         let (out, r) = pd6(":BS,-32768,-32768,-32768,V\r\n:BS,+1,+2,+3,A\r\n:XX,1\r\n:BS,1,2\r\n");
         let s = dvls(&out);
