@@ -12,7 +12,8 @@
 
 use super::line::LineDecoder;
 use super::nmea::{Families, NmeaConfig, NmeaParser};
-use super::{dvl, num, wrap_deg, Decoded, Reject, Report, MAX_LINE};
+use super::{dvl, num, Decoded, Reject, Report, MAX_LINE};
+use crate::geo::wrap_360;
 
 /// The Cerulean decoder (`$DVPDL`/`$DVEXT` only).
 pub fn decoder() -> LineDecoder<NmeaParser> {
@@ -79,7 +80,7 @@ pub(crate) fn parse(
             let v = [v_n * c + v_e * s, -v_n * s + v_e * c, -v_up];
             out.push(Decoded::Other(Report::Attitude {
                 time_us: t,
-                heading_deg: Some(wrap_deg(heading)),
+                heading_deg: Some(wrap_360(heading)),
                 roll_deg: Some(roll),
                 pitch_deg: Some(pitch),
             }));

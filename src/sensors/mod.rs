@@ -416,16 +416,6 @@ pub(crate) fn opt_num(field: &str) -> Result<Option<f64>, Reject> {
     }
 }
 
-/// Wrap degrees into [0, 360).
-pub(crate) fn wrap_deg(deg: f64) -> f64 {
-    let w = deg.rem_euclid(360.0);
-    if w >= 360.0 {
-        0.0
-    } else {
-        w
-    }
-}
-
 /// A DVL sample with only the required fields set.
 pub(crate) fn dvl(time_us: u64, velocity_frd_m_s: [f64; 3], valid: bool) -> DvlSample {
     DvlSample {
@@ -474,8 +464,8 @@ mod tests {
         assert!(num("inf").is_err());
         assert!(num("").is_err());
         assert_eq!(opt_num(""), Ok(None));
-        assert_eq!(wrap_deg(-10.0), 350.0);
-        assert_eq!(wrap_deg(360.0), 0.0);
-        assert_eq!(wrap_deg(-1e-20), 0.0);
+        assert_eq!(crate::geo::wrap_360(-10.0), 350.0);
+        assert_eq!(crate::geo::wrap_360(360.0), 0.0);
+        assert_eq!(crate::geo::wrap_360(-1e-20), 0.0);
     }
 }

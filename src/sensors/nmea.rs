@@ -6,7 +6,8 @@
 
 use super::line::{LineDecoder, LineParser};
 use super::wl::hex_byte;
-use super::{num, opt_num, wrap_deg, Decoded, Reject, Report, MAX_LINE};
+use super::{num, opt_num, Decoded, Reject, Report, MAX_LINE};
+use crate::geo::wrap_360;
 use crate::sample::{GpsSample, HeadingSample};
 use serde::{Deserialize, Serialize};
 
@@ -134,7 +135,7 @@ fn east_west(value: &str, dir: &str) -> Result<Option<f64>, Reject> {
 fn heading_value(f: &str) -> Result<f64, Reject> {
     let h = num(f)?;
     if (-360.0..=720.0).contains(&h) {
-        Ok(wrap_deg(h))
+        Ok(wrap_360(h))
     } else {
         Err(Reject::Malformed)
     }
@@ -189,10 +190,10 @@ impl NmeaParser {
 
     fn magnetic(&mut self, t: u64, magnetic_deg: f64, variation: Option<f64>) -> Decoded {
         match variation.or(self.config.magnetic_variation_deg) {
-            Some(var) => self.true_heading(t, wrap_deg(magnetic_deg + var), true),
+            Some(var) => self.true_heading(t, wrap_360(magnetic_deg + var), true),
             None => Decoded::Other(Report::MagneticHeading {
                 time_us: t,
-                heading_magnetic_deg: wrap_deg(magnetic_deg),
+                heading_magnetic_deg: wrap_360(magnetic_deg),
             }),
         }
     }

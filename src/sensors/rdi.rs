@@ -11,7 +11,8 @@
 //!   leader's heading (level assumption). Beam coordinates are unsupported.
 
 use super::line::{LineDecoder, LineParser};
-use super::{dvl, num, wrap_deg, Decoded, Decoder, Reject, Rejects, Report, MAX_LINE};
+use super::{dvl, num, Decoded, Decoder, Reject, Rejects, Report, MAX_LINE};
+use crate::geo::wrap_360;
 use crate::sample::DvlSample;
 use serde::{Deserialize, Serialize};
 
@@ -108,7 +109,7 @@ impl Pd6Parser {
                 time_us: t,
                 pitch_deg: Some(pd6_num(f[1])?),
                 roll_deg: Some(pd6_num(f[2])?),
-                heading_deg: Some(wrap_deg(pd6_num(f[3])?)),
+                heading_deg: Some(wrap_360(pd6_num(f[3])?)),
             })),
             ":TS" => {
                 // YYMMDDHHmmsshh, then salinity, temperature, depth, sound
@@ -356,7 +357,7 @@ impl Pd0Decoder {
                     let raw = |i| u16_at(block, i).ok_or(Reject::Malformed);
                     let sraw = |i| i16_at(block, i).ok_or(Reject::Malformed);
                     let h = f64::from(raw(18)?) / 100.0;
-                    heading_deg = Some(wrap_deg(h));
+                    heading_deg = Some(wrap_360(h));
                     out.push(Decoded::Other(Report::Attitude {
                         time_us: t,
                         heading_deg,
