@@ -192,6 +192,8 @@ impl Config {
     }
 
     /// Refuse values that cannot work. `check_devices`: serial ports must exist.
+    ///
+    /// Long by design: one check per table, in file order, so that the key named is the first bad one.
     pub fn validate(&self, check_devices: bool) -> Result<LinkUrl, (String, String)> {
         let url = self.mavlink.validate().map_err(|e| (e.key, e.reason))?;
         self.outputs

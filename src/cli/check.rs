@@ -40,34 +40,7 @@ pub struct Args {
 
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     let cfg = Config::load_with(&args.config, !args.skip_devices)?;
-    println!("{}: ok", args.config.display());
-    println!(
-        "  mavlink: {} (component {}, system id {})",
-        cfg.mavlink.url,
-        cfg.mavlink.component_id,
-        cfg.mavlink
-            .system_id
-            .map_or("learned from the vehicle".to_string(), |s| s.to_string())
-    );
-    match (&cfg.dvl, &cfg.dvl_tcp) {
-        (Some(d), _) => println!("  dvl: {} @ {} ({:?})", d.path, d.baud, d.protocol),
-        (None, Some(t)) => println!("  dvl: tcp {} ({:?})", t.socket_address(), t.protocol),
-        (None, None) => {}
-    }
-    match &cfg.heading {
-        Some(h) => println!("  heading: {} @ {} ({:?})", h.path, h.baud, h.protocol),
-        None => println!("  heading: ATTITUDE.yaw from the autopilot"),
-    }
-    let params = cfg.outputs.required_parameters();
-    if params.is_empty() {
-        println!("  outputs: none enabled (reckon will only listen and announce)");
-    }
-    for (output, p) in params {
-        println!("  output {output}: {p}");
-    }
-    if let Some(s) = &cfg.state_file {
-        println!("  state file: {}", s.display());
-    }
+    print_config(&args.config, &cfg);
     if args.probe_s <= 0.0 && args.devices_s <= 0.0 {
         return Ok(ExitCode::SUCCESS);
     }
@@ -127,35 +100,72 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         println!("  {}", d.line());
         ok &= d.samples > 0;
     }
-    match autopilot {
-        None => {}
-        Some(AutopilotReport { vehicle: None, .. }) => {
-            println!(
-                "  autopilot: no vehicle heartbeat within {} s",
-                args.probe_s
-            );
-            ok = false;
-        }
-        Some(AutopilotReport {
-            vehicle: Some(v),
-            params,
-        }) => {
-            println!(
-                "  autopilot: system {} component {} ({:?})",
-                v.system_id, v.component_id, v.autopilot
-            );
-            for (want, value) in &params {
-                let verdict = want.judge(value.clone());
-                ok &= verdict != Verdict::Wrong;
-                println!("  param {}", want.line(value.clone(), verdict));
-            }
-        }
+    if let Some(report) = &autopilot {
+        ok &= print_autopilot(report, args.probe_s);
     }
     Ok(if ok {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)
     })
+}
+
+/// What the configuration says, one line per part.
+fn print_config(path: &std::path::Path, cfg: &Config) {
+    println!("{}: ok", path.display());
+    println!(
+        "  mavlink: {} (component {}, system id {})",
+        cfg.mavlink.url,
+        cfg.mavlink.component_id,
+        cfg.mavlink
+            .system_id
+            .map_or("learned from the vehicle".to_string(), |s| s.to_string())
+    );
+    match (&cfg.dvl, &cfg.dvl_tcp) {
+        (Some(d), _) => println!("  dvl: {} @ {} ({:?})", d.path, d.baud, d.protocol),
+        (None, Some(t)) => println!("  dvl: tcp {} ({:?})", t.socket_address(), t.protocol),
+        (None, None) => {}
+    }
+    match &cfg.heading {
+        Some(h) => println!("  heading: {} @ {} ({:?})", h.path, h.baud, h.protocol),
+        None => println!("  heading: ATTITUDE.yaw from the autopilot"),
+    }
+    let params = cfg.outputs.required_parameters();
+    if params.is_empty() {
+        println!("  outputs: none enabled (reckon will only listen and announce)");
+    }
+    for (output, p) in params {
+        println!("  output {output}: {p}");
+    }
+    if let Some(s) = &cfg.state_file {
+        println!("  state file: {}", s.display());
+    }
+}
+
+/// The autopilot probe's lines; false when something is wrong.
+fn print_autopilot(report: &AutopilotReport, probe_s: f64) -> bool {
+    match report {
+        AutopilotReport { vehicle: None, .. } => {
+            println!("  autopilot: no vehicle heartbeat within {} s", probe_s);
+            false
+        }
+        AutopilotReport {
+            vehicle: Some(v),
+            params,
+        } => {
+            println!(
+                "  autopilot: system {} component {} ({:?})",
+                v.system_id, v.component_id, v.autopilot
+            );
+            let mut ok = true;
+            for (want, value) in params {
+                let verdict = want.judge(value.clone());
+                ok &= verdict != Verdict::Wrong;
+                println!("  param {}", want.line(value.clone(), verdict));
+            }
+            ok
+        }
+    }
 }
 
 // ---- sensor devices ----

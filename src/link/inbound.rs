@@ -66,6 +66,8 @@ fn gps_sample(
 }
 
 /// Decode one frame from the vehicle received at host time `time_us`.
+///
+/// Long by design: one arm per autopilot message reckon reads, kept together as one table.
 pub fn decode(cfg: &MavlinkConfig, msg: &AnyMessage, time_us: u64) -> Vec<AutopilotSample> {
     let AnyMessage::Apm(m) = msg else {
         return Vec::new();

@@ -143,6 +143,8 @@ impl LinkProtocol {
     /// Whether a frame is the vehicle's (autopilot) and should be decoded, and
     /// what it tells about the vehicle. Our own frames (same system and
     /// component id) and other components (GCS, other companions) are refused.
+    ///
+    /// Long by design: one decision table (our own frames, the vehicle's HEARTBEAT, reboot detection, other components).
     pub fn accept(
         &mut self,
         time_us: u64,

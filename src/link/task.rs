@@ -138,6 +138,7 @@ struct Listener {
     tcp: Option<TcpListener>,
 }
 
+/// Long by design: one arm per URL kind (udpin, udpout, tcpout, tcpin, serial).
 async fn connect(
     url: &LinkUrl,
     listener: &mut Listener,

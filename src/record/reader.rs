@@ -152,6 +152,8 @@ impl<R: Read> TlogReader<R> {
     }
 
     /// The next record, `Ok(None)` at the end (see [`ReadStats::truncated_tail_bytes`]).
+    ///
+    /// Long by design: one resynchronising scanner whose states (in sync, scanning for a marker, truncated tail) share the buffer cursor.
     pub fn next_record(&mut self) -> io::Result<Option<RecordRef<'_>>> {
         if self.done {
             return Ok(None);

@@ -84,6 +84,7 @@ impl Recorder {
     }
 }
 
+/// Long by design: the recorder thread's one command loop (record, raw capture, flush, rotate, close), whose state the arms share.
 fn run(mut writer: TlogWriter, rx: mpsc::Receiver<Cmd>, dropped: Arc<AtomicU64>) {
     let mut raws: HashMap<String, RawCaptureWriter> = HashMap::new();
     let mut raw_stem = String::new();

@@ -194,6 +194,8 @@ fn local_ne(lat0: f64, lon0: f64, lat: f64, lon: f64) -> (f64, f64) {
 
 /// `track.svg` (east/north, m) and `error.svg` (DR error at each surfacing
 /// and the 1σ horizontal uncertainty over time) in `dir`.
+///
+/// Long by design: two plots, each a straight sequence of plotters calls.
 pub fn write_plots(dir: &Path, report: &ReplayReport) -> anyhow::Result<()> {
     use anyhow::Context;
     use plotters::prelude::*;

@@ -198,6 +198,7 @@ impl NmeaParser {
         }
     }
 
+    /// Long by design: one arm per sentence type (HDT, THS, HDG, HDM, PASHR, PIXSE, GGA, RMC), each a few lines, kept together as one table.
     fn heading_gps(&mut self, f: &[&str], t: u64) -> Result<Option<Decoded>, Reject> {
         let addr = f.first().copied().unwrap_or("");
         if addr == "PASHR" {

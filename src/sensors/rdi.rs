@@ -172,6 +172,7 @@ impl LineParser for Pd6Parser {
         Some(b':')
     }
 
+    /// Long by design: one arm per PD6 sentence (`:SA :TS :BI :BS :BE :BD`), kept together as one table.
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         if !self.is_start(line) {
             return Err(Reject::UnknownSentence);
@@ -334,6 +335,8 @@ impl Pd0Decoder {
     }
 
     /// Decode one checksum-verified ensemble.
+    ///
+    /// Long by design: walks the ensemble's data types in order (fixed leader, variable leader, bottom track).
     fn ensemble(&mut self, e: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         let ndt = usize::from(*e.get(5).ok_or(Reject::Malformed)?);
         let mut bt: Option<&[u8]> = None;

@@ -326,6 +326,7 @@ async fn run_source<O, F, S>(
     }
 }
 
+/// Long by design: the one select loop of an open port (read, start-up commands, silence timer, shutdown), whose state the arms share.
 #[allow(clippy::too_many_arguments)]
 async fn connection<S: AsyncRead + AsyncWrite + Unpin + Send>(
     settings: &SourceSettings,

@@ -116,6 +116,7 @@ impl LineParser for WlSerialParser {
         Some(b'w')
     }
 
+    /// Long by design: one arm per Water Linked report (`wrz`, `wru`, `wrp`, `wrs`, `wrx`/`wrt`, replies), kept together as one table.
     fn parse_line(&mut self, line: &[u8], t: u64, out: &mut Vec<Decoded>) -> Result<(), Reject> {
         if line.len() < 3 || line[0] != b'w' {
             return Err(Reject::UnknownSentence);
