@@ -1,5 +1,5 @@
 //! Write a synthetic mission tlog, recorded the way `reckon run` records
-//! (`record::synth`): `cargo run --example rec_synth_tlog -- OUT.tlog [DIVES]`.
+//! (`tests/support/synth.rs`): `cargo run --example rec_synth_tlog -- OUT.tlog [DIVES]`.
 
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;

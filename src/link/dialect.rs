@@ -2,7 +2,12 @@
 //! one typed message enum covering ardupilotmega (incl. common) and reckon.
 //!
 //! `build.rs` generates [`reckon`] from a copy of the XML without its
-//! `<include>`; the ardupilotmega part comes from the `mavlink` crate.
+//! `<include>`; the ardupilotmega part comes from the `mavlink` crate. The
+//! generated bindings are the only codec of reckon's messages: the
+//! conversions between them and the navigator's types (`DvlSample`,
+//! `HeadingSample`, `NavSolution`, `CalibrationState`, `SurfaceState`) live
+//! here, and [`dvl_as_carried`] / [`heading_as_carried`] give a sample as
+//! its message carries it.
 
 use crate::nav::{CalibrationState, NavSolution, SurfaceState};
 use crate::sample::{DvlSample, HeadingSample};
