@@ -15,3 +15,4 @@ pub mod sample;
 pub mod sensors;
 #[path = "../sim/mod.rs"]
 pub mod sim;
+pub mod web;

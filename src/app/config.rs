@@ -14,6 +14,7 @@
 //! [heading]            # same, optional when mavlink.attitude_heading = "always"
 //! [outputs.gps_input]  # link::config::OutputsConfig …
 //! [recorder]           # record::RecorderConfig (enabled, dir, rotation, disk budget)
+//! [web]                # web::WebConfig (listen, max_connections): the status page
 //! ```
 
 use crate::link::config::{AttitudeHeading, MavlinkConfig, OutputsConfig};
@@ -51,6 +52,9 @@ pub struct Config {
     pub outputs: OutputsConfig,
     #[serde(default)]
     pub recorder: RecorderConfig,
+    /// `[web]`: the read-only status page (off unless `listen` is set).
+    #[serde(default)]
+    pub web: crate::web::WebConfig,
 }
 
 /// A configuration that cannot be used: one message naming the key.
@@ -242,6 +246,7 @@ impl Config {
             }
         }
         self.recorder.validate()?;
+        self.web.validate()?;
         Ok(url)
     }
 }

@@ -75,6 +75,8 @@ pub struct Bridge {
     /// Last announced state of each sensor port (by name).
     port_states: std::collections::HashMap<String, PortState>,
     pub stats: BridgeStats,
+    /// [web] status page: sees every navigator event (None: page off).
+    pub board: Option<crate::app::status::StatusBoard>,
 }
 
 fn state_text(s: SurfaceState) -> &'static str {
@@ -108,6 +110,7 @@ impl Bridge {
             warned_no_ekf_origin: false,
             port_states: std::collections::HashMap::new(),
             stats: BridgeStats::default(),
+            board: None,
         })
     }
 
@@ -144,6 +147,9 @@ impl Bridge {
             self.utc.update(*u);
         }
         for ev in self.nav.push(input) {
+            if let Some(b) = self.board.as_mut() {
+                b.on_nav_event(&ev); // [web]
+            }
             self.on_nav_event(ev, out);
         }
     }
@@ -426,6 +432,19 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
     let start = Instant::now();
     let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
+    // [web] bound first: a port in use stops reckon before anything starts.
+    let web_server = match cfg
+        .web
+        .validate()
+        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?
+    {
+        Some(addr) => Some(
+            crate::web::WebServer::bind(addr, &cfg.web)
+                .await
+                .map_err(|e| anyhow::anyhow!("web.listen: cannot listen on {addr}: {e}"))?,
+        ),
+        None => None,
+    };
 
     let persisted = match &cfg.state_file {
         Some(p) => match state::load(p) {
@@ -519,6 +538,39 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     }
     drop(sensor_tx);
 
+    // [web] the status board and the server, fed once a second through a watch.
+    let mut web_tx = None;
+    let mut web_task = None;
+    if let Some(server) = web_server {
+        let mut board =
+            crate::app::status::StatusBoard::new(clock(), bridge.navigator().calibration());
+        let proto = |f: crate::sensors::Format| {
+            serde_json::to_value(f)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_string))
+                .unwrap_or_default()
+        };
+        match (&cfg.dvl, &cfg.dvl_tcp) {
+            (Some(d), _) => board.add_port("DVL", &d.path, &proto(d.protocol)),
+            (None, Some(t)) => board.add_port("DVL", &t.socket_address(), &proto(t.protocol)),
+            (None, None) => {}
+        }
+        if let Some(h) = &cfg.heading {
+            board.add_port("heading", &h.path, &proto(h.protocol));
+        }
+        let (tx, rx) = watch::channel(Arc::new(board.publish(clock())));
+        bridge.board = Some(board);
+        if let Ok(a) = server.local_addr() {
+            tracing::info!(listen = %a, "status page on http://{a}/");
+        }
+        let state = crate::web::WebState {
+            view: rx,
+            logs_dir: cfg.recorder.enabled.then(|| cfg.recorder.dir.clone()),
+        };
+        web_task = Some(server.spawn(state, shutdown.clone()));
+        web_tx = Some(tx);
+    }
+
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut dropped: u64 = 0;
@@ -535,6 +587,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             ev = link.events.recv() => match ev {
                 Some(ev) => {
                     rec.link_event(&ev);
+                    if let Some(b) = bridge.board.as_mut() {
+                        b.on_link_event(&ev); // [web]
+                    }
                     bridge.on_link(ev, &mut actions)
                 }
                 // The link task also watches `shutdown` and may end first.
@@ -546,6 +601,14 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 for (s, name) in sensors.iter().zip(&port_names) {
                     let state = s.health.borrow().state;
                     bridge.on_port_state(name, state, &mut actions);
+                    if let Some(b) = bridge.board.as_mut() {
+                        b.on_port_health(name, &s.health.borrow()); // [web]
+                    }
+                }
+                if let (Some(b), Some(tx)) = (bridge.board.as_mut(), &web_tx) {
+                    // [web] never blocks: the page reads the latest view.
+                    b.on_recorder(rec.is_enabled(), rec.dropped());
+                    tx.send_replace(Arc::new(b.publish(clock())));
                 }
             }
         }
@@ -553,6 +616,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             match a {
                 Action::Send(m) => {
                     rec.outgoing(clock(), &m);
+                    if let Some(b) = bridge.board.as_mut() {
+                        b.on_sent(clock(), &m); // [web]
+                    }
                     match link.outgoing.try_send(m) {
                         Ok(()) => bridge.stats.messages_out += 1,
                         Err(_) => {
@@ -592,6 +658,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         s.task.abort();
     }
     let _ = tokio::time::timeout(Duration::from_secs(2), link.join).await;
+    if let Some(t) = web_task {
+        let _ = tokio::time::timeout(Duration::from_secs(2), t).await; // [web]
+    }
     Ok(bridge.stats)
 }
 

@@ -1,0 +1,137 @@
+//! The read-only status page of `reckon run` and its JSON API (`[web]`).
+//!
+//! ```text
+//! run loop ── StatusBoard::publish (1 Hz) ── watch<Arc<StatusView>> ──▶ web task ──▶ browsers
+//! ```
+//!
+//! The navigator never waits for the web side: the run loop replaces the
+//! value in a `watch` channel (never blocks, never queues), and the web
+//! task only reads it. Everything is bounded: connections
+//! (`max_connections`, more get `503`), request head size ([`MAX_HEAD_BYTES`],
+//! `431`/`414`), URL length ([`MAX_URI_BYTES`], `414`), time to send the
+//! head ([`HEADER_TIMEOUT`], slow clients are dropped), handler time
+//! ([`REQUEST_TIMEOUT`], `408`), connection lifetime ([`CONNECTION_MAX`]).
+//! The API contract is docs/web.md; the page (src/web/assets/) uses only it.
+
+pub mod config;
+pub mod routes;
+
+pub use config::WebConfig;
+
+use crate::app::status::StatusView;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::AsyncWriteExt;
+use tokio::net::TcpListener;
+use tokio::sync::{watch, Semaphore};
+
+/// Largest request head (request line + headers) read.
+pub const MAX_HEAD_BYTES: usize = 16 * 1024;
+/// Longest URL (path + query) answered; longer gets `414`.
+pub const MAX_URI_BYTES: usize = 2048;
+/// A client must send its whole request head within this time.
+pub const HEADER_TIMEOUT: Duration = Duration::from_secs(5);
+/// A handler must answer within this time (`408` otherwise).
+pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
+/// A connection (keep-alive included) lives at most this long.
+pub const CONNECTION_MAX: Duration = Duration::from_secs(600);
+
+/// What the handlers read: the latest published view, and the logs.
+#[derive(Clone)]
+pub struct WebState {
+    pub view: watch::Receiver<Arc<StatusView>>,
+    /// The recorder's directory (`None`: recorder off, no logs listed).
+    pub logs_dir: Option<PathBuf>,
+}
+
+/// A bound, not yet serving, status page.
+pub struct WebServer {
+    listener: TcpListener,
+    max_connections: usize,
+}
+
+impl WebServer {
+    /// Bind `addr` (fails at start, before any navigation, with a clear error).
+    pub async fn bind(addr: SocketAddr, cfg: &WebConfig) -> std::io::Result<WebServer> {
+        let listener = TcpListener::bind(addr).await?;
+        Ok(WebServer {
+            listener,
+            max_connections: cfg.max_connections,
+        })
+    }
+
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// Serve until `shutdown` turns true (a task of its own).
+    pub fn spawn(
+        self,
+        state: WebState,
+        mut shutdown: watch::Receiver<bool>,
+    ) -> tokio::task::JoinHandle<()> {
+        let router = routes::router(state);
+        let slots = Arc::new(Semaphore::new(self.max_connections));
+        tokio::spawn(async move {
+            let mut refused: u64 = 0;
+            loop {
+                let accepted = tokio::select! {
+                    _ = shutdown.changed() => break,
+                    a = self.listener.accept() => a,
+                };
+                let (stream, peer) = match accepted {
+                    Ok(a) => a,
+                    Err(e) => {
+                        // E.g. out of file descriptors: wait instead of spinning.
+                        tracing::warn!(error = %e, "web: accept failed");
+                        tokio::time::sleep(Duration::from_millis(100)).await;
+                        continue;
+                    }
+                };
+                let Ok(permit) = slots.clone().try_acquire_owned() else {
+                    refused += 1;
+                    if refused.is_power_of_two() {
+                        tracing::warn!(%peer, refused, "web: too many connections, refusing");
+                    }
+                    tokio::spawn(refuse(stream));
+                    continue;
+                };
+                let service = TowerToHyperService::new(router.clone());
+                tokio::spawn(async move {
+                    let mut http = hyper::server::conn::http1::Builder::new();
+                    http.timer(TokioTimer::new())
+                        .header_read_timeout(HEADER_TIMEOUT)
+                        .max_buf_size(MAX_HEAD_BYTES)
+                        .max_headers(64);
+                    let conn = http.serve_connection(TokioIo::new(stream), service);
+                    match tokio::time::timeout(CONNECTION_MAX, conn).await {
+                        Ok(Ok(())) => {}
+                        Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
+                        Err(_) => {
+                            tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
+                        }
+                    }
+                    drop(permit);
+                });
+            }
+        })
+    }
+}
+
+/// Over the connection limit: a short `503` and close, without reading.
+async fn refuse(mut stream: tokio::net::TcpStream) {
+    const BODY: &str = "{\"error\":\"too many connections\"}";
+    let resp = format!(
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nretry-after: 1\r\nconnection: close\r\n\r\n{BODY}",
+        BODY.len()
+    );
+    let _ = tokio::time::timeout(Duration::from_secs(1), async {
+        let _ = stream.write_all(resp.as_bytes()).await;
+        let _ = stream.shutdown().await;
+    })
+    .await;
+}
