@@ -62,9 +62,7 @@ fn labels(text: &str) -> BTreeMap<String, String> {
 }
 
 fn json(labels: &BTreeMap<String, String>, k: &str) -> Value {
-    let v = labels
-        .get(k)
-        .unwrap_or_else(|| panic!("no LABEL {k}"));
+    let v = labels.get(k).unwrap_or_else(|| panic!("no LABEL {k}"));
     serde_json::from_str(v).unwrap_or_else(|e| panic!("LABEL {k} is not JSON ({e}): {v}"))
 }
 
@@ -78,14 +76,21 @@ fn blueos_config() -> Config {
 fn dockerfile_labels_are_the_json_blueos_expects() {
     let text = std::fs::read_to_string(root().join("deploy/blueos/Dockerfile")).unwrap();
     let l = labels(&text);
-    assert_eq!(l["version"], env!("CARGO_PKG_VERSION"), "image version = crate version");
+    assert_eq!(
+        l["version"],
+        env!("CARGO_PKG_VERSION"),
+        "image version = crate version"
+    );
     assert_eq!(l["type"], "device-integration");
     assert!(l["requirements"].starts_with("core >= "));
     assert!(l["readme"].starts_with("https://") && l["readme"].ends_with("docs/blueos.md"));
 
     let p = json(&l, "permissions");
     let hc = &p["HostConfig"];
-    assert_eq!(hc["NetworkMode"], "host", "host network: MAVLink router, DVL, page");
+    assert_eq!(
+        hc["NetworkMode"], "host",
+        "host network: MAVLink router, DVL, page"
+    );
     let binds: Vec<&str> = hc["Binds"]
         .as_array()
         .unwrap()
@@ -96,7 +101,10 @@ fn dockerfile_labels_are_the_json_blueos_expects() {
         binds.contains(&"/usr/blueos/extensions/reckon:/data"),
         "a bound folder for config, state and logs: {binds:?}"
     );
-    assert!(binds.contains(&"/dev:/dev"), "serial devices bound: {binds:?}");
+    assert!(
+        binds.contains(&"/dev:/dev"),
+        "serial devices bound: {binds:?}"
+    );
     let rules: Vec<&str> = hc["DeviceCgroupRules"]
         .as_array()
         .unwrap()
@@ -118,11 +126,18 @@ fn dockerfile_labels_are_the_json_blueos_expects() {
         .parse()
         .unwrap();
     let port = format!("{}/tcp", listen.port());
-    assert!(p["ExposedPorts"].get(&port).is_some(), "{port} not exposed: {p}");
+    assert!(
+        p["ExposedPorts"].get(&port).is_some(),
+        "{port} not exposed: {p}"
+    );
 
     let authors = json(&l, "authors");
     let a = authors.as_array().unwrap();
-    assert!(!a.is_empty() && a.iter().all(|a| a["name"].is_string() && a["email"].is_string()));
+    assert!(
+        !a.is_empty()
+            && a.iter()
+                .all(|a| a["name"].is_string() && a["email"].is_string())
+    );
     let c = json(&l, "company");
     for k in ["name", "about", "email"] {
         assert!(c[k].is_string(), "company.{k}");
@@ -137,25 +152,37 @@ fn dockerfile_labels_are_the_json_blueos_expects() {
     let froms: Vec<&String> = ins.iter().filter(|i| i.starts_with("FROM ")).collect();
     assert!(froms.len() >= 2, "multi-stage build");
     assert!(text.contains("linux/arm64") && text.contains("linux/arm/v7"));
-    assert!(text.contains("aarch64-unknown-linux-gnu") && text.contains("armv7-unknown-linux-gnueabihf"));
+    assert!(
+        text.contains("aarch64-unknown-linux-gnu")
+            && text.contains("armv7-unknown-linux-gnueabihf")
+    );
     assert!(ins
         .iter()
         .any(|i| i == "ENTRYPOINT [\"/usr/local/bin/reckon-entrypoint\"]"));
-    assert!(ins.iter().any(|i| i.starts_with("COPY config/blueos.toml ")));
+    assert!(ins
+        .iter()
+        .any(|i| i.starts_with("COPY config/blueos.toml ")));
 }
 
 #[test]
 fn shipped_blueos_configuration_is_valid_and_keeps_everything_in_the_bound_folder() {
     let c = blueos_config();
-    c.validate(false).unwrap_or_else(|(k, r)| panic!("{k}: {r}"));
+    c.validate(false)
+        .unwrap_or_else(|(k, r)| panic!("{k}: {r}"));
     assert!(c.dvl_tcp.is_some(), "Water Linked A50 over TCP JSON");
-    assert!(c.mavlink.url.starts_with("tcpout:127.0.0.1:") || c.mavlink.url.starts_with("udpout:127.0.0.1:"));
+    assert!(
+        c.mavlink.url.starts_with("tcpout:127.0.0.1:")
+            || c.mavlink.url.starts_with("udpout:127.0.0.1:")
+    );
     assert!(c.recorder.enabled);
     // Relative paths: next to the configuration, i.e. in /data.
     assert!(c.state_file.as_ref().unwrap().is_relative());
     assert!(c.recorder.dir.is_relative());
     let listen: std::net::SocketAddr = c.web.listen.unwrap().parse().unwrap();
-    assert!(listen.ip().is_unspecified(), "reachable from the BlueOS page");
+    assert!(
+        listen.ip().is_unspecified(),
+        "reachable from the BlueOS page"
+    );
 }
 
 #[test]
@@ -171,7 +198,11 @@ fn entrypoint_writes_the_default_once_and_keeps_the_users_configuration() {
             .env("RECKON_BIN", "echo")
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         (
             String::from_utf8(out.stdout).unwrap(),
             String::from_utf8(out.stderr).unwrap(),
@@ -180,7 +211,10 @@ fn entrypoint_writes_the_default_once_and_keeps_the_users_configuration() {
     let cfg = data.join("reckon.toml");
     let (stdout, stderr) = run();
     assert_eq!(stdout.trim(), format!("run --config {}", cfg.display()));
-    assert!(stderr.contains("wrote the default configuration"), "{stderr}");
+    assert!(
+        stderr.contains("wrote the default configuration"),
+        "{stderr}"
+    );
     assert_eq!(
         std::fs::read(&cfg).unwrap(),
         std::fs::read(root().join("config/blueos.toml")).unwrap()
