@@ -239,5 +239,179 @@ fn main() {
         dm.as_secs_f64() / bm.as_secs_f64(),
         d99.as_secs_f64() / b99.as_secs_f64(),
     );
+    web_clients_do_not_slow_navigation(&mut rig, &mut actions, &mut frames);
     c.final_summary();
+}
+
+// ---- [web] navigation latency with the status page and ten polling clients ----
+
+/// One client of the status page: what app.js fetches (status and track each
+/// period, calibration every 2nd, logs every 10th), until `stop`.
+fn poll_page(
+    addr: std::net::SocketAddr,
+    period: Duration,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> u64 {
+    use std::io::{Read, Write};
+    let mut n = 0u64;
+    let mut i = 0u64;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let t = Instant::now();
+        let mut paths = vec!["/api/status", "/api/track?since=0"];
+        if i.is_multiple_of(2) {
+            paths.push("/api/calibration");
+        }
+        if i.is_multiple_of(10) {
+            paths.push("/api/logs");
+        }
+        for p in paths {
+            let Ok(mut s) = std::net::TcpStream::connect(addr) else {
+                continue;
+            };
+            let _ = write!(
+                s,
+                "GET {p} HTTP/1.1\r\nHost: b\r\nConnection: close\r\n\r\n"
+            );
+            let mut buf = Vec::new();
+            if s.read_to_end(&mut buf).is_ok() && buf.starts_with(b"HTTP/1.1 200") {
+                n += 1;
+            }
+        }
+        i += 1;
+        if let Some(w) = period.checked_sub(t.elapsed()) {
+            std::thread::sleep(w); // the page's poll period
+        }
+    }
+    n
+}
+
+/// DVL samples paced at 1 kHz (real time, so the clients overlap them):
+/// per-sample latency without the page, with the page fed (board + 1 Hz
+/// publish) and ten clients polling, and without again; the ratio of the
+/// medians and p99s with / without, same run.
+fn web_clients_do_not_slow_navigation(
+    rig: &mut Rig,
+    actions: &mut Vec<Action>,
+    frames: &mut Vec<Vec<u8>>,
+) {
+    use reckon::app::status::StatusBoard;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    const N: usize = 4000;
+    let pace = Duration::from_millis(1);
+
+    let run_phase =
+        |rig: &mut Rig,
+         actions: &mut Vec<Action>,
+         frames: &mut Vec<Vec<u8>>,
+         web: Option<&tokio::sync::watch::Sender<Arc<reckon::app::status::StatusView>>>,
+         publish: &mut Vec<Duration>| {
+            let mut v = Vec::with_capacity(N);
+            let start = Instant::now();
+            for i in 0..N {
+                rig.prepare();
+                frames.clear();
+                let t = Instant::now();
+                let decoded: Vec<Decoded> = rig.decoder.push(&rig.line, rig.t_us);
+                for d in decoded {
+                    rig.bridge.on_sensor(d, actions);
+                }
+                for a in actions.drain(..) {
+                    if let Action::Send(m) = a {
+                        if let Some(b) = rig.bridge.board.as_mut() {
+                            b.on_sent(rig.t_us, &m);
+                        }
+                        frames.push(encode_v2(rig.header, &m));
+                    }
+                }
+                v.push(t.elapsed());
+                if let (Some(tx), Some(b)) = (web, rig.bridge.board.as_mut()) {
+                    if i % 1000 == 999 {
+                        let t = Instant::now();
+                        tx.send_replace(Arc::new(b.publish(rig.t_us)));
+                        publish.push(t.elapsed());
+                    }
+                }
+                if let Some(w) = (pace * (i as u32 + 1)).checked_sub(start.elapsed()) {
+                    std::thread::sleep(w); // pacing the DVL
+                }
+            }
+            black_box(frames.len());
+            percentiles(v)
+        };
+
+    let mut publish = Vec::new();
+    let (a_med, a_p99) = run_phase(rig, actions, frames, None, &mut publish);
+
+    // The page: the same server `reckon run` spawns, on its own runtime thread.
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let mut board = StatusBoard::new(rig.t_us, rig.bridge.navigator().calibration());
+    board.add_port("DVL", "/dev/null", "wl-serial");
+    let (tx, rx) = tokio::sync::watch::channel(Arc::new(board.publish(rig.t_us)));
+    rig.bridge.board = Some(board);
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let addr = rt.block_on(async {
+        let cfg = reckon::web::WebConfig::default();
+        let server = reckon::web::WebServer::bind("127.0.0.1:0".parse().unwrap(), &cfg)
+            .await
+            .expect("bind");
+        let addr = server.local_addr().unwrap();
+        server.spawn(
+            reckon::web::WebState {
+                view: rx,
+                logs_dir: None,
+            },
+            stop_rx,
+        );
+        addr
+    });
+    let mut results = Vec::new();
+    for (label, period) in [
+        ("page rate, 1 s", Duration::from_secs(1)),
+        ("10x the page rate, 100 ms", Duration::from_millis(100)),
+    ] {
+        let stop = Arc::new(AtomicBool::new(false));
+        let clients: Vec<_> = (0..10)
+            .map(|_| {
+                let stop = stop.clone();
+                std::thread::spawn(move || poll_page(addr, period, stop))
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(200));
+        let (b_med, b_p99) = run_phase(rig, actions, frames, Some(&tx), &mut publish);
+        stop.store(true, Ordering::Relaxed);
+        let answered: u64 = clients.into_iter().map(|c| c.join().unwrap()).sum();
+        results.push((label, b_med, b_p99, answered));
+    }
+    rig.bridge.board = None;
+    let (c_med, c_p99) = run_phase(rig, actions, frames, None, &mut publish);
+    let base_med = (a_med + c_med) / 2;
+    let base_p99 = (a_p99 + c_p99) / 2;
+    println!(
+        "[web] dvl→bytes without the page (before/after): median {:.2}/{:.2} µs, p99 {:.2}/{:.2} µs",
+        a_med.as_secs_f64() * 1e6,
+        c_med.as_secs_f64() * 1e6,
+        a_p99.as_secs_f64() * 1e6,
+        c_p99.as_secs_f64() * 1e6
+    );
+    for (label, med, p99, answered) in results {
+        assert!(answered > 0, "no client was answered");
+        println!(
+            "[web] with the page and ten clients polling ({label}; {answered} answers): median {:.2} µs, p99 {:.2} µs | ratio to without: median {:.2}×, p99 {:.2}×",
+            med.as_secs_f64() * 1e6,
+            p99.as_secs_f64() * 1e6,
+            med.as_secs_f64() / base_med.as_secs_f64(),
+            p99.as_secs_f64() / base_p99.as_secs_f64()
+        );
+    }
+    let (pm, p99) = percentiles(publish);
+    println!(
+        "[web] StatusBoard::publish + watch send, once a second in the run loop: median {:.1} µs, p99 {:.1} µs",
+        pm.as_secs_f64() * 1e6,
+        p99.as_secs_f64() * 1e6
+    );
 }
