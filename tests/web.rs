@@ -840,3 +840,44 @@ listen = "127.0.0.1:{port}"
         panic!("{e}\n--- reckon's log ({}):\n{}", browser.display(), log());
     }
 }
+
+#[test]
+fn a_bad_or_busy_listen_address_stops_reckon_at_start_naming_the_key() {
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = busy.local_addr().unwrap().port();
+    let dir = tempfile::tempdir().unwrap();
+    for (listen, want) in [
+        (format!("127.0.0.1:{port}"), "web.listen: cannot listen on"),
+        ("localhost:8765".to_string(), "web.listen"),
+    ] {
+        let config = dir.path().join("reckon.toml");
+        std::fs::write(
+            &config,
+            format!(
+                r#"
+[mavlink]
+url = "udpout:127.0.0.1:9"
+attitude_heading = "always"
+[dvl]
+path = "/dev/null"
+protocol = "wl-serial"
+[recorder]
+enabled = false
+[web]
+listen = "{listen}"
+"#
+            ),
+        )
+        .unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+            .args(["run", "--config"])
+            .arg(&config)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{listen}: {err}");
+        assert!(err.contains(want), "{listen}: {err}");
+    }
+    drop(busy);
+}
