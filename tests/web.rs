@@ -197,12 +197,12 @@ async fn hostile_requests_get_clear_errors_and_logs_download_exactly() {
         assert_eq!(r.status, 405);
         assert_eq!(r.header("allow").as_deref(), Some("GET, HEAD"));
 
-        // Over-long URL: 414 from the guard; far too long for the head buffer: 414/431 from hyper.
+        // Over-long URL: 414 from the guard; far too long for the head buffer: 431 from hyper.
         let long = format!("/api/status?x={}", "a".repeat(3000));
         assert_eq!(get(addr, &long).status, 414);
         let huge = format!("/api/status?x={}", "a".repeat(40_000));
         let r = get(addr, &huge);
-        assert!(matches!(r.status, 414 | 431), "{}", r.status);
+        assert_eq!(r.status, 431);
         // Over-long header.
         let req = format!(
             "GET /api/status HTTP/1.1\r\nHost: x\r\nX-Big: {}\r\nConnection: close\r\n\r\n",
@@ -228,11 +228,9 @@ async fn hostile_requests_get_clear_errors_and_logs_download_exactly() {
             waited >= Duration::from_secs(4) && waited < Duration::from_secs(9),
             "slow client dropped after {waited:?}"
         );
-        assert!(
-            buf.is_empty() || String::from_utf8_lossy(&buf).starts_with("HTTP/1.1 408"),
-            "{:?}",
-            String::from_utf8_lossy(&buf)
-        );
+        let answer = String::from_utf8_lossy(&buf);
+        assert!(answer.starts_with("HTTP/1.1 408 "), "{answer:?}");
+        assert!(answer.ends_with("{\"error\":\"request head not received in time\"}"), "{answer:?}");
 
         // Many clients at once: beyond max_connections (4) a clear 503, at once.
         let idle: Vec<TcpStream> = (0..4)

@@ -101,6 +101,14 @@ impl WebServer {
                     continue;
                 };
                 let service = TowerToHyperService::new(router.clone());
+                // A second handle on the socket, to say 408 to a client too slow to send its head.
+                let (stream, spare) = match split_spare(stream) {
+                    Ok(s) => s,
+                    Err(e) => {
+                        tracing::debug!(%peer, error = %e, "web: cannot set up the connection");
+                        continue;
+                    }
+                };
                 tokio::spawn(async move {
                     let mut http = hyper::server::conn::http1::Builder::new();
                     http.timer(TokioTimer::new())
@@ -110,6 +118,13 @@ impl WebServer {
                     let conn = http.serve_connection(TokioIo::new(stream), service);
                     match tokio::time::timeout(CONNECTION_MAX, conn).await {
                         Ok(Ok(())) => {}
+                        Ok(Err(e)) if e.is_timeout() => {
+                            tracing::debug!(%peer, "web: request head not received in time");
+                            if let Some(mut s) = spare {
+                                use std::io::Write;
+                                let _ = s.write_all(TIMEOUT_408.as_bytes());
+                            }
+                        }
                         Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
                         Err(_) => {
                             tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
@@ -120,6 +135,17 @@ impl WebServer {
             }
         })
     }
+}
+
+const TIMEOUT_408: &str = "HTTP/1.1 408 Request Timeout\r\ncontent-type: application/json\r\ncontent-length: 45\r\nconnection: close\r\n\r\n{\"error\":\"request head not received in time\"}";
+
+/// The stream, and a duplicate handle of its socket (non-blocking, like the original).
+fn split_spare(
+    stream: tokio::net::TcpStream,
+) -> std::io::Result<(tokio::net::TcpStream, Option<std::net::TcpStream>)> {
+    let std_stream = stream.into_std()?;
+    let spare = std_stream.try_clone().ok();
+    Ok((tokio::net::TcpStream::from_std(std_stream)?, spare))
 }
 
 /// Over the connection limit: a short `503` and close, without reading.
