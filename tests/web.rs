@@ -534,7 +534,7 @@ fn chromium_run(url: &str, extra: &[&str]) -> std::process::Output {
         "--disable-sync",
         "--disable-dev-shm-usage",
         "--hide-scrollbars",
-        "--window-size=1400,1700",
+        "--window-size=1400,1560",
     ])
     .arg(format!("--user-data-dir={}", profile.path().display()))
     .args(extra)
