@@ -360,13 +360,15 @@ fn web_clients_do_not_slow_navigation(
             .await
             .expect("bind");
         let addr = server.local_addr().unwrap();
-        server.spawn(
-            reckon::web::WebState {
-                view: rx,
-                logs_dir: None,
-            },
-            stop_rx,
-        );
+        server
+            .spawn(
+                reckon::web::WebState {
+                    view: rx,
+                    logs_dir: None,
+                },
+                stop_rx,
+            )
+            .expect("web thread");
         addr
     });
     let mut results = Vec::new();

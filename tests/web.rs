@@ -107,13 +107,15 @@ async fn serve(
     let (_tx, rx) = tokio::sync::watch::channel(Arc::new(view));
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     std::mem::forget(_tx); // the view stays published for the test's lifetime
-    server.spawn(
-        WebState {
-            view: rx,
-            logs_dir: logs,
-        },
-        stop_rx,
-    );
+    server
+        .spawn(
+            WebState {
+                view: rx,
+                logs_dir: logs,
+            },
+            stop_rx,
+        )
+        .expect("web thread");
     (addr, stop_tx)
 }
 
@@ -631,7 +633,7 @@ listen = "127.0.0.1:{port}"
         .stderr(err)
         .spawn()
         .expect("start reckon");
-    let _reckon = Reckon(child);
+    let mut reckon = Reckon(child);
     let stop = Arc::new(AtomicBool::new(false));
     let writer = spawn_sensors(t0, dvl, hdg, stop.clone());
     let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
@@ -837,6 +839,26 @@ listen = "127.0.0.1:{port}"
     if let Err(e) = result {
         panic!("{e}\n--- reckon's log ({}):\n{}", browser.display(), log());
     }
+    // SIGTERM: reckon (and its web thread) shut down cleanly and quickly.
+    let pid = nix::unistd::Pid::from_raw(reckon.0.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    let t = Instant::now();
+    let status = loop {
+        if let Some(st) = reckon.0.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "no exit after SIGTERM:\n{}",
+            log()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "{status}:\n{}", log());
+    assert!(
+        TcpStream::connect(addr).is_err(),
+        "the page still answers after reckon exited"
+    );
 }
 
 #[test]

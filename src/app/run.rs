@@ -567,7 +567,11 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             view: rx,
             logs_dir: cfg.recorder.enabled.then(|| cfg.recorder.dir.clone()),
         };
-        web_task = Some(server.spawn(state, shutdown.clone()));
+        web_task = Some(
+            server
+                .spawn(state, shutdown.clone())
+                .map_err(|e| anyhow::anyhow!("web: cannot start the server thread: {e}"))?,
+        );
         web_tx = Some(tx);
     }
 
@@ -659,7 +663,8 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     }
     let _ = tokio::time::timeout(Duration::from_secs(2), link.join).await;
     if let Some(t) = web_task {
-        let _ = tokio::time::timeout(Duration::from_secs(2), t).await; // [web]
+        let join = tokio::task::spawn_blocking(move || t.join());
+        let _ = tokio::time::timeout(Duration::from_secs(2), join).await; // [web]
     }
     Ok(bridge.stats)
 }

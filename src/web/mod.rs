@@ -50,14 +50,15 @@ pub struct WebState {
 
 /// A bound, not yet serving, status page.
 pub struct WebServer {
-    listener: TcpListener,
+    listener: std::net::TcpListener,
     max_connections: usize,
 }
 
 impl WebServer {
     /// Bind `addr` (fails at start, before any navigation, with a clear error).
     pub async fn bind(addr: SocketAddr, cfg: &WebConfig) -> std::io::Result<WebServer> {
-        let listener = TcpListener::bind(addr).await?;
+        let listener = std::net::TcpListener::bind(addr)?;
+        listener.set_nonblocking(true)?;
         Ok(WebServer {
             listener,
             max_connections: cfg.max_connections,
@@ -68,72 +69,95 @@ impl WebServer {
         self.listener.local_addr()
     }
 
-    /// Serve until `shutdown` turns true (a task of its own).
+    /// Serve until `shutdown` turns true (or its sender is dropped), on a
+    /// thread of its own with its own single-threaded runtime: no request is
+    /// ever handled on the navigator's worker threads.
     pub fn spawn(
         self,
         state: WebState,
-        mut shutdown: watch::Receiver<bool>,
-    ) -> tokio::task::JoinHandle<()> {
-        let router = routes::router(state);
-        let slots = Arc::new(Semaphore::new(self.max_connections));
-        tokio::spawn(async move {
-            let mut refused: u64 = 0;
-            loop {
-                let accepted = tokio::select! {
-                    _ = shutdown.changed() => break,
-                    a = self.listener.accept() => a,
-                };
-                let (stream, peer) = match accepted {
-                    Ok(a) => a,
-                    Err(e) => {
-                        // E.g. out of file descriptors: wait instead of spinning.
-                        tracing::warn!(error = %e, "web: accept failed");
-                        tokio::time::sleep(Duration::from_millis(100)).await;
-                        continue;
+        shutdown: watch::Receiver<bool>,
+    ) -> std::io::Result<std::thread::JoinHandle<()>> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        std::thread::Builder::new()
+            .name("reckon-web".into())
+            .spawn(move || {
+                rt.block_on(async move {
+                    match TcpListener::from_std(self.listener) {
+                        Ok(l) => serve(l, self.max_connections, state, shutdown).await,
+                        Err(e) => tracing::error!(error = %e, "web: cannot serve"),
                     }
-                };
-                let Ok(permit) = slots.clone().try_acquire_owned() else {
-                    refused += 1;
-                    if refused.is_power_of_two() {
-                        tracing::warn!(%peer, refused, "web: too many connections, refusing");
-                    }
-                    tokio::spawn(refuse(stream));
+                })
+            })
+    }
+}
+
+async fn serve(
+    listener: TcpListener,
+    max_connections: usize,
+    state: WebState,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let router = routes::router(state);
+    let slots = Arc::new(Semaphore::new(max_connections));
+    {
+        let mut refused: u64 = 0;
+        loop {
+            let accepted = tokio::select! {
+                _ = shutdown.changed() => break,
+                a = listener.accept() => a,
+            };
+            let (stream, peer) = match accepted {
+                Ok(a) => a,
+                Err(e) => {
+                    // E.g. out of file descriptors: wait instead of spinning.
+                    tracing::warn!(error = %e, "web: accept failed");
+                    tokio::time::sleep(Duration::from_millis(100)).await;
                     continue;
-                };
-                let service = TowerToHyperService::new(router.clone());
-                // A second handle on the socket, to say 408 to a client too slow to send its head.
-                let (stream, spare) = match split_spare(stream) {
-                    Ok(s) => s,
-                    Err(e) => {
-                        tracing::debug!(%peer, error = %e, "web: cannot set up the connection");
-                        continue;
-                    }
-                };
-                tokio::spawn(async move {
-                    let mut http = hyper::server::conn::http1::Builder::new();
-                    http.timer(TokioTimer::new())
-                        .header_read_timeout(HEADER_TIMEOUT)
-                        .max_buf_size(MAX_HEAD_BYTES)
-                        .max_headers(64);
-                    let conn = http.serve_connection(TokioIo::new(stream), service);
-                    match tokio::time::timeout(CONNECTION_MAX, conn).await {
-                        Ok(Ok(())) => {}
-                        Ok(Err(e)) if e.is_timeout() => {
-                            tracing::debug!(%peer, "web: request head not received in time");
-                            if let Some(mut s) = spare {
-                                use std::io::Write;
-                                let _ = s.write_all(TIMEOUT_408.as_bytes());
-                            }
+                }
+            };
+            let Ok(permit) = slots.clone().try_acquire_owned() else {
+                refused += 1;
+                if refused.is_power_of_two() {
+                    tracing::warn!(%peer, refused, "web: too many connections, refusing");
+                }
+                tokio::spawn(refuse(stream));
+                continue;
+            };
+            let service = TowerToHyperService::new(router.clone());
+            // A second handle on the socket, to say 408 to a client too slow to send its head.
+            let (stream, spare) = match split_spare(stream) {
+                Ok(s) => s,
+                Err(e) => {
+                    tracing::debug!(%peer, error = %e, "web: cannot set up the connection");
+                    continue;
+                }
+            };
+            tokio::spawn(async move {
+                let mut http = hyper::server::conn::http1::Builder::new();
+                http.timer(TokioTimer::new())
+                    .header_read_timeout(HEADER_TIMEOUT)
+                    .max_buf_size(MAX_HEAD_BYTES)
+                    .max_headers(64);
+                let conn = http.serve_connection(TokioIo::new(stream), service);
+                match tokio::time::timeout(CONNECTION_MAX, conn).await {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) if e.is_timeout() => {
+                        tracing::debug!(%peer, "web: request head not received in time");
+                        if let Some(mut s) = spare {
+                            use std::io::Write;
+                            let _ = s.write_all(TIMEOUT_408.as_bytes());
                         }
-                        Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
-                        Err(_) => {
-                            tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
-                        }
                     }
-                    drop(permit);
-                });
-            }
-        })
+                    Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
+                    Err(_) => {
+                        tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
+                    }
+                }
+                drop(permit);
+            });
+        }
     }
 }
 
