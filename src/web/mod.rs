@@ -1,15 +1,15 @@
 //! The read-only status page of `reckon run` and its JSON API (`[web]`).
 //!
 //! ```text
-//! run loop ── StatusBoard::publish (1 Hz) ── watch<Arc<StatusView>> ──▶ web task ──▶ browsers
+//! run loop ── StatusBoard::publish (1 Hz) ── watch<Arc<StatusView>> ──▶ web thread ──▶ browsers
 //! ```
 //!
 //! The navigator never waits for the web side: the run loop replaces the
 //! value in a `watch` channel (never blocks, never queues), and the web
-//! task only reads it. Everything is bounded: connections
-//! (`max_connections`, more get `503`), request head size ([`MAX_HEAD_BYTES`],
-//! `431`/`414`), URL length ([`MAX_URI_BYTES`], `414`), time to send the
-//! head ([`HEADER_TIMEOUT`], slow clients are dropped), handler time
+//! server — on a thread and runtime of its own — only reads it. Everything
+//! is bounded: connections (`max_connections`, more get `503`), request
+//! head size ([`MAX_HEAD_BYTES`], `431`), URL length ([`MAX_URI_BYTES`],
+//! `414`), time to send the head ([`HEADER_TIMEOUT`], `408` and closed), handler time
 //! ([`REQUEST_TIMEOUT`], `408`), connection lifetime ([`CONNECTION_MAX`]).
 //! The API contract is docs/web.md; the page (src/web/assets/) uses only it.
 
