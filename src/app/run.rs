@@ -27,6 +27,7 @@ use crate::record::{LinkTap, Recorder, RecorderHandle, Tap, TimeBase};
 use crate::sample::UtcSample;
 use crate::sensors::serial::{RawChunk, SensorHandle, SensorTask};
 use crate::sensors::Decoded;
+use crate::web::board::StatusBoard;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
@@ -137,7 +138,11 @@ fn start_sensors(
 /// What the navigator task holds besides the bridge.
 struct Edges {
     cfg: Config,
+    clock: Clock,
     recorder: RecorderHandle,
+    /// `[web]`: the status page's board, fed what the bridge saw and did.
+    board: Option<StatusBoard>,
+    web_tx: Option<watch::Sender<Arc<crate::web::board::StatusView>>>,
     tap: Tap<RecorderHandle>,
     outgoing: mpsc::Sender<AnyMessage>,
     dropped: u64,
@@ -159,6 +164,9 @@ impl Edges {
     /// A link event: an autopilot frame is recorded as it arrived (a tap),
     /// then the event is handed to the bridge.
     fn link_event(&mut self, ev: &LinkEvent) {
+        if let Some(b) = self.board.as_mut() {
+            b.on_link_event(ev);
+        }
         match ev {
             LinkEvent::Protocol {
                 event: ProtocolEvent::VehicleFound(v),
@@ -171,9 +179,34 @@ impl Edges {
         }
     }
 
+    /// What the bridge saw (its navigator events) goes to the status board.
+    fn observe(&mut self, bridge: &mut Bridge) {
+        if let Some(b) = self.board.as_mut() {
+            for ev in bridge.drain_events() {
+                b.on_nav_event(&ev);
+            }
+        }
+    }
+
+    /// Once a second: sensor health and recorder counters to the board,
+    /// and a new view for the page (never blocks: the page reads the latest).
+    fn publish(&mut self, sensors: &Sensors) {
+        let (Some(b), Some(tx)) = (self.board.as_mut(), &self.web_tx) else {
+            return;
+        };
+        for (name, s) in &sensors.handles {
+            b.on_port_health(name, &s.health.borrow());
+        }
+        b.on_recorder(self.recorder.is_enabled(), self.recorder.dropped());
+        tx.send_replace(Arc::new(b.publish((self.clock)())));
+    }
+
     /// Carry out the bridge's actions.
     fn act(&mut self, actions: &mut Vec<Action>, stats: &mut BridgeStats) {
         for a in actions.drain(..) {
+            if let (Action::Send(m), Some(b)) = (&a, self.board.as_mut()) {
+                b.on_sent((self.clock)(), m);
+            }
             match a {
                 // Recorded by the link task once it is on the wire.
                 Action::Send(m) => match self.outgoing.try_send(m) {
@@ -212,6 +245,47 @@ impl Edges {
     }
 }
 
+/// `[web]`: the status board (its ports named as configured), the watch
+/// channel the page reads, and the server's own thread.
+fn start_web(
+    server: crate::web::WebServer,
+    edges: &mut Edges,
+    bridge: &mut Bridge,
+    shutdown: &watch::Receiver<bool>,
+) -> anyhow::Result<std::thread::JoinHandle<()>> {
+    let cfg = &edges.cfg;
+    let mut board = StatusBoard::new((edges.clock)(), bridge.navigator().calibration());
+    let proto = |f: crate::sensors::Format| {
+        serde_json::to_value(f)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default()
+    };
+    match (&cfg.dvl, &cfg.dvl_tcp) {
+        (Some(d), _) => board.add_port("DVL", &d.path, &proto(d.protocol)),
+        (None, Some(t)) => board.add_port("DVL", &t.socket_address(), &proto(t.protocol)),
+        (None, None) => {}
+    }
+    if let Some(h) = &cfg.heading {
+        board.add_port("heading", &h.path, &proto(h.protocol));
+    }
+    let (tx, rx) = watch::channel(Arc::new(board.publish((edges.clock)())));
+    if let Ok(a) = server.local_addr() {
+        tracing::info!(listen = %a, "status page on http://{a}/");
+    }
+    let state = crate::web::WebState {
+        view: rx,
+        logs_dir: cfg.recorder.enabled.then(|| cfg.recorder.dir.clone()),
+    };
+    let thread = server
+        .spawn(state, shutdown.clone())
+        .map_err(|e| anyhow::anyhow!("web: cannot start the server thread: {e}"))?;
+    bridge.keep_events(true);
+    edges.board = Some(board);
+    edges.web_tx = Some(tx);
+    Ok(thread)
+}
+
 /// Run the bridge until `shutdown` turns true.
 pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Result<BridgeStats> {
     let url = cfg
@@ -219,6 +293,19 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
     let start = Instant::now();
     let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
+    // [web] bound first: a port in use stops reckon before anything starts.
+    let web_server = match cfg
+        .web
+        .validate()
+        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?
+    {
+        Some(addr) => Some(
+            crate::web::WebServer::bind(addr, &cfg.web)
+                .await
+                .map_err(|e| anyhow::anyhow!("web.listen: cannot listen on {addr}: {e}"))?,
+        ),
+        None => None,
+    };
     let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), load_persisted(&cfg))
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(u) = host_unix_us() {
@@ -271,10 +358,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     );
     let mut edges = Edges {
         cfg,
+        clock: clock.clone(),
         recorder,
+        board: None,
+        web_tx: None,
         tap,
         outgoing: link.outgoing.clone(),
         dropped: 0,
+    };
+    let web_thread = match web_server {
+        Some(server) => Some(start_web(server, &mut edges, &mut bridge, &shutdown)?),
+        None => None,
     };
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -286,7 +380,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             d = sensors.rx.recv() => match d {
                 Some(d) => {
                     edges.sensor(&d);
-                    bridge.on_sensor(d, &mut actions)
+                    bridge.on_sensor(d, &mut actions);
                 }
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("all sensor tasks ended"),
@@ -307,8 +401,10 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                     bridge.on_port_state(name, state, &mut actions);
                 }
                 bridge.on_recorder_dropped(edges.recorder.dropped(), &mut actions);
+                edges.publish(&sensors);
             }
         }
+        edges.observe(&mut bridge);
         edges.act(&mut actions, &mut bridge.stats);
     }
     tracing::info!(stats = ?bridge.stats, "shutting down");
@@ -318,6 +414,10 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     }
     drop(link);
     let _ = tokio::time::timeout(Duration::from_secs(2), link_join).await;
+    if let Some(t) = web_thread {
+        let join = tokio::task::spawn_blocking(move || t.join());
+        let _ = tokio::time::timeout(Duration::from_secs(2), join).await;
+    }
     // The link task is done: every frame it sent is in the queue. Close last.
     match edges.recorder.flush_and_close().await {
         Ok(s) => tracing::info!(
