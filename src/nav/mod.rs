@@ -8,6 +8,7 @@ pub mod gps_filter;
 pub mod metrics;
 pub mod navigator;
 pub mod rls;
+pub mod smoother;
 pub mod surfacing;
 
 pub use navigator::{

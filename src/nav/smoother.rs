@@ -1,0 +1,1174 @@
+//! Closure-error smoothing of one dive (issue 13), in the pure core.
+//!
+//! Between a dive's start fix and its resurfacing fix the real-time dead
+//! reckoning used the calibration known *before* the dive. Once the vehicle
+//! is back at the surface with a good fix, [`smooth_dive`] does two things,
+//! from nothing but what the recorder holds ([`DiveRecord`]):
+//!
+//! **(a) Re-identification.** The dive's own baseline (start fix → end fix
+//! against ∫R(H)·v dt of the dive) is added to the earlier baselines and k, β
+//! are identified again ([`calib::identify`]: exact, weighted, Huber-robust).
+//! The dive's DVL/heading samples are re-integrated with the new (a1, a2)
+//! exactly as the navigator integrates them (heading interpolated to the DVL
+//! time of validity, trapezoid between valid velocities, lever arm, gaps up
+//! to `bridge_max_s` bridged, longer ones held).
+//!
+//! **(b) Rauch–Tung–Striebel smoothing** of the dead-reckoning error state
+//! distributes the closure that remains. With `U_i` the integral of the
+//! measured, heading-rotated DVL velocity from the start (north, east) and
+//! `p_i = A·U_i + L_i` the re-integrated position in the tangent plane at
+//! the start fix (`A = [[a1, −a2], [a2, a1]]` acting on (N, E)), the true
+//! position is `p_i + e_i`. The state is
+//!
+//! ```text
+//! x = [e_N, e_E, δa1, δa2]            (position error, calibration error)
+//! x_i = F_i·x_{i−1} + w_i,   F_i = [[I, G_i], [0, I]],
+//! G_i = [[ΔU_N, −ΔU_E], [ΔU_E, ΔU_N]]  (δA·ΔU = G_i·δa: a k error scales
+//!                                       the displacement, a β error rotates it)
+//! Q_i = diag(q_i, q_i, 0, 0),  q_i = (σ_v·Δt)² + q_d·Δd_i (+ gap terms)
+//! ```
+//!
+//! so the position error is a random walk **in distance travelled** (`Δd_i`
+//! the step's length) plus the calibration error acting on the displacement
+//! actually made, not a straight line in time. `q_d = f²·D` (`f` =
+//! `unmodelled_error_fraction`, `D` the dive's length) gives the same
+//! end-of-dive budget `(f·D)²` as the navigator's σ; `σ_v` is the DVL figure
+//! of merit (or `dvl_velocity_sigma_m_s`); a bridged gap adds
+//! `(bridge_sigma_m_s·Δt)²`, an unbridged one `(lost_lock_speed_m_s·Δt)²`.
+//! The prior is `e_0 ~ N(0, σ_start²·I)` (the dive starts on the start fix)
+//! and `δa ~ N(a_before − a_new, Σ_before)`: the calibration in use during
+//! the dive with its σ — the information the earlier baselines carry. (The
+//! model is linear, so the posterior does not depend on the linearisation
+//! point `a_new`; re-integrating with it keeps the correction small.)
+//! The end fix is the one measurement: `z = p_fix − p_N = e_N + v`,
+//! `v ~ N(0, σ_end²·I)`. A forward Kalman pass and the RTS backward pass give
+//! the smoothed error and covariance at every DVL step; the reported σ is
+//! the per-axis RMS `√(tr P_pp / 2)`: small at both ends, largest in between.
+//!
+//! **Refusals** ([`SmoothRefusal`]): no end fix, a bad fix, no usable DVL
+//! step, or a closure inconsistent with its predicted covariance (the
+//! innovation's χ² with 2 degrees of freedom above `closure_gate_chi2`, by
+//! default 13.82, p = 0.001: e.g. a GPS glitch at resurfacing). A refused
+//! dive stays unsmoothed and the refusal says why.
+//!
+//! [`DiveCollector`] cuts the stream the navigator is fed (inputs and its
+//! events) into [`DiveRecord`]s, so the live run, the replay and the
+//! simulator all smooth from the same record. Deterministic, no I/O, no clock.
+
+use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
+use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuffer};
+use crate::nav::navigator::{CalibrationState, NavConfig, NavEvent};
+use crate::nav::SurfaceState;
+use crate::sample::{DvlSample, HeadingSample, Input};
+use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use serde::{Deserialize, Serialize};
+
+/// A position fix that opens or closes a dive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DiveFix {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// 1σ per axis (m).
+    pub sigma_m: f64,
+}
+
+impl DiveFix {
+    fn is_valid(&self) -> bool {
+        self.lat_deg.is_finite()
+            && self.lon_deg.is_finite()
+            && self.lat_deg.abs() <= 90.0
+            && self.sigma_m.is_finite()
+            && self.sigma_m >= 0.0
+    }
+}
+
+/// Everything the smoother needs about one dive — only what the recorder holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiveRecord {
+    /// The last good fix before the dive (where the dead reckoning started).
+    pub start_fix: DiveFix,
+    /// The first good fix after resurfacing; `None` if the dive never closed.
+    pub end_fix: Option<DiveFix>,
+    /// The DVL samples from the start fix to the end fix (as fed to the navigator).
+    pub dvl: Vec<DvlSample>,
+    /// The heading samples over the same span.
+    pub heading: Vec<HeadingSample>,
+    /// The calibration in use during the dive.
+    pub calibration_before: CalibrationState,
+    /// The baselines known before the dive (re-identified with the dive's own).
+    pub earlier_baselines: Vec<Baseline>,
+}
+
+/// Smoother settings; [`SmootherConfig::from_nav`] takes them from `[nav]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmootherConfig {
+    pub ellipsoid: Ellipsoid,
+    pub dvl_latency_ms: f64,
+    pub dvl_lever_arm_frd_m: [f64; 3],
+    pub heading_max_age_ms: f64,
+    pub dvl_max_gap_ms: f64,
+    pub dvl_velocity_sigma_m_s: f64,
+    pub max_speed_m_s: f64,
+    pub bridge_max_s: f64,
+    pub bridge_sigma_m_s: f64,
+    pub lost_lock_speed_m_s: f64,
+    pub unmodelled_error_fraction: f64,
+    pub min_baseline_m: f64,
+    pub huber_threshold: f64,
+    /// Refuse when the closure's χ² (2 dof) under the error model exceeds this.
+    pub closure_gate_chi2: f64,
+}
+
+impl SmootherConfig {
+    /// The navigator's settings (so the re-integration matches the live one),
+    /// with the default closure gate.
+    pub fn from_nav(n: &NavConfig) -> Self {
+        SmootherConfig {
+            ellipsoid: n.ellipsoid.ellipsoid(),
+            dvl_latency_ms: n.dvl_latency_ms,
+            dvl_lever_arm_frd_m: n.dvl_lever_arm_frd_m,
+            heading_max_age_ms: n.heading_max_age_ms,
+            dvl_max_gap_ms: n.dvl_max_gap_ms,
+            dvl_velocity_sigma_m_s: n.dvl_velocity_sigma_m_s,
+            max_speed_m_s: n.max_speed_m_s,
+            bridge_max_s: n.bridge_max_s,
+            bridge_sigma_m_s: n.bridge_sigma_m_s,
+            lost_lock_speed_m_s: n.lost_lock_speed_m_s,
+            unmodelled_error_fraction: n.unmodelled_error_fraction,
+            min_baseline_m: n.calibration.min_baseline_m,
+            huber_threshold: n.calibration.huber_threshold,
+            closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
+        }
+    }
+}
+
+impl Default for SmootherConfig {
+    fn default() -> Self {
+        SmootherConfig::from_nav(&NavConfig::default())
+    }
+}
+
+/// χ²(2 dof) at p = 0.001.
+pub const DEFAULT_CLOSURE_GATE_CHI2: f64 = 13.82;
+
+/// Why a dive was left unsmoothed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SmoothRefusal {
+    #[error("the dive ended without a good fix: nothing closes it")]
+    NoEndFix,
+    #[error("the {which} fix is not usable (non-finite position or σ)")]
+    BadFix { which: &'static str },
+    #[error("the end fix is not after the start fix")]
+    EndBeforeStart,
+    #[error("no usable DVL step (valid velocity with heading) between the fixes")]
+    NoDvlSteps,
+    #[error("closure {closure_m:.1} m is inconsistent with its predicted σ {sigma_m:.1} m (χ² {chi2:.1} > {gate:.1}): a GPS glitch at resurfacing or an unmodelled fault")]
+    InconsistentClosure {
+        closure_m: f64,
+        sigma_m: f64,
+        chi2: f64,
+        gate: f64,
+    },
+    #[error("smoother numerics failed: {0}")]
+    Numerical(String),
+}
+
+/// One point of the smoothed track (at a DVL sample's time of validity).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SmoothedPoint {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Position relative to the start fix, local tangent plane (m).
+    pub north_m: f64,
+    pub east_m: f64,
+    /// Smoothed 1σ per axis (m).
+    pub sigma_m: f64,
+    /// Distance from the real-time dead reckoning (calibration before the dive) (m).
+    pub correction_m: f64,
+}
+
+/// Which fixes closed the dive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClosedBy {
+    pub start: DiveFix,
+    pub end: DiveFix,
+}
+
+/// The smoothed track of one dive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmoothedDive {
+    pub points: Vec<SmoothedPoint>,
+    /// Distance between the real-time dead reckoning's end and the end fix (m).
+    pub closure_m: f64,
+    /// The same after re-identification, before the RTS correction (m).
+    pub residual_closure_m: f64,
+    /// χ² (2 dof) of the closure under the error model.
+    pub closure_chi2: f64,
+    pub max_correction_m: f64,
+    /// Smoothed calibration (re-identified, then refined by the smoother) with its σ.
+    pub k: f64,
+    pub beta_deg: f64,
+    pub k_sigma: f64,
+    pub beta_sigma_deg: f64,
+    /// True when the dive's own baseline entered the re-identification.
+    pub recalibrated: bool,
+    /// Distance travelled over the dive (m).
+    pub distance_m: f64,
+    pub closed_by: ClosedBy,
+}
+
+/// Header of [`SmoothedDive::to_csv_rows`].
+pub const SMOOTHED_CSV_HEADER: &str =
+    "time_us,lat_deg,lon_deg,north_m,east_m,smoothed_sigma_m,correction_m,k,beta_deg";
+
+impl SmoothedDive {
+    /// CSV rows (no header; see [`SMOOTHED_CSV_HEADER`]), one per point.
+    pub fn to_csv_rows(&self) -> Vec<String> {
+        self.points
+            .iter()
+            .map(|p| {
+                format!(
+                    "{},{:.9},{:.9},{:.4},{:.4},{:.3},{:.3},{:.6},{:.4}",
+                    p.time_us,
+                    p.lat_deg,
+                    p.lon_deg,
+                    p.north_m,
+                    p.east_m,
+                    p.sigma_m,
+                    p.correction_m,
+                    self.k,
+                    self.beta_deg
+                )
+            })
+            .collect()
+    }
+}
+
+/// One integrated step of the dive (between consecutive valid DVL samples).
+#[derive(Debug, Clone, Copy)]
+struct Step {
+    time_us: u64,
+    /// Σ measured heading-rotated DVL displacement since the start (N, E).
+    u_ne: [f64; 2],
+    /// This step's increment of `u_ne`.
+    du_ne: [f64; 2],
+    /// Σ lever-arm displacement since the start (N, E).
+    lever_ne: [f64; 2],
+    /// Process variance per axis of this step, without the distance term (m²).
+    q_fixed_m2: f64,
+    /// Break: a gap too long to bridge (no displacement integrated).
+    held: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct ValidDvl {
+    time_us: u64,
+    u_ne: [f64; 2],
+    lever_ne: [f64; 2],
+    sigma_v: f64,
+}
+
+/// Re-integrate the dive's samples: steps ending in (t_start, t_end].
+fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step> {
+    let max_age_us = (cfg.heading_max_age_ms.max(0.0) * 1000.0) as u64;
+    let mut headings = HeadingBuffer::new(rec.heading.len() + 2, max_age_us);
+    for h in &rec.heading {
+        if h.valid && h.heading_deg.is_finite() {
+            headings.push(h.time_us, h.heading_deg.to_radians());
+        }
+    }
+    let latency_us = (cfg.dvl_latency_ms.max(0.0) * 1000.0) as u64;
+    let t0 = rec.start_fix.time_us;
+    let mut steps = Vec::new();
+    let mut prev: Option<ValidDvl> = None;
+    let mut last_us: Option<u64> = None;
+    let (mut u, mut l) = ([0.0; 2], [0.0; 2]);
+    for d in &rec.dvl {
+        let t = d.time_us.saturating_sub(latency_us);
+        if last_us.is_some_and(|x| t <= x) {
+            continue;
+        }
+        last_us = Some(t);
+        if t > end.time_us {
+            break;
+        }
+        let v = d.velocity_frd_m_s;
+        let plausible = v.iter().all(|x| x.is_finite()) && v[0].hypot(v[1]) <= cfg.max_speed_m_s;
+        let Some(h) = headings.at(t).filter(|_| d.valid && plausible) else {
+            continue;
+        };
+        let (u1, u2) = regressors_u(v, h.heading_rad);
+        let (ln, le) = frd_to_ne(
+            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
+            h.heading_rad,
+        );
+        let sigma_v = d
+            .fom_m_s
+            .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
+            .unwrap_or(cfg.dvl_velocity_sigma_m_s);
+        let c = ValidDvl {
+            time_us: t,
+            u_ne: [u2, u1],
+            lever_ne: [-ln, -le],
+            sigma_v,
+        };
+        if let Some(p) = prev {
+            if t > t0 {
+                let dt = (t - p.time_us) as f64 * 1e-6;
+                let sv = 0.5 * (p.sigma_v + c.sigma_v);
+                let (du, held, q) = if dt <= cfg.bridge_max_s {
+                    let du = [
+                        0.5 * (p.u_ne[0] + c.u_ne[0]) * dt,
+                        0.5 * (p.u_ne[1] + c.u_ne[1]) * dt,
+                    ];
+                    l[0] += 0.5 * (p.lever_ne[0] + c.lever_ne[0]) * dt;
+                    l[1] += 0.5 * (p.lever_ne[1] + c.lever_ne[1]) * dt;
+                    let mut q = (sv * dt).powi(2);
+                    if dt * 1000.0 > cfg.dvl_max_gap_ms {
+                        q += (cfg.bridge_sigma_m_s * dt).powi(2);
+                    }
+                    (du, false, q)
+                } else {
+                    ([0.0; 2], true, (cfg.lost_lock_speed_m_s * dt).powi(2))
+                };
+                u[0] += du[0];
+                u[1] += du[1];
+                steps.push(Step {
+                    time_us: t,
+                    u_ne: u,
+                    du_ne: du,
+                    lever_ne: l,
+                    q_fixed_m2: q,
+                    held,
+                });
+            }
+        }
+        prev = Some(c);
+    }
+    steps
+}
+
+fn a_of(k: f64, beta_rad: f64) -> Vector2<f64> {
+    Vector2::new(k * beta_rad.cos(), k * beta_rad.sin())
+}
+
+/// Position (N, E) from the rotated DVL integral: A·U + L.
+fn position(a: &Vector2<f64>, u: [f64; 2], l: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(
+        a[0] * u[0] - a[1] * u[1] + l[0],
+        a[0] * u[1] + a[1] * u[0] + l[1],
+    )
+}
+
+fn g_matrix(du: [f64; 2]) -> Matrix2<f64> {
+    Matrix2::new(du[0], -du[1], du[1], du[0])
+}
+
+/// Smooth one dive. See the module documentation for the model.
+pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    let end = rec.end_fix.ok_or(SmoothRefusal::NoEndFix)?;
+    if !rec.start_fix.is_valid() {
+        return Err(SmoothRefusal::BadFix { which: "start" });
+    }
+    if !end.is_valid() {
+        return Err(SmoothRefusal::BadFix { which: "end" });
+    }
+    if end.time_us <= rec.start_fix.time_us {
+        return Err(SmoothRefusal::EndBeforeStart);
+    }
+    let cal = rec.calibration_before;
+    if !(cal.k.is_finite()
+        && cal.k > 0.0
+        && cal.beta_deg.is_finite()
+        && cal.k_sigma.is_finite()
+        && cal.beta_sigma_deg.is_finite())
+    {
+        return Err(SmoothRefusal::Numerical(
+            "the calibration before the dive is not finite".into(),
+        ));
+    }
+    let steps = integrate(rec, &end, cfg);
+    if steps.is_empty() {
+        return Err(SmoothRefusal::NoDvlSteps);
+    }
+    let ell = cfg.ellipsoid;
+    let origin = GeoPoint::from_degrees(rec.start_fix.lat_deg, rec.start_fix.lon_deg);
+    let end_p = GeoPoint::from_degrees(end.lat_deg, end.lon_deg);
+    let (zn, ze) = ell
+        .local_ne_m(origin, end_p)
+        .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
+    let last = *steps.last().expect("not empty");
+
+    // (a) Re-identify with the dive's own baseline.
+    let beta_before = cal.beta_deg.to_radians();
+    let a_before = a_of(cal.k, beta_before);
+    let broken = steps.iter().any(|s| s.held);
+    let sigma_start = rec.start_fix.sigma_m.max(0.01);
+    let sigma_end = end.sigma_m.max(0.01);
+    let dive_baseline = Baseline {
+        kind: BaselineKind::Dive,
+        start_time_us: rec.start_fix.time_us,
+        end_time_us: end.time_us,
+        u_ne_m: last.u_ne,
+        lever_ne_m: last.lever_ne,
+        gps_ne_m: [zn, ze],
+        sigma_m: sigma_start.hypot(sigma_end),
+    };
+    let mut baselines = rec.earlier_baselines.clone();
+    let mut recalibrated = false;
+    let mut a_new = a_before;
+    if !broken {
+        baselines.push(dive_baseline);
+        let opts = SolveOptions {
+            min_baseline_m: cfg.min_baseline_m,
+            huber_threshold: cfg.huber_threshold,
+            max_iterations: 20,
+        };
+        if let Ok(e) = identify(&baselines, opts) {
+            if dive_baseline.net_m() >= cfg.min_baseline_m {
+                recalibrated = true;
+            }
+            a_new = a_of(e.k, e.beta_rad);
+        }
+    }
+
+    // Prior on the calibration error relative to a_new: the calibration in
+    // use during the dive, with its σ (Jacobian of (k, β) → (a1, a2)).
+    let (sb, cb) = beta_before.sin_cos();
+    let j = Matrix2::new(cb, -cal.k * sb, sb, cal.k * cb);
+    let k_sig = cal.k_sigma.max(1e-6);
+    let b_sig = cal.beta_sigma_deg.to_radians().max(1e-6);
+    let cov_a = j * Matrix2::new(k_sig * k_sig, 0.0, 0.0, b_sig * b_sig) * j.transpose();
+
+    // Distance of each step, and the random-walk density q_d = f²·D.
+    let step_len: Vec<f64> = steps
+        .iter()
+        .map(|s| {
+            let p = position(&a_new, s.du_ne, [0.0; 2]);
+            p[0].hypot(p[1])
+        })
+        .collect();
+    let distance_m: f64 = step_len.iter().sum();
+    let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
+
+    // (b) Forward pass. Point 0 is the start fix; point i ≥ 1 ends step i−1.
+    let n = steps.len() + 1;
+    let mut x_pred = Vec::with_capacity(n);
+    let mut p_pred = Vec::with_capacity(n);
+    let mut x = Vector4::new(0.0, 0.0, a_before[0] - a_new[0], a_before[1] - a_new[1]);
+    let mut p = Matrix4::zeros();
+    p[(0, 0)] = sigma_start * sigma_start;
+    p[(1, 1)] = sigma_start * sigma_start;
+    p.fixed_view_mut::<2, 2>(2, 2).copy_from(&cov_a);
+    x_pred.push(x);
+    p_pred.push(p);
+    let mut fs = Vec::with_capacity(steps.len());
+    for (s, len) in steps.iter().zip(&step_len) {
+        let mut f = Matrix4::identity();
+        f.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(s.du_ne));
+        let q = s.q_fixed_m2 + q_d * len;
+        x = f * x;
+        p = f * p * f.transpose();
+        p[(0, 0)] += q;
+        p[(1, 1)] += q;
+        fs.push(f);
+        x_pred.push(x);
+        p_pred.push(p);
+    }
+    // The end fix: z = e_N + v.
+    let p_dr_end = position(&a_new, last.u_ne, last.lever_ne);
+    let z = Vector2::new(zn - p_dr_end[0], ze - p_dr_end[1]);
+    let residual_closure_m = z.norm();
+    let p_end = p_pred[n - 1];
+    let s_mat =
+        p_end.fixed_view::<2, 2>(0, 0).into_owned() + Matrix2::identity() * (sigma_end * sigma_end);
+    let s_inv = s_mat
+        .try_inverse()
+        .ok_or_else(|| SmoothRefusal::Numerical("singular closure covariance".into()))?;
+    let nu = z - x_pred[n - 1].fixed_rows::<2>(0).into_owned();
+    let chi2 = (nu.transpose() * s_inv * nu)[(0, 0)];
+    let p_rt_end = position(&a_before, last.u_ne, last.lever_ne);
+    let closure_m = (zn - p_rt_end[0]).hypot(ze - p_rt_end[1]);
+    if !chi2.is_finite() {
+        return Err(SmoothRefusal::Numerical("closure χ² not finite".into()));
+    }
+    if chi2 > cfg.closure_gate_chi2 {
+        return Err(SmoothRefusal::InconsistentClosure {
+            closure_m,
+            sigma_m: (0.5 * s_mat.trace()).sqrt(),
+            chi2,
+            gate: cfg.closure_gate_chi2,
+        });
+    }
+    let h_t = p_end.fixed_view::<4, 2>(0, 0).into_owned(); // P·Hᵀ
+    let gain = h_t * s_inv;
+    let x_upd = x_pred[n - 1] + gain * nu;
+    let p_upd = p_end - gain * h_t.transpose();
+
+    // Backward (RTS) pass. Filtered = predicted before the end.
+    let mut xs = vec![Vector4::zeros(); n];
+    let mut ps = vec![Matrix4::zeros(); n];
+    xs[n - 1] = x_upd;
+    ps[n - 1] = p_upd;
+    for i in (0..n - 1).rev() {
+        let f = &fs[i];
+        let pp_inv = p_pred[i + 1]
+            .try_inverse()
+            .ok_or_else(|| SmoothRefusal::Numerical("singular predicted covariance".into()))?;
+        let c = p_pred[i] * f.transpose() * pp_inv;
+        xs[i] = x_pred[i] + c * (xs[i + 1] - x_pred[i + 1]);
+        ps[i] = p_pred[i] + c * (ps[i + 1] - p_pred[i + 1]) * c.transpose();
+    }
+
+    // Output.
+    let mut points = Vec::with_capacity(n);
+    let mut max_correction_m: f64 = 0.0;
+    for i in 0..n {
+        let (t, u, l) = if i == 0 {
+            (rec.start_fix.time_us, [0.0; 2], [0.0; 2])
+        } else {
+            let s = &steps[i - 1];
+            (s.time_us, s.u_ne, s.lever_ne)
+        };
+        let dr = position(&a_new, u, l);
+        let sm = Vector2::new(dr[0] + xs[i][0], dr[1] + xs[i][1]);
+        let rt = position(&a_before, u, l);
+        let correction_m = (sm - rt).norm();
+        let sigma_m = (0.5 * (ps[i][(0, 0)] + ps[i][(1, 1)])).max(0.0).sqrt();
+        let geo = ell
+            .offset(origin, sm[0], sm[1])
+            .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
+        if !(sm.iter().all(|v| v.is_finite()) && sigma_m.is_finite()) {
+            return Err(SmoothRefusal::Numerical("smoothed track not finite".into()));
+        }
+        max_correction_m = max_correction_m.max(correction_m);
+        points.push(SmoothedPoint {
+            time_us: t,
+            lat_deg: geo.lat_deg(),
+            lon_deg: geo.lon_deg(),
+            north_m: sm[0],
+            east_m: sm[1],
+            sigma_m,
+            correction_m,
+        });
+    }
+    let a_s = Vector2::new(a_new[0] + xs[0][2], a_new[1] + xs[0][3]);
+    let cov_s = ps[0].fixed_view::<2, 2>(2, 2).into_owned();
+    let (k, beta_rad, k_sigma, beta_sigma_rad) =
+        crate::nav::calib::to_k_beta(a_s, cov_s, crate::nav::calib::Interpretation::Exact)
+            .ok_or_else(|| SmoothRefusal::Numerical("smoothed calibration not finite".into()))?;
+    Ok(SmoothedDive {
+        points,
+        closure_m,
+        residual_closure_m,
+        closure_chi2: chi2,
+        max_correction_m,
+        k,
+        beta_deg: beta_rad.to_degrees(),
+        k_sigma,
+        beta_sigma_deg: beta_sigma_rad.to_degrees(),
+        recalibrated,
+        distance_m,
+        closed_by: ClosedBy {
+            start: rec.start_fix,
+            end,
+        },
+    })
+}
+
+/// Cuts the navigator's input stream and events into [`DiveRecord`]s.
+///
+/// Feed every input with [`DiveCollector::push_input`] *before* giving it to
+/// the navigator, then each event the navigator returned with
+/// [`DiveCollector::push_event`] (with the navigator's calibration and
+/// baselines at that moment). A dive opens when the navigator leaves the
+/// surface after a good fix (its start fix is the last good-fix solution)
+/// and closes at the first good-fix solution after resurfacing. While no
+/// dive is open only the last couple of seconds of samples are kept.
+#[derive(Debug, Clone, Default)]
+pub struct DiveCollector {
+    /// The latest good-fix solution while surfaced.
+    candidate: Option<DiveFix>,
+    /// Calibration and baselines when the dive opened.
+    open: Option<(DiveFix, CalibrationState, Vec<Baseline>)>,
+    dvl: Vec<DvlSample>,
+    heading: Vec<HeadingSample>,
+    state: Option<SurfaceState>,
+}
+
+/// Samples kept before a candidate start fix (µs): enough for the first
+/// trapezoid step and heading interpolation.
+const KEEP_BEFORE_START_US: u64 = 3_000_000;
+
+impl DiveCollector {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether a dive is open (started, not yet closed).
+    pub fn dive_open(&self) -> bool {
+        self.open.is_some()
+    }
+
+    pub fn push_input(&mut self, input: &Input) {
+        match input {
+            Input::Dvl(d) => self.dvl.push(*d),
+            Input::Heading(h) => self.heading.push(*h),
+            _ => return,
+        }
+        // Nothing to keep a long history for before the first good fix.
+        if self.open.is_none() && self.candidate.is_none() {
+            let keep_from = input.time_us().saturating_sub(KEEP_BEFORE_START_US);
+            if self.dvl.len() + self.heading.len() > 1024 {
+                self.dvl.retain(|d| d.time_us >= keep_from);
+                self.heading.retain(|h| h.time_us >= keep_from);
+            }
+        }
+    }
+
+    /// Returns the record of a dive that just closed.
+    pub fn push_event(
+        &mut self,
+        ev: &NavEvent,
+        calibration: CalibrationState,
+        baselines: &[Baseline],
+    ) -> Option<DiveRecord> {
+        match ev {
+            NavEvent::SurfaceState { state, .. } => {
+                let was_surfaced = self.state.is_some_and(|s| s.is_surfaced());
+                self.state = Some(*state);
+                if *state == SurfaceState::Submerged && was_surfaced && self.open.is_none() {
+                    if let Some(start) = self.candidate.take() {
+                        self.open = Some((start, calibration, baselines.to_vec()));
+                    }
+                }
+                None
+            }
+            NavEvent::Solution(s) if s.surface_state == SurfaceState::SurfacedGoodFix => {
+                let fix = DiveFix {
+                    time_us: s.time_us,
+                    lat_deg: s.lat_deg,
+                    lon_deg: s.lon_deg,
+                    sigma_m: s.horizontal_sigma_m,
+                };
+                let out = self.open.take().map(|(start, cal, base)| DiveRecord {
+                    start_fix: start,
+                    end_fix: Some(fix),
+                    dvl: std::mem::take(&mut self.dvl),
+                    heading: std::mem::take(&mut self.heading),
+                    calibration_before: cal,
+                    earlier_baselines: base,
+                });
+                self.candidate = Some(fix);
+                let keep_from = fix.time_us.saturating_sub(KEEP_BEFORE_START_US);
+                self.dvl.retain(|d| d.time_us >= keep_from);
+                self.heading.retain(|h| h.time_us >= keep_from);
+                out
+            }
+            _ => None,
+        }
+    }
+
+    /// The dive still open at the end of the log (never closed), if any.
+    pub fn finish(self) -> Option<DiveRecord> {
+        self.open.map(|(start, cal, base)| DiveRecord {
+            start_fix: start,
+            end_fix: None,
+            dvl: self.dvl,
+            heading: self.heading,
+            calibration_before: cal,
+            earlier_baselines: base,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::calib::identify;
+    use crate::nav::dr::calibrated_frd_m_s;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Normal};
+
+    const K_TRUE: f64 = 0.97;
+    const BETA_TRUE_DEG: f64 = 1.8;
+    const GPS_SIGMA_M: f64 = 2.0;
+
+    /// A generated dive with its truth (N, E relative to the start fix) per DVL time.
+    struct Generated {
+        rec: DiveRecord,
+        truth: Vec<(u64, [f64; 2])>,
+    }
+
+    fn gauss(rng: &mut ChaCha8Rng, s: f64) -> f64 {
+        Normal::new(0.0, s).unwrap().sample(rng)
+    }
+
+    /// Three legs with turns, 1 m/s, DVL 5 Hz (σ 1 cm/s), heading 10 Hz with a
+    /// slow random-walk bias, unmodelled random-walk drift, GPS fixes with σ 2 m at both ends. The
+    /// calibration before the dive is `cal_before`.
+    fn generate(seed: u64, cal_before: CalibrationState) -> Generated {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let ell = Ellipsoid::WGS84;
+        let t0_us = 1_000_000_000u64;
+        let origin = GeoPoint::from_degrees(45.0, 10.0);
+        // The start fix is the truth plus GPS noise: truth starts at −noise.
+        let mut p = [gauss(&mut rng, GPS_SIGMA_M), gauss(&mut rng, GPS_SIGMA_M)];
+        let start_fix = DiveFix {
+            time_us: t0_us,
+            lat_deg: origin.lat_deg(),
+            lon_deg: origin.lon_deg(),
+            sigma_m: GPS_SIGMA_M,
+        };
+        let legs = [(30.0f64, 700.0), (100.0, 500.0), (60.0, 600.0)];
+        let mut heading_deg: f64 = legs[0].0;
+        let mut bias_rad = 0.0;
+        let mut dvl = Vec::new();
+        let mut heading = Vec::new();
+        let mut truth = vec![(t0_us, p)];
+        let dt_us = 100_000u64; // 10 Hz truth/heading, DVL every other step
+        let mut t = t0_us - 2 * dt_us;
+        let mut leg = 0;
+        let mut leg_t = 0.0;
+        let end_us = t0_us + 1_800_000_000;
+        // Samples from slightly before the fix (the first trapezoid).
+        while t <= end_us {
+            let target = legs[leg].0;
+            let diff = crate::geo::wrap_180(target - heading_deg);
+            heading_deg += diff.clamp(-0.3, 0.3); // 3°/s turns
+            let h = heading_deg.to_radians();
+            let v_frd = [1.0, 0.05, 0.0];
+            if t > t0_us {
+                let (vn, ve) = frd_to_ne(v_frd, h);
+                // Unmodelled error as the model has it: a random walk in
+                // distance with q_d = f²·D (f = 0.3 %, D = 1800 m).
+                let rw = (0.003f64.powi(2) * 1800.0 * 0.1).sqrt();
+                p[0] += vn * dt_us as f64 * 1e-6 + gauss(&mut rng, rw);
+                p[1] += ve * dt_us as f64 * 1e-6 + gauss(&mut rng, rw);
+                truth.push((t, p));
+                bias_rad += gauss(&mut rng, 5e-5 * (dt_us as f64 * 1e-6).sqrt());
+                leg_t += dt_us as f64 * 1e-6;
+                if leg_t > legs[leg].1 && leg + 1 < legs.len() {
+                    leg += 1;
+                    leg_t = 0.0;
+                }
+            }
+            heading.push(HeadingSample {
+                time_us: t,
+                heading_deg: crate::geo::wrap_360((h + bias_rad).to_degrees()),
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            });
+            if (t / dt_us).is_multiple_of(2) {
+                // The DVL measures R(−β)·v/k (eq. 5 inverted), plus noise.
+                let m = calibrated_frd_m_s(v_frd, 1.0 / K_TRUE, -BETA_TRUE_DEG.to_radians());
+                dvl.push(DvlSample {
+                    time_us: t,
+                    velocity_frd_m_s: [
+                        m[0] + gauss(&mut rng, 0.01),
+                        m[1] + gauss(&mut rng, 0.01),
+                        0.0,
+                    ],
+                    valid: true,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: Some(10.0),
+                    device_time_of_validity_us: None,
+                });
+            }
+            t += dt_us;
+        }
+        let end_true = truth.last().unwrap().1;
+        let end_geo = ell
+            .offset(
+                origin,
+                end_true[0] + gauss(&mut rng, GPS_SIGMA_M),
+                end_true[1] + gauss(&mut rng, GPS_SIGMA_M),
+            )
+            .unwrap();
+        let end_fix = DiveFix {
+            time_us: truth.last().unwrap().0,
+            lat_deg: end_geo.lat_deg(),
+            lon_deg: end_geo.lon_deg(),
+            sigma_m: GPS_SIGMA_M,
+        };
+        Generated {
+            rec: DiveRecord {
+                start_fix,
+                end_fix: Some(end_fix),
+                dvl,
+                heading,
+                calibration_before: cal_before,
+                earlier_baselines: Vec::new(),
+            },
+            truth,
+        }
+    }
+
+    /// An honest calibration before the dive: identified on two earlier
+    /// baselines with GPS noise; returns it with the baselines.
+    fn earlier_calibration(rng: &mut ChaCha8Rng) -> (CalibrationState, Vec<Baseline>) {
+        let a = a_of(K_TRUE, BETA_TRUE_DEG.to_radians());
+        let bs: Vec<Baseline> = [[900.0, 300.0], [-200.0, 700.0]]
+            .iter()
+            .map(|u: &[f64; 2]| {
+                let d = position(&a, *u, [0.0; 2]);
+                let s = GPS_SIGMA_M * std::f64::consts::SQRT_2;
+                Baseline {
+                    kind: BaselineKind::Dive,
+                    start_time_us: 0,
+                    end_time_us: 1,
+                    u_ne_m: *u,
+                    lever_ne_m: [0.0; 2],
+                    gps_ne_m: [d[0] + gauss(rng, s), d[1] + gauss(rng, s)],
+                    sigma_m: s,
+                }
+            })
+            .collect();
+        let e = identify(&bs, SolveOptions::default()).unwrap();
+        (
+            CalibrationState {
+                k: e.k,
+                beta_deg: e.beta_rad.to_degrees(),
+                k_sigma: e.k_sigma,
+                beta_sigma_deg: e.beta_sigma_rad.to_degrees(),
+                baselines: 2,
+            },
+            bs,
+        )
+    }
+
+    fn errors(g: &Generated, s: &SmoothedDive) -> Vec<(f64, f64, f64)> {
+        // (radial error, σ, |north error|) at each smoothed point.
+        s.points
+            .iter()
+            .map(|p| {
+                let i = g.truth.partition_point(|(t, _)| *t < p.time_us);
+                let tr = g.truth[i.min(g.truth.len() - 1)].1;
+                let (en, ee) = (p.north_m - tr[0], p.east_m - tr[1]);
+                (en.hypot(ee), p.sigma_m, en.abs())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn known_calibration_error_is_removed_to_within_the_noise() {
+        // The calibration in use during the dive is 1 % off in k and 1° off in
+        // β (and says so through its σ): the real-time track ends ~30 m off.
+        let cal = CalibrationState {
+            k: K_TRUE * 1.01,
+            beta_deg: BETA_TRUE_DEG + 1.0,
+            k_sigma: 0.01,
+            beta_sigma_deg: 1.0,
+            baselines: 1,
+        };
+        let g = generate(3, cal);
+        let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        assert!(s.closure_m > 20.0, "closure {}", s.closure_m);
+        assert!(s.recalibrated);
+        // Re-identified to within its (now much smaller) σ.
+        assert!(s.k_sigma < 0.5 * 0.01, "σ_k {}", s.k_sigma);
+        assert!(
+            (s.k - K_TRUE).abs() < 3.0 * s.k_sigma,
+            "k {} ± {}",
+            s.k,
+            s.k_sigma
+        );
+        assert!(s.beta_sigma_deg < 0.5, "σ_β {}", s.beta_sigma_deg);
+        assert!(
+            (s.beta_deg - BETA_TRUE_DEG).abs() < 3.0 * s.beta_sigma_deg,
+            "β {} ± {}",
+            s.beta_deg,
+            s.beta_sigma_deg
+        );
+        let e = errors(&g, &s);
+        let max = e.iter().map(|x| x.0).fold(0.0, f64::max);
+        // Within the noise: the GPS fixes are 2 m per axis.
+        assert!(max < 8.0, "largest smoothed error {max} m");
+        let rms = (e.iter().map(|x| x.0 * x.0).sum::<f64>() / e.len() as f64).sqrt();
+        assert!(rms < 4.0, "rms smoothed error {rms} m");
+        assert!(s.max_correction_m > 20.0, "{}", s.max_correction_m);
+        // σ small at both ends, largest in between.
+        let sig: Vec<f64> = s.points.iter().map(|p| p.sigma_m).collect();
+        let mid = sig.iter().cloned().fold(0.0, f64::max);
+        assert!((sig[0] - GPS_SIGMA_M).abs() < 0.3, "start σ {}", sig[0]);
+        assert!(
+            *sig.last().unwrap() < GPS_SIGMA_M,
+            "end σ {}",
+            sig.last().unwrap()
+        );
+        assert!(
+            mid > 1.2 * sig[0] && mid > 1.2 * sig.last().unwrap(),
+            "mid σ {mid}"
+        );
+        let imax = sig.iter().position(|&x| x == mid).unwrap();
+        assert!(imax > sig.len() / 10 && imax < sig.len() * 9 / 10);
+        // Which fixes closed it.
+        assert_eq!(s.closed_by.start, g.rec.start_fix);
+        assert_eq!(Some(s.closed_by.end), g.rec.end_fix);
+        assert!((s.distance_m - 1800.0).abs() < 20.0, "{}", s.distance_m);
+    }
+
+    #[test]
+    fn sigma_covers_the_actual_error_on_at_least_90_percent_of_points() {
+        let mut rng = ChaCha8Rng::seed_from_u64(99);
+        let (mut inside95, mut inside1, mut total) = (0usize, 0usize, 0usize);
+        for seed in 0..60 {
+            let (cal, bs) = earlier_calibration(&mut rng);
+            let mut g = generate(100 + seed, cal);
+            g.rec.earlier_baselines = bs;
+            let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            for (r, sig, en) in errors(&g, &s).into_iter().step_by(25) {
+                total += 1;
+                // 2.45 σ is the 95 % circle of a per-axis σ.
+                if r <= 2.45 * sig {
+                    inside95 += 1;
+                }
+                if en <= sig {
+                    inside1 += 1;
+                }
+            }
+        }
+        let f95 = inside95 as f64 / total as f64;
+        let f1 = inside1 as f64 / total as f64;
+        assert!(f95 >= 0.90, "2.45σ circle covers {f95:.3}");
+        // Honest, not merely huge: the per-axis 1σ covers about 68 %.
+        eprintln!("coverage: 2.45σ circle {f95:.3}, per-axis 1σ {f1:.3}");
+        assert!((0.55..=0.85).contains(&f1), "per-axis 1σ covers {f1:.3}");
+    }
+
+    #[test]
+    fn a_dive_without_a_closing_fix_is_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (cal, _) = earlier_calibration(&mut rng);
+        let mut g = generate(7, cal);
+        g.rec.end_fix = None;
+        let e = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap_err();
+        assert_eq!(e, SmoothRefusal::NoEndFix);
+        assert!(e.to_string().contains("without a good fix"), "{e}");
+    }
+
+    #[test]
+    fn a_glitched_resurfacing_fix_is_refused_with_the_reason() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (cal, bs) = earlier_calibration(&mut rng);
+        let mut g = generate(8, cal);
+        g.rec.earlier_baselines = bs;
+        assert!(smooth_dive(&g.rec, &SmootherConfig::default()).is_ok());
+        let mut end = g.rec.end_fix.unwrap();
+        let p = Ellipsoid::WGS84
+            .offset(
+                GeoPoint::from_degrees(end.lat_deg, end.lon_deg),
+                60.0,
+                -40.0,
+            )
+            .unwrap();
+        (end.lat_deg, end.lon_deg) = (p.lat_deg(), p.lon_deg());
+        g.rec.end_fix = Some(end);
+        match smooth_dive(&g.rec, &SmootherConfig::default()) {
+            Err(SmoothRefusal::InconsistentClosure {
+                closure_m, chi2, ..
+            }) => {
+                assert!(closure_m > 60.0 && chi2 > DEFAULT_CLOSURE_GATE_CHI2);
+            }
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_input_is_refused_or_skipped_never_a_panic() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (cal, _) = earlier_calibration(&mut rng);
+        let g = generate(10, cal);
+        let cfg = SmootherConfig::default();
+        // No samples at all.
+        let mut r = g.rec.clone();
+        r.dvl.clear();
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+        let mut r = g.rec.clone();
+        r.heading.clear();
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+        // Non-finite fixes.
+        let mut r = g.rec.clone();
+        r.start_fix.lat_deg = f64::NAN;
+        assert_eq!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::BadFix { which: "start" })
+        );
+        let mut r = g.rec.clone();
+        r.end_fix.as_mut().unwrap().sigma_m = f64::INFINITY;
+        assert_eq!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::BadFix { which: "end" })
+        );
+        let mut r = g.rec.clone();
+        r.end_fix.as_mut().unwrap().time_us = r.start_fix.time_us;
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::EndBeforeStart));
+        // NaN and absurd samples are skipped; the result stays finite and
+        // matches the clean record closely.
+        let clean = smooth_dive(&g.rec, &cfg).unwrap();
+        let mut r = g.rec.clone();
+        for (i, d) in r.dvl.iter_mut().enumerate() {
+            if i % 97 == 5 {
+                d.velocity_frd_m_s[0] = f64::NAN;
+            } else if i % 97 == 50 {
+                d.velocity_frd_m_s[1] = 1e6;
+            }
+        }
+        for (i, h) in r.heading.iter_mut().enumerate() {
+            if i % 89 == 3 {
+                h.heading_deg = f64::NAN;
+            }
+        }
+        let dirty = smooth_dive(&r, &cfg).unwrap();
+        assert!(dirty
+            .points
+            .iter()
+            .all(|p| p.north_m.is_finite() && p.lat_deg.is_finite() && p.sigma_m.is_finite()));
+        let a = clean.points.last().unwrap();
+        let b = dirty.points.last().unwrap();
+        assert!((a.north_m - b.north_m).hypot(a.east_m - b.east_m) < 1.0);
+        // A non-finite calibration is refused, not used.
+        let mut r = g.rec.clone();
+        r.calibration_before.k = f64::NAN;
+        assert!(matches!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::Numerical(_))
+        ));
+    }
+
+    #[test]
+    fn deterministic_and_csv_rows_match_the_points() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (cal, bs) = earlier_calibration(&mut rng);
+        let mut g = generate(12, cal);
+        g.rec.earlier_baselines = bs;
+        let cfg = SmootherConfig::default();
+        let a = smooth_dive(&g.rec, &cfg).unwrap();
+        let b = smooth_dive(&g.rec, &cfg).unwrap();
+        assert_eq!(a, b);
+        let rows = a.to_csv_rows();
+        assert_eq!(rows.len(), a.points.len());
+        let cols = SMOOTHED_CSV_HEADER.split(',').count();
+        for (row, p) in rows.iter().zip(&a.points) {
+            let f: Vec<&str> = row.split(',').collect();
+            assert_eq!(f.len(), cols);
+            assert_eq!(f[0].parse::<u64>().unwrap(), p.time_us);
+            assert!((f[5].parse::<f64>().unwrap() - p.sigma_m).abs() < 1e-3);
+        }
+        // Without earlier baselines, identification still includes the dive.
+        let mut r = g.rec.clone();
+        r.earlier_baselines.clear();
+        assert!(smooth_dive(&r, &cfg).unwrap().recalibrated);
+    }
+
+    #[test]
+    fn collector_cuts_dives_from_the_navigator_stream() {
+        use crate::nav::NavSolution;
+        let cal = CalibrationState {
+            k: 1.0,
+            beta_deg: 0.0,
+            k_sigma: 0.05,
+            beta_sigma_deg: 5.0,
+            baselines: 0,
+        };
+        let sol = |t: u64, state: SurfaceState| {
+            NavEvent::Solution(NavSolution {
+                time_us: t,
+                lat_deg: 45.0,
+                lon_deg: 10.0 + t as f64 * 1e-12,
+                depth_m: None,
+                position_ned_m: [0.0; 3],
+                origin_lat_deg: 45.0,
+                origin_lon_deg: 10.0,
+                velocity_ned_m_s: [0.0; 3],
+                velocity_frd_m_s: [0.0; 3],
+                delta_position_frd_m: [0.0; 3],
+                delta_time_us: 0,
+                delta_yaw_rad: 0.0,
+                heading_deg: 0.0,
+                roll_deg: None,
+                pitch_deg: None,
+                horizontal_sigma_m: 2.0,
+                velocity_sigma_m_s: 0.01,
+                bottom_lock: true,
+                reset_counter: 1,
+                surface_state: state,
+                distance_since_reset_m: 0.0,
+                k: 1.0,
+                beta_deg: 0.0,
+            })
+        };
+        let dvl = |t: u64| {
+            Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: [1.0, 0.0, 0.0],
+                valid: true,
+                fom_m_s: None,
+                covariance_frd: None,
+                altitude_m: None,
+                device_time_of_validity_us: None,
+            })
+        };
+        let mut c = DiveCollector::new();
+        let st = |s| NavEvent::SurfaceState {
+            time_us: 0,
+            state: s,
+        };
+        assert!(c
+            .push_event(&st(SurfaceState::Surfaced), cal, &[])
+            .is_none());
+        assert!(c
+            .push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[])
+            .is_none());
+        let mut t = 0;
+        for _ in 0..100 {
+            t += 200_000;
+            c.push_input(&dvl(t));
+            assert!(c
+                .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[])
+                .is_none());
+        }
+        let start_t = t;
+        assert!(!c.dive_open());
+        c.push_event(&st(SurfaceState::Submerged), cal, &[]);
+        assert!(c.dive_open());
+        for _ in 0..1000 {
+            t += 200_000;
+            c.push_input(&dvl(t));
+            assert!(c
+                .push_event(&sol(t, SurfaceState::Submerged), cal, &[])
+                .is_none());
+        }
+        c.push_event(&st(SurfaceState::Surfaced), cal, &[]);
+        t += 200_000;
+        c.push_input(&dvl(t));
+        assert!(c
+            .push_event(&sol(t, SurfaceState::Surfaced), cal, &[])
+            .is_none());
+        c.push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[]);
+        t += 200_000;
+        c.push_input(&dvl(t));
+        let rec = c
+            .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[])
+            .expect("the dive closes at the first good fix");
+        assert_eq!(rec.start_fix.time_us, start_t);
+        assert_eq!(rec.end_fix.unwrap().time_us, t);
+        // Samples from shortly before the start fix to the end fix only.
+        assert!(rec.dvl.first().unwrap().time_us >= start_t - KEEP_BEFORE_START_US);
+        assert!(rec.dvl.first().unwrap().time_us <= start_t);
+        assert_eq!(rec.dvl.last().unwrap().time_us, t);
+        assert!(!c.dive_open());
+        // A dive still open at the end of the log has no end fix.
+        c.push_event(&st(SurfaceState::Submerged), cal, &[]);
+        t += 200_000;
+        c.push_input(&dvl(t));
+        let open = c.finish().unwrap();
+        assert!(open.end_fix.is_none());
+    }
+}
