@@ -2,7 +2,7 @@
 //! track, and absolute error against distance travelled on the scored dive,
 //! before and after calibration.
 
-use super::run::{error_series, scored_dive, Fix, RunResult};
+use super::run::{error_series, scored_dive, smoothed_track, Fix, RunResult};
 use crate::geo::{Ellipsoid, GeoPoint};
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -94,7 +94,9 @@ fn decimate(fixes: &[Fix], every_us: u64) -> Vec<&Fix> {
 }
 
 /// Write `fig4_track_before.svg`, `fig5_error_before.svg`,
-/// `fig6_track_after.svg`, `fig7_error_after.svg` into `dir`; returns the paths.
+/// `fig6_track_after.svg`, `fig7_error_after.svg` and, when the scored dive
+/// was smoothed, `fig8_track_smoothed.svg` and `fig9_error_smoothed.svg` into
+/// `dir`; returns the paths.
 pub fn write_plots(r: &RunResult, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let (t0, t1, _, _, _) = scored_dive(r)?;
@@ -154,6 +156,82 @@ pub fn write_plots(r: &RunResult, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
             "distance travelled on the dive (m)",
             "absolute error (m)",
             &[("absolute error", color, err)],
+            false,
+        )?;
+        out.push(p);
+    }
+    // The closure smoother: real-time (after calibration) and smoothed
+    // tracks of the scored dive with the truth, and their errors.
+    let smoothed = r.smoothed_dives.iter().find_map(|d| {
+        d.as_ref()
+            .ok()
+            .filter(|s| s.closed_by.start.time_us <= t1 && s.closed_by.end.time_us >= t1)
+    });
+    if let Some(s) = smoothed {
+        let sm = smoothed_track(s);
+        let in_dive = |f: &&Fix| f.time_us >= t0 && f.time_us <= t1;
+        let truth_dive: Vec<(f64, f64)> = r
+            .truth
+            .iter()
+            .filter(|s| s.time_us >= t0 && s.time_us <= t1)
+            .step_by(10)
+            .map(|s| ne(origin, s.position()))
+            .collect();
+        let line = |track: &[Fix]| -> Vec<(f64, f64)> {
+            decimate(track, 1_000_000)
+                .into_iter()
+                .filter(in_dive)
+                .map(|f| ne(origin, f.position()))
+                .collect()
+        };
+        let p = dir.join("fig8_track_smoothed.svg");
+        chart(
+            &p,
+            &format!("{}: scored dive, real-time and smoothed", r.scenario.name),
+            "east (m)",
+            "north (m)",
+            &[
+                ("true track", BLACK, truth_dive),
+                ("real-time (after calibration)", BLUE, line(&r.calibrated)),
+                ("smoothed after resurfacing", GREEN, line(&sm)),
+            ],
+            true,
+        )?;
+        out.push(p);
+        let err = |track: &[Fix]| -> Vec<(f64, f64)> {
+            error_series(&r.truth, track, t0, t1)
+                .into_iter()
+                .step_by(4)
+                .map(|(_, d, e)| (d, e))
+                .collect()
+        };
+        let d0 = super::run::truth_at(&r.truth, t0).distance_m;
+        let sigma: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|p| p.time_us >= t0 && p.time_us <= t1)
+            .step_by(4)
+            .map(|p| {
+                (
+                    super::run::truth_at(&r.truth, p.time_us).distance_m - d0,
+                    2.45 * p.sigma_m,
+                )
+            })
+            .collect();
+        let p = dir.join("fig9_error_smoothed.svg");
+        chart(
+            &p,
+            &format!(
+                "{}: absolute error on the scored dive, real-time and smoothed",
+                r.scenario.name
+            ),
+            "distance travelled on the dive (m)",
+            "absolute error (m)",
+            &[
+                ("real-time (after calibration)", BLUE, err(&r.calibrated)),
+                ("smoothed", GREEN, err(&sm)),
+                ("smoothed 2.45 σ (95 %)", RGBColor(150, 150, 150), sigma),
+            ],
             false,
         )?;
         out.push(p);

@@ -16,6 +16,9 @@ use super::scenario::Scenario;
 use super::simulator::{Output, Port, Simulator};
 use super::truth::{interpolate, TruthState};
 use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::smoother::{
+    smooth_dive, DiveCollector, SmoothRefusal, SmoothedDive, SmootherConfig,
+};
 use crate::nav::{CalibrationState, NavConfig, NavConfigError, NavEvent, Navigator};
 use crate::sample::Input;
 use serde::{Deserialize, Serialize};
@@ -70,6 +73,10 @@ pub struct RunResult {
     pub calibration_in_use: Vec<(u64, CalibrationState)>,
     pub origin_resets: u32,
     pub counts: SampleCounts,
+    /// Every dive of the calibrated navigator, smoothed after it closed
+    /// (`nav::smoother`, from the samples and fixes the recorder would hold),
+    /// or why not; the last one may be a dive that never closed.
+    pub smoothed_dives: Vec<Result<SmoothedDive, SmoothRefusal>>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -97,6 +104,33 @@ pub struct Score {
     pub target_relative_error: f64,
     /// Largest error during the dive (m).
     pub max_error_m: f64,
+    /// Median error over the dive's solutions (m).
+    pub median_error_m: f64,
+}
+
+/// The smoothed track of the scored dive against the real-time (calibrated) one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmoothedReport {
+    /// False when the smoother refused the scored dive (`reason` says why).
+    pub smoothed: bool,
+    pub reason: Option<String>,
+    /// Scored like the others, on the same window (None when refused).
+    pub score: Option<Score>,
+    /// Real-time dead reckoning's closure at the resurfacing fix (m).
+    pub closure_m: Option<f64>,
+    /// Largest distance between the smoothed and the real-time track (m).
+    pub max_correction_m: Option<f64>,
+    /// k, β after re-identification with the dive's baseline and smoothing.
+    pub k: Option<f64>,
+    pub beta_deg: Option<f64>,
+    /// Fraction of smoothed points whose error lies within 2.45 σ (the 95 %
+    /// circle of the per-axis σ), and within 1 σ per axis (north).
+    pub sigma_coverage_95: Option<f64>,
+    pub sigma_coverage_1sigma_north: Option<f64>,
+    /// smoothed / real-time: terminal, largest and median error.
+    pub terminal_error_ratio: Option<f64>,
+    pub max_error_ratio: Option<f64>,
+    pub median_error_ratio: Option<f64>,
 }
 
 /// The Table-1 report of one run (also the `--json` output).
@@ -133,6 +167,8 @@ pub struct SimReport {
     /// Constant heading bias of the sensor (deg): the identified β absorbs −bias.
     pub heading_bias_deg: f64,
     pub counts: SampleCounts,
+    /// The smoothed track of the scored dive (closure-error smoother).
+    pub smoothed: SmoothedReport,
 }
 
 fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
@@ -149,7 +185,9 @@ fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
 pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let (unc_cfg, cal_cfg) = nav_configs(scenario);
     let mut unc = Navigator::new(unc_cfg)?;
+    let smoother_cfg = SmootherConfig::from_nav(&cal_cfg);
     let mut cal = Navigator::new(cal_cfg)?;
+    let mut collector = DiveCollector::new();
     let mut sim = Simulator::new(scenario, seed)?;
     sim.record_truth();
     let mut decoders =
@@ -164,6 +202,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
         calibration_in_use: vec![(0, cal.calibration())],
         origin_resets: 0,
         counts: SampleCounts::default(),
+        smoothed_dives: Vec::new(),
     };
     let mut inputs: Vec<Input> = Vec::new();
     let mut t_us = 0u64;
@@ -191,7 +230,12 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                     }
                 }
                 let mut changed = false;
+                collector.push_input(&input);
                 for ev in cal.push(&input) {
+                    if let Some(rec) = collector.push_event(&ev, cal.calibration(), cal.baselines())
+                    {
+                        res.smoothed_dives.push(smooth_dive(&rec, &smoother_cfg));
+                    }
                     match ev {
                         NavEvent::Solution(s) => res.calibrated.push(fix(&s)),
                         NavEvent::Calibration {
@@ -226,6 +270,9 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                 }
             }
         }
+    }
+    if let Some(rec) = collector.finish() {
+        res.smoothed_dives.push(smooth_dive(&rec, &smoother_cfg));
     }
     res.counts.rejected_lines = decoders.iter().map(|d| d.rejected()).sum();
     res.truth = sim.truth_history().to_vec();
@@ -352,14 +399,114 @@ fn score_track(
     let bt = track.partition_point(|f| f.time_us <= t_target);
     let tgt = if bt > a { &track[bt - 1] } else { &track[a] };
     let (tgt_err, tgt_dist) = err(tgt);
-    let max_error_m = track[a..b].iter().map(|f| err(f).0).fold(0.0, f64::max);
+    let errors: Vec<f64> = track[a..b].iter().map(|f| err(f).0).collect();
+    let max_error_m = errors.iter().copied().fold(0.0, f64::max);
+    let median_error_m = percentile(&errors, 50.0);
     Ok(Score {
         terminal_error_m: term_err,
         relative_error: term_err / term_dist.max(1e-9),
         target_error_m: tgt_err,
         target_relative_error: tgt_err / tgt_dist.max(1e-9),
         max_error_m,
+        median_error_m,
     })
+}
+
+/// The smoothed dive of the scored dive [t0, t1] (truth times; the
+/// navigator's start fix is a few seconds later, when it sees the depth
+/// below its hysteresis), or the refusal of the first dive not closed before it.
+fn smoothed_for(r: &RunResult, t0: u64, t1: u64) -> Option<&Result<SmoothedDive, SmoothRefusal>> {
+    r.smoothed_dives
+        .iter()
+        .find(|d| match d {
+            Ok(s) => s.closed_by.start.time_us <= t1 && s.closed_by.end.time_us >= t1,
+            Err(_) => false,
+        })
+        .or_else(|| {
+            let closed_before = r
+                .smoothed_dives
+                .iter()
+                .take_while(|d| matches!(d, Ok(s) if s.closed_by.end.time_us < t0))
+                .count();
+            r.smoothed_dives.get(closed_before).filter(|d| d.is_err())
+        })
+}
+
+/// The smoothed points as a scoring track.
+pub fn smoothed_track(s: &SmoothedDive) -> Vec<Fix> {
+    s.points
+        .iter()
+        .map(|p| Fix {
+            time_us: p.time_us,
+            lat_deg: p.lat_deg,
+            lon_deg: p.lon_deg,
+            k: s.k,
+            beta_deg: s.beta_deg,
+        })
+        .collect()
+}
+
+fn smoothed_report(r: &RunResult, realtime: &Score, t0: u64, t1: u64, tt: u64) -> SmoothedReport {
+    let refused = |reason: String| SmoothedReport {
+        smoothed: false,
+        reason: Some(reason),
+        score: None,
+        closure_m: None,
+        max_correction_m: None,
+        k: None,
+        beta_deg: None,
+        sigma_coverage_95: None,
+        sigma_coverage_1sigma_north: None,
+        terminal_error_ratio: None,
+        max_error_ratio: None,
+        median_error_ratio: None,
+    };
+    let s = match smoothed_for(r, t0, t1) {
+        None => return refused("no dive record spans the scored dive".into()),
+        Some(Err(e)) => return refused(e.to_string()),
+        Some(Ok(s)) => s,
+    };
+    let track = smoothed_track(s);
+    let score = match score_track("smoothed", &r.scenario.name, &r.truth, &track, t0, t1, tt) {
+        Ok(sc) => sc,
+        Err(e) => return refused(e.to_string()),
+    };
+    let e = Ellipsoid::WGS84;
+    let (mut in95, mut in1, mut n) = (0usize, 0usize, 0usize);
+    let origin = GeoPoint::from_degrees(s.closed_by.start.lat_deg, s.closed_by.start.lon_deg);
+    for p in s
+        .points
+        .iter()
+        .filter(|p| p.time_us >= t0 && p.time_us <= t1)
+    {
+        let tr = truth_at(&r.truth, p.time_us);
+        n += 1;
+        if e.distance_m(GeoPoint::from_degrees(p.lat_deg, p.lon_deg), tr.position())
+            <= 2.45 * p.sigma_m
+        {
+            in95 += 1;
+        }
+        if let Ok((tn, _)) = e.local_ne_m(origin, tr.position()) {
+            if (p.north_m - tn).abs() <= p.sigma_m {
+                in1 += 1;
+            }
+        }
+    }
+    let frac = |k: usize| (n > 0).then(|| k as f64 / n as f64);
+    SmoothedReport {
+        smoothed: true,
+        reason: None,
+        closure_m: Some(s.closure_m),
+        max_correction_m: Some(s.max_correction_m),
+        k: Some(s.k),
+        beta_deg: Some(s.beta_deg),
+        sigma_coverage_95: frac(in95),
+        sigma_coverage_1sigma_north: frac(in1),
+        terminal_error_ratio: Some(score.terminal_error_m / realtime.terminal_error_m),
+        max_error_ratio: Some(score.max_error_m / realtime.max_error_m),
+        median_error_ratio: Some(score.median_error_m / realtime.median_error_m),
+        score: Some(score),
+    }
 }
 
 /// The scored dive: (start time, resurfacing time, target-point time, index, count).
@@ -422,11 +569,22 @@ impl RunResult {
             t1,
             tt,
         )?;
+        // The navigator leaves the surface (and closes a surface-leg
+        // baseline) only below surface_depth_m + hysteresis_m: the
+        // calibration in use for the dive is the one in effect then.
+        let surf = &self.scenario.nav.surfacing;
+        let t_nav_dive = self
+            .truth
+            .iter()
+            .find(|s| s.time_us >= t0 && s.depth_m > surf.surface_depth_m + surf.hysteresis_m)
+            .map(|s| s.time_us + 2_000_000)
+            .unwrap_or(t0)
+            .min(t1);
         let in_use = self
             .calibration_in_use
             .iter()
             .rev()
-            .find(|(t, _)| *t <= t0)
+            .find(|(t, _)| *t <= t_nav_dive)
             .map(|(_, c)| *c)
             .unwrap_or(self.calibration_in_use[0].1);
         let e = Ellipsoid::WGS84;
@@ -439,9 +597,11 @@ impl RunResult {
         let tgt = truth_at(&self.truth, tt);
         let a = self.calibrated.partition_point(|f| f.time_us < t0);
         let b = self.calibrated.partition_point(|f| f.time_us <= t1);
-        let calibration_fixed_during_dive = self.calibrated[a..b]
+        let a = a.max(self.calibrated.partition_point(|f| f.time_us < t_nav_dive));
+        let calibration_fixed_during_dive = self.calibrated[a..b.max(a)]
             .iter()
             .all(|f| f.k == in_use.k && f.beta_deg == in_use.beta_deg);
+        let smoothed = smoothed_report(self, &calib, t0, t1, tt);
         Ok(SimReport {
             scenario: name.clone(),
             seed: self.seed,
@@ -465,6 +625,7 @@ impl RunResult {
             calibration_dive_net_m,
             heading_bias_deg: self.scenario.heading.errors().bias_deg,
             counts: self.counts,
+            smoothed,
         })
     }
 }
@@ -498,6 +659,28 @@ impl SimReport {
                 sc.target_error_m,
                 100.0 * sc.target_relative_error
             ));
+        }
+        match &self.smoothed.score {
+            Some(sc) => s.push_str(&format!(
+                "| smoothed after resurfacing | {:.2} m | {:.2} % | {:.2} m | {:.2} % |\n\nlargest / median error on the dive: real-time {:.2} m / {:.2} m, smoothed {:.2} m / {:.2} m (ratios {:.2} / {:.2}); closure {:.2} m, largest correction {:.2} m; smoothed σ covers {:.1} % of points (2.45 σ)\n",
+                sc.terminal_error_m,
+                100.0 * sc.relative_error,
+                sc.target_error_m,
+                100.0 * sc.target_relative_error,
+                self.calibrated.max_error_m,
+                self.calibrated.median_error_m,
+                sc.max_error_m,
+                sc.median_error_m,
+                self.smoothed.max_error_ratio.unwrap_or(f64::NAN),
+                self.smoothed.median_error_ratio.unwrap_or(f64::NAN),
+                self.smoothed.closure_m.unwrap_or(f64::NAN),
+                self.smoothed.max_correction_m.unwrap_or(f64::NAN),
+                100.0 * self.smoothed.sigma_coverage_95.unwrap_or(f64::NAN),
+            )),
+            None => s.push_str(&format!(
+                "\nsmoothed: not smoothed ({})\n",
+                self.smoothed.reason.as_deref().unwrap_or("unknown")
+            )),
         }
         s.push_str(&format!(
             "\nk: true {:.4}, identified {:.4} ± {:.4}\nβ: true {:.3}°, identified {:.3}° ± {:.3}° (heading bias {:+.3}° is absorbed as −bias)\ncalibration learnt before the dive from {} baseline(s){}; longest earlier dive {:.0} m net\n",
@@ -573,6 +756,76 @@ pub struct MonteCarloReport {
     /// Observed spread over the bound: (std(k)/k) / bound and std(β) [rad] / bound.
     pub k_efficiency_ratio: f64,
     pub beta_efficiency_ratio: f64,
+    /// The smoothed track against the real-time (calibrated) one, over the
+    /// runs whose scored dive was smoothed (means over those runs, m).
+    pub smoothing: SmoothingStats,
+}
+
+/// Monte-Carlo summary of the smoothed track against the real-time one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SmoothingStats {
+    /// Runs whose scored dive was smoothed, and refused.
+    pub smoothed_runs: usize,
+    pub refused_runs: usize,
+    pub realtime_terminal_error_mean_m: f64,
+    pub smoothed_terminal_error_mean_m: f64,
+    pub realtime_max_error_mean_m: f64,
+    pub smoothed_max_error_mean_m: f64,
+    pub realtime_median_error_mean_m: f64,
+    pub smoothed_median_error_mean_m: f64,
+    /// Ratios smoothed / real-time of the means above.
+    pub terminal_error_ratio: f64,
+    pub max_error_ratio: f64,
+    pub median_error_ratio: f64,
+    /// Median over runs of the per-run ratios.
+    pub max_error_ratio_median: f64,
+    pub median_error_ratio_median: f64,
+    /// Mean fraction of smoothed points within 2.45 σ (95 % circle).
+    pub sigma_coverage_95_mean: f64,
+}
+
+fn smoothing_stats(reports: &[SimReport]) -> SmoothingStats {
+    let ok: Vec<(&Score, &Score, &SmoothedReport)> = reports
+        .iter()
+        .filter_map(|r| {
+            r.smoothed
+                .score
+                .as_ref()
+                .map(|s| (&r.calibrated, s, &r.smoothed))
+        })
+        .collect();
+    let mean = |f: &dyn Fn(&(&Score, &Score, &SmoothedReport)) -> f64| {
+        if ok.is_empty() {
+            f64::NAN
+        } else {
+            ok.iter().map(f).sum::<f64>() / ok.len() as f64
+        }
+    };
+    let rt_term = mean(&|x| x.0.terminal_error_m);
+    let sm_term = mean(&|x| x.1.terminal_error_m);
+    let rt_max = mean(&|x| x.0.max_error_m);
+    let sm_max = mean(&|x| x.1.max_error_m);
+    let rt_med = mean(&|x| x.0.median_error_m);
+    let sm_med = mean(&|x| x.1.median_error_m);
+    let per_run = |f: &dyn Fn(&SmoothedReport) -> Option<f64>| {
+        percentile(&ok.iter().filter_map(|x| f(x.2)).collect::<Vec<_>>(), 50.0)
+    };
+    SmoothingStats {
+        smoothed_runs: ok.len(),
+        refused_runs: reports.len() - ok.len(),
+        realtime_terminal_error_mean_m: rt_term,
+        smoothed_terminal_error_mean_m: sm_term,
+        realtime_max_error_mean_m: rt_max,
+        smoothed_max_error_mean_m: sm_max,
+        realtime_median_error_mean_m: rt_med,
+        smoothed_median_error_mean_m: sm_med,
+        terminal_error_ratio: sm_term / rt_term,
+        max_error_ratio: sm_max / rt_max,
+        median_error_ratio: sm_med / rt_med,
+        max_error_ratio_median: per_run(&|s| s.max_error_ratio),
+        median_error_ratio_median: per_run(&|s| s.median_error_ratio),
+        sigma_coverage_95_mean: mean(&|x| x.2.sigma_coverage_95.unwrap_or(f64::NAN)),
+    }
 }
 
 /// Run `runs` seeds starting at `first_seed` and summarise.
@@ -654,6 +907,7 @@ pub fn monte_carlo(
             bound,
             k_efficiency_ratio: (k_std / k_true) / bound,
             beta_efficiency_ratio: beta_std_deg.to_radians() / bound,
+            smoothing: smoothing_stats(&reports),
         },
         reports,
     ))
@@ -696,6 +950,24 @@ impl MonteCarloReport {
             self.bound.to_degrees(),
             self.k_efficiency_ratio,
             self.beta_efficiency_ratio
+        ));
+        let m = &self.smoothing;
+        s.push_str(&format!(
+            "\nsmoothed vs real-time (after calibration) on the scored dive, {} runs smoothed, {} refused (means):\n\n| track | end error | largest error | median error |\n|---|---|---|---|\n| real-time | {:.2} m | {:.2} m | {:.2} m |\n| smoothed | {:.2} m | {:.2} m | {:.2} m |\n| ratio | {:.2} | {:.2} | {:.2} |\n\nper-run ratios (median over runs): largest {:.2}, median {:.2}; smoothed σ covers {:.1} % of points (2.45 σ)\n",
+            m.smoothed_runs,
+            m.refused_runs,
+            m.realtime_terminal_error_mean_m,
+            m.realtime_max_error_mean_m,
+            m.realtime_median_error_mean_m,
+            m.smoothed_terminal_error_mean_m,
+            m.smoothed_max_error_mean_m,
+            m.smoothed_median_error_mean_m,
+            m.terminal_error_ratio,
+            m.max_error_ratio,
+            m.median_error_ratio,
+            m.max_error_ratio_median,
+            m.median_error_ratio_median,
+            100.0 * m.sigma_coverage_95_mean
         ));
         s
     }
@@ -764,8 +1036,10 @@ mod tests {
             )],
             origin_resets: 0,
             counts: SampleCounts::default(),
+            smoothed_dives: Vec::new(),
         };
         let rep = r.report().unwrap();
+        assert!(!rep.smoothed.smoothed && rep.smoothed.reason.is_some());
         assert_eq!(rep.scored_dive, 2);
         let dist = truth[b].distance_m - d0;
         assert!((rep.distance_m - dist).abs() < 0.5);
