@@ -743,15 +743,145 @@ fn cli_writes_the_json_contract() {
         let rel = v[nav]["relative_error"].as_f64().unwrap();
         assert!(rel > 0.0 && rel < 1.0, "relative_error is a fraction");
     }
+    for nav in ["uncalibrated", "calibrated"] {
+        assert!(v[nav]["median_error_m"].is_number(), "{nav}");
+    }
+    // The smoothed track of the scored dive.
+    assert_eq!(v["smoothed"]["smoothed"], true);
+    for key in [
+        "closure_m",
+        "max_correction_m",
+        "k",
+        "beta_deg",
+        "sigma_coverage_95",
+        "terminal_error_ratio",
+        "max_error_ratio",
+        "median_error_ratio",
+    ] {
+        assert!(v["smoothed"][key].is_number(), "smoothed.{key}");
+    }
+    for key in ["terminal_error_m", "max_error_m", "median_error_m"] {
+        assert!(
+            v["smoothed"]["score"][key].is_number(),
+            "smoothed.score.{key}"
+        );
+    }
+    assert!(table.contains("smoothed after resurfacing"));
     for f in [
         "fig4_track_before.svg",
         "fig5_error_before.svg",
         "fig6_track_after.svg",
         "fig7_error_after.svg",
+        "fig8_track_smoothed.svg",
+        "fig9_error_smoothed.svg",
     ] {
         let svg = std::fs::read_to_string(dir.path().join(f)).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("polyline"), "{f}");
     }
+}
+
+// ---- closure smoother (nav::smoother) on simulated dives ----
+
+/// A straight 3 km dive on a calibration learnt from a 240 m surface leg:
+/// after resurfacing, the smoothed track is much closer to the truth than
+/// the real-time one, its σ covers its error, and the dive says it was
+/// smoothed, with its closure.
+#[test]
+fn smoothed_track_beats_the_real_time_one_on_a_straight_transect() {
+    let s = Scenario::load("straight").unwrap();
+    for seed in [1, 2, 3] {
+        let r = reckon::sim::run(&s, seed).unwrap().report().unwrap();
+        eprintln!("{}", r.table());
+        let sm = &r.smoothed;
+        assert!(sm.smoothed, "{:?}", sm.reason);
+        let sc = sm.score.unwrap();
+        assert!(sc.max_error_m < 0.5 * r.calibrated.max_error_m, "{sm:?}");
+        assert!(
+            sc.median_error_m < 0.6 * r.calibrated.median_error_m,
+            "{sm:?}"
+        );
+        assert!(
+            sc.terminal_error_m < r.calibrated.terminal_error_m,
+            "{sm:?}"
+        );
+        assert!(sm.sigma_coverage_95.unwrap() >= 0.9, "{sm:?}");
+        // The closure is what the real-time track missed at resurfacing.
+        let closure = sm.closure_m.unwrap();
+        assert!(closure > 0.5 * r.calibrated.terminal_error_m, "{sm:?}");
+        assert!(sm.max_correction_m.unwrap() > 0.5 * closure);
+    }
+}
+
+/// `--monte-carlo` reports the smoothed/real-time ratios over the runs.
+#[test]
+fn monte_carlo_reports_smoothing_ratios() {
+    let s = Scenario::load("straight").unwrap();
+    let (mc, reports) = reckon::sim::monte_carlo(&s, 10, 3, |_| {}).unwrap();
+    let m = mc.smoothing;
+    assert_eq!(m.smoothed_runs + m.refused_runs, reports.len());
+    assert_eq!(m.smoothed_runs, 3);
+    let mean_max: f64 = reports
+        .iter()
+        .map(|r| r.smoothed.score.unwrap().max_error_m)
+        .sum::<f64>()
+        / 3.0;
+    assert!((m.smoothed_max_error_mean_m - mean_max).abs() < 1e-9);
+    assert!(
+        (m.max_error_ratio - m.smoothed_max_error_mean_m / m.realtime_max_error_mean_m).abs()
+            < 1e-12
+    );
+    assert!(
+        m.max_error_ratio < 0.6 && m.median_error_ratio < 0.7,
+        "{m:?}"
+    );
+    assert!(mc.table().contains("smoothed vs real-time"));
+}
+
+/// Every dive of a lake run is smoothed; the smoothed σ covers the error.
+#[test]
+fn every_closed_dive_of_a_lake_run_is_smoothed() {
+    let s = Scenario::load("lake").unwrap();
+    let run = reckon::sim::run(&s, 4).unwrap();
+    assert_eq!(run.smoothed_dives.len(), 2, "{:?}", run.smoothed_dives);
+    for d in &run.smoothed_dives {
+        let d = d.as_ref().unwrap();
+        assert!(d.recalibrated && d.points.len() > 1000);
+        assert!(d.closed_by.end.time_us > d.closed_by.start.time_us);
+    }
+    let r = run.report().unwrap();
+    assert!(r.smoothed.smoothed);
+    assert!(
+        r.smoothed.sigma_coverage_95.unwrap() >= 0.9,
+        "{:?}",
+        r.smoothed
+    );
+}
+
+/// A mission that ends underwater: the last dive never closes, so it is
+/// left unsmoothed and the report says why.
+#[test]
+fn a_dive_without_a_closing_fix_is_left_unsmoothed() {
+    let mut s = Scenario::load("lake").unwrap();
+    s.mission.pop();
+    let run = reckon::sim::run(&s, 1).unwrap();
+    let last = run.smoothed_dives.last().unwrap();
+    assert!(
+        matches!(last, Err(reckon::nav::smoother::SmoothRefusal::NoEndFix)),
+        "{last:?}"
+    );
+    let r = run.report().unwrap();
+    assert!(!r.smoothed.smoothed);
+    assert!(r.smoothed.score.is_none());
+    assert!(
+        r.smoothed
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("without a good fix"),
+        "{:?}",
+        r.smoothed.reason
+    );
+    assert!(r.table().contains("not smoothed"));
 }
 
 #[test]
