@@ -18,6 +18,7 @@ pub mod gps_filter;
 pub mod metrics;
 pub mod navigator;
 pub mod rls;
+pub mod smoother;
 pub mod solution;
 pub mod surfacing;
 #[cfg(test)]
