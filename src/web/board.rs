@@ -852,7 +852,8 @@ mod tests {
             ("statustext", "warning", 3)
         );
         assert_eq!(m[0].age_s, 1.0);
-        assert_eq!(m[1].text, "w99");
+        let newest = crate::nav::NavWarning::DvlGapNotBridged { gap_s: 99.0 };
+        assert_eq!(m[1].text, newest.to_string());
     }
 
     #[test]
