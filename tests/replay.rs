@@ -415,3 +415,40 @@ fn a_rotated_log_replays_as_one_stream_from_its_directory() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// The real PX4 SITL flight (tests/fixtures/px4-sih/README.md): reckon's own
+/// recording, replayed with the flight's own `reckon.toml`, still reproduces
+/// every recorded navigation status and calibration bit for bit.
+#[test]
+fn px4_sih_flight_replays_identically() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/px4-sih");
+    let d = tempfile::tempdir().unwrap();
+    let json = d.path().join("px4.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .arg("replay")
+        .arg(dir.join("reckon.tlog"))
+        .arg("--config")
+        .arg(dir.join("reckon.toml"))
+        .arg("--check")
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "replay --check of the PX4 flight differs: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let det = &v["determinism"];
+    assert_eq!(det["nav_status_recorded"], 242, "{det}");
+    assert_eq!(det["nav_status_matched"], 242, "{det}");
+    assert_eq!(det["calibration_recorded"], 2, "{det}");
+    assert_eq!(det["calibration_matched"], 2, "{det}");
+    assert_eq!(det["nav_status_mismatched"], 0, "{det}");
+    // The flight's calibration (truth k = 1.04, β = 3°).
+    let cal = v["final_calibration"].clone();
+    let k = cal["k"].as_f64().unwrap();
+    let beta = cal["beta_deg"].as_f64().unwrap();
+    assert!((k - 1.04).abs() < 0.02 && (beta - 3.0).abs() < 1.0, "{cal}");
+}
