@@ -12,7 +12,8 @@
 //! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
 //! ArduPilot does), so tests can check it is not taken as truth.
 //! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only),
-//! TIMESYNC requests (tc1 = 0) once a second.
+//! TIMESYNC requests (tc1 = 0) once a second; every ODOMETRY goes through
+//! EKF2's external-vision rules ([`crate::sim::px4_ev`]).
 
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{encode_v2, AnyMessage};
@@ -75,6 +76,9 @@ pub struct SimAutopilotConfig {
     pub surface_depth_m: f64,
     pub surface_pressure_hpa: f64,
     pub water_density_kg_m3: f64,
+    /// Altitude of the water surface above mean sea level (m): GPS_RAW_INT
+    /// `alt` at the surface, GLOBAL_POSITION_INT `alt` = this − depth.
+    pub site_alt_msl_m: f64,
 }
 
 impl Default for SimAutopilotConfig {
@@ -87,6 +91,7 @@ impl Default for SimAutopilotConfig {
             surface_depth_m: 0.3,
             surface_pressure_hpa: 1013.25,
             water_density_kg_m3: 1025.0,
+            site_alt_msl_m: 0.0,
         }
     }
 }
@@ -117,6 +122,8 @@ struct Shared {
     /// Parameters answered to PARAM_REQUEST_READ (see [`SimAutopilot::set_param`]).
     params: Vec<(String, f32)>,
     faults: Faults,
+    /// PX4 flavour: what EKF2's external-vision rules made of each ODOMETRY.
+    px4_ev: crate::sim::px4_ev::Px4Ev,
 }
 
 /// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
@@ -262,6 +269,12 @@ impl SimAutopilot {
     /// The EKF origin set by SET_GPS_GLOBAL_ORIGIN in this boot, if any.
     pub fn ekf_origin(&self) -> Option<apm::GPS_GLOBAL_ORIGIN_DATA> {
         lock(&self.shared).origin.clone()
+    }
+
+    /// PX4 flavour: the EKF2 external-vision verdicts on every ODOMETRY so far
+    /// (position fused, resets, unannounced jumps; see [`crate::sim::px4_ev`]).
+    pub fn px4_ev_counts(&self) -> crate::sim::px4_ev::EvCounts {
+        lock(&self.shared).px4_ev.counts
     }
 
     /// SET_GPS_GLOBAL_ORIGIN refused because the origin was already set this boot.
@@ -438,7 +451,11 @@ impl Engine {
                 time_usec: s.unix_time_us,
                 lat: if gps_fix { e7(gps_lat) } else { 0 },
                 lon: if gps_fix { e7(gps_lon) } else { 0 },
-                alt: 0,
+                alt: if gps_fix {
+                    (self.cfg.site_alt_msl_m * 1000.0).round() as i32
+                } else {
+                    0
+                },
                 eph: if gps_fix { 80 } else { u16::MAX },
                 epv: u16::MAX,
                 vel: 0,
@@ -464,7 +481,7 @@ impl Engine {
                     time_boot_ms: boot_ms,
                     lat: e7(s.lat_deg),
                     lon: e7(s.lon_deg),
-                    alt: (-s.depth_m * 1000.0) as i32,
+                    alt: ((self.cfg.site_alt_msl_m - s.depth_m) * 1000.0) as i32,
                     relative_alt: (-s.depth_m * 1000.0) as i32,
                     hdg: (crate::geo::wrap_360(s.heading_deg) * 100.0) as u16,
                     ..Default::default()
@@ -601,6 +618,9 @@ impl Engine {
                         });
                         self.next_due_s.remove(&MSG_GPS_GLOBAL_ORIGIN);
                     }
+                }
+                MavMessage::ODOMETRY(o) if self.cfg.flavour == Flavour::Px4 => {
+                    g.px4_ev.on_odometry(o);
                 }
                 MavMessage::PARAM_REQUEST_READ(r) if r.target_system == self.cfg.system_id => {
                     replies.extend(param_value(&g.params, r));

@@ -14,6 +14,8 @@
 //! * [`plot`]: SVG plots like the paper's Fig. 4–7.
 //! * [`autopilot`]: the simulated MAVLink autopilot endpoint for loopback
 //!   runs (the link engineer's).
+//! * [`px4_ev`]: what PX4 (mavlink_receiver + EKF2 external vision) does
+//!   with an ODOMETRY: position fused or not, resets, unannounced jumps.
 //!
 //! Conventions: NED navigation frame, FRD body frame, headings in degrees
 //! clockwise from true north, time in µs of simulated time. β follows the
@@ -23,6 +25,7 @@
 pub mod autopilot;
 pub mod decode;
 pub mod plot;
+pub mod px4_ev;
 pub mod run;
 pub mod scenario;
 pub mod simulator;

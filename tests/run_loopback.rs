@@ -613,6 +613,12 @@ enabled = true
         }
     }
     assert!(dived > 10, "{dived} ODOMETRY while dived");
+    // EKF2's external-vision rules (sim::px4_ev): every ODOMETRY reaches the
+    // position fusion, and no move is an unannounced jump.
+    let ev = sim.px4_ev_counts();
+    assert!(ev.odometry > 10, "{ev:?}");
+    assert_eq!(ev.position_fused, ev.odometry, "{ev:?}");
+    assert_eq!(ev.unannounced_jumps, 0, "{ev:?}");
     let rc: std::collections::BTreeSet<u64> = odo_py
         .iter()
         .zip(&odo)

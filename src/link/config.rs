@@ -375,8 +375,9 @@ pub struct SetOriginConfig {
     /// Fixed origin; when absent, the navigator's first DR origin (a surface fix).
     pub lat_deg: Option<f64>,
     pub lon_deg: Option<f64>,
-    /// Origin altitude (m, MSL).
-    pub alt_m: f64,
+    /// Origin altitude (m, MSL); when absent, the altitude (GPS_RAW_INT
+    /// `alt`, MSL) of the fix the DR origin was set from.
+    pub alt_m: Option<f64>,
 }
 
 /// `[outputs.ekf_origin]`: the autopilot's EKF origin, when it cannot be learned
@@ -506,7 +507,7 @@ impl OutputsConfig {
                 ))
             }
         }
-        if !o.alt_m.is_finite() {
+        if o.alt_m.is_some_and(|a| !a.is_finite() || a.abs() > 1.0e6) {
             return Err(bad("outputs.set_gps_global_origin.alt_m", "not a number"));
         }
         if let Some(e) = &self.ekf_origin {

@@ -193,14 +193,18 @@ pub fn vision_speed_estimate(sol: &NavSolution) -> Option<AnyMessage> {
 }
 
 /// Position NED (m) of the solution from `origin` (the EKF origin); down from
-/// depth and the origin altitude.
+/// depth and the origin altitude: down = depth + (origin altitude − water
+/// surface altitude), the surface altitude (MSL) being that of the fix the DR
+/// origin was set from (`sol.origin_alt_m`), or 0 (sea level) when unknown.
+/// When the EKF origin is reckon's own surface fix the two cancel: down = depth.
 pub fn ned_from_origin_m(sol: &NavSolution, origin: &Origin) -> Option<[f64; 3]> {
     let e = EllipsoidName::Wgs84.ellipsoid();
     let lat0 = origin.lat_deg.to_radians();
     let dlat = sol.lat_deg.to_radians() - lat0;
     let dlon = wrap_pi(sol.lon_deg.to_radians() - origin.lon_deg.to_radians());
     let (n, east) = e.dlatlon_to_ne(lat0, dlat, dlon).ok()?;
-    let down = origin.alt_m + sol.depth_m.unwrap_or(sol.position_ned_m[2]);
+    let surface_alt_m = sol.origin_alt_m.unwrap_or(0.0);
+    let down = origin.alt_m - surface_alt_m + sol.depth_m.unwrap_or(sol.position_ned_m[2]);
     [n, east, down]
         .iter()
         .all(|v| v.is_finite())
@@ -301,8 +305,16 @@ pub fn quaternion_wxyz(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
     ]
 }
 
+/// 1σ (m/s) of the velocity ODOMETRY says is unknown in the PX4 flavour
+/// (without bottom lock): zero with this σ carries no information to EKF2
+/// (its weight is ~1e-6 of a DVL velocity's) yet keeps EV position fused.
+pub const UNKNOWN_VELOCITY_SIGMA_M_S: f64 = 100.0;
+
 /// ODOMETRY: pose from `origin` when known, else from the DR origin; body FRD
-/// velocity (NaN = unknown without bottom lock, per the MAVLink definition).
+/// velocity. Without bottom lock the velocity is unknown: NaN (the MAVLink
+/// definition) in the ArduPilot flavour; in the PX4 flavour zero with a
+/// covariance of [`UNKNOWN_VELOCITY_SIGMA_M_S`]², because PX4 stops fusing
+/// the EV position when the velocity is NaN.
 pub fn odometry(
     sol: &NavSolution,
     flavour: OdometryFlavour,
@@ -321,15 +333,28 @@ pub fn odometry(
     let v = sol.velocity_frd_m_s;
     let vel_ok = sol.velocity_valid && v.iter().all(|x| x.is_finite());
     let mut vel_cov = [0.0f32; 21];
-    if vel_ok {
+    let vel: [f32; 3] = if vel_ok {
         let var = (sol.velocity_sigma_m_s * sol.velocity_sigma_m_s) as f32;
         vel_cov[0] = var;
         vel_cov[6] = var;
         vel_cov[11] = var;
         vel_cov[15] = f32::NAN;
+        [v[0] as f32, v[1] as f32, v[2] as f32]
+    } else if flavour == OdometryFlavour::Px4 {
+        // PX4 sets the velocity frame only for a finite velocity, and EKF2's
+        // ev_control.cpp returns before EV *position* fusion when it is
+        // unset (docs/link.md): say "unknown" with a finite, very large
+        // covariance instead of NaN, so the position stays fused.
+        let var = (UNKNOWN_VELOCITY_SIGMA_M_S * UNKNOWN_VELOCITY_SIGMA_M_S) as f32;
+        vel_cov[0] = var;
+        vel_cov[6] = var;
+        vel_cov[11] = var;
+        vel_cov[15] = f32::NAN;
+        [0.0; 3]
     } else {
         vel_cov[0] = f32::NAN;
-    }
+        [f32::NAN; 3]
+    };
     // Quality: 100 at σ ≤ 1 m falling to 1 at 50 m; −1 is reserved for "failed".
     let quality = (100.0 - (sol.horizontal_sigma_m - 1.0).max(0.0) * 2.0).clamp(1.0, 100.0) as i8;
     let frame_id = match flavour {
@@ -342,9 +367,9 @@ pub fn odometry(
         y: y as f32,
         z: z as f32,
         q: quaternion_wxyz(roll as f64, pitch as f64, yaw as f64),
-        vx: if vel_ok { v[0] as f32 } else { f32::NAN },
-        vy: if vel_ok { v[1] as f32 } else { f32::NAN },
-        vz: if vel_ok { v[2] as f32 } else { f32::NAN },
+        vx: vel[0],
+        vy: vel[1],
+        vz: vel[2],
         rollspeed: f32::NAN,
         pitchspeed: f32::NAN,
         yawspeed: f32::NAN,
@@ -510,12 +535,19 @@ impl Outputs {
         let so = &self.cfg.set_gps_global_origin;
         if so.enabled && !self.origin_sent_this_boot {
             if let Some(sysid) = ap.vehicle_system_id {
-                let o = Origin {
+                // The altitude: configured, else that of the fix the DR
+                // origin was set from (GPS_RAW_INT `alt`, MSL). Without
+                // either, nothing is sent: altitude 0 would put the
+                // autopilot's local z at minus the site altitude.
+                let alt_m = so.alt_m.or(sol.origin_alt_m);
+                let o = alt_m.map(|alt_m| Origin {
                     lat_deg: so.lat_deg.unwrap_or(sol.origin_lat_deg),
                     lon_deg: so.lon_deg.unwrap_or(sol.origin_lon_deg),
-                    alt_m: so.alt_m,
-                };
-                if let Some(m) = set_gps_global_origin(sysid, &o, ap.unix_time_us) {
+                    alt_m,
+                });
+                if let Some((o, m)) =
+                    o.and_then(|o| Some((o, set_gps_global_origin(sysid, &o, ap.unix_time_us)?)))
+                {
                     out.push(m);
                     self.origin_sent_this_boot = true;
                     self.on_ekf_origin(o);
@@ -583,6 +615,7 @@ pub(crate) mod tests {
             position_ned_m: [100.0, -50.0, 12.5],
             origin_lat_deg: -33.8697,
             origin_lon_deg: 151.20984,
+            origin_alt_m: None,
             velocity_ned_m_s: [0.5, 0.2, 0.01],
             velocity_frd_m_s: [0.53, -0.05, 0.01],
             delta_position_frd_m: [0.106, -0.01, 0.002],
@@ -772,13 +805,24 @@ pub(crate) mod tests {
         };
         assert!(vision_position_delta(&sol, &VisionDeltaConfig::default()).is_none());
         assert!(vision_speed_estimate(&sol).is_none());
-        let m = odometry(&sol, OdometryFlavour::Px4, None, 0, 0.3).unwrap();
+        let m = odometry(&sol, OdometryFlavour::Ardupilot, None, 0, 0.3).unwrap();
         let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else {
             panic!()
         };
         assert!(d.vx.is_nan() && d.vy.is_nan() && d.vz.is_nan());
         assert!(d.velocity_covariance[0].is_nan());
         assert!(vision_speed_estimate(&solution()).is_some());
+        // PX4: finite "unknown" velocity (0 ± 100 m/s), never NaN, so EKF2
+        // keeps fusing the position; never an overconfident velocity.
+        let m = odometry(&sol, OdometryFlavour::Px4, None, 0, 0.3).unwrap();
+        let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else {
+            panic!()
+        };
+        assert_eq!([d.vx, d.vy, d.vz], [0.0; 3]);
+        for i in [0, 6, 11] {
+            assert_eq!(d.velocity_covariance[i], 1.0e4);
+        }
+        assert!(d.x.is_finite() && d.pose_covariance[0] > 0.0);
     }
 
     #[test]
@@ -903,7 +947,7 @@ pub(crate) mod tests {
                 enabled: true,
                 lat_deg: None,
                 lon_deg: None,
-                alt_m: 1.5,
+                alt_m: Some(1.5),
             },
             ..Default::default()
         };

@@ -50,6 +50,13 @@ impl Navigator {
             .map(|l| (t - l) as f64 * 1e-6)
             .unwrap_or(0.0);
         self.last_dvl_us = Some(t);
+        // A step after a gap (bridged or not) moves the position by more
+        // than the time since the last solution explains: only the current
+        // velocity over that time counts as explained (for the jump check).
+        let after_gap = self.dr_at_gap.is_some()
+            || self
+                .prev
+                .is_some_and(|p| (t - p.time_us) as f64 * 1e-3 > self.cfg.dvl_max_gap_ms);
         let (step_ne_m, step_dt_s) = match (self.prev, current) {
             (Some(p), Some(c)) => self
                 .integrate_valid(p, c, noise, ev)
@@ -60,9 +67,17 @@ impl Navigator {
                 ((0.0, 0.0), dt_any_s)
             }
         };
+        let explained_ne_m = match current {
+            Some(c) if after_gap => {
+                let (vn, ve) = self.calibrated_ne(c.u_ne, c.lever_ne);
+                (vn * dt_any_s, ve * dt_any_s)
+            }
+            _ => step_ne_m,
+        };
         self.emit_solution(
             &DvlStep {
                 time_us: t,
+                explained_ne_m,
                 heading,
                 velocity_frd_m_s: d.velocity_frd_m_s,
                 current,

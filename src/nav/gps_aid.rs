@@ -62,6 +62,7 @@ impl Navigator {
         if before != SurfaceState::SurfacedGoodFix {
             // A new good-fix surfacing: origin reset, and the dive baseline
             // (now, or at the first clean fix).
+            self.origin_alt_m = Some(g.alt_m).filter(|a| a.is_finite());
             self.reset_origin_to_fix(g.time_us, filtered, sigma_f, ev);
         } else if let Some(dr) = self.dr.as_mut() {
             dr.slave_to(filtered, sigma_f);

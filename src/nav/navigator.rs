@@ -73,6 +73,9 @@ pub struct Navigator {
     pub(super) gps: GpsFilter,
     pub(super) dr: Option<DeadReckoner>,
     pub(super) origin: Option<GeoPoint>,
+    /// Altitude (m, MSL) of the GPS fix the origin was set from; `None`
+    /// for an origin set by hand or a fix without a finite altitude.
+    pub(super) origin_alt_m: Option<f64>,
     pub(super) reset_counter: u8,
     pub(super) depth_m: Option<f64>,
     /// The last valid DVL step.
@@ -134,6 +137,7 @@ impl Navigator {
             gps: GpsFilter::new(ell, cfg.gps_forgetting_factor, cfg.gps_gate_m),
             dr: None,
             origin: None,
+            origin_alt_m: None,
             reset_counter: 0,
             depth_m: None,
             prev: None,
@@ -206,6 +210,7 @@ impl Navigator {
             return false;
         }
         self.origin = Some(p);
+        self.origin_alt_m = None;
         self.dr = Some(DeadReckoner::new(
             self.ell,
             p,

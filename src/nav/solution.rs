@@ -8,8 +8,13 @@ use crate::geo::{wrap_360, wrap_pi};
 use crate::nav::dr::{ne_to_frd, HeadingAt, StepNoise};
 use crate::nav::dvl_aid::PrevDvl;
 use crate::nav::navigator::{NavEvent, Navigator};
+use crate::nav::warning::NavWarning;
 use crate::nav::SurfaceState;
 use serde::{Deserialize, Serialize};
+
+/// A move below this is never a jump, whatever σ says (m): GPS-slaved
+/// solutions at the surface have σ near the receiver's accuracy.
+pub(super) const JUMP_FLOOR_M: f64 = 0.5;
 
 /// The dead-reckoned solution after one DVL step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -24,6 +29,9 @@ pub struct NavSolution {
     pub position_ned_m: [f64; 3],
     pub origin_lat_deg: f64,
     pub origin_lon_deg: f64,
+    /// Altitude (m, MSL) of the GPS fix the DR origin was set from
+    /// (GPS_RAW_INT `alt`); `None` for an origin set by hand.
+    pub origin_alt_m: Option<f64>,
     /// Calibrated velocity over ground, NED (m/s).
     pub velocity_ned_m_s: [f64; 3],
     /// Calibrated velocity over ground, body FRD (m/s).
@@ -75,6 +83,11 @@ pub(super) struct DvlStep {
     pub(super) step_ne_m: (f64, f64),
     /// Time spanned by `step_ne_m` (s).
     pub(super) step_dt_s: f64,
+    /// The part of the move since the previous solution a dead-reckoning
+    /// step explains, (north, east) (m): `step_ne_m`, except after a gap,
+    /// where only the current velocity over the time since the previous
+    /// solution does.
+    pub(super) explained_ne_m: (f64, f64),
     /// White velocity noise of this sample (m/s, 1σ): fom or the default.
     pub(super) white_sigma_m_s: f64,
     pub(super) noise: StepNoise,
@@ -113,6 +126,9 @@ impl Navigator {
             Some(s) => wrap_pi(heading_rad - s.heading_deg.to_radians()),
             None => 0.0,
         };
+        let sigma_m = dr.sigma_m(step.noise).hypot(0.5 * self.gps_disagreement_m);
+        let distance_since_reset_m = dr.distance_m();
+        self.check_jump(step, pos, sigma_m, ev);
         let sol = NavSolution {
             time_us: step.time_us,
             lat_deg: pos.lat_deg(),
@@ -121,6 +137,7 @@ impl Navigator {
             position_ned_m: [pn, pe, self.depth_m.unwrap_or(0.0)],
             origin_lat_deg: origin.lat_deg(),
             origin_lon_deg: origin.lon_deg(),
+            origin_alt_m: self.origin_alt_m,
             velocity_ned_m_s: vel_ne,
             velocity_frd_m_s: vel_frd,
             delta_position_frd_m: [df, ds, 0.0],
@@ -129,17 +146,53 @@ impl Navigator {
             heading_deg: wrap_360(heading_rad.to_degrees()),
             roll_deg: self.roll_pitch_deg.0,
             pitch_deg: self.roll_pitch_deg.1,
-            horizontal_sigma_m: dr.sigma_m(step.noise).hypot(0.5 * self.gps_disagreement_m),
+            horizontal_sigma_m: sigma_m,
             velocity_sigma_m_s: self.velocity_sigma_m_s(step),
             velocity_valid: step.current.is_some(),
             reset_counter: self.reset_counter,
             surface_state: self.surf.state(),
-            distance_since_reset_m: dr.distance_m(),
+            distance_since_reset_m,
             k: self.cal.k,
             beta_deg: self.cal.beta_deg,
         };
         self.last_solution = Some(sol);
         ev.push(NavEvent::Solution(sol));
+    }
+
+    /// Every discontinuity bumps the reset counter: when the position moved
+    /// since the previous solution by more than the new σ beyond what the
+    /// step explains (a bridged gap, the GPS filter pulling the position,
+    /// an origin reset not already counted), `reset_counter` is bumped and
+    /// the jump announced. An origin reset has bumped it already.
+    fn check_jump(
+        &mut self,
+        step: &DvlStep,
+        pos: crate::geo::GeoPoint,
+        sigma_m: f64,
+        ev: &mut Vec<NavEvent>,
+    ) {
+        let Some(prev) = self.last_solution else {
+            return;
+        };
+        if prev.reset_counter != self.reset_counter {
+            return;
+        }
+        let from = crate::geo::GeoPoint::from_degrees(prev.lat_deg, prev.lon_deg);
+        let Ok((dn, de)) = self.ell.local_ne_m(from, pos) else {
+            return;
+        };
+        let jump_m = (dn - step.explained_ne_m.0).hypot(de - step.explained_ne_m.1);
+        if jump_m.is_finite() && jump_m > sigma_m.max(JUMP_FLOOR_M) {
+            self.reset_counter = self.reset_counter.wrapping_add(1);
+            ev.push(NavEvent::Warning {
+                time_us: step.time_us,
+                warning: NavWarning::PositionJump {
+                    distance_m: jump_m,
+                    sigma_m,
+                    reset_counter: self.reset_counter,
+                },
+            });
+        }
     }
 
     /// Calibrated velocity over ground (NED, FRD; m/s), NaN when the step's

@@ -44,6 +44,14 @@ pub enum NavWarning {
         kind: BaselineKind,
         error: CalibError,
     },
+    /// The published position moved by more than its σ between two
+    /// consecutive solutions without a dead-reckoning step explaining it
+    /// (a bridged gap, a GPS filter restart, …): `reset_counter` was bumped.
+    PositionJump {
+        distance_m: f64,
+        sigma_m: f64,
+        reset_counter: u8,
+    },
 }
 
 impl NavWarning {
@@ -63,6 +71,7 @@ impl NavWarning {
             NavWarning::DiveBaselineDiscarded { .. } => "dive_baseline_discarded",
             NavWarning::BaselineTooShort { .. } => "baseline_too_short",
             NavWarning::NotReidentified { .. } => "not_reidentified",
+            NavWarning::PositionJump { .. } => "position_jump",
         }
     }
 }
@@ -78,6 +87,14 @@ pub(crate) fn baseline_kind_text(kind: BaselineKind) -> &'static str {
 impl fmt::Display for NavWarning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            NavWarning::PositionJump {
+                distance_m,
+                sigma_m,
+                reset_counter,
+            } => write!(
+                f,
+                "position jumped {distance_m:.1} m (σ {sigma_m:.1} m): reset_counter {reset_counter}"
+            ),
             NavWarning::NoHeadingAtDvlTime => {
                 f.write_str("no heading at the DVL time of validity: not integrating")
             }
