@@ -187,7 +187,7 @@ fn origin_altitude_is_the_fix_altitude_and_local_z_is_depth() {
 fn position_stays_fused_without_bottom_lock_under_the_px4_rule() {
     let f = fly(OdometryFlavour::Px4);
     let lost = f.solutions.iter().filter(|s| !s.velocity_valid).count();
-    assert!(lost >= 140, "{lost} solutions without bottom lock");
+    assert_eq!(lost, 150, "solutions without bottom lock (30 s at 5 Hz)");
     let odo = odometry(&f.sent);
     let mut ev = Px4Ev::new();
     for o in &odo {
