@@ -14,6 +14,7 @@
 //! * [`plot`]: SVG plots like the paper's Fig. 4–7.
 //! * [`autopilot`]: the simulated MAVLink autopilot endpoint for loopback
 //!   runs (the link engineer's).
+//! * [`lost_lock`]: the lost-bottom-lock policies compared by Monte Carlo.
 //! * [`px4_ev`]: what PX4 (mavlink_receiver + EKF2 external vision) does
 //!   with an ODOMETRY: position fused or not, resets, unannounced jumps.
 //!
@@ -24,6 +25,7 @@
 
 pub mod autopilot;
 pub mod decode;
+pub mod lost_lock;
 pub mod plot;
 pub mod px4_ev;
 pub mod run;

@@ -39,6 +39,9 @@ pub struct Fix {
     pub lon_deg: f64,
     pub k: f64,
     pub beta_deg: f64,
+    /// The navigator's 1σ horizontal uncertainty per axis (m).
+    #[serde(default)]
+    pub sigma_m: f64,
 }
 
 impl Fix {
@@ -239,6 +242,7 @@ fn fix(s: &crate::nav::NavSolution) -> Fix {
         lon_deg: s.lon_deg,
         k: s.k,
         beta_deg: s.beta_deg,
+        sigma_m: s.horizontal_sigma_m,
     }
 }
 
@@ -739,6 +743,7 @@ mod tests {
                         lon_deg: p.lon_deg(),
                         k: 1.0,
                         beta_deg: 0.0,
+                        sigma_m: 1.0,
                     }
                 })
                 .collect()

@@ -37,6 +37,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("lawnmower", include_str!("scenarios/lawnmower.toml")),
     ("ahrs", include_str!("scenarios/ahrs.toml")),
     ("lake-ideal", include_str!("scenarios/lake-ideal.toml")),
+    ("lake-bursts", include_str!("scenarios/lake-bursts.toml")),
 ];
 
 /// The default scenario of `reckon sim`.

@@ -229,10 +229,10 @@ fn every_published_jump_has_a_new_reset_counter() {
         })
         .collect();
     // Lock returns 30 s later at twice the speed: the bridge moves the
-    // solution ~35 m past where it held.
+    // solution ~15 m past where it coasted (default `coast` policy).
     eprintln!("jumps (m, σ m): {jumps:?}");
     assert!(
-        jumps.iter().any(|(d, s)| *d > 20.0 && d > s),
+        jumps.iter().any(|(d, s)| *d > 10.0 && d > s),
         "jumps {jumps:?}"
     );
     let odo = odometry(&f.sent);

@@ -772,3 +772,33 @@ fn cli_refuses_a_bad_scenario_file_naming_the_key() {
     assert!(err.contains("scale_factor"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Issue 16.6: with 30 s DVL outages, coasting on the last velocity up to
+/// `bridge_max_s` (the default policy) keeps the largest along-dive error
+/// well below "coast 10 s, then hold", with the same terminal error and σ
+/// still covering the error (docs/sim.md has the 200-run figures).
+#[test]
+fn coasting_through_lock_loss_beats_holding() {
+    use reckon::nav::LostLockPolicy;
+    let sc = reckon::sim::Scenario::load("lake-bursts").unwrap();
+    assert_eq!(
+        sc.nav.lost_lock_policy,
+        LostLockPolicy::Coast,
+        "the default"
+    );
+    let s =
+        reckon::sim::lost_lock::compare(&sc, 1, 5, &[LostLockPolicy::Hold, LostLockPolicy::Coast])
+            .unwrap();
+    let (hold, coast) = (&s[0], &s[1]);
+    assert_eq!((hold.runs, coast.runs), (5, 5));
+    assert!(
+        coast.max_error_median_m < 0.7 * hold.max_error_median_m,
+        "{coast:?} vs {hold:?}"
+    );
+    assert!(coast.max_error_worst_m < hold.max_error_worst_m);
+    assert!(
+        (coast.terminal_cep50_percent - hold.terminal_cep50_percent).abs() < 0.02,
+        "{coast:?} vs {hold:?}"
+    );
+    assert!(coast.sigma_coverage_95 >= 0.95, "{coast:?}");
+}

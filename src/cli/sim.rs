@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Built-in scenario name (lake, lake-5km, lake-2800m, lawnmower, ahrs, lake-ideal; see --list) or a scenario TOML file.
+    /// Built-in scenario name (lake, lake-5km, lake-2800m, lawnmower, ahrs, lake-ideal, lake-bursts; see --list) or a scenario TOML file.
     #[arg(long, default_value = sim::scenario::DEFAULT_SCENARIO)]
     pub scenario: String,
     /// Random seed (default: the scenario's `seed`). With --monte-carlo, the first seed.

@@ -47,6 +47,31 @@ pub struct NavConfig {
     pub bridge_max_s: f64,
     /// 1σ velocity error assumed across a bridged gap (m/s).
     pub bridge_sigma_m_s: f64,
+    /// What the live position does while bottom lock is lost: `hold`
+    /// (coast on the last valid velocity for `coast_max_s`, then hold) or
+    /// `coast` (coast on it up to `bridge_max_s`, then hold). σ grows at
+    /// `lost_lock_speed_m_s` either way; the gap is bridged when lock returns.
+    pub lost_lock_policy: LostLockPolicy,
+}
+
+/// The live position while bottom lock is lost (`[nav] lost_lock_policy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LostLockPolicy {
+    /// Coast on the last valid velocity for `coast_max_s`, then hold.
+    Hold,
+    /// Coast on the last valid velocity up to `bridge_max_s`, then hold.
+    Coast,
+}
+
+impl LostLockPolicy {
+    /// How long (s) the position coasts on the last valid velocity.
+    pub fn coast_limit_s(self, cfg: &NavConfig) -> f64 {
+        match self {
+            LostLockPolicy::Hold => cfg.coast_max_s,
+            LostLockPolicy::Coast => cfg.bridge_max_s.max(cfg.coast_max_s),
+        }
+    }
 }
 
 /// How k and β are identified and when new values are adopted.
@@ -119,6 +144,7 @@ impl Default for NavConfig {
             coast_max_s: 10.0,
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
+            lost_lock_policy: LostLockPolicy::Coast,
         }
     }
 }

@@ -241,7 +241,8 @@ impl Navigator {
     }
 
     /// Velocity unusable after valid `p`: save the dead reckoner at the gap
-    /// (for a later bridge), coast on `p` for at most `coast_max_s`, then
+    /// (for a later bridge), coast on `p` for at most `coast_max_s`
+    /// (`lost_lock_policy = "hold"`) or `bridge_max_s` (`"coast"`), then
     /// hold; σ grows at `lost_lock_speed_m_s` either way. Returns the
     /// coasted displacement (north, east, m).
     fn coast(&mut self, p: PrevDvl, t: u64, dt_any_s: f64, noise: StepNoise) -> (f64, f64) {
@@ -251,9 +252,10 @@ impl Navigator {
         }
         let since_valid_s = (t - p.time_us) as f64 * 1e-6;
         let (vn, ve) = self.calibrated_ne(p.u_ne, p.lever_ne);
+        let coast_limit_s = self.cfg.lost_lock_policy.coast_limit_s(&self.cfg);
         let mut step_ne = (0.0, 0.0);
         if let Some(dr) = self.dr.as_mut() {
-            if since_valid_s <= self.cfg.coast_max_s && dr.step(vn, ve, dt_any_s, noise).is_ok() {
+            if since_valid_s <= coast_limit_s && dr.step(vn, ve, dt_any_s, noise).is_ok() {
                 step_ne = (vn * dt_any_s, ve * dt_any_s);
             }
             dr.grow_unmeasured_sigma(dt_any_s, self.cfg.lost_lock_speed_m_s);
@@ -271,7 +273,12 @@ mod tests {
 
     #[test]
     fn bottom_lock_loss_holds_position_and_grows_sigma() {
-        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        // The `hold` policy (coast 10 s, then hold); `coast` is below.
+        let mut nav = Navigator::new(NavConfig {
+            lost_lock_policy: crate::nav::LostLockPolicy::Hold,
+            ..NavConfig::default()
+        })
+        .unwrap();
         nav.set_origin(0, 10.0, 10.0, 1.0);
         let head = |t| {
             Input::Heading(HeadingSample {
@@ -344,6 +351,86 @@ mod tests {
             .unwrap();
         assert!((de - 14.0).abs() < 1e-6, "bridged {de}");
         assert!(back.velocity_valid && back.horizontal_sigma_m < lost.horizontal_sigma_m);
+    }
+
+    #[test]
+    fn coast_policy_keeps_the_last_velocity_up_to_bridge_max_s() {
+        let mut nav = Navigator::new(NavConfig {
+            bridge_max_s: 30.0,
+            ..NavConfig::default()
+        })
+        .unwrap();
+        assert_eq!(
+            nav.config().lost_lock_policy,
+            crate::nav::LostLockPolicy::Coast
+        );
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        let push = |nav: &mut Navigator, t: u64, valid: bool| {
+            nav.push(&Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 90.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            }));
+            nav.push(&Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
+                valid,
+                fom_m_s: None,
+                covariance_frd: None,
+                altitude_m: None,
+                device_time_of_validity_us: None,
+            }))
+        };
+        for i in 0..20u64 {
+            push(&mut nav, i * 200_000, true);
+        }
+        let good = *nav.solution().unwrap();
+        let ell = Ellipsoid::WGS84;
+        let east_of_good = |s: &crate::nav::NavSolution| {
+            ell.local_ne_m(
+                GeoPoint::from_degrees(good.lat_deg, good.lon_deg),
+                GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+            )
+            .unwrap()
+            .1
+        };
+        // 40 s without lock: coasts 30 s (bridge_max_s) at 1 m/s, then holds.
+        let mut sigmas = Vec::new();
+        for i in 20..220u64 {
+            push(&mut nav, i * 200_000, false);
+            sigmas.push(nav.solution().unwrap().horizontal_sigma_m);
+        }
+        let lost = *nav.solution().unwrap();
+        assert!(!lost.velocity_valid && lost.velocity_ned_m_s[0].is_nan());
+        assert!(
+            (east_of_good(&lost) - 30.0).abs() < 1e-6,
+            "{}",
+            east_of_good(&lost)
+        );
+        assert!(sigmas.windows(2).all(|w| w[1] >= w[0]), "σ grows");
+        assert!(
+            lost.horizontal_sigma_m > 30.0,
+            "σ {}",
+            lost.horizontal_sigma_m
+        );
+        // Lock back after 40 s > bridge_max_s: not bridged, the coasted
+        // position stays (no jump back to where it was held).
+        let ev = push(&mut nav, 220 * 200_000, true);
+        let back = *nav.solution().unwrap();
+        assert!(
+            (east_of_good(&back) - 30.0).abs() < 0.5,
+            "{}",
+            east_of_good(&back)
+        );
+        assert!(ev.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning {
+                warning: crate::nav::NavWarning::DvlGapNotBridged { .. },
+                ..
+            }
+        )));
     }
 
     #[test]

@@ -26,7 +26,8 @@ pub mod warning;
 
 pub use baselines::CalibrationState;
 pub use config::{
-    CalibrationConfig, CalibrationMethod, NavConfig, NavConfigError, SurfacingConfig,
+    CalibrationConfig, CalibrationMethod, LostLockPolicy, NavConfig, NavConfigError,
+    SurfacingConfig,
 };
 pub use navigator::{NavEvent, Navigator};
 pub use solution::NavSolution;
