@@ -54,7 +54,12 @@ impl Navigator {
         if let (Some(start), Some(end)) = (self.leg_start.take(), self.last_clean_fix) {
             if end.time_us > start.time_us && end.breaks == start.breaks {
                 let b = self.baseline(BaselineKind::SurfaceLeg, &start, &end);
-                self.add_baseline_and_identify(time_us, b, ev);
+                // With surface segments, the rest of the phase since the last
+                // segment is used only when long enough (no warning for it).
+                let segments = self.cfg.calibration.surface_segment_m > 0.0;
+                if !segments || b.net_m() >= self.cfg.calibration.min_baseline_m {
+                    self.add_baseline_and_identify(time_us, b, ev);
+                }
             }
         }
         self.pending_dive = None;
@@ -82,7 +87,36 @@ impl Navigator {
         if self.leg_start.is_none() {
             self.leg_start = Some(snap);
         }
+        self.close_surface_segment(time_us, &snap, ev);
         self.last_clean_fix = Some(snap);
+    }
+
+    /// While surfaced: once the DVL's net displacement since the open
+    /// segment's first fix reaches `surface_segment_m`, the segment becomes
+    /// a baseline and the next one starts at this fix. Consecutive segments
+    /// share a fix, so their GPS errors are negatively correlated (and GPS
+    /// error is correlated over minutes, which makes a segment's
+    /// displacement error smaller than two independent fixes'): each is
+    /// weighted as if independent with σ_D = √2·σ_GPS, which over-states
+    /// the uncertainty of their combination — never under-states it.
+    fn close_surface_segment(&mut self, time_us: u64, snap: &FixSnapshot, ev: &mut Vec<NavEvent>) {
+        let seg_m = self.cfg.calibration.surface_segment_m;
+        let Some(start) = self.leg_start else {
+            return;
+        };
+        if seg_m <= 0.0 || snap.time_us <= start.time_us {
+            return;
+        }
+        if start.breaks != snap.breaks {
+            self.leg_start = Some(*snap);
+            return;
+        }
+        let du = (snap.u_ne_m[0] - start.u_ne_m[0]).hypot(snap.u_ne_m[1] - start.u_ne_m[1]);
+        if du >= seg_m {
+            let b = self.baseline(BaselineKind::SurfaceLeg, &start, snap);
+            self.add_baseline_and_identify(time_us, b, ev);
+            self.leg_start = Some(*snap);
+        }
     }
 
     fn baseline(&self, kind: BaselineKind, a: &FixSnapshot, b: &FixSnapshot) -> Baseline {
@@ -199,7 +233,11 @@ mod tests {
 
     #[test]
     fn identifies_k_and_beta_and_resets_origin() {
-        let (events, nav, w) = run_mission(NavConfig::default());
+        // The single-leg rule (one surface baseline, closed at the dive);
+        // surface segments are tested below.
+        let mut cfg = NavConfig::default();
+        cfg.calibration.surface_segment_m = 0.0;
+        let (events, nav, w) = run_mission(cfg);
         let resets: Vec<_> = events
             .iter()
             .filter_map(|e| match e {
@@ -303,5 +341,104 @@ mod tests {
         for c in &cals {
             assert!((c.k - K_TRUE).abs() < 0.004, "biased k {c:?}");
         }
+    }
+
+    fn adopted_before(events: &[NavEvent], t_us: u64) -> Vec<crate::nav::CalibrationState> {
+        events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::Calibration {
+                    time_us,
+                    estimate,
+                    adopted: true,
+                    ..
+                } if *time_us < t_us => Some(*estimate),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// A compass swing at the surface: a 150 m box (net ≈ 0), then a dive.
+    fn box_swing_then_dive(cfg: NavConfig) -> (Vec<NavEvent>, u64) {
+        let mut w = World::new();
+        w.run(10.0, 0.0, 0.0, true);
+        for _ in 0..4 {
+            w.run(100.0, 1.5, 0.0, true);
+            w.run(6.0, 1.5, 15.0, true);
+        }
+        let dive_us = w.t_us;
+        w.depth_m = 10.0;
+        w.run(900.0, 1.5, 0.1, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        let mut nav = Navigator::new(cfg).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        (events, dive_us)
+    }
+
+    fn dive_error_fraction(events: &[NavEvent]) -> f64 {
+        events
+            .iter()
+            .find_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    distance_m,
+                    ..
+                } => Some(x / distance_m),
+                _ => None,
+            })
+            .unwrap()
+    }
+
+    #[test]
+    fn a_box_swing_before_the_first_dive_calibrates_before_the_dive() {
+        let (events, dive_us) = box_swing_then_dive(NavConfig::default());
+        let before = adopted_before(&events, dive_us);
+        assert!(!before.is_empty(), "no calibration before the dive");
+        let c = before.last().unwrap();
+        // Within 3σ (σ ≈ 1 % and 0.6° from ~2 segments of 100 m each).
+        assert!((c.k - K_TRUE).abs() < 3.0 * c.k_sigma, "k {c:?}");
+        assert!(
+            (c.beta_deg - BETA_TRUE_DEG).abs() < 3.0 * c.beta_sigma_deg,
+            "β {c:?}"
+        );
+        assert!(c.baselines >= 2, "segments of the box: {c:?}");
+        let calibrated = dive_error_fraction(&events);
+        eprintln!("box swing, then dive: error {calibrated}");
+        assert!(calibrated < 0.015, "dive error {calibrated}");
+        // The single-leg rule learns nothing from the box (net ≈ 0) and the
+        // dive runs uncalibrated.
+        let mut old = NavConfig::default();
+        old.calibration.surface_segment_m = 0.0;
+        let (events, dive_us) = box_swing_then_dive(old);
+        assert!(adopted_before(&events, dive_us).is_empty());
+        let uncalibrated = dive_error_fraction(&events);
+        eprintln!("single-leg rule: error {uncalibrated}");
+        assert!(uncalibrated > 0.02, "dive error {uncalibrated}");
+    }
+
+    #[test]
+    fn a_vehicle_that_never_dives_calibrates() {
+        let mut w = World::new();
+        w.run(10.0, 0.0, 0.0, true);
+        w.run(1200.0, 1.5, 0.05, true); // a long surface transit, slowly turning
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        assert!(!adopted_before(&events, u64::MAX).is_empty());
+        let c = nav.calibration();
+        assert!((c.k - K_TRUE).abs() < 0.005, "k {c:?}");
+        assert!((c.beta_deg - BETA_TRUE_DEG).abs() < 0.3, "β {c:?}");
+        // σ honest: the truth within 3σ.
+        assert!((c.k - K_TRUE).abs() < 3.0 * c.k_sigma, "{c:?}");
+        assert!(
+            (c.beta_deg - BETA_TRUE_DEG).abs() < 3.0 * c.beta_sigma_deg,
+            "{c:?}"
+        );
     }
 }

@@ -90,6 +90,12 @@ pub struct CalibrationConfig {
     pub beta_sigma_deg: f64,
     /// Baselines with a net displacement shorter than this are not used (m).
     pub min_baseline_m: f64,
+    /// While surfaced, close a surface baseline each time the DVL's net
+    /// displacement since the last one reaches this (m), so a surface phase
+    /// gives one baseline per stretch and calibration is ready before the
+    /// dive (or on a vehicle that never dives). 0: one baseline per surface
+    /// phase, closed at the dive (the old rule).
+    pub surface_segment_m: f64,
     /// Huber threshold in units of the baseline's σ (IRLS).
     pub huber_threshold: f64,
     /// `batch` (re-solve over all baselines, robust) or `recursive` (RLS
@@ -158,6 +164,7 @@ impl Default for CalibrationConfig {
             k_sigma: 0.05,
             beta_sigma_deg: 5.0,
             min_baseline_m: 50.0,
+            surface_segment_m: 100.0,
             huber_threshold: 2.5,
             method: CalibrationMethod::Batch,
             forgetting_factor: 0.9,
@@ -293,6 +300,14 @@ impl CalibrationConfig {
             return err(
                 "calibration.min_baseline_m",
                 "must be a non-negative distance",
+            );
+        }
+        if !(finite_nonneg(c.surface_segment_m)
+            && (c.surface_segment_m == 0.0 || c.surface_segment_m >= c.min_baseline_m))
+        {
+            return err(
+                "calibration.surface_segment_m",
+                "must be 0 (off) or at least calibration.min_baseline_m",
             );
         }
         if !(c.huber_threshold > 0.0) {
