@@ -94,11 +94,11 @@ impl Navigator {
     /// While surfaced: once the DVL's net displacement since the open
     /// segment's first fix reaches `surface_segment_m`, the segment becomes
     /// a baseline and the next one starts at this fix. Consecutive segments
-    /// share a fix, so their GPS errors are negatively correlated (and GPS
-    /// error is correlated over minutes, which makes a segment's
-    /// displacement error smaller than two independent fixes'): each is
-    /// weighted as if independent with σ_D = √2·σ_GPS, which over-states
-    /// the uncertainty of their combination — never under-states it.
+    /// share a fix, so their GPS errors are correlated (and GPS error is
+    /// correlated over minutes): each is still weighted as an independent
+    /// two-fix baseline, σ_D = √2·σ_GPS. On the simulator's `lake` that
+    /// leaves the reported σ_k ~7 % below the observed spread (docs/sim.md);
+    /// a joint weighting of one phase's stretches is left open.
     fn close_surface_segment(&mut self, time_us: u64, snap: &FixSnapshot, ev: &mut Vec<NavEvent>) {
         let seg_m = self.cfg.calibration.surface_segment_m;
         let Some(start) = self.leg_start else {
