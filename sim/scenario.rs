@@ -38,6 +38,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("ahrs", include_str!("scenarios/ahrs.toml")),
     ("lake-ideal", include_str!("scenarios/lake-ideal.toml")),
     ("straight", include_str!("scenarios/straight.toml")),
+    ("lake-bursts", include_str!("scenarios/lake-bursts.toml")),
 ];
 
 /// The default scenario of `reckon sim`.

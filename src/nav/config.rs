@@ -47,6 +47,31 @@ pub struct NavConfig {
     pub bridge_max_s: f64,
     /// 1σ velocity error assumed across a bridged gap (m/s).
     pub bridge_sigma_m_s: f64,
+    /// What the live position does while bottom lock is lost: `hold`
+    /// (coast on the last valid velocity for `coast_max_s`, then hold) or
+    /// `coast` (coast on it up to `bridge_max_s`, then hold). σ grows at
+    /// `lost_lock_speed_m_s` either way; the gap is bridged when lock returns.
+    pub lost_lock_policy: LostLockPolicy,
+}
+
+/// The live position while bottom lock is lost (`[nav] lost_lock_policy`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LostLockPolicy {
+    /// Coast on the last valid velocity for `coast_max_s`, then hold.
+    Hold,
+    /// Coast on the last valid velocity up to `bridge_max_s`, then hold.
+    Coast,
+}
+
+impl LostLockPolicy {
+    /// How long (s) the position coasts on the last valid velocity.
+    pub fn coast_limit_s(self, cfg: &NavConfig) -> f64 {
+        match self {
+            LostLockPolicy::Hold => cfg.coast_max_s,
+            LostLockPolicy::Coast => cfg.bridge_max_s.max(cfg.coast_max_s),
+        }
+    }
 }
 
 /// How k and β are identified and when new values are adopted.
@@ -65,6 +90,12 @@ pub struct CalibrationConfig {
     pub beta_sigma_deg: f64,
     /// Baselines with a net displacement shorter than this are not used (m).
     pub min_baseline_m: f64,
+    /// While surfaced, close a surface baseline each time the DVL's net
+    /// displacement since the last one reaches this (m), so a surface phase
+    /// gives one baseline per stretch and calibration is ready before the
+    /// dive (or on a vehicle that never dives). 0: one baseline per surface
+    /// phase, closed at the dive (the old rule).
+    pub surface_segment_m: f64,
     /// Huber threshold in units of the baseline's σ (IRLS).
     pub huber_threshold: f64,
     /// `batch` (re-solve over all baselines, robust) or `recursive` (RLS
@@ -119,6 +150,7 @@ impl Default for NavConfig {
             coast_max_s: 10.0,
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
+            lost_lock_policy: LostLockPolicy::Coast,
         }
     }
 }
@@ -132,6 +164,7 @@ impl Default for CalibrationConfig {
             k_sigma: 0.05,
             beta_sigma_deg: 5.0,
             min_baseline_m: 50.0,
+            surface_segment_m: 100.0,
             huber_threshold: 2.5,
             method: CalibrationMethod::Batch,
             forgetting_factor: 0.9,
@@ -267,6 +300,14 @@ impl CalibrationConfig {
             return err(
                 "calibration.min_baseline_m",
                 "must be a non-negative distance",
+            );
+        }
+        if !(finite_nonneg(c.surface_segment_m)
+            && (c.surface_segment_m == 0.0 || c.surface_segment_m >= c.min_baseline_m))
+        {
+            return err(
+                "calibration.surface_segment_m",
+                "must be 0 (off) or at least calibration.min_baseline_m",
             );
         }
         if !(c.huber_threshold > 0.0) {

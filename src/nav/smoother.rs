@@ -1086,6 +1086,7 @@ mod tests {
                 position_ned_m: [0.0; 3],
                 origin_lat_deg: 45.0,
                 origin_lon_deg: 10.0,
+                origin_alt_m: None,
                 velocity_ned_m_s: [0.0; 3],
                 velocity_frd_m_s: [0.0; 3],
                 delta_position_frd_m: [0.0; 3],

@@ -689,6 +689,7 @@ mod tests {
             position_ned_m: [north_m, 0.0, 2.0],
             origin_lat_deg: -33.85,
             origin_lon_deg: 151.25,
+            origin_alt_m: None,
             velocity_ned_m_s: [1.0, 0.0, 0.0],
             velocity_frd_m_s: [1.0, 0.0, 0.0],
             delta_position_frd_m: [0.1, 0.0, 0.0],
