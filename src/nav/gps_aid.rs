@@ -10,7 +10,7 @@ use crate::nav::baselines::FixSnapshot;
 use crate::nav::dr::DeadReckoner;
 use crate::nav::gps_filter::FixOutcome;
 use crate::nav::navigator::{NavEvent, Navigator};
-use crate::nav::surfacing::{gate_fix, FixGate};
+use crate::nav::surfacing::{gate_fix, FixGate, MAX_FIX_GAP_US};
 use crate::nav::warning::NavWarning;
 use crate::nav::SurfaceState;
 use crate::sample::GpsSample;
@@ -33,6 +33,19 @@ impl Navigator {
         if !gated_good {
             return;
         }
+        // After a dropout (no usable fix for longer than the surfacing
+        // machine tolerates) the filter's extrapolation at the old velocity
+        // is no reference: start it again, so the returning fixes are gated
+        // against the dead reckoning with its own σ (which grew meanwhile).
+        if self
+            .last_gated_fix_us
+            .is_some_and(|t| g.time_us.saturating_sub(t) > MAX_FIX_GAP_US)
+            && !self.gps.is_empty()
+        {
+            self.gps.reset();
+            self.gps_disagreement_m = 0.0;
+        }
+        self.last_gated_fix_us = Some(g.time_us);
         let sigma = g.h_acc_m.unwrap_or(self.cfg.gps_default_sigma_m).max(0.1);
         let p = GeoPoint::from_degrees(g.lat_deg, g.lon_deg);
         // Until the filter's own gate is armed, check the first fixes of a
@@ -58,8 +71,18 @@ impl Navigator {
         let Some((t, filtered, sigma_f)) = self.gps.position() else {
             return;
         };
+        if self.dr.is_none() {
+            // No trusted position yet: nothing to gate the first fixes
+            // against but each other. Start from the filter's run of
+            // mutually consistent fixes once it has held for the dwell,
+            // whatever was refused before it.
+            let dwell_us = (self.cfg.surfacing.dwell_s.max(0.0) * 1e6) as u64;
+            if self.gps.consistent_run_us(g.time_us) < dwell_us {
+                return;
+            }
+        }
         let snap = self.fix_snapshot(t, filtered, sigma_f);
-        if before != SurfaceState::SurfacedGoodFix {
+        if before != SurfaceState::SurfacedGoodFix || self.dr.is_none() {
             // A new good-fix surfacing: origin reset, and the dive baseline
             // (now, or at the first clean fix).
             self.reset_origin_to_fix(g.time_us, filtered, sigma_f, ev);
@@ -322,5 +345,230 @@ mod tests {
         assert_eq!(errs.len(), 1);
         assert!(errs[0] < 5.0, "{errs:?}");
         assert_eq!(nav.solution().unwrap().reset_counter, 2);
+    }
+
+    /// A surface world at 1 Hz GPS: `mangle(t_s, fix)` sees every fix with
+    /// its time since the start of the run and may move it (true) or drop
+    /// it (false). Returns the events with the truth at each solution time.
+    fn surface_world(
+        secs: f64,
+        rate_deg_s: impl Fn(f64) -> f64,
+        mangle: impl Fn(f64, &mut crate::sample::GpsSample) -> bool,
+    ) -> (Vec<NavEvent>, Vec<(u64, GeoPoint)>, World) {
+        let mut w = World::new();
+        let t0 = w.t_us;
+        let mut truth = Vec::new();
+        for i in 0..(secs as usize) {
+            let n = w.inputs.len();
+            w.run(1.0, 1.5, rate_deg_s(i as f64), true);
+            truth.push((w.t_us, w.pos));
+            let mut keep = Vec::new();
+            for mut inp in w.inputs.drain(n..) {
+                if let crate::sample::Input::Gps(g) = &mut inp {
+                    let t_s = g.time_us.saturating_sub(t0) as f64 * 1e-6;
+                    if !mangle(t_s, g) {
+                        continue;
+                    }
+                }
+                keep.push(inp);
+            }
+            w.inputs.extend(keep);
+        }
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        let mut events = Vec::new();
+        for i in &w.inputs {
+            events.extend(nav.push(i));
+        }
+        (events, truth, w)
+    }
+
+    fn moved(ell: crate::geo::Ellipsoid, g: &mut crate::sample::GpsSample, north_m: f64) {
+        let p = ell
+            .offset(GeoPoint::from_degrees(g.lat_deg, g.lon_deg), north_m, 0.0)
+            .unwrap();
+        g.lat_deg = p.lat_deg();
+        g.lon_deg = p.lon_deg();
+    }
+
+    fn truth_at(truth: &[(u64, GeoPoint)], t_us: u64) -> GeoPoint {
+        truth
+            .iter()
+            .min_by_key(|(t, _)| t.abs_diff(t_us))
+            .map(|(_, p)| *p)
+            .unwrap()
+    }
+
+    #[test]
+    fn an_early_glitch_inside_the_first_dwell_still_gives_an_origin_from_the_true_fixes() {
+        // Issue 15.4: a 60 m jump from 4 to 12 s after start, inside the
+        // first dwell; then true fixes. No trusted position exists yet.
+        let ell = crate::geo::Ellipsoid::WGS84;
+        let (events, truth, _) = surface_world(
+            60.0,
+            |_| 0.0,
+            |t, g| {
+                if (4.0..12.0).contains(&t) {
+                    moved(ell, g, 60.0);
+                }
+                true
+            },
+        );
+        let t0 = 1_000_000u64;
+        let resets: Vec<(u64, f64, f64)> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    time_us,
+                    lat_deg,
+                    lon_deg,
+                    ..
+                } => Some((*time_us, *lat_deg, *lon_deg)),
+                _ => None,
+            })
+            .collect();
+        assert!(!resets.is_empty(), "no origin at all");
+        let (t, lat, lon) = resets[0];
+        let since_return_s = (t - t0) as f64 * 1e-6 - 12.0;
+        assert!(
+            (0.0..=5.0 + 5.0).contains(&since_return_s),
+            "origin {since_return_s} s after the true fixes returned"
+        );
+        let d = ell.distance_m(GeoPoint::from_degrees(lat, lon), truth_at(&truth, t));
+        assert!(d < 3.0, "origin {d} m from truth");
+        // Every solution from then on is near the truth.
+        let sols: Vec<&NavSolution> = events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::Solution(s) => Some(s),
+                _ => None,
+            })
+            .collect();
+        assert!(sols.len() > 100, "{} solutions", sols.len());
+        for s in sols {
+            let d = ell.distance_m(
+                GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+                truth_at(&truth, s.time_us),
+            );
+            assert!(d < 3.0, "solution {d} m from truth at {}", s.time_us);
+        }
+    }
+
+    /// A surface leg with a 20 s dropout (fixes lost from 120 to 140 s)
+    /// while the vehicle turns through 180°, so the GPS filter's
+    /// extrapolation at the old velocity is far off when the fixes return;
+    /// `glitch` moves the first 4 returning fixes 60 m.
+    fn dropout_world(glitch: bool) -> (Vec<NavEvent>, Vec<(u64, GeoPoint)>) {
+        let ell = crate::geo::Ellipsoid::WGS84;
+        let (events, truth, _) = surface_world(
+            200.0,
+            |t| {
+                if (120.0..140.0).contains(&t) {
+                    9.0
+                } else {
+                    0.0
+                }
+            },
+            move |t, g| {
+                if (120.0..140.0).contains(&t) {
+                    return false;
+                }
+                if glitch && (140.0..144.0).contains(&t) {
+                    moved(ell, g, 60.0);
+                }
+                true
+            },
+        );
+        (events, truth)
+    }
+
+    #[test]
+    fn returning_fixes_after_a_surface_dropout_are_taken_within_one_dwell() {
+        // Issue 16.4.
+        let ell = crate::geo::Ellipsoid::WGS84;
+        let (events, truth) = dropout_world(false);
+        let t0 = 1_000_000u64;
+        let good_again = events.iter().find_map(|e| match e {
+            NavEvent::SurfaceState {
+                time_us,
+                state: SurfaceState::SurfacedGoodFix,
+            } if *time_us > t0 + 140_000_000 => Some(*time_us),
+            _ => None,
+        });
+        let good_again = good_again.expect("never a good fix again");
+        let reset = events.iter().find_map(|e| match e {
+            NavEvent::OriginReset {
+                time_us,
+                dr_error_m: Some(err),
+                ..
+            } if *time_us > t0 + 140_000_000 => Some((*time_us, *err)),
+            _ => None,
+        });
+        let (t_reset, err) = reset.expect("the returning fixes were never taken");
+        let after_s = (t_reset - t0) as f64 * 1e-6 - 140.0;
+        assert!(after_s <= 5.0 + 1.0, "taken {after_s} s after the return");
+        assert!(t_reset >= good_again);
+        assert!(err < 5.0, "DR error at the return {err} m");
+        assert!(!events.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning { time_us, warning: NavWarning::GpsFixGlitch { .. } } if *time_us > t0 + 140_000_000
+        )), "a true returning fix was refused as a glitch");
+        let last = events
+            .iter()
+            .rev()
+            .find_map(|e| match e {
+                NavEvent::Solution(s) => Some(*s),
+                _ => None,
+            })
+            .unwrap();
+        let d = ell.distance_m(
+            GeoPoint::from_degrees(last.lat_deg, last.lon_deg),
+            truth_at(&truth, last.time_us),
+        );
+        assert!(d < 3.0, "{d}");
+    }
+
+    #[test]
+    fn a_60_m_glitch_returning_from_a_surface_dropout_is_refused() {
+        let ell = crate::geo::Ellipsoid::WGS84;
+        let (events, truth) = dropout_world(true);
+        let t0 = 1_000_000u64;
+        assert!(events.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning {
+                warning: NavWarning::GpsFixFarFromDeadReckoning { .. },
+                ..
+            }
+        )));
+        for e in &events {
+            if let NavEvent::Solution(s) = e {
+                let d = ell.distance_m(
+                    GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+                    truth_at(&truth, s.time_us),
+                );
+                assert!(
+                    d < 5.0,
+                    "solution {d} m from truth at {} s",
+                    (s.time_us - t0) as f64 * 1e-6
+                );
+            }
+            if let NavEvent::OriginReset {
+                time_us,
+                lat_deg,
+                lon_deg,
+                ..
+            } = e
+            {
+                let d = ell.distance_m(
+                    GeoPoint::from_degrees(*lat_deg, *lon_deg),
+                    truth_at(&truth, *time_us),
+                );
+                assert!(d < 3.0, "origin {d} m from truth");
+            }
+        }
+        // The true fixes after the glitch are taken.
+        assert!(events.iter().any(|e| matches!(
+            e,
+            NavEvent::OriginReset { time_us, .. } if *time_us > t0 + 144_000_000 && *time_us < t0 + 151_000_000
+        )));
     }
 }

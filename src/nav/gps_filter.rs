@@ -43,6 +43,9 @@ pub struct GpsFilter {
     rejected: u64,
     /// Distance of the latest rejected fix from the prediction (m).
     last_innovation_m: f64,
+    /// Time of the first fix of the current run of accepted fixes (no
+    /// rejection in between); `None` right after a rejection.
+    run_since_us: Option<u64>,
 }
 
 /// What happened to one fix.
@@ -77,6 +80,7 @@ impl GpsFilter {
             first_reject_us: 0,
             rejected: 0,
             last_innovation_m: 0.0,
+            run_since_us: None,
         }
     }
 
@@ -102,6 +106,18 @@ impl GpsFilter {
         } else {
             0.0
         }
+    }
+
+    /// Time of the latest accepted fix, if any.
+    pub fn last_fix_us(&self) -> Option<u64> {
+        self.origin.map(|_| self.last_time_us)
+    }
+
+    /// How long (µs) the current run of accepted fixes — mutually
+    /// consistent, none rejected in between — has held at `time_us`;
+    /// 0 when the latest fix was rejected.
+    pub fn consistent_run_us(&self, time_us: u64) -> u64 {
+        self.run_since_us.map_or(0, |t| time_us.saturating_sub(t))
     }
 
     /// True once the innovation gate is armed.
@@ -139,6 +155,7 @@ impl GpsFilter {
                 self.consecutive_rejects += 1;
                 self.rejected += 1;
                 self.last_innovation_m = dn.hypot(de);
+                self.run_since_us = None;
                 if self.consecutive_rejects < MIN_CONSECUTIVE_REJECTS
                     || time_us.saturating_sub(self.first_reject_us) < RESTART_AFTER_US
                 {
@@ -150,6 +167,7 @@ impl GpsFilter {
             }
         }
         self.consecutive_rejects = 0;
+        self.run_since_us.get_or_insert(time_us);
         self.north.update(&phi, n);
         self.east.update(&phi, e);
         self.last_time_us = time_us;

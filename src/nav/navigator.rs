@@ -102,6 +102,8 @@ pub struct Navigator {
     /// While surface fixes are refused: their distance from our position (m).
     /// Reported uncertainty covers it, whichever side is right.
     pub(super) gps_disagreement_m: f64,
+    /// Time of the last fix that passed the surfacing gates while surfaced.
+    pub(super) last_gated_fix_us: Option<u64>,
     /// The last DVL sample's velocity was usable (a warning on each change).
     pub(super) velocity_valid: bool,
     /// A heading existed at the last DVL sample's time of validity.
@@ -160,6 +162,7 @@ impl Navigator {
             lock_gap_open: false,
             dr_gate_rejects: Vec::with_capacity(DR_GATE_OVERRIDE_FIXES),
             gps_disagreement_m: 0.0,
+            last_gated_fix_us: None,
             velocity_valid: false,
             heading_ok: true,
             rejected_dvl: 0,
