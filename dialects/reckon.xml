@@ -5,7 +5,7 @@
   traffic so that a run can be replayed, and plottable by any GCS that loads
   the dialect.
 
-  Message ids 42900-42903: free in common.xml, ardupilotmega.xml and all their
+  Message ids 42900-42904: free in common.xml, ardupilotmega.xml and all their
   includes (icarous uses 42000-42001; tests/link pins the absence of clashes).
 -->
 <mavlink>
@@ -56,7 +56,7 @@
       <field type="float" name="k_sigma">1-sigma uncertainty of k.</field>
       <field type="float" name="beta_sigma" units="deg">1-sigma uncertainty of beta.</field>
       <field type="uint32_t" name="baselines">Number of GPS baselines used in the identification.</field>
-      <field type="uint8_t" name="adopted">1 if this estimate replaced the one in use, 0 otherwise.</field>
+      <field type="uint8_t" name="adopted">1 if this estimate replaced the one in use, 0 otherwise; 2: the calibration restored from the state file at start (installed, announced, not a new estimate).</field>
     </message>
     <message id="42903" name="RECKON_NAV_STATUS">
       <description>reckon's navigation status, sent at about 1 Hz.</description>
@@ -66,6 +66,15 @@
       <field type="uint8_t" name="surface_state" enum="RECKON_SURFACE_STATE">Surfacing state.</field>
       <field type="uint8_t" name="bottom_lock">1 if the last step integrated a valid DVL velocity.</field>
       <field type="uint8_t" name="reset_counter">Bumped on every origin reset (wraps).</field>
+    </message>
+    <message id="42904" name="RECKON_RESUME">
+      <description>Dead reckoning resumed after a restart from the persisted navigation state: the position held, its sigma grown by the lost-lock speed times the outage. Recorded so that a replay resumes identically.</description>
+      <field type="uint64_t" name="time_usec" units="us">Host time at which reckon resumed (monotonic, reckon's clock).</field>
+      <field type="double" name="lat" units="deg">Latitude of the persisted solution (WGS-84).</field>
+      <field type="double" name="lon" units="deg">Longitude of the persisted solution (WGS-84).</field>
+      <field type="float" name="horizontal_sigma" units="m">1-sigma horizontal uncertainty (per axis) of the persisted solution, before growth.</field>
+      <field type="float" name="outage" units="s">UTC time between the persisted solution and the resume.</field>
+      <field type="uint8_t" name="reset_counter">Reset counter of the persisted solution (the resume bumps it).</field>
     </message>
   </messages>
 </mavlink>

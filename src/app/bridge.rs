@@ -20,9 +20,10 @@
 //!   `RECKON_CALIBRATION` for every calibration event.
 
 use crate::app::config::Config;
+use crate::app::state::PersistedNav;
 use crate::link::config::{AnnounceConfig, AttitudeHeading, MavlinkConfig, OutputsConfig};
 use crate::link::dialect::apm::MavSeverity;
-use crate::link::dialect::{self, AnyMessage};
+use crate::link::dialect::{self, reckon, AnyMessage, Resume};
 use crate::link::gps_time::UtcClock;
 use crate::link::inbound::{self, AutopilotSample};
 use crate::link::outbound::{self, AutopilotContext, Origin, Outputs};
@@ -136,6 +137,15 @@ pub struct Bridge {
     port_states: std::collections::HashMap<String, PortState>,
     /// (surface state, bottom lock, reset counter) of the last logged status.
     last_logged_status: Option<(SurfaceState, bool, u8)>,
+    /// The calibration restored from the state file, if any.
+    restored: Option<CalibrationState>,
+    /// The persisted navigation state, waiting for the first depth.
+    pending_resume: Option<PersistedNav>,
+    /// Why the persisted position was not resumed, for the GCS once the
+    /// vehicle is found.
+    start_note: Option<String>,
+    /// The calibration (and start note) went to the GCS.
+    announced_start: bool,
     /// When on, every navigator event is kept for [`Bridge::drain_events`].
     keep_events: bool,
     events: Vec<NavEvent>,
@@ -160,6 +170,7 @@ impl Bridge {
         if let Some(c) = persisted {
             nav.set_calibration(c);
         }
+        let restored = persisted.filter(|c| nav.calibration() == *c);
         Ok(Bridge {
             nav,
             outputs: Outputs::new(cfg.outputs.clone()),
@@ -173,6 +184,10 @@ impl Bridge {
             warned_no_ekf_origin: false,
             port_states: std::collections::HashMap::new(),
             last_logged_status: None,
+            restored,
+            pending_resume: None,
+            start_note: None,
+            announced_start: false,
             keep_events: false,
             events: Vec::new(),
             stats: BridgeStats::default(),
@@ -228,6 +243,196 @@ impl Bridge {
                 self.events.push(ev.clone());
             }
             self.on_nav_event(ev, out);
+        }
+        if let Input::Depth(d) = input {
+            if let Some(p) = self.pending_resume.take() {
+                self.decide_resume(d.time_us, p, out);
+            }
+        }
+    }
+
+    /// At start, before any input: record the restored calibration (so a
+    /// replay installs it too) and consider the persisted navigation state.
+    /// A position is resumed only if it was persisted submerged and is at
+    /// most `nav.resume_max_age_s` old (UTC); the decision then waits for
+    /// the first depth, which must say submerged too. Until then no solution
+    /// is made (the navigator has no origin).
+    pub fn start(&mut self, time_us: u64, persisted: Option<PersistedNav>, out: &mut Vec<Action>) {
+        if let Some(c) = self.restored {
+            let mut m = dialect::calibration_data(time_us, &c, false);
+            m.adopted = dialect::CALIBRATION_RESTORED;
+            out.push(Action::Log {
+                time_us,
+                msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(m)),
+            });
+        }
+        let Some(p) = persisted else {
+            return;
+        };
+        match self.resume_refusal(time_us, &p) {
+            Some(why) => {
+                tracing::warn!(%why, "position not resumed");
+                self.start_note = Some(format!("no resume: {why}"));
+            }
+            None => {
+                tracing::info!(
+                    lat_deg = p.lat_deg,
+                    lon_deg = p.lon_deg,
+                    sigma_m = p.horizontal_sigma_m,
+                    "persisted position: resuming at the first depth if submerged"
+                );
+                self.pending_resume = Some(p);
+            }
+        }
+    }
+
+    /// Why persisted state `p` may not be resumed at `time_us`, if not.
+    fn resume_refusal(&self, time_us: u64, p: &PersistedNav) -> Option<String> {
+        let max_s = self.nav.config().resume_max_age_s;
+        if max_s <= 0.0 {
+            return Some("resuming is off".into());
+        }
+        if p.surface_state != SurfaceState::Submerged {
+            return Some("saved at the surface".into());
+        }
+        let Some(now) = self.utc.unix_us_at(time_us) else {
+            return Some("UTC unknown".into());
+        };
+        let age_s = (now as f64 - p.unix_time_us as f64) * 1e-6;
+        if !(0.0..=max_s).contains(&age_s) {
+            return Some(format!("state {age_s:.0} s old, max {max_s:.0} s"));
+        }
+        None
+    }
+
+    /// The first depth after a start with a resumable state.
+    fn decide_resume(&mut self, time_us: u64, p: PersistedNav, out: &mut Vec<Action>) {
+        let why = if self.nav.surface_state() != SurfaceState::Submerged {
+            Some("vehicle at the surface".to_string())
+        } else {
+            self.resume_refusal(time_us, &p)
+        };
+        if let Some(why) = why {
+            tracing::warn!(%why, "position not resumed");
+            self.text(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!("no resume: {why}"),
+            );
+            return;
+        }
+        let Some(now) = self.utc.unix_us_at(time_us) else {
+            return;
+        };
+        let r = Resume {
+            time_us,
+            lat_deg: p.lat_deg,
+            lon_deg: p.lon_deg,
+            sigma_m: p.horizontal_sigma_m,
+            outage_s: now.saturating_sub(p.unix_time_us) as f64 * 1e-6,
+            reset_counter: p.reset_counter,
+        };
+        // Exactly as recorded, so the replay resumes identically.
+        let m = reckon::RECKON_RESUME_DATA::from(&r);
+        out.push(Action::Log {
+            time_us,
+            msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_RESUME(m.clone())),
+        });
+        if self.resume(&Resume::from(&m)) {
+            let sigma_m = r
+                .sigma_m
+                .hypot(self.nav.config().lost_lock_speed_m_s * r.outage_s);
+            tracing::warn!(
+                outage_s = r.outage_s,
+                sigma_m,
+                lat_deg = r.lat_deg,
+                lon_deg = r.lon_deg,
+                "dead reckoning resumed from the persisted state"
+            );
+            self.text(
+                out,
+                MavSeverity::MAV_SEVERITY_WARNING,
+                format!(
+                    "position resumed after {:.0} s, sigma {sigma_m:.0} m",
+                    r.outage_s
+                ),
+            );
+        }
+    }
+
+    /// Resume dead reckoning as a `RECKON_RESUME` says (live: just decided;
+    /// replay: as recorded).
+    pub fn resume(&mut self, r: &Resume) -> bool {
+        self.nav.resume(
+            r.time_us,
+            r.lat_deg,
+            r.lon_deg,
+            r.sigma_m,
+            r.outage_s,
+            r.reset_counter,
+        )
+    }
+
+    /// Install a restored calibration as a recorded `RECKON_CALIBRATION`
+    /// (`adopted` = restored) says (replay).
+    pub fn restore_calibration(&mut self, c: CalibrationState) {
+        self.nav.set_calibration(c);
+        self.restored = Some(c).filter(|c| self.nav.calibration() == *c);
+    }
+
+    /// A resume is waiting for the first depth.
+    pub fn resume_pending(&self) -> bool {
+        self.pending_resume.is_some()
+    }
+
+    /// The navigation state to persist: the latest solution with its UTC.
+    pub fn persisted_nav(&self) -> Option<PersistedNav> {
+        let s = self.nav.solution()?;
+        Some(PersistedNav {
+            unix_time_us: self.utc.unix_us_at(s.time_us)?,
+            lat_deg: s.lat_deg,
+            lon_deg: s.lon_deg,
+            horizontal_sigma_m: s.horizontal_sigma_m,
+            surface_state: s.surface_state,
+            reset_counter: s.reset_counter,
+        })
+        .filter(|p| {
+            p.lat_deg.is_finite() && p.lon_deg.is_finite() && p.horizontal_sigma_m.is_finite()
+        })
+    }
+
+    /// The calibration in use and the start's outcome, once, for the GCS
+    /// (when the vehicle is first found: before that nothing is sent).
+    fn announce_start(&mut self, time_us: u64, out: &mut Vec<Action>) {
+        if self.announced_start {
+            return;
+        }
+        self.announced_start = true;
+        let c = self.nav.calibration();
+        let origin = if self.restored.is_some() {
+            "restored"
+        } else {
+            "configured"
+        };
+        self.text(
+            out,
+            MavSeverity::MAV_SEVERITY_NOTICE,
+            format!(
+                "cal {origin} k={:.4} b={:.2}deg n={}",
+                c.k, c.beta_deg, c.baselines
+            ),
+        );
+        self.value(out, time_us, "DR_K", c.k);
+        self.value(out, time_us, "DR_BETA", c.beta_deg);
+        if self.restored.is_some() && self.announce.reckon_messages {
+            let mut m = dialect::calibration_data(time_us, &c, false);
+            m.adopted = dialect::CALIBRATION_RESTORED;
+            out.push(Action::Send(AnyMessage::Reckon(
+                reckon::MavMessage::RECKON_CALIBRATION(m),
+            )));
+        }
+        if let Some(note) = self.start_note.take() {
+            self.text(out, MavSeverity::MAV_SEVERITY_WARNING, note);
         }
     }
 
@@ -410,6 +615,7 @@ impl Bridge {
                 ProtocolEvent::VehicleFound(v) => {
                     tracing::info!(time_us, system_id = v.system_id, component_id = v.component_id, autopilot = ?v.autopilot, "vehicle found");
                     self.ctx.vehicle_system_id = Some(v.system_id);
+                    self.announce_start(time_us, out);
                 }
                 ProtocolEvent::VehicleLost => tracing::warn!(time_us, "vehicle heartbeat lost"),
                 ProtocolEvent::VehicleRebooted => {
@@ -694,5 +900,230 @@ enabled = true
                 assert_eq!(b.stats.attitude_headings, 1);
             }
         }
+    }
+
+    fn texts(out: &[Action]) -> Vec<String> {
+        out.iter()
+            .filter_map(|a| match a {
+                Action::Send(AnyMessage::Apm(
+                    crate::link::dialect::apm::MavMessage::STATUSTEXT(s),
+                )) => Some(s.text.to_str().unwrap().to_string()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn vehicle_found(b: &mut Bridge, t: u64, out: &mut Vec<Action>) {
+        b.on_link(
+            LinkEvent::Protocol {
+                time_us: t,
+                event: ProtocolEvent::VehicleFound(crate::link::protocol::Vehicle {
+                    system_id: 1,
+                    component_id: 1,
+                    autopilot: crate::link::dialect::apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                }),
+            },
+            out,
+        );
+    }
+
+    const UNIX0_US: u64 = 1_765_000_000_000_000;
+
+    fn saved(age_s: f64, surface_state: SurfaceState) -> PersistedNav {
+        PersistedNav {
+            unix_time_us: UNIX0_US - (age_s * 1e6) as u64,
+            lat_deg: -36.8,
+            lon_deg: 174.7,
+            horizontal_sigma_m: 2.0,
+            surface_state,
+            reset_counter: 3,
+        }
+    }
+
+    /// A bridge started at host time 1 s (UTC `UNIX0_US` at 0 s) with the
+    /// persisted state `p`, then the vehicle, a depth of `depth_m` at 2 s and
+    /// a few heading and DVL samples.
+    fn restart(p: PersistedNav, depth_m: f64) -> (Bridge, Vec<Action>) {
+        let cfg = bridge_cfg(CFG);
+        let mut b = Bridge::new(&cfg, None).unwrap();
+        b.seed_utc(UtcSample {
+            time_us: 0,
+            unix_time_us: UNIX0_US,
+        });
+        let mut out = Vec::new();
+        b.start(1_000_000, Some(p), &mut out);
+        vehicle_found(&mut b, 1_500_000, &mut out);
+        b.push(
+            &Input::Depth(crate::sample::DepthSample {
+                time_us: 2_000_000,
+                depth_m,
+            }),
+            &mut out,
+        );
+        for i in 0..5u64 {
+            let t = 2_100_000 + i * 200_000;
+            b.push(
+                &Input::Heading(crate::sample::HeadingSample {
+                    time_us: t,
+                    heading_deg: 90.0,
+                    roll_deg: None,
+                    pitch_deg: None,
+                    valid: true,
+                }),
+                &mut out,
+            );
+            b.push(
+                &Input::Dvl(crate::sample::DvlSample {
+                    time_us: t + 1,
+                    velocity_frd_m_s: [0.0, 0.0, 0.0],
+                    valid: true,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: Some(5.0),
+                    device_time_of_validity_us: None,
+                }),
+                &mut out,
+            );
+        }
+        (b, out)
+    }
+
+    #[test]
+    fn a_recent_submerged_state_is_resumed_at_the_first_depth_with_sigma_grown_by_the_outage() {
+        let (b, out) = restart(saved(29.0, SurfaceState::Submerged), 10.0);
+        // Outage in UTC: saved 29 s before host time 0, resumed at 2 s.
+        let resume: Vec<&reckon::RECKON_RESUME_DATA> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Log {
+                    msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_RESUME(m)),
+                    ..
+                } => Some(m),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(resume.len(), 1);
+        assert_eq!(resume[0].time_usec, 2_000_000);
+        assert!((resume[0].outage - 31.0).abs() < 1e-3, "{:?}", resume[0]);
+        assert!(texts(&out)
+            .iter()
+            .any(|t| t == "reckon: position resumed after 31 s, sigma 31 m"));
+        let sol = b
+            .navigator()
+            .solution()
+            .expect("no solution after the resume");
+        assert!((sol.lat_deg + 36.8).abs() < 1e-9 && (sol.lon_deg - 174.7).abs() < 1e-9);
+        let expect = 2.0f64.hypot(31.0);
+        assert!(
+            sol.horizontal_sigma_m >= expect && sol.horizontal_sigma_m < expect + 0.5,
+            "σ {}",
+            sol.horizontal_sigma_m
+        );
+        assert_eq!(sol.reset_counter, 4);
+        // GPS_INPUT continues, honestly degraded.
+        assert!(out.iter().any(|a| matches!(
+            a,
+            Action::Send(AnyMessage::Apm(crate::link::dialect::apm::MavMessage::GPS_INPUT(g)))
+                if g.horiz_accuracy >= 31.0
+        )));
+        // The persisted state now carries on from it.
+        let p = b.persisted_nav().unwrap();
+        assert_eq!(p.reset_counter, 4);
+        assert_eq!(p.surface_state, SurfaceState::Submerged);
+    }
+
+    #[test]
+    fn no_resume_from_an_old_state_at_the_surface_or_when_surfaced_and_the_gcs_is_told_why() {
+        for (p, depth_m, why) in [
+            (
+                saved(200.0, SurfaceState::Submerged),
+                10.0,
+                "reckon: no resume: state 201 s old, max 120 s",
+            ),
+            (
+                saved(10.0, SurfaceState::SurfacedGoodFix),
+                10.0,
+                "reckon: no resume: saved at the surface",
+            ),
+            (
+                saved(10.0, SurfaceState::Submerged),
+                0.2,
+                "reckon: no resume: vehicle at the surface",
+            ),
+        ] {
+            let (b, out) = restart(p, depth_m);
+            assert!(texts(&out).iter().any(|t| t == why), "{:?}", texts(&out));
+            assert!(b.navigator().solution().is_none());
+            assert!(!out.iter().any(|a| matches!(
+                a,
+                Action::Log {
+                    msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_RESUME(_)),
+                    ..
+                }
+            )));
+        }
+    }
+
+    #[test]
+    fn the_calibration_in_use_is_announced_when_the_vehicle_is_found() {
+        let cal = CalibrationState {
+            k: 1.021,
+            beta_deg: -0.8,
+            k_sigma: 0.001,
+            beta_sigma_deg: 0.05,
+            baselines: 4,
+        };
+        let mut cfg = bridge_cfg(CFG);
+        cfg.outputs.announce.reckon_messages = true;
+        let mut b = Bridge::new(&cfg, Some(cal)).unwrap();
+        let mut out = Vec::new();
+        b.start(1, None, &mut out);
+        // Logged at once (a replay installs it), announced with the vehicle.
+        assert!(matches!(
+            out.as_slice(),
+            [Action::Log { msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(m)), .. }]
+                if m.adopted == dialect::CALIBRATION_RESTORED && m.k == 1.021f32
+        ));
+        out.clear();
+        vehicle_found(&mut b, 2, &mut out);
+        vehicle_found(&mut b, 3, &mut out);
+        assert_eq!(
+            texts(&out),
+            ["reckon: cal restored k=1.0210 b=-0.80deg n=4"]
+        );
+        let named: Vec<(String, f32)> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Send(AnyMessage::Apm(
+                    crate::link::dialect::apm::MavMessage::NAMED_VALUE_FLOAT(v),
+                )) => Some((
+                    v.name.to_str().unwrap().trim_end_matches('\0').to_string(),
+                    v.value,
+                )),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            named,
+            [
+                ("DR_K".to_string(), 1.021f32),
+                ("DR_BETA".to_string(), -0.8f32)
+            ]
+        );
+        assert!(out.iter().any(|a| matches!(
+            a,
+            Action::Send(AnyMessage::Reckon(reckon::MavMessage::RECKON_CALIBRATION(m)))
+                if m.adopted == dialect::CALIBRATION_RESTORED
+        )));
+        // Without a state file: the configured calibration, said so.
+        let mut fresh = Bridge::new(&cfg, None).unwrap();
+        let mut out = Vec::new();
+        fresh.start(1, None, &mut out);
+        assert!(out.is_empty());
+        vehicle_found(&mut fresh, 2, &mut out);
+        assert_eq!(
+            texts(&out),
+            ["reckon: cal configured k=1.0000 b=0.00deg n=0"]
+        );
     }
 }

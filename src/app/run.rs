@@ -39,15 +39,21 @@ fn host_unix_us() -> Option<u64> {
     (d.as_secs() > 1_577_836_800).then_some(d.as_micros() as u64)
 }
 
-/// The calibration persisted by an earlier run, if any (a bad file is
-/// reported and ignored).
-fn load_persisted(cfg: &Config) -> Option<CalibrationState> {
-    let c = match state::load(cfg.state_file.as_ref()?) {
-        Ok(c) => c?,
+/// What an earlier run persisted, if anything (a bad file is reported and
+/// ignored).
+fn load_persisted(cfg: &Config) -> state::Loaded {
+    let Some(path) = cfg.state_file.as_ref() else {
+        return state::Loaded::default();
+    };
+    let loaded = match state::load(path) {
+        Ok(l) => l.unwrap_or_default(),
         Err(e) => {
             tracing::warn!(error = %e, "ignoring the persisted state");
-            return None;
+            return state::Loaded::default();
         }
+    };
+    let Some(c) = loaded.calibration else {
+        return loaded;
     };
     tracing::info!(
         k = c.k,
@@ -57,7 +63,41 @@ fn load_persisted(cfg: &Config) -> Option<CalibrationState> {
         baselines = c.baselines,
         "calibration restored from the state file"
     );
-    Some(c)
+    loaded
+}
+
+/// The state file's writer: one plain OS thread (blocking file I/O, fsync),
+/// fed the latest state at most once a second; a state arriving while one
+/// is being written waits in a one-slot queue (newer ones are dropped and
+/// the next second's carries them).
+fn spawn_state_writer(path: std::path::PathBuf) -> std::sync::mpsc::SyncSender<state::Loaded> {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<state::Loaded>(1);
+    std::thread::spawn(move || {
+        let mut failing = false;
+        let mut last_cal = None;
+        while let Ok(s) = rx.recv() {
+            match state::save(&path, &s) {
+                Ok(()) => {
+                    if failing {
+                        tracing::info!(path = %path.display(), "state file written again");
+                    }
+                    failing = false;
+                    if s.calibration != last_cal {
+                        if let Some(c) = s.calibration {
+                            tracing::info!(path = %path.display(), k = c.k, beta_deg = c.beta_deg, "calibration persisted");
+                        }
+                        last_cal = s.calibration;
+                    }
+                }
+                Err(e) if !failing => {
+                    failing = true;
+                    tracing::error!(error = %e, "cannot write the state file");
+                }
+                Err(_) => {}
+            }
+        }
+    });
+    tx
 }
 
 /// With `recorder.raw_capture`, a channel for a serial task's raw bytes,
@@ -141,6 +181,10 @@ struct Edges {
     tap: Tap<RecorderHandle>,
     outgoing: mpsc::Sender<AnyMessage>,
     dropped: u64,
+    /// The state file's writer, when `state_file` is set.
+    state_tx: Option<std::sync::mpsc::SyncSender<state::Loaded>>,
+    /// The calibration to persist: restored or adopted (never the configured one).
+    calibration: Option<CalibrationState>,
 }
 
 impl Edges {
@@ -194,21 +238,20 @@ impl Edges {
                         self.tap.log(time_us, &msg);
                     }
                 }
-                Action::PersistCalibration(c) => self.persist(c),
+                // Written with the next state (within a second).
+                Action::PersistCalibration(c) => self.calibration = Some(c),
             }
         }
     }
 
-    fn persist(&self, c: CalibrationState) {
-        let Some(p) = self.cfg.state_file.clone() else {
-            return;
-        };
-        tokio::task::spawn_blocking(move || match state::save(&p, &c) {
-            Ok(()) => {
-                tracing::info!(path = %p.display(), k = c.k, beta_deg = c.beta_deg, "calibration persisted")
-            }
-            Err(e) => tracing::error!(error = %e, "cannot persist the calibration"),
-        });
+    /// Hand the current state to the writer (once a second; never waits).
+    fn persist(&self, nav: Option<state::PersistedNav>) {
+        if let Some(tx) = &self.state_tx {
+            let _ = tx.try_send(state::Loaded {
+                calibration: self.calibration,
+                nav,
+            });
+        }
     }
 }
 
@@ -219,7 +262,8 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
     let start = Instant::now();
     let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
-    let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), load_persisted(&cfg))
+    let persisted = load_persisted(&cfg);
+    let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), persisted.calibration)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     if let Some(u) = host_unix_us() {
         bridge.seed_utc(UtcSample {
@@ -227,6 +271,8 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
             unix_time_us: u,
         });
     }
+    let mut actions = Vec::new();
+    bridge.start(clock(), persisted.nav, &mut actions);
     let signing = match &cfg.mavlink.signing {
         Some(s) => Some(Arc::new(
             s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,
@@ -270,15 +316,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         cfg.mavlink.component_id,
     );
     let mut edges = Edges {
+        state_tx: cfg.state_file.clone().map(spawn_state_writer),
+        calibration: persisted.calibration,
         cfg,
         recorder,
         tap,
         outgoing: link.outgoing.clone(),
         dropped: 0,
     };
+    edges.act(&mut actions, &mut bridge.stats);
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut actions = Vec::new();
     loop {
         tokio::select! {
             biased;
@@ -307,11 +355,26 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                     bridge.on_port_state(name, state, &mut actions);
                 }
                 bridge.on_recorder_dropped(edges.recorder.dropped(), &mut actions);
+                // Until a resume is decided the file keeps what it had.
+                if !bridge.resume_pending() {
+                    edges.persist(bridge.persisted_nav());
+                }
             }
         }
         edges.act(&mut actions, &mut bridge.stats);
     }
     tracing::info!(stats = ?bridge.stats, "shutting down");
+    // The last state, written before the process ends.
+    if let (Some(p), false) = (edges.cfg.state_file.clone(), bridge.resume_pending()) {
+        let s = state::Loaded {
+            calibration: edges.calibration,
+            nav: bridge.persisted_nav(),
+        };
+        drop(edges.state_tx.take());
+        if let Err(e) = tokio::task::spawn_blocking(move || state::save(&p, &s)).await? {
+            tracing::error!(error = %e, "cannot write the state file");
+        }
+    }
     drop(sensors.rx);
     for (_, s) in sensors.handles {
         s.task.abort();

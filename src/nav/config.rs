@@ -47,6 +47,10 @@ pub struct NavConfig {
     pub bridge_max_s: f64,
     /// 1σ velocity error assumed across a bridged gap (m/s).
     pub bridge_sigma_m_s: f64,
+    /// After a restart under water, dead reckoning resumes from the
+    /// persisted navigation state only if it is at most this old (s, UTC);
+    /// its σ grows by `lost_lock_speed_m_s` × the outage. 0 disables resuming.
+    pub resume_max_age_s: f64,
 }
 
 /// How k and β are identified and when new values are adopted.
@@ -119,6 +123,7 @@ impl Default for NavConfig {
             coast_max_s: 10.0,
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
+            resume_max_age_s: 120.0,
         }
     }
 }
@@ -223,6 +228,9 @@ impl NavConfig {
         if !(finite_nonneg(self.unmodelled_error_fraction) && self.unmodelled_error_fraction < 0.5)
         {
             return err("unmodelled_error_fraction", "must be in [0, 0.5)");
+        }
+        if !(finite_nonneg(self.resume_max_age_s) && self.resume_max_age_s <= 86_400.0) {
+            return err("resume_max_age_s", "must be in [0, 86400] s");
         }
         if !(finite_nonneg(self.lost_lock_speed_m_s) && self.lost_lock_speed_m_s < 20.0) {
             return err("lost_lock_speed_m_s", "must be in [0, 20) m/s");

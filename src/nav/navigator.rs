@@ -221,6 +221,37 @@ impl Navigator {
         true
     }
 
+    /// Resume dead reckoning after a restart from a persisted solution
+    /// (`lat_deg`, `lon_deg`, 1σ `sigma_m`, its `reset_counter`) that is
+    /// `outage_s` old at `time_us`: the position holds, σ grows by
+    /// `lost_lock_speed_m_s` × the outage, and the reset counter is bumped
+    /// past the persisted one (the autopilot sees a reset). The caller
+    /// decides whether to resume (age, surface state); refused (false) for
+    /// a non-finite position, σ or outage.
+    pub fn resume(
+        &mut self,
+        time_us: u64,
+        lat_deg: f64,
+        lon_deg: f64,
+        sigma_m: f64,
+        outage_s: f64,
+        reset_counter: u8,
+    ) -> bool {
+        if !(outage_s.is_finite() && outage_s >= 0.0) {
+            return false;
+        }
+        let before = self.reset_counter;
+        self.reset_counter = reset_counter;
+        if !self.set_origin(time_us, lat_deg, lon_deg, sigma_m) {
+            self.reset_counter = before;
+            return false;
+        }
+        if let Some(dr) = self.dr.as_mut() {
+            dr.grow_unmeasured_sigma(outage_s, self.cfg.lost_lock_speed_m_s);
+        }
+        true
+    }
+
     pub fn surface_state(&self) -> SurfaceState {
         self.surf.state()
     }

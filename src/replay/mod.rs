@@ -211,6 +211,8 @@ pub struct ReplayReport {
     pub final_calibration: Option<CalibrationState>,
     pub final_solution: Option<NavSolution>,
     pub warnings: u64,
+    /// Dead-reckoning resumes after a restart (`RECKON_RESUME` records) replayed.
+    pub resumes: u64,
     pub determinism: Determinism,
     /// Messages the replay's `[outputs]` would have injected, by name.
     pub outputs: std::collections::BTreeMap<String, u64>,
@@ -247,6 +249,8 @@ pub struct Replayer<'a> {
     /// vehicle's, learned live, so it may change during a log).
     reckon_any_system: bool,
     utc_seeded: bool,
+    /// A restored calibration was installed from the log.
+    restored_calibration: bool,
     actions: Vec<Action>,
     output_hook: Option<OutputHook<'a>>,
     report: ReplayReport,
@@ -283,6 +287,7 @@ impl<'a> Replayer<'a> {
             reckon,
             reckon_any_system: opts.reckon.is_none(),
             utc_seeded: false,
+            restored_calibration: false,
             actions: Vec::new(),
             output_hook: None,
             report: ReplayReport {
@@ -387,7 +392,30 @@ impl<'a> Replayer<'a> {
                     .on_sensor(Decoded::Heading((&m).into()), &mut self.actions);
             }
             AnyMessage::Reckon(R::RECKON_NAV_STATUS(n)) => self.compare_status(&n),
+            // The calibration the live run restored from its state file:
+            // installed as it did (the first record, logged at its start;
+            // the copy it announced later changes nothing).
+            AnyMessage::Reckon(R::RECKON_CALIBRATION(c))
+                if c.adopted == dialect::CALIBRATION_RESTORED =>
+            {
+                if !self.restored_calibration {
+                    self.restored_calibration = true;
+                    self.bridge.restore_calibration(CalibrationState {
+                        k: f64::from(c.k),
+                        beta_deg: f64::from(c.beta),
+                        k_sigma: f64::from(c.k_sigma),
+                        beta_sigma_deg: f64::from(c.beta_sigma),
+                        baselines: c.baselines,
+                    });
+                }
+            }
             AnyMessage::Reckon(R::RECKON_CALIBRATION(c)) => self.compare_calibration(&c),
+            // The live run resumed dead reckoning after a restart: so does
+            // the replay, with the recorded values.
+            AnyMessage::Reckon(R::RECKON_RESUME(m)) => {
+                self.report.resumes += 1;
+                self.bridge.resume(&dialect::Resume::from(&m));
+            }
             // Other frames of reckon's: what it injected (not inputs).
             other => {
                 self.report.other_frames += 1;
