@@ -55,6 +55,8 @@ struct Ctl {
     resurfaced: bool,
     /// Added to the autopilot's UTC (SYSTEM_TIME).
     clock_step_us: i64,
+    /// The vehicle dives at this time (s).
+    dive_at_s: f64,
 }
 
 impl Default for Ctl {
@@ -67,6 +69,7 @@ impl Default for Ctl {
             garbage: false,
             resurfaced: false,
             clock_step_us: 0,
+            dive_at_s: DIVE_AT_S,
         }
     }
 }
@@ -84,7 +87,7 @@ fn truth(t_s: f64, ctl: &Ctl) -> TruthState {
     TruthState {
         lat_deg: p.lat_deg(),
         lon_deg: p.lon_deg(),
-        depth_m: if t_s < DIVE_AT_S || ctl.resurfaced {
+        depth_m: if t_s < ctl.dive_at_s || ctl.resurfaced {
             0.0
         } else {
             DEPTH_M
@@ -344,6 +347,20 @@ dir = "logs"
             stop,
             writer: Some(writer),
         }
+    }
+
+    /// SIGKILL reckon (no clean shutdown: a crash, a watchdog, a brown-out).
+    fn kill_reckon(&mut self) {
+        self.reckon.kill();
+    }
+
+    /// Start reckon again with the same configuration (and state file),
+    /// logging to `log_name`.
+    fn restart_reckon(&mut self, log_name: &str) {
+        self.reckon = Reckon::run(
+            &self.dir.path().join("reckon.toml"),
+            self.dir.path().join(log_name),
+        );
     }
 
     fn sim(&self) -> &SimAutopilot {
@@ -1221,5 +1238,151 @@ async fn f10_mavlink_message_storm() {
     }
     h.reckon.assert_alive();
     assert!(h.records() > rec0);
+    h.finish().await;
+}
+
+// ---------------------------------------------------------------------------
+// 11. A restart under water (issue 15.2, 15.3).
+
+/// The first GPS_INPUT after `t`, with its receive time.
+fn first_gps_input_after(rx: &[Received], t: f64) -> Option<(f64, Gi)> {
+    after(rx, t).find_map(|r| gps_input(r).map(|g| (r.time_s, g)))
+}
+
+/// SIGKILL mid-dive, 3 s down, restart: GPS_INPUT resumes within 5 s of the
+/// restart, σ grown by the outage (lost-lock speed 1 m/s), within the
+/// invariant; the calibration in use and the resume are announced.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f11_sigkill_mid_dive_resumes_dead_reckoning() {
+    let mut h = Harness::start(SimTransport::Udp, "").await;
+    h.steady().await;
+    // A few 1 Hz state writes while submerged.
+    let t = h.now_s();
+    h.wait("3 s of the dive", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t + 3.0)
+    })
+    .await;
+    let t_kill = h.now_s();
+    h.kill_reckon();
+    tokio::time::sleep(Duration::from_secs(3)).await; // the outage itself
+    let t_restart = h.now_s();
+    h.restart_reckon("reckon-2.log");
+    h.wait_text("cal configured k=", t_restart, 15.0).await;
+    let t_text = h.wait_text("position resumed after", t_restart, 15.0).await;
+    let rx = h
+        .wait_gps_input("GPS_INPUT after the restart", t_restart, 3, 15.0, |_| true)
+        .await;
+    let (t_first, g) = first_gps_input_after(&rx, t_restart).unwrap();
+    assert!(
+        t_first - t_restart <= 5.0,
+        "first GPS_INPUT {:.2} s after the restart",
+        t_first - t_restart
+    );
+    let outage_s = t_restart - t_kill;
+    assert!(
+        g.horiz_accuracy as f64 >= outage_s,
+        "σ {} not grown by the {outage_s:.1} s outage",
+        g.horiz_accuracy
+    );
+    let text = after(&rx, t_restart)
+        .filter_map(statustext)
+        .find(|s| s.contains("position resumed"))
+        .unwrap();
+    assert!(t_text <= t_first + 1.0, "{text}");
+    // Degraded honestly: no 3D fix claim with a σ above fix3_max_sigma_m.
+    assert!(g.fix_type <= 2 || g.horiz_accuracy <= 5.0, "{g:?}");
+    // The state file now carries the resumed solution (reset counter bumped).
+    let state = std::fs::read_to_string(h.dir.path().join("state.json")).unwrap();
+    assert!(
+        state.contains("\"version\": 2") && state.contains("\"submerged\""),
+        "{state}"
+    );
+    h.finish().await;
+}
+
+/// No resume from a state older than `nav.resume_max_age_s` (here 2 s, the
+/// outage 4 s), nor from one saved at the surface: a STATUSTEXT says why;
+/// after the surface restart the origin comes from GPS again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f11_no_resume_when_the_state_is_too_old_or_was_saved_at_the_surface() {
+    let mut h = Harness::start(SimTransport::Udp, "[nav]\nresume_max_age_s = 2.0\n").await;
+    h.steady().await;
+    let t = h.now_s();
+    h.wait("2 s of the dive", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t + 2.0)
+    })
+    .await;
+    h.kill_reckon();
+    tokio::time::sleep(Duration::from_secs(4)).await; // the outage itself
+    let t_restart = h.now_s();
+    h.restart_reckon("reckon-2.log");
+    let t_why = h.wait_text("no resume: state", t_restart, 15.0).await;
+    h.wait_text("cal configured k=", t_restart, 15.0).await;
+    h.wait("3 s after the restart", 15.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t_why + 3.0)
+    })
+    .await;
+    let rx = h.sim().received();
+    assert_eq!(
+        after(&rx, t_restart)
+            .filter(|r| gps_input(r).is_some())
+            .count(),
+        0,
+        "a position sent from a state too old"
+    );
+    // Surface, a good fix, crash, restart at once: no resume, GPS origin.
+    let t_up = h.now_s();
+    h.set(|c| c.resurfaced = true);
+    h.wait_text("surfaced with a good GPS fix", t_up, 20.0)
+        .await;
+    let t = h.now_s();
+    h.wait("2 s at the surface", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t + 2.0)
+    })
+    .await;
+    h.kill_reckon();
+    let t_restart = h.now_s();
+    h.restart_reckon("reckon-3.log");
+    h.wait_text("no resume: saved at the surface", t_restart, 15.0)
+        .await;
+    h.wait_text("origin set", t_restart, 20.0).await;
+    h.wait_gps_input("GPS_INPUT from the GPS origin", t_restart, 3, 15.0, |g| {
+        g.fix_type == 3
+    })
+    .await;
+    h.finish().await;
+}
+
+// ---------------------------------------------------------------------------
+// 12. A GPS glitch in the first seconds at the surface (issue 15.4).
+
+/// A 60 m jump from 2 to 10 s after start, inside the first dwell, no
+/// trusted position yet: the jumped fixes are refused, and the origin comes
+/// from the true fixes within dwell + 5 s of their return.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f12_gps_glitch_in_the_first_seconds_still_gives_an_origin() {
+    let mut h = Harness::start(SimTransport::Udp, "").await;
+    h.set(|c| c.dive_at_s = 1e9);
+    h.wait("2 s at the surface", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > 2.0)
+    })
+    .await;
+    h.sim().set_gps_fault((60.0, 0.0), false);
+    h.wait("8 s of jumped GPS", 15.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > 10.0)
+    })
+    .await;
+    h.sim().set_gps_fault((0.0, 0.0), false);
+    let t_back = h.now_s();
+    let t_origin = h.wait_text("origin set", 0.0, 20.0).await;
+    assert!(
+        t_origin >= t_back && t_origin - t_back <= 2.0 + 5.0,
+        "origin at {t_origin:.2}, true fixes back at {t_back:.2}"
+    );
+    h.wait_gps_input("GPS_INPUT from the origin", t_back, 15, 15.0, |g| {
+        g.fix_type == 3
+    })
+    .await;
+    // The invariant (in finish) shows no jumped fix reached GPS_INPUT.
     h.finish().await;
 }

@@ -139,6 +139,10 @@ pub struct Bridge {
     last_logged_status: Option<(SurfaceState, bool, u8)>,
     /// The calibration restored from the state file, if any.
     restored: Option<CalibrationState>,
+    /// The host's wall clock at start: (host time, UTC µs). The persisted
+    /// state's times and a restart's outage are measured on it (the
+    /// autopilot's SYSTEM_TIME may be another clock altogether).
+    wall: Option<(u64, u64)>,
     /// The persisted navigation state, waiting for the first depth.
     pending_resume: Option<PersistedNav>,
     /// Why the persisted position was not resumed, for the GCS once the
@@ -185,6 +189,7 @@ impl Bridge {
             port_states: std::collections::HashMap::new(),
             last_logged_status: None,
             restored,
+            wall: None,
             pending_resume: None,
             start_note: None,
             announced_start: false,
@@ -256,8 +261,17 @@ impl Bridge {
     /// A position is resumed only if it was persisted submerged and is at
     /// most `nav.resume_max_age_s` old (UTC); the decision then waits for
     /// the first depth, which must say submerged too. Until then no solution
-    /// is made (the navigator has no origin).
-    pub fn start(&mut self, time_us: u64, persisted: Option<PersistedNav>, out: &mut Vec<Action>) {
+    /// is made (the navigator has no origin). `host_unix_us` is the host's
+    /// wall clock at `time_us` (`None`: not set), the clock on which the
+    /// state's age is measured and the state is saved.
+    pub fn start(
+        &mut self,
+        time_us: u64,
+        host_unix_us: Option<u64>,
+        persisted: Option<PersistedNav>,
+        out: &mut Vec<Action>,
+    ) {
+        self.wall = host_unix_us.map(|u| (time_us, u));
         if let Some(c) = self.restored {
             let mut m = dialect::calibration_data(time_us, &c, false);
             m.adopted = dialect::CALIBRATION_RESTORED;
@@ -295,8 +309,8 @@ impl Bridge {
         if p.surface_state != SurfaceState::Submerged {
             return Some("saved at the surface".into());
         }
-        let Some(now) = self.utc.unix_us_at(time_us) else {
-            return Some("UTC unknown".into());
+        let Some(now) = self.wall_unix_us(time_us) else {
+            return Some("host clock not set".into());
         };
         let age_s = (now as f64 - p.unix_time_us as f64) * 1e-6;
         if !(0.0..=max_s).contains(&age_s) {
@@ -321,7 +335,7 @@ impl Bridge {
             );
             return;
         }
-        let Some(now) = self.utc.unix_us_at(time_us) else {
+        let Some(now) = self.wall_unix_us(time_us) else {
             return;
         };
         let r = Resume {
@@ -380,6 +394,12 @@ impl Bridge {
         self.restored = Some(c).filter(|c| self.nav.calibration() == *c);
     }
 
+    /// The host's wall clock (as read at start) at host time `time_us`.
+    fn wall_unix_us(&self, time_us: u64) -> Option<u64> {
+        let (t0, u0) = self.wall?;
+        u64::try_from(u0 as i128 + (time_us as i128 - t0 as i128)).ok()
+    }
+
     /// A resume is waiting for the first depth.
     pub fn resume_pending(&self) -> bool {
         self.pending_resume.is_some()
@@ -389,7 +409,7 @@ impl Bridge {
     pub fn persisted_nav(&self) -> Option<PersistedNav> {
         let s = self.nav.solution()?;
         Some(PersistedNav {
-            unix_time_us: self.utc.unix_us_at(s.time_us)?,
+            unix_time_us: self.wall_unix_us(s.time_us)?,
             lat_deg: s.lat_deg,
             lon_deg: s.lon_deg,
             horizontal_sigma_m: s.horizontal_sigma_m,
@@ -946,12 +966,8 @@ enabled = true
     fn restart(p: PersistedNav, depth_m: f64) -> (Bridge, Vec<Action>) {
         let cfg = bridge_cfg(CFG);
         let mut b = Bridge::new(&cfg, None).unwrap();
-        b.seed_utc(UtcSample {
-            time_us: 0,
-            unix_time_us: UNIX0_US,
-        });
         let mut out = Vec::new();
-        b.start(1_000_000, Some(p), &mut out);
+        b.start(1_000_000, Some(UNIX0_US + 1_000_000), Some(p), &mut out);
         vehicle_found(&mut b, 1_500_000, &mut out);
         b.push(
             &Input::Depth(crate::sample::DepthSample {
@@ -1077,7 +1093,7 @@ enabled = true
         cfg.outputs.announce.reckon_messages = true;
         let mut b = Bridge::new(&cfg, Some(cal)).unwrap();
         let mut out = Vec::new();
-        b.start(1, None, &mut out);
+        b.start(1, None, None, &mut out);
         // Logged at once (a replay installs it), announced with the vehicle.
         assert!(matches!(
             out.as_slice(),
@@ -1118,7 +1134,7 @@ enabled = true
         // Without a state file: the configured calibration, said so.
         let mut fresh = Bridge::new(&cfg, None).unwrap();
         let mut out = Vec::new();
-        fresh.start(1, None, &mut out);
+        fresh.start(1, None, None, &mut out);
         assert!(out.is_empty());
         vehicle_found(&mut fresh, 2, &mut out);
         assert_eq!(

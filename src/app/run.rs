@@ -265,14 +265,15 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let persisted = load_persisted(&cfg);
     let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), persisted.calibration)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    if let Some(u) = host_unix_us() {
+    let (t_start, wall) = (clock(), host_unix_us());
+    if let Some(u) = wall {
         bridge.seed_utc(UtcSample {
-            time_us: clock(),
+            time_us: t_start,
             unix_time_us: u,
         });
     }
     let mut actions = Vec::new();
-    bridge.start(clock(), persisted.nav, &mut actions);
+    bridge.start(t_start, wall, persisted.nav, &mut actions);
     let signing = match &cfg.mavlink.signing {
         Some(s) => Some(Arc::new(
             s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,

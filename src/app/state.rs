@@ -32,7 +32,8 @@ pub struct PersistedState {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PersistedNav {
-    /// UTC of the solution (µs since the Unix epoch).
+    /// The host's wall clock at the solution (µs since the Unix epoch; read
+    /// at the run's start and carried on by the monotonic clock).
     pub unix_time_us: u64,
     pub lat_deg: f64,
     pub lon_deg: f64,
