@@ -1297,6 +1297,42 @@ async fn f11_sigkill_mid_dive_resumes_dead_reckoning() {
         state.contains("\"version\": 2") && state.contains("\"submerged\""),
         "{state}"
     );
+    // The restarted run's log replays identically, resume included.
+    let logs = h.dir.path().join("logs");
+    h.wait("1 s more for the recorder's flush", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t_first + 1.5)
+    })
+    .await;
+    let mut tlogs: Vec<_> = std::fs::read_dir(&logs)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "tlog"))
+        .collect();
+    tlogs.sort();
+    assert_eq!(tlogs.len(), 2, "{tlogs:?}");
+    let json = h.dir.path().join("replay.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .arg("replay")
+        .arg(&tlogs[1])
+        .arg("--check")
+        .arg("--config")
+        .arg(h.dir.path().join("reckon.toml"))
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "replay --check of the restarted run: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(v["resumes"], 1, "{v}");
+    assert!(
+        v["determinism"]["nav_status_matched"].as_u64().unwrap() >= 1,
+        "{v}"
+    );
     h.finish().await;
 }
 
