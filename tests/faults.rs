@@ -1279,6 +1279,12 @@ async fn f11_sigkill_mid_dive_resumes_dead_reckoning() {
         t_first - t_restart
     );
     let outage_s = t_restart - t_kill;
+    eprintln!(
+        "resume: first GPS_INPUT {:.2} s after the restart, horiz_accuracy {:.1} m, fix {}, kill→restart {outage_s:.1} s",
+        t_first - t_restart,
+        g.horiz_accuracy,
+        g.fix_type
+    );
     assert!(
         g.horiz_accuracy as f64 >= outage_s,
         "σ {} not grown by the {outage_s:.1} s outage",
