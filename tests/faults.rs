@@ -269,6 +269,15 @@ fn sim_config(transport: SimTransport) -> SimAutopilotConfig {
 
 impl Harness {
     async fn start(transport: SimTransport, extra_toml: &str) -> Harness {
+        Harness::start_with(transport, extra_toml, "").await
+    }
+
+    /// [`Harness::start`], with `gps_input_toml` added to `[outputs.gps_input]`.
+    async fn start_with(
+        transport: SimTransport,
+        extra_toml: &str,
+        gps_input_toml: &str,
+    ) -> Harness {
         let t0 = Instant::now();
         let ctl = Arc::new(Mutex::new(Ctl::default()));
         let sim_cfg = sim_config(transport);
@@ -311,6 +320,7 @@ reopen_max_s = 1.0
 enabled = true
 gps_id = 1
 fix3_max_sigma_m = 5.0
+{gps_input_toml}
 [outputs.vision_position_delta]
 enabled = true
 [outputs.set_gps_global_origin]
@@ -615,6 +625,59 @@ async fn f02_dvl_silent_then_heading_silent() {
         assert_ne!(r.msg_id(), VISION_POSITION_DELTA, "delta without heading");
     }
     assert!(h.records() > rec0);
+    h.finish().await;
+}
+
+/// `on_dvl_silent = "degrade"`: with the DVL silent GPS_INPUT goes on with
+/// the held position, no velocity, σ growing at 1 m/s and the fix type
+/// falling; navigation resumes when the DVL returns.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn f02c_dvl_silent_with_degrade_keeps_sending_an_honest_held_fix() {
+    let mut h = Harness::start_with(SimTransport::Udp, "", "on_dvl_silent = \"degrade\"").await;
+    h.steady().await;
+    let t_quiet = h.now_s();
+    h.set(|c| c.dvl_on = false);
+    h.wait_text("DVL silent", t_quiet, 15.0).await;
+    let rx = h
+        .wait_gps_input("held GPS_INPUT with σ past 5 m", t_quiet, 1, 20.0, |g| {
+            g.horiz_accuracy > 5.0
+        })
+        .await;
+    let t_back = h.now_s();
+    h.set(|c| c.dvl_on = true);
+    h.wait_text("DVL receiving again", t_back, 15.0).await;
+    h.wait_gps_input(
+        "bottom-locked GPS_INPUT after the DVL came back",
+        t_back,
+        5,
+        15.0,
+        |g| g.ignore_flags & IGNORE_VEL == 0,
+    )
+    .await;
+    // While silent (from 2.5 s on: the 2 s gap tolerance and a tick): held
+    // fixes, velocity ignored, σ never shrinking, fix falling with σ.
+    let held: Vec<(f64, Gi)> = between(&rx, t_quiet + 2.5, t_back)
+        .filter_map(|r| gps_input(r).map(|g| (r.time_s, g)))
+        .collect();
+    assert!(held.len() >= 5, "{} held GPS_INPUT", held.len());
+    let mut last_acc = 0.0f32;
+    for (t, g) in &held {
+        assert_eq!(
+            g.ignore_flags & IGNORE_VEL,
+            IGNORE_VEL,
+            "velocity while silent at {t:.2}"
+        );
+        assert!(g.fix_type <= 2, "3D fix claimed while silent: {g:?}");
+        assert!(g.horiz_accuracy >= last_acc, "σ shrank at {t:.2}: {g:?}");
+        last_acc = g.horiz_accuracy;
+    }
+    eprintln!(
+        "degrade: {} held GPS_INPUT in {:.1} s, horiz_accuracy {:.1} → {:.1} m",
+        held.len(),
+        held.last().unwrap().0 - held[0].0,
+        held[0].1.horiz_accuracy,
+        last_acc
+    );
     h.finish().await;
 }
 

@@ -21,7 +21,9 @@
 
 use crate::app::config::Config;
 use crate::app::state::PersistedNav;
-use crate::link::config::{AnnounceConfig, AttitudeHeading, MavlinkConfig, OutputsConfig};
+use crate::link::config::{
+    AnnounceConfig, AttitudeHeading, MavlinkConfig, OnDvlSilent, OutputsConfig,
+};
 use crate::link::dialect::apm::MavSeverity;
 use crate::link::dialect::{self, reckon, AnyMessage, Resume};
 use crate::link::gps_time::UtcClock;
@@ -689,6 +691,41 @@ impl Bridge {
         }
     }
 
+    /// Whether [`Bridge::on_output_tick`] has anything to do: GPS_INPUT on
+    /// with `on_dvl_silent = "degrade"`.
+    pub fn degrades_on_dvl_silence(&self) -> bool {
+        let g = &self.outputs.config().gps_input;
+        g.enabled && g.on_dvl_silent == OnDvlSilent::Degrade
+    }
+
+    /// At the GPS_INPUT rate, host time `time_us`: with the DVL silent
+    /// (the latest solution older than `nav.dvl_max_gap_ms`) and
+    /// `on_dvl_silent = "degrade"`, GPS_INPUT of the held solution, σ
+    /// growing at `lost_lock_speed_m_s`, no velocity, the fix type falling
+    /// with σ. Output only: navigation is untouched (a replay reproduces it
+    /// without these ticks).
+    pub fn on_output_tick(&mut self, time_us: u64, out: &mut Vec<Action>) {
+        if !self.degrades_on_dvl_silence() {
+            return;
+        }
+        let Some(last) = self.nav.solution() else {
+            return;
+        };
+        let silent_us = (self.nav.config().dvl_max_gap_ms * 1000.0) as u64;
+        if time_us.saturating_sub(last.time_us) <= silent_us {
+            return;
+        }
+        let Some(held) = self.nav.held_solution(time_us) else {
+            return;
+        };
+        let unix = self.utc.unix_us_at(time_us);
+        out.push(Action::Send(outbound::gps_input(
+            &held,
+            &self.outputs.config().gps_input,
+            unix,
+        )));
+    }
+
     /// Once a second: status for the ground station.
     pub fn on_status_tick(&mut self, out: &mut Vec<Action>) {
         let Some(sol) = self.nav.solution().copied() else {
@@ -1141,5 +1178,101 @@ enabled = true
             texts(&out),
             ["reckon: cal configured k=1.0000 b=0.00deg n=0"]
         );
+    }
+
+    #[test]
+    fn with_the_dvl_silent_degrade_sends_the_held_position_with_a_growing_sigma_and_stop_sends_nothing(
+    ) {
+        use crate::link::dialect::apm::{GpsFixType, MavMessage};
+        let gps_inputs = |out: &[Action]| -> Vec<(f32, GpsFixType, u16, i32)> {
+            out.iter()
+                .filter_map(|a| match a {
+                    Action::Send(AnyMessage::Apm(MavMessage::GPS_INPUT(g))) => {
+                        Some((g.horiz_accuracy, g.fix_type, g.ignore_flags.bits(), g.lat))
+                    }
+                    _ => None,
+                })
+                .collect()
+        };
+        for mode in [OnDvlSilent::Stop, OnDvlSilent::Degrade] {
+            let mut cfg = bridge_cfg(CFG);
+            cfg.outputs.gps_input.on_dvl_silent = mode;
+            // A resumed submerged state gives a solution (σ 2.0, then DVL at 2–2.9 s).
+            let mut b = Bridge::new(&cfg, None).unwrap();
+            let mut out = Vec::new();
+            b.start(
+                1_000_000,
+                Some(UNIX0_US + 1_000_000),
+                Some(saved(0.0, SurfaceState::Submerged)),
+                &mut out,
+            );
+            b.push(
+                &Input::Depth(crate::sample::DepthSample {
+                    time_us: 2_000_000,
+                    depth_m: 10.0,
+                }),
+                &mut out,
+            );
+            for i in 0..3u64 {
+                let t = 2_100_000 + i * 200_000;
+                b.push(
+                    &Input::Heading(crate::sample::HeadingSample {
+                        time_us: t,
+                        heading_deg: 90.0,
+                        roll_deg: None,
+                        pitch_deg: None,
+                        valid: true,
+                    }),
+                    &mut out,
+                );
+                b.push(
+                    &Input::Dvl(crate::sample::DvlSample {
+                        time_us: t + 1,
+                        velocity_frd_m_s: [0.0, 0.0, 0.0],
+                        valid: true,
+                        fom_m_s: None,
+                        covariance_frd: None,
+                        altitude_m: Some(5.0),
+                        device_time_of_validity_us: None,
+                    }),
+                    &mut out,
+                );
+            }
+            let last = *b.navigator().solution().unwrap();
+            let solutions_before = b.stats.solutions;
+            out.clear();
+            // Within the DVL gap tolerance (2 s): nothing either way.
+            b.on_output_tick(last.time_us + 1_500_000, &mut out);
+            assert!(gps_inputs(&out).is_empty());
+            let ticks = [4.0, 10.0, 40.0];
+            for dt in ticks {
+                b.on_output_tick(last.time_us + (dt * 1e6) as u64, &mut out);
+            }
+            let sent = gps_inputs(&out);
+            assert_eq!(b.stats.solutions, solutions_before, "navigation changed");
+            assert_eq!(*b.navigator().solution().unwrap(), last);
+            match mode {
+                OnDvlSilent::Stop => {
+                    assert!(!b.degrades_on_dvl_silence());
+                    assert!(sent.is_empty(), "{sent:?}");
+                }
+                OnDvlSilent::Degrade => {
+                    assert_eq!(sent.len(), 3, "{sent:?}");
+                    for ((acc, _, flags, lat), dt) in sent.iter().zip(ticks) {
+                        let expect = last.horizontal_sigma_m + dt;
+                        assert!(
+                            (*acc as f64 - expect).abs() < 1e-3,
+                            "σ {acc}, expected {expect}"
+                        );
+                        assert_eq!(flags & (8 | 16 | 32), 8 | 16 | 32, "velocity not ignored");
+                        assert_eq!(*lat, outbound::deg_e7(last.lat_deg).unwrap());
+                    }
+                    // The fix type falls as configured (3 → 2 → none).
+                    assert_eq!(sent[0].1, GpsFixType::GPS_FIX_TYPE_2D_FIX);
+                    assert_eq!(sent[1].1, GpsFixType::GPS_FIX_TYPE_2D_FIX);
+                    assert_eq!(sent[2].1, GpsFixType::GPS_FIX_TYPE_NO_FIX);
+                }
+            }
+        }
     }
 }

@@ -326,6 +326,12 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         dropped: 0,
     };
     edges.act(&mut actions, &mut bridge.stats);
+    // GPS_INPUT of the held position while the DVL is silent (`degrade`).
+    let degrade = bridge.degrades_on_dvl_silence();
+    let mut output_tick = tokio::time::interval(Duration::from_secs_f64(
+        1.0 / edges.cfg.outputs.gps_input.rate_hz.max(0.1),
+    ));
+    output_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -349,6 +355,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("the MAVLink link task ended"),
             },
+            _ = output_tick.tick(), if degrade => bridge.on_output_tick(clock(), &mut actions),
             _ = status.tick() => {
                 bridge.on_status_tick(&mut actions);
                 for (name, s) in &sensors.handles {

@@ -295,6 +295,20 @@ pub struct GpsInputConfig {
     pub send_yaw: bool,
     /// 1σ of the depth (m) reported as vert_accuracy.
     pub vertical_accuracy_m: f64,
+    /// With the DVL completely silent (no sample at all): stop sending
+    /// (the autopilot times the GPS out) or keep sending the held position
+    /// with σ growing at `nav.lost_lock_speed_m_s` and the fix type falling
+    /// by `fix3_max_sigma_m` / `fix2_max_sigma_m`.
+    pub on_dvl_silent: OnDvlSilent,
+}
+
+/// `[outputs.gps_input] on_dvl_silent`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnDvlSilent {
+    #[default]
+    Stop,
+    Degrade,
 }
 
 impl Default for GpsInputConfig {
@@ -309,6 +323,7 @@ impl Default for GpsInputConfig {
             satellites_visible: 10,
             send_yaw: true,
             vertical_accuracy_m: 0.3,
+            on_dvl_silent: OnDvlSilent::Stop,
         }
     }
 }

@@ -252,6 +252,30 @@ impl Navigator {
         true
     }
 
+    /// The latest solution held to `time_us` without a DVL sample (the DVL
+    /// silent): same position, no velocity (`velocity_valid = false`, NaN
+    /// velocities, no delta), σ grown linearly by `lost_lock_speed_m_s` ×
+    /// the time since it (an upper bound of the coasting σ). Output only:
+    /// the navigator's state does not change. `None` without a solution or
+    /// for a time not after it.
+    pub fn held_solution(&self, time_us: u64) -> Option<NavSolution> {
+        let last = self.last_solution.as_ref()?;
+        if time_us <= last.time_us {
+            return None;
+        }
+        let dt_s = (time_us - last.time_us) as f64 * 1e-6;
+        let mut s = *last;
+        s.time_us = time_us;
+        s.horizontal_sigma_m = last.horizontal_sigma_m + self.cfg.lost_lock_speed_m_s * dt_s;
+        s.velocity_valid = false;
+        s.velocity_ned_m_s = [f64::NAN; 3];
+        s.velocity_frd_m_s = [f64::NAN; 3];
+        s.delta_position_frd_m = [0.0; 3];
+        s.delta_time_us = 0;
+        s.delta_yaw_rad = 0.0;
+        Some(s)
+    }
+
     pub fn surface_state(&self) -> SurfaceState {
         self.surf.state()
     }
