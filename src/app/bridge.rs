@@ -311,6 +311,10 @@ impl Bridge {
         if p.surface_state != SurfaceState::Submerged {
             return Some("saved at the surface".into());
         }
+        if self.mavlink.depth_source == crate::link::config::DepthSource::None {
+            // No depth will ever say "still submerged".
+            return Some("no depth source".into());
+        }
         let Some(now) = self.wall_unix_us(time_us) else {
             return Some("host clock not set".into());
         };
@@ -1000,8 +1004,15 @@ enabled = true
     /// A bridge started at host time 1 s (UTC `UNIX0_US` at 0 s) with the
     /// persisted state `p`, then the vehicle, a depth of `depth_m` at 2 s and
     /// a few heading and DVL samples.
-    fn restart(p: PersistedNav, depth_m: f64) -> (Bridge, Vec<Action>) {
-        let cfg = bridge_cfg(CFG);
+    fn restart(
+        p: PersistedNav,
+        depth_m: f64,
+        depth_source: Option<crate::link::config::DepthSource>,
+    ) -> (Bridge, Vec<Action>) {
+        let mut cfg = bridge_cfg(CFG);
+        if let Some(d) = depth_source {
+            cfg.mavlink.depth_source = d;
+        }
         let mut b = Bridge::new(&cfg, None).unwrap();
         let mut out = Vec::new();
         b.start(1_000_000, Some(UNIX0_US + 1_000_000), Some(p), &mut out);
@@ -1043,7 +1054,7 @@ enabled = true
 
     #[test]
     fn a_recent_submerged_state_is_resumed_at_the_first_depth_with_sigma_grown_by_the_outage() {
-        let (b, out) = restart(saved(29.0, SurfaceState::Submerged), 10.0);
+        let (b, out) = restart(saved(29.0, SurfaceState::Submerged), 10.0, None);
         // Outage in UTC: saved 29 s before host time 0, resumed at 2 s.
         let resume: Vec<&reckon::RECKON_RESUME_DATA> = out
             .iter()
@@ -1104,8 +1115,9 @@ enabled = true
                 "reckon: no resume: vehicle at the surface",
             ),
         ] {
-            let (b, out) = restart(p, depth_m);
+            let (b, out) = restart(p, depth_m, None);
             assert!(texts(&out).iter().any(|t| t == why), "{:?}", texts(&out));
+            assert!(!b.resume_pending());
             assert!(b.navigator().solution().is_none());
             assert!(!out.iter().any(|a| matches!(
                 a,
@@ -1115,6 +1127,23 @@ enabled = true
                 }
             )));
         }
+    }
+
+    #[test]
+    fn without_a_depth_source_nothing_is_resumed_and_nothing_waits() {
+        let (b, out) = restart(
+            saved(10.0, SurfaceState::Submerged),
+            10.0,
+            Some(crate::link::config::DepthSource::None),
+        );
+        assert!(
+            !b.resume_pending(),
+            "the state file would never be written again"
+        );
+        assert!(texts(&out)
+            .iter()
+            .any(|t| t == "reckon: no resume: no depth source"));
+        assert!(b.navigator().solution().is_none());
     }
 
     #[test]

@@ -407,7 +407,7 @@ mod tests {
             ));
         }
         let back = decode_all(&stream);
-        assert_eq!(back.len(), 8);
+        assert_eq!(back.len(), 2 * msgs.len());
         for (i, m) in msgs.iter().enumerate() {
             let (h, got) = &back[2 * i];
             assert_eq!(h.sequence, i as u8);
