@@ -697,6 +697,14 @@ fn reckon_dialect_decodes_in_pymavlink() {
                 reset_counter: 9,
             },
         )),
+        AnyMessage::Reckon(rk::MavMessage::RECKON_RESUME(rk::RECKON_RESUME_DATA {
+            time_usec: 81,
+            lat: -33.850_123_456_789,
+            lon: 151.250_987_654_321,
+            horizontal_sigma: 3.5,
+            outage: 12.25,
+            reset_counter: 4,
+        })),
         AnyMessage::Apm(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default())),
     ];
     for m in &msgs {
@@ -742,6 +750,26 @@ fn reckon_dialect_decodes_in_pymavlink() {
             f(&st["distance"])
         ),
         (Some(42903), Some(3), Some(9), 1234.5)
+    );
+    // RECKON_RESUME's doubles come through exactly.
+    let rs = &of_type(&py, "RECKON_RESUME")[0];
+    assert_eq!(
+        (
+            rs["_id"].as_u64(),
+            rs["lat"].as_f64(),
+            rs["lon"].as_f64(),
+            f(&rs["horizontal_sigma"]),
+            f(&rs["outage"]),
+            rs["reset_counter"].as_u64()
+        ),
+        (
+            Some(42904),
+            Some(-33.850_123_456_789),
+            Some(151.250_987_654_321),
+            3.5,
+            12.25,
+            Some(4)
+        )
     );
     assert_eq!(of_type(&py, "HEARTBEAT").len(), 1);
 }

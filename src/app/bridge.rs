@@ -448,8 +448,12 @@ impl Bridge {
                 c.k, c.beta_deg, c.baselines
             ),
         );
-        self.value(out, time_us, "DR_K", c.k);
-        self.value(out, time_us, "DR_BETA", c.beta_deg);
+        // DR_K / DR_BETA carry estimates (restored or identified), not the
+        // configured starting values.
+        if self.restored.is_some() {
+            self.value(out, time_us, "DR_K", c.k);
+            self.value(out, time_us, "DR_BETA", c.beta_deg);
+        }
         if self.restored.is_some() && self.announce.reckon_messages {
             let mut m = dialect::calibration_data(time_us, &c, false);
             m.adopted = dialect::CALIBRATION_RESTORED;
@@ -1207,6 +1211,7 @@ enabled = true
             texts(&out),
             ["reckon: cal configured k=1.0000 b=0.00deg n=0"]
         );
+        assert_eq!(out.len(), 1, "only the STATUSTEXT: {out:?}");
     }
 
     #[test]
