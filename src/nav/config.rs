@@ -52,6 +52,10 @@ pub struct NavConfig {
     /// `coast` (coast on it up to `bridge_max_s`, then hold). σ grows at
     /// `lost_lock_speed_m_s` either way; the gap is bridged when lock returns.
     pub lost_lock_policy: LostLockPolicy,
+    /// After a restart under water, dead reckoning resumes from the
+    /// persisted navigation state only if it is at most this old (s, UTC);
+    /// its σ grows by `lost_lock_speed_m_s` × the outage. 0 disables resuming.
+    pub resume_max_age_s: f64,
 }
 
 /// The live position while bottom lock is lost (`[nav] lost_lock_policy`).
@@ -151,6 +155,7 @@ impl Default for NavConfig {
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
             lost_lock_policy: LostLockPolicy::Coast,
+            resume_max_age_s: 120.0,
         }
     }
 }
@@ -256,6 +261,9 @@ impl NavConfig {
         if !(finite_nonneg(self.unmodelled_error_fraction) && self.unmodelled_error_fraction < 0.5)
         {
             return err("unmodelled_error_fraction", "must be in [0, 0.5)");
+        }
+        if !(finite_nonneg(self.resume_max_age_s) && self.resume_max_age_s <= 86_400.0) {
+            return err("resume_max_age_s", "must be in [0, 86400] s");
         }
         if !(finite_nonneg(self.lost_lock_speed_m_s) && self.lost_lock_speed_m_s < 20.0) {
             return err("lost_lock_speed_m_s", "must be in [0, 20) m/s");

@@ -105,6 +105,8 @@ pub struct Navigator {
     /// While surface fixes are refused: their distance from our position (m).
     /// Reported uncertainty covers it, whichever side is right.
     pub(super) gps_disagreement_m: f64,
+    /// Time of the last fix that passed the surfacing gates while surfaced.
+    pub(super) last_gated_fix_us: Option<u64>,
     /// The last DVL sample's velocity was usable (a warning on each change).
     pub(super) velocity_valid: bool,
     /// A heading existed at the last DVL sample's time of validity.
@@ -164,6 +166,7 @@ impl Navigator {
             lock_gap_open: false,
             dr_gate_rejects: Vec::with_capacity(DR_GATE_OVERRIDE_FIXES),
             gps_disagreement_m: 0.0,
+            last_gated_fix_us: None,
             velocity_valid: false,
             heading_ok: true,
             rejected_dvl: 0,
@@ -221,6 +224,61 @@ impl Navigator {
         self.last_reset_us = time_us;
         self.reset_counter = self.reset_counter.wrapping_add(1);
         true
+    }
+
+    /// Resume dead reckoning after a restart from a persisted solution
+    /// (`lat_deg`, `lon_deg`, 1σ `sigma_m`, its `reset_counter`) that is
+    /// `outage_s` old at `time_us`: the position holds, σ grows by
+    /// `lost_lock_speed_m_s` × the outage, and the reset counter is bumped
+    /// past the persisted one (the autopilot sees a reset). The caller
+    /// decides whether to resume (age, surface state); refused (false) for
+    /// a non-finite position, σ or outage.
+    pub fn resume(
+        &mut self,
+        time_us: u64,
+        lat_deg: f64,
+        lon_deg: f64,
+        sigma_m: f64,
+        outage_s: f64,
+        reset_counter: u8,
+    ) -> bool {
+        if !(outage_s.is_finite() && outage_s >= 0.0) {
+            return false;
+        }
+        let before = self.reset_counter;
+        self.reset_counter = reset_counter;
+        if !self.set_origin(time_us, lat_deg, lon_deg, sigma_m) {
+            self.reset_counter = before;
+            return false;
+        }
+        if let Some(dr) = self.dr.as_mut() {
+            dr.grow_unmeasured_sigma(outage_s, self.cfg.lost_lock_speed_m_s);
+        }
+        true
+    }
+
+    /// The latest solution held to `time_us` without a DVL sample (the DVL
+    /// silent): same position, no velocity (`velocity_valid = false`, NaN
+    /// velocities, no delta), σ grown linearly by `lost_lock_speed_m_s` ×
+    /// the time since it (an upper bound of the coasting σ). Output only:
+    /// the navigator's state does not change. `None` without a solution or
+    /// for a time not after it.
+    pub fn held_solution(&self, time_us: u64) -> Option<NavSolution> {
+        let last = self.last_solution.as_ref()?;
+        if time_us <= last.time_us {
+            return None;
+        }
+        let dt_s = (time_us - last.time_us) as f64 * 1e-6;
+        let mut s = *last;
+        s.time_us = time_us;
+        s.horizontal_sigma_m = last.horizontal_sigma_m + self.cfg.lost_lock_speed_m_s * dt_s;
+        s.velocity_valid = false;
+        s.velocity_ned_m_s = [f64::NAN; 3];
+        s.velocity_frd_m_s = [f64::NAN; 3];
+        s.delta_position_frd_m = [0.0; 3];
+        s.delta_time_us = 0;
+        s.delta_yaw_rad = 0.0;
+        Some(s)
     }
 
     pub fn surface_state(&self) -> SurfaceState {
