@@ -519,6 +519,7 @@ impl Bridge {
         }
     }
 
+    /// Long by design: one arm per navigator event, each turning it into its log line and announcements.
     fn on_nav_event(&mut self, ev: NavEvent, out: &mut Vec<Action>) {
         match ev {
             NavEvent::Solution(sol) => self.on_solution(&sol, out),

@@ -329,58 +329,43 @@ fn start_web(
     Ok(thread)
 }
 
-/// Run the bridge until `shutdown` turns true.
-pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Result<BridgeStats> {
-    let url = cfg
-        .validate(true)
-        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
-    let start = Instant::now();
-    let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
-    // [web] bound first: a port in use stops reckon before anything starts.
-    let web_server = match cfg
+/// `[web]`: bind the status page's port (or nothing when it is off).
+async fn bind_web(cfg: &Config) -> anyhow::Result<Option<crate::web::WebServer>> {
+    let addr = cfg
         .web
         .validate()
-        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?
-    {
-        Some(addr) => Some(
+        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
+    match addr {
+        Some(addr) => Ok(Some(
             crate::web::WebServer::bind(addr, &cfg.web)
                 .await
                 .map_err(|e| anyhow::anyhow!("web.listen: cannot listen on {addr}: {e}"))?,
-        ),
-        None => None,
-    };
-    let persisted = load_persisted(&cfg);
-    let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), persisted.calibration)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (t_start, wall) = (clock(), host_unix_us());
-    if let Some(u) = wall {
-        bridge.seed_utc(UtcSample {
-            time_us: t_start,
-            unix_time_us: u,
-        });
+        )),
+        None => Ok(None),
     }
-    let mut actions = Vec::new();
-    bridge.start(t_start, wall, persisted.nav, &mut actions);
+}
+
+/// The link task, with the recorder's tap on what it sends; spawned.
+fn start_link(
+    cfg: &Config,
+    url: crate::link::url::LinkUrl,
+    clock: &Clock,
+    recorder: &RecorderHandle,
+    time_base: TimeBase,
+    shutdown: &watch::Receiver<bool>,
+) -> anyhow::Result<(crate::link::task::LinkHandle, tokio::task::JoinHandle<()>)> {
     let signing = match &cfg.mavlink.signing {
         Some(s) => Some(Arc::new(
             s.signing_data().map_err(|e| anyhow::anyhow!("{e}"))?,
         )),
         None => None,
     };
-    // Flight recorder: taps on the link task's frames and on the samples
-    // and log records here; nothing waits for it.
-    let recorder =
-        Recorder::spawn(cfg.recorder.clone()).map_err(|e| anyhow::anyhow!("recorder: {e}"))?;
-    let time_base = TimeBase::from_wall_clock(clock());
-    if recorder.is_enabled() {
-        tracing::info!(dir = %cfg.recorder.dir.display(), unix_offset_us = time_base.unix_offset_us, "flight recorder on");
-    }
     let link_tap = recorder
         .is_enabled()
         .then(|| Arc::new(LinkTap::new(recorder.clone(), time_base)) as Arc<dyn FrameTap>);
-    let (mut link, link_future) = link_task(
+    let (link, link_future) = link_task(
         LinkTaskConfig {
-            url: url.clone(),
+            url,
             protocol: ProtocolConfig {
                 system_id: cfg.mavlink.system_id,
                 component_id: cfg.mavlink.component_id,
@@ -394,7 +379,86 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         clock.clone(),
         shutdown.clone(),
     );
-    let link_join = tokio::spawn(link_future);
+    Ok((link, tokio::spawn(link_future)))
+}
+
+/// The orderly end: the last state written, the tasks stopped, the link
+/// task joined (every frame it sent is then in the recorder's queue), the
+/// web thread joined, and the recorder flushed and closed last.
+async fn shut_down(
+    mut edges: Edges,
+    bridge: &Bridge,
+    sensors: Sensors,
+    link: crate::link::task::LinkHandle,
+    link_join: tokio::task::JoinHandle<()>,
+    web_thread: Option<std::thread::JoinHandle<()>>,
+) -> anyhow::Result<()> {
+    // The last state, written before the process ends.
+    if let (Some(p), false) = (edges.cfg.state_file.clone(), bridge.resume_pending()) {
+        let s = state::Loaded {
+            calibration: edges.calibration,
+            nav: bridge.persisted_nav(),
+        };
+        drop(edges.state_tx.take());
+        if let Err(e) = tokio::task::spawn_blocking(move || state::save(&p, &s)).await? {
+            tracing::error!(error = %e, "cannot write the state file");
+        }
+    }
+    drop(sensors.rx);
+    for (_, s) in sensors.handles {
+        s.task.abort();
+    }
+    drop(link);
+    let _ = tokio::time::timeout(Duration::from_secs(2), link_join).await;
+    if let Some(t) = web_thread {
+        let join = tokio::task::spawn_blocking(move || t.join());
+        let _ = tokio::time::timeout(Duration::from_secs(2), join).await;
+    }
+    // The link task is done: every frame it sent is in the queue. Close last.
+    match edges.recorder.flush_and_close().await {
+        Ok(s) => tracing::info!(
+            records = s.writer.records,
+            files = s.writer.files_opened,
+            dropped = s.dropped,
+            "flight recorder closed"
+        ),
+        Err(e) => tracing::error!(error = %e, "flight recorder: cannot close the log"),
+    }
+    Ok(())
+}
+
+/// Run the bridge until `shutdown` turns true.
+///
+/// Long by design: the setup in order (each step a function above) and the one select loop whose arms share the bridge, the edges and the action buffer.
+pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Result<BridgeStats> {
+    let url = cfg
+        .validate(true)
+        .map_err(|(k, r)| anyhow::anyhow!("{k}: {r}"))?;
+    let start = Instant::now();
+    let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
+    // [web] bound first: a port in use stops reckon before anything starts.
+    let web_server = bind_web(&cfg).await?;
+    let persisted = load_persisted(&cfg);
+    let mut bridge = Bridge::new(&BridgeConfig::from(&cfg), persisted.calibration)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let (t_start, wall) = (clock(), host_unix_us());
+    if let Some(u) = wall {
+        bridge.seed_utc(UtcSample {
+            time_us: t_start,
+            unix_time_us: u,
+        });
+    }
+    let mut actions = Vec::new();
+    bridge.start(t_start, wall, persisted.nav, &mut actions);
+    // Flight recorder: taps on the link task's frames and on the samples
+    // and log records here; nothing waits for it.
+    let recorder =
+        Recorder::spawn(cfg.recorder.clone()).map_err(|e| anyhow::anyhow!("recorder: {e}"))?;
+    let time_base = TimeBase::from_wall_clock(clock());
+    if recorder.is_enabled() {
+        tracing::info!(dir = %cfg.recorder.dir.display(), unix_offset_us = time_base.unix_offset_us, "flight recorder on");
+    }
+    let (mut link, link_join) = start_link(&cfg, url, &clock, &recorder, time_base, &shutdown)?;
     let mut sensors = start_sensors(&cfg, &clock, &recorder, time_base)?;
     let tap = Tap::new(
         recorder.clone(),
@@ -468,36 +532,6 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         edges.act(&mut actions, &mut bridge.stats);
     }
     tracing::info!(stats = ?bridge.stats, "shutting down");
-    // The last state, written before the process ends.
-    if let (Some(p), false) = (edges.cfg.state_file.clone(), bridge.resume_pending()) {
-        let s = state::Loaded {
-            calibration: edges.calibration,
-            nav: bridge.persisted_nav(),
-        };
-        drop(edges.state_tx.take());
-        if let Err(e) = tokio::task::spawn_blocking(move || state::save(&p, &s)).await? {
-            tracing::error!(error = %e, "cannot write the state file");
-        }
-    }
-    drop(sensors.rx);
-    for (_, s) in sensors.handles {
-        s.task.abort();
-    }
-    drop(link);
-    let _ = tokio::time::timeout(Duration::from_secs(2), link_join).await;
-    if let Some(t) = web_thread {
-        let join = tokio::task::spawn_blocking(move || t.join());
-        let _ = tokio::time::timeout(Duration::from_secs(2), join).await;
-    }
-    // The link task is done: every frame it sent is in the queue. Close last.
-    match edges.recorder.flush_and_close().await {
-        Ok(s) => tracing::info!(
-            records = s.writer.records,
-            files = s.writer.files_opened,
-            dropped = s.dropped,
-            "flight recorder closed"
-        ),
-        Err(e) => tracing::error!(error = %e, "flight recorder: cannot close the log"),
-    }
+    shut_down(edges, &bridge, sensors, link, link_join, web_thread).await?;
     Ok(bridge.stats)
 }

@@ -501,6 +501,7 @@ pub struct AutopilotReport {
     pub params: Vec<(ParamWant, Option<(String, f32)>)>,
 }
 
+/// Long by design: one select loop over the probe window (heartbeat, parameter requests and replies, deadline).
 async fn probe_autopilot(
     mut link: crate::link::task::LinkHandle,
     outputs: &OutputsConfig,

@@ -531,6 +531,8 @@ impl StatusBoard {
     }
 
     /// Rates over the time since the previous call, then the view (call about once a second).
+    ///
+    /// Long by design: assembles the view's fields one after the other, as docs/web.md lists them.
     pub fn publish(&mut self, now_us: u64) -> StatusView {
         let rate = |dn: u64, dt_us: u64| {
             if dt_us == 0 {

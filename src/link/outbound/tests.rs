@@ -1,0 +1,457 @@
+//! The encoders' tests: the autopilot facts of docs/autopilots.md, pinned.
+
+use super::*;
+use crate::link::config::{GpsInputConfig, OdometryFlavour, VisionDeltaConfig};
+use crate::link::config::{SetOriginConfig, Toggle};
+use crate::link::dialect::apm::{self, MavMessage};
+use crate::link::dialect::reckon;
+use crate::nav::SurfaceState;
+use mavlink::Message;
+
+pub(crate) fn solution() -> NavSolution {
+    NavSolution {
+        time_us: 10_000_000,
+        lat_deg: -33.8688,
+        lon_deg: 151.2093,
+        depth_m: Some(12.5),
+        position_ned_m: [100.0, -50.0, 12.5],
+        origin_lat_deg: -33.8697,
+        origin_lon_deg: 151.20984,
+        origin_alt_m: None,
+        velocity_ned_m_s: [0.5, 0.2, 0.01],
+        velocity_frd_m_s: [0.53, -0.05, 0.01],
+        delta_position_frd_m: [0.106, -0.01, 0.002],
+        delta_time_us: 200_000,
+        delta_yaw_rad: 0.001,
+        heading_deg: 20.0,
+        roll_deg: Some(1.0),
+        pitch_deg: Some(-2.0),
+        horizontal_sigma_m: 1.2,
+        velocity_sigma_m_s: 0.02,
+        velocity_valid: true,
+        reset_counter: 3,
+        surface_state: SurfaceState::Submerged,
+        distance_since_reset_m: 250.0,
+        k: 1.01,
+        beta_deg: 0.5,
+    }
+}
+
+fn gi(m: &AnyMessage) -> &apm::GPS_INPUT_DATA {
+    match m {
+        AnyMessage::Apm(MavMessage::GPS_INPUT(d)) => d,
+        other => panic!("not GPS_INPUT: {other:?}"),
+    }
+}
+
+#[test]
+fn gps_input_ignore_flag_bits_match_the_xml() {
+    use apm::GpsInputIgnoreFlags as F;
+    // docs/autopilots.md: ALT 1, HDOP 2, VDOP 4, VEL_HORIZ 8, VEL_VERT 16,
+    // SPEED_ACCURACY 32, HORIZONTAL_ACCURACY 64, VERTICAL_ACCURACY 128.
+    let bits = [
+        (F::GPS_INPUT_IGNORE_FLAG_ALT, 1),
+        (F::GPS_INPUT_IGNORE_FLAG_HDOP, 2),
+        (F::GPS_INPUT_IGNORE_FLAG_VDOP, 4),
+        (F::GPS_INPUT_IGNORE_FLAG_VEL_HORIZ, 8),
+        (F::GPS_INPUT_IGNORE_FLAG_VEL_VERT, 16),
+        (F::GPS_INPUT_IGNORE_FLAG_SPEED_ACCURACY, 32),
+        (F::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY, 64),
+        (F::GPS_INPUT_IGNORE_FLAG_VERTICAL_ACCURACY, 128),
+    ];
+    for (f, b) in bits {
+        assert_eq!(f.bits(), b);
+    }
+}
+
+#[test]
+fn gps_input_good_solution() {
+    let cfg = GpsInputConfig {
+        enabled: true,
+        gps_id: 1,
+        ..Default::default()
+    };
+    let unix = 1_767_225_600_000_000 + 250_000;
+    let m = gps_input(&solution(), &cfg, Some(unix));
+    let d = gi(&m);
+    assert_eq!(d.gps_id, 1);
+    assert_eq!(d.fix_type, apm::GpsFixType::GPS_FIX_TYPE_3D_FIX);
+    // Only VDOP is not given while bottom-locked with a depth.
+    assert_eq!(d.ignore_flags.bits(), 4);
+    assert_eq!(
+        (d.time_week, d.time_week_ms),
+        (2399, (4 * 86_400 + 18) * 1000 + 250)
+    );
+    assert_eq!(d.lat, -338_688_000);
+    assert_eq!(d.lon, 1_512_093_000);
+    assert_eq!(d.alt, -12.5);
+    assert!((d.horiz_accuracy - 1.2).abs() < 1e-6);
+    assert!((d.vn - 0.5).abs() < 1e-6 && (d.ve - 0.2).abs() < 1e-6);
+    assert_eq!(d.yaw, 2000);
+    assert_eq!(d.satellites_visible, 10);
+    assert_eq!(d.time_usec, unix);
+}
+
+#[test]
+fn gps_input_without_bottom_lock_sends_no_velocity_and_degrades() {
+    let cfg = GpsInputConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let sol = NavSolution {
+        velocity_valid: false,
+        ..solution()
+    };
+    let m = gps_input(&sol, &cfg, Some(1_767_225_600_000_000));
+    let d = gi(&m);
+    assert_eq!(d.ignore_flags.bits(), 4 | 8 | 16 | 32);
+    assert_eq!((d.vn, d.ve, d.vd, d.speed_accuracy), (0.0, 0.0, 0.0, 0.0));
+    assert_eq!(d.fix_type, apm::GpsFixType::GPS_FIX_TYPE_2D_FIX);
+}
+
+#[test]
+fn gps_input_fix_type_degrades_with_sigma() {
+    let cfg = GpsInputConfig {
+        enabled: true,
+        fix3_max_sigma_m: 5.0,
+        fix2_max_sigma_m: 25.0,
+        ..Default::default()
+    };
+    let f = |s: f64| {
+        gps_fix_type(
+            &NavSolution {
+                horizontal_sigma_m: s,
+                ..solution()
+            },
+            &cfg,
+        )
+    };
+    use apm::GpsFixType::*;
+    assert_eq!(f(5.0), GPS_FIX_TYPE_3D_FIX);
+    assert_eq!(f(5.01), GPS_FIX_TYPE_2D_FIX);
+    assert_eq!(f(25.0), GPS_FIX_TYPE_2D_FIX);
+    assert_eq!(f(25.01), GPS_FIX_TYPE_NO_FIX);
+    assert_eq!(f(f64::NAN), GPS_FIX_TYPE_NO_FIX);
+    let m = gps_input(
+        &NavSolution {
+            horizontal_sigma_m: 30.0,
+            ..solution()
+        },
+        &cfg,
+        None,
+    );
+    assert_eq!(gi(&m).satellites_visible, 0);
+    assert_eq!(gi(&m).time_week, 0);
+}
+
+#[test]
+fn gps_input_without_depth_ignores_altitude() {
+    let cfg = GpsInputConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let m = gps_input(
+        &NavSolution {
+            depth_m: None,
+            ..solution()
+        },
+        &cfg,
+        None,
+    );
+    assert_eq!(gi(&m).ignore_flags.bits(), 4 | 1 | 128);
+}
+
+#[test]
+fn dege7_and_yaw_cdeg() {
+    assert_eq!(deg_e7(47.3977419), Some(473_977_419));
+    assert_eq!(deg_e7(-180.0), Some(-1_800_000_000));
+    assert_eq!(deg_e7(f64::NAN), None);
+    assert_eq!(deg_e7(500.0), None);
+    assert_eq!(yaw_cdeg(0.0), 36000);
+    assert_eq!(yaw_cdeg(360.0), 36000);
+    assert_eq!(yaw_cdeg(359.996), 36000);
+    assert_eq!(yaw_cdeg(0.01), 1);
+    assert_eq!(yaw_cdeg(-90.0), 27000);
+    assert_eq!(yaw_cdeg(f64::NAN), 0);
+    let cfg = GpsInputConfig {
+        send_yaw: false,
+        ..Default::default()
+    };
+    assert_eq!(gi(&gps_input(&solution(), &cfg, None)).yaw, 0);
+}
+
+#[test]
+fn vision_position_delta_confidence_maps_through_vis_verr() {
+    let cfg = VisionDeltaConfig::default();
+    assert_eq!(confidence_percent(0.1, &cfg), 100.0);
+    assert_eq!(confidence_percent(0.9, &cfg), 0.0);
+    assert!((confidence_percent(0.5, &cfg) - 50.0).abs() < 1e-4);
+    assert_eq!(confidence_percent(0.01, &cfg), 100.0);
+    // Round trip through ArduPilot's formula.
+    let c = confidence_percent(0.3, &cfg) as f64;
+    assert!((0.1 + 0.8 * (1.0 - c / 100.0) - 0.3).abs() < 1e-6);
+    let m = vision_position_delta(&solution(), &cfg).unwrap();
+    let AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(d)) = m else {
+        panic!()
+    };
+    assert_eq!(d.time_delta_usec, 200_000);
+    assert_eq!(d.position_delta, [0.106, -0.01, 0.002]);
+    assert_eq!(d.angle_delta[2], 0.001);
+}
+
+#[test]
+fn nothing_velocity_like_without_bottom_lock() {
+    let sol = NavSolution {
+        velocity_valid: false,
+        ..solution()
+    };
+    assert!(vision_position_delta(&sol, &VisionDeltaConfig::default()).is_none());
+    assert!(vision_speed_estimate(&sol).is_none());
+    let m = odometry(&sol, OdometryFlavour::Ardupilot, None, 0, 0.3).unwrap();
+    let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else {
+        panic!()
+    };
+    assert!(d.vx.is_nan() && d.vy.is_nan() && d.vz.is_nan());
+    assert!(d.velocity_covariance[0].is_nan());
+    assert!(vision_speed_estimate(&solution()).is_some());
+    // PX4: finite "unknown" velocity (0 ± 100 m/s), never NaN, so EKF2
+    // keeps fusing the position; never an overconfident velocity.
+    let m = odometry(&sol, OdometryFlavour::Px4, None, 0, 0.3).unwrap();
+    let AnyMessage::Apm(MavMessage::ODOMETRY(d)) = m else {
+        panic!()
+    };
+    assert_eq!([d.vx, d.vy, d.vz], [0.0; 3]);
+    for i in [0, 6, 11] {
+        assert_eq!(d.velocity_covariance[i], 1.0e4);
+    }
+    assert!(d.x.is_finite() && d.pose_covariance[0] > 0.0);
+}
+
+#[test]
+fn odometry_frames_per_flavour() {
+    let sol = solution();
+    for (flavour, frame) in [
+        (
+            OdometryFlavour::Ardupilot,
+            apm::MavFrame::MAV_FRAME_LOCAL_FRD,
+        ),
+        (OdometryFlavour::Px4, apm::MavFrame::MAV_FRAME_LOCAL_NED),
+    ] {
+        let AnyMessage::Apm(MavMessage::ODOMETRY(d)) =
+            odometry(&sol, flavour, None, 7, 0.3).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!(d.frame_id, frame);
+        assert_eq!(d.child_frame_id, apm::MavFrame::MAV_FRAME_BODY_FRD);
+        assert_eq!(
+            d.estimator_type,
+            apm::MavEstimatorType::MAV_ESTIMATOR_TYPE_VIO
+        );
+        assert_eq!(d.reset_counter, 7);
+        assert_eq!((d.x, d.y, d.z), (100.0, -50.0, 12.5));
+        assert_eq!(d.vx, 0.53);
+        assert!((d.pose_covariance[0] - 1.44).abs() < 1e-6);
+        assert!(d.quality > 90);
+        // Quaternion of heading 20°, roll 1°, pitch −2° has unit norm and the right yaw.
+        let [w, x, y, z] = d.q.map(|v| v as f64);
+        assert!(((w * w + x * x + y * y + z * z) - 1.0).abs() < 1e-6);
+        let yaw = (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z));
+        assert!((yaw.to_degrees() - 20.0).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn vision_position_estimate_is_ned_from_the_ekf_origin_with_covariance() {
+    let sol = solution();
+    // Origin exactly at the solution, 2 m above sea level: x = y = 0, z = depth + 2.
+    let o = Origin {
+        lat_deg: sol.lat_deg,
+        lon_deg: sol.lon_deg,
+        alt_m: 2.0,
+    };
+    let AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) =
+        vision_position_estimate(&sol, &o, 4, 0.3).unwrap()
+    else {
+        panic!()
+    };
+    assert!(d.x.abs() < 1e-3 && d.y.abs() < 1e-3);
+    assert!((d.z - 14.5).abs() < 1e-5);
+    assert!((d.covariance[0] - 1.44).abs() < 1e-6 && (d.covariance[6] - 1.44).abs() < 1e-6);
+    assert!((d.covariance[11] - 0.09).abs() < 1e-6);
+    assert_eq!(d.reset_counter, 4);
+    assert!((d.yaw - 20f32.to_radians()).abs() < 1e-6);
+    // 0.001° north of the origin is 110.9 m at this latitude (meridian radius).
+    let o2 = Origin {
+        lat_deg: sol.lat_deg - 0.001,
+        lon_deg: sol.lon_deg,
+        alt_m: 0.0,
+    };
+    let AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(g)) =
+        global_vision_position_estimate(&sol, &o2, 0, 0.3).unwrap()
+    else {
+        panic!()
+    };
+    assert!((g.x - 110.92).abs() < 0.05, "{}", g.x);
+    assert!(g.y.abs() < 1e-3);
+}
+
+#[test]
+fn reset_counter_bumps_on_origin_changes_and_reboots() {
+    let cfg = OutputsConfig {
+        vision_position_estimate: Toggle { enabled: true },
+        ..Default::default()
+    };
+    let mut out = Outputs::new(cfg);
+    let ap = AutopilotContext {
+        vehicle_system_id: Some(1),
+        unix_time_us: None,
+    };
+    // No EKF origin known: nothing sent rather than a position from a made-up origin.
+    assert!(out.on_solution(&solution(), &ap).is_empty());
+    let o = Origin {
+        lat_deg: -33.87,
+        lon_deg: 151.21,
+        alt_m: 0.0,
+    };
+    out.on_ekf_origin(o);
+    let rc = |m: &[AnyMessage]| match &m[0] {
+        AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) => d.reset_counter,
+        _ => panic!(),
+    };
+    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
+    out.on_ekf_origin(o); // same origin again: no bump
+    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
+    out.on_ekf_origin(Origin {
+        lat_deg: -33.80,
+        ..o
+    });
+    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 4);
+    // Navigator origin reset bumps it too.
+    let sol = NavSolution {
+        reset_counter: 4,
+        ..solution()
+    };
+    assert_eq!(rc(&out.on_solution(&sol, &ap)), 5);
+    out.on_reboot();
+    assert!(
+        out.on_solution(&sol, &ap).is_empty(),
+        "origin forgotten after reboot"
+    );
+    out.on_ekf_origin(o);
+    assert_eq!(rc(&out.on_solution(&sol, &ap)), 6);
+}
+
+#[test]
+fn set_gps_global_origin_only_once_per_boot() {
+    let cfg = OutputsConfig {
+        set_gps_global_origin: SetOriginConfig {
+            enabled: true,
+            lat_deg: None,
+            lon_deg: None,
+            alt_m: Some(1.5),
+        },
+        ..Default::default()
+    };
+    let mut out = Outputs::new(cfg);
+    let origins = |m: &[AnyMessage]| m.iter().filter(|m| m.message_id() == 48).count();
+    // Vehicle unknown: cannot address it yet.
+    assert_eq!(
+        origins(&out.on_solution(&solution(), &AutopilotContext::default())),
+        0
+    );
+    let ap = AutopilotContext {
+        vehicle_system_id: Some(3),
+        unix_time_us: None,
+    };
+    let first = out.on_solution(&solution(), &ap);
+    assert_eq!(origins(&first), 1);
+    let AnyMessage::Apm(MavMessage::SET_GPS_GLOBAL_ORIGIN(d)) = &first[0] else {
+        panic!()
+    };
+    assert_eq!(
+        (d.latitude, d.longitude, d.altitude, d.target_system),
+        (-338_697_000, 1_512_098_400, 1500, 3)
+    );
+    for _ in 0..5 {
+        assert_eq!(origins(&out.on_solution(&solution(), &ap)), 0);
+    }
+    out.on_reboot();
+    assert_eq!(origins(&out.on_solution(&solution(), &ap)), 1);
+    assert_eq!(origins(&out.on_solution(&solution(), &ap)), 0);
+}
+
+#[test]
+fn gps_input_is_rate_limited() {
+    let cfg = OutputsConfig {
+        gps_input: GpsInputConfig {
+            enabled: true,
+            rate_hz: 5.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut out = Outputs::new(cfg);
+    let ap = AutopilotContext::default();
+    let mut n = 0;
+    for i in 0..100u64 {
+        // 20 Hz DVL for 5 s.
+        let sol = NavSolution {
+            time_us: 1_000_000 + i * 50_000,
+            ..solution()
+        };
+        n += out.on_solution(&sol, &ap).len();
+    }
+    assert_eq!(n, 25);
+}
+
+#[test]
+fn raw_sample_messages_keep_units_and_mark_missing_as_nan() {
+    let d = crate::sample::DvlSample {
+        time_us: 5,
+        velocity_frd_m_s: [0.5, -0.25, 0.125],
+        valid: true,
+        fom_m_s: None,
+        covariance_frd: None,
+        altitude_m: Some(7.5),
+        device_time_of_validity_us: None,
+    };
+    let AnyMessage::Reckon(reckon::MavMessage::RECKON_DVL_RAW(m)) = reckon_dvl_raw(&d) else {
+        panic!()
+    };
+    assert_eq!(
+        (m.time_usec, m.vx, m.vy, m.vz, m.altitude, m.valid),
+        (5, 0.5, -0.25, 0.125, 7.5, 1)
+    );
+    assert!(m.fom.is_nan());
+    let h = crate::sample::HeadingSample {
+        time_us: 6,
+        heading_deg: 359.5,
+        roll_deg: Some(1.0),
+        pitch_deg: None,
+        valid: false,
+    };
+    let AnyMessage::Reckon(reckon::MavMessage::RECKON_HEADING_RAW(m)) = reckon_heading_raw(&h)
+    else {
+        panic!()
+    };
+    assert_eq!((m.heading, m.roll, m.valid), (359.5, 1.0, 0));
+    assert!(m.pitch.is_nan());
+}
+
+#[test]
+fn statustext_and_named_value_float_truncate() {
+    let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) =
+        statustext(apm::MavSeverity::MAV_SEVERITY_WARNING, &"é".repeat(40))
+    else {
+        panic!()
+    };
+    assert_eq!(s.text.to_str().unwrap().len(), 50);
+    let AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(n)) =
+        named_value_float(5, "DR_SIG_TOO_LONG", 1.5)
+    else {
+        panic!()
+    };
+    assert_eq!(n.name.to_str().unwrap(), "DR_SIG_TOO");
+    assert_eq!(n.value, 1.5);
+}
