@@ -155,8 +155,7 @@ fn replay_of_the_sitl_flight_reproduces_the_live_run_and_resurfaces_within_1_m()
     );
     let last_dr = lines
         .map(|l| l.split(',').collect::<Vec<_>>())
-        .filter(|f| f[c_reset] == "1" && f[c_t].parse::<u64>().unwrap() < reset_time_us)
-        .last()
+        .rfind(|f| f[c_reset] == "1" && f[c_t].parse::<u64>().unwrap() < reset_time_us)
         .expect("a dead-reckoned solution before the resurfacing reset");
     let t_us: u64 = last_dr[c_t].parse().unwrap();
     assert!(
