@@ -152,6 +152,13 @@ fn true_velocity_frd(t: &TruthState, current_ne: [f64; 2]) -> [f64; 3] {
     [vn * c + ve * s, -vn * s + ve * c, t.velocity_ned_m_s[2]]
 }
 
+/// A velocity over ground (NED) in the body frame of a level vehicle heading `heading_deg`.
+pub fn frd_from_ned_level(heading_deg: f64, v_ned_m_s: [f64; 3]) -> [f64; 3] {
+    let (s, c) = heading_deg.to_radians().sin_cos();
+    let [vn, ve, vd] = v_ned_m_s;
+    [vn * c + ve * s, -vn * s + ve * c, vd]
+}
+
 struct DvlModel {
     rng: ChaCha8Rng,
     next_us: u64,
@@ -209,6 +216,10 @@ pub struct Simulator {
     history: Option<Vec<TruthState>>,
     dvl_records: Option<Vec<DvlTruthRecord>>,
     heading_records: Option<Vec<HeadingTruthRecord>>,
+    /// The latest external truth ([`Simulator::step_external`]); when set,
+    /// the scenario's mission is no longer flown and the DVL sees the
+    /// external velocity over ground.
+    external: Option<TruthState>,
 }
 
 impl Simulator {
@@ -299,6 +310,7 @@ impl Simulator {
             history: None,
             dvl_records: None,
             heading_records: None,
+            external: None,
             scenario: scenario.clone(),
         }
     }
@@ -381,14 +393,6 @@ impl Simulator {
         }
         // After the mission has finished the sensors fall silent.
         let end = time_us.max(self.now_us);
-        self.now_us = end;
-        self.pending.sort_by_key(|(t, s, _)| (*t, *s));
-        let n = self.pending.partition_point(|(t, _, _)| *t <= end);
-        let emissions = self
-            .pending
-            .drain(..n)
-            .map(|(time_us, _, output)| Emission { time_us, output })
-            .collect();
         let cur = *self.truth.state();
         let truth = if end <= cur.time_us {
             interpolate(&self.prev, &cur, end)
@@ -398,6 +402,43 @@ impl Simulator {
                 ..cur
             }
         };
+        self.drain_step(end, truth)
+    }
+
+    /// Drive the sensor models from an external truth instead of the
+    /// scenario's mission (an ArduPilot SITL's SIM_STATE in `reckon sim
+    /// --live --truth-from`): the DVL, heading, GPS and depth models sample
+    /// the straight line between the previous external state and `state`
+    /// (time in simulated µs, increasing), with the same k, β, noise,
+    /// dropouts, outliers, latency and heading class as in a scenario run.
+    /// The DVL sees `state.velocity_ned_m_s` rotated into the body frame by
+    /// the heading (a level vehicle: roll and pitch are not modelled);
+    /// `speed_through_water_m_s` and the scenario's current are not used.
+    /// A state not later than the previous one emits nothing.
+    pub fn step_external(&mut self, state: TruthState) -> Step {
+        let prev = self.external.unwrap_or(state);
+        if self.external.is_some() && state.time_us <= prev.time_us {
+            return self.drain_step(self.now_us, prev);
+        }
+        self.external = Some(state);
+        self.prev = prev;
+        if let Some(h) = self.history.as_mut() {
+            h.push(state);
+        }
+        self.sample_sensors(&state);
+        self.drain_step(state.time_us.max(self.now_us), state)
+    }
+
+    /// Return what is due up to `end` with the truth at `end`.
+    fn drain_step(&mut self, end: u64, truth: TruthState) -> Step {
+        self.now_us = end;
+        self.pending.sort_by_key(|(t, s, _)| (*t, *s));
+        let n = self.pending.partition_point(|(t, _, _)| *t <= end);
+        let emissions = self
+            .pending
+            .drain(..n)
+            .map(|(time_us, _, output)| Emission { time_us, output })
+            .collect();
         let at_surface = truth.depth_m <= self.scenario.gps.antenna_depth_m;
         let gps_fix = self.gps.last_fix.filter(|f| {
             at_surface && f.time_us + 2 * self.gps.period_us >= end && f.time_us <= end
@@ -487,7 +528,11 @@ impl Simulator {
                 .dropout_windows_s
                 .iter()
                 .any(|w| t >= (w[0] * 1e6) as u64 && t < (w[1] * 1e6) as u64);
-        let v_true = true_velocity_frd(s, self.truth.current_ne_m_s());
+        let v_true = if self.external.is_some() {
+            frd_from_ned_level(s.heading_deg, s.velocity_ned_m_s)
+        } else {
+            true_velocity_frd(s, self.truth.current_ne_m_s())
+        };
         // measured = R(−β)·(v_true / k) + noise
         let (sb, cb) = c.beta_deg.to_radians().sin_cos();
         let x = v_true[0] / c.k;
@@ -772,6 +817,74 @@ mod tests {
             (ap.lat_deg, ap.depth_m),
             (step.truth.lat_deg, step.truth.depth_m)
         );
+    }
+
+    /// An external truth (SITL's SIM_STATE) drives the same sensor models:
+    /// the DVL measures R(−β)·(v_body / k) + noise, the heading carries the
+    /// heading class's errors, and the mission is not flown.
+    #[test]
+    fn external_truth_drives_the_sensor_models() {
+        let mut s = Scenario::load("lake").unwrap();
+        s.dvl.k = 1.04;
+        s.dvl.beta_deg = 3.0;
+        s.dvl.ping_dropout_probability = 0.0;
+        s.dvl.outlier_probability = 0.0;
+        s.dvl.burst_rate_per_hour = 0.0;
+        let mut sim = Simulator::new(&s, 5).unwrap();
+        sim.record_sensor_truth();
+        let v_ned = [0.6, 1.2, 0.1];
+        let mut emitted = Vec::new();
+        for i in 0..=200u64 {
+            let st = TruthState {
+                time_us: i * 50_000,
+                lat_deg: 47.6 + i as f64 * 1e-6,
+                lon_deg: -122.3,
+                depth_m: 5.0,
+                heading_deg: 60.0,
+                speed_through_water_m_s: 0.0,
+                velocity_ned_m_s: v_ned,
+                distance_m: 0.0,
+                leg: 0,
+                finished: false,
+            };
+            emitted.extend(sim.step_external(st).emissions);
+        }
+        // The mission did not move: the scenario's truth is still at its start.
+        assert_eq!(sim.truth().time_us, 0);
+        assert!(emitted.iter().any(|e| matches!(
+            &e.output,
+            Output::Serial {
+                port: Port::Dvl,
+                ..
+            }
+        )));
+        let body = frd_from_ned_level(60.0, v_ned);
+        assert!((body[0] - (0.6 * 0.5 + 1.2 * 0.75f64.sqrt())).abs() < 1e-12);
+        let recs = sim.dvl_records();
+        assert!(recs.len() >= 40, "{} DVL pings in 10 s", recs.len());
+        let (sb, cb) = 3.0f64.to_radians().sin_cos();
+        let want = [
+            (body[0] * cb + body[1] * sb) / 1.04,
+            (-body[0] * sb + body[1] * cb) / 1.04,
+            body[2] / 1.04,
+        ];
+        let sigma = s.dvl.noise_sigma_m_s;
+        for r in recs {
+            assert!(r.valid);
+            assert_eq!(r.true_velocity_frd_m_s, body);
+            for j in 0..3 {
+                let d = r.measured_velocity_frd_m_s[j] - want[j];
+                assert!(d.abs() < 5.0 * sigma + 1e-9, "axis {j}: {d} vs σ {sigma}");
+            }
+        }
+        // Time going backwards emits nothing.
+        let n = sim.dvl_records().len();
+        let st = TruthState {
+            time_us: 1_000,
+            ..sim.external.unwrap()
+        };
+        assert!(sim.step_external(st).emissions.is_empty());
+        assert_eq!(sim.dvl_records().len(), n);
     }
 
     /// A loopback driver steps in small wall-clock ticks, the fast run in
