@@ -7,6 +7,7 @@ pub mod decode;
 pub mod replay;
 pub mod run;
 pub mod sim;
+pub mod sim_live;
 
 /// Logs go to stderr so that stdout stays machine-readable (JSON, tables).
 /// Human-readable logs are coloured only when stderr is a terminal and

@@ -31,6 +31,38 @@ pub struct Args {
     /// Print the scenario's TOML (a starting point for your own) and exit.
     #[arg(long)]
     pub print_scenario: bool,
+    /// Run in real time: the sensors on pseudo-terminals (paths printed) for
+    /// `reckon run`, the vehicle and its autopilot on --mavlink (or the truth
+    /// from an ArduPilot SITL with --truth-from). See docs/sitl.md.
+    #[arg(long)]
+    pub live: bool,
+    /// With --live: where the simulated autopilot listens (`udpin:HOST:PORT` or `tcpin:HOST:PORT`).
+    #[arg(long, value_name = "URL", default_value = "udpin:127.0.0.1:14551")]
+    pub mavlink: String,
+    /// With --live: take the truth from an ArduPilot SITL's SIM_STATE (`tcpout:HOST:PORT`) instead of flying the scenario.
+    #[arg(long, value_name = "URL")]
+    pub truth_from: Option<String>,
+    /// With --live: stop after this many seconds (default: the mission's end, or Ctrl-C / SIGTERM).
+    #[arg(long, value_name = "S")]
+    pub duration_s: Option<f64>,
+    /// With --live: write a `reckon run` configuration for these ports to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub write_config: Option<PathBuf>,
+    /// With --live: record the truth (the fixture's truth.csv columns) to FILE.
+    #[arg(long, value_name = "FILE")]
+    pub truth_csv: Option<PathBuf>,
+    /// With --truth-from: switch the SITL's GPS off (`SIM_GPS1_ENABLE = 0`) below this depth (m).
+    #[arg(long, value_name = "M", default_value_t = 4.0)]
+    pub gps_off_depth_m: f64,
+    /// With --truth-from: switch it on again above this depth (m), and at exit.
+    #[arg(long, value_name = "M", default_value_t = 1.0)]
+    pub gps_on_depth_m: f64,
+    /// With --truth-from: the SITL altitude of the water surface (m); depth = this − SIM_STATE alt.
+    #[arg(long, value_name = "M", default_value_t = 0.0, allow_negative_numbers = true)]
+    pub surface_alt_m: f64,
+    /// With --live: seconds between status log lines.
+    #[arg(long, value_name = "S", default_value_t = 5.0)]
+    pub status_every_s: f64,
 }
 
 fn emit_json(target: &str, value: &serde_json::Value) -> anyhow::Result<()> {
@@ -63,6 +95,24 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let seed = args.seed.unwrap_or(scenario.seed);
+    if args.live {
+        crate::cli::sim_live::main(
+            scenario,
+            seed,
+            crate::cli::sim_live::LiveOptions {
+                mavlink: args.mavlink,
+                truth_from: args.truth_from,
+                duration_s: args.duration_s,
+                write_config: args.write_config,
+                truth_csv: args.truth_csv,
+                gps_off_depth_m: args.gps_off_depth_m,
+                gps_on_depth_m: args.gps_on_depth_m,
+                surface_alt_m: args.surface_alt_m,
+                status_every_s: args.status_every_s,
+            },
+        )?;
+        return Ok(ExitCode::SUCCESS);
+    }
     let json_to_stdout = args.json.as_deref() == Some("-");
     let print_table = |t: String| {
         if json_to_stdout {

@@ -1,0 +1,631 @@
+//! `reckon sim --live`: the simulator's sensor models in real time, on
+//! pseudo-terminals, for a `reckon run` to attach to as on a vehicle.
+//!
+//! * Own vehicle (default): the scenario's mission is flown in real time and
+//!   `sim::autopilot` (ArduSub-like) serves MAVLink on `--mavlink`
+//!   (`udpin:HOST:PORT` or `tcpin:HOST:PORT`).
+//! * `--truth-from tcpout:HOST:PORT`: an ArduPilot SITL's true state
+//!   (SIM_STATE, requested at 20 Hz with MAV_CMD_SET_MESSAGE_INTERVAL) drives
+//!   the same sensor models ([`Simulator::step_external`]); the SITL's
+//!   simulated GPS is switched off (`SIM_GPS1_ENABLE = 0`) below
+//!   `--gps-off-depth-m` and on again above `--gps-on-depth-m` and at exit.
+//!
+//! The DVL and heading sensor write their wire formats to the masters of
+//! raw pseudo-terminals whose slave paths are printed (and written into
+//! `--write-config`, a ready `reckon run` configuration). `--truth-csv`
+//! records the truth as the fixture's `truth.csv`.
+
+use crate::link::dialect::apm::{self, MavMessage};
+use crate::link::dialect::{encode_v2, AnyMessage};
+use crate::link::framing::FrameBuffer;
+use crate::sim::autopilot::{self, SimAutopilot, SimAutopilotConfig, SimTransport};
+use crate::sim::scenario::{DvlFormat, Scenario};
+use crate::sim::{Port, Simulator, TruthState};
+use anyhow::{bail, Context};
+use std::fs::File;
+use std::io::Write;
+use std::net::SocketAddr;
+use std::os::fd::{AsRawFd, OwnedFd};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use tokio::io::{AsyncReadExt, AsyncWriteExt};
+
+/// Options of the live mode (the `--live` flags of `reckon sim`).
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    pub mavlink: String,
+    pub truth_from: Option<String>,
+    pub duration_s: Option<f64>,
+    pub write_config: Option<PathBuf>,
+    pub truth_csv: Option<PathBuf>,
+    pub gps_off_depth_m: f64,
+    pub gps_on_depth_m: f64,
+    pub surface_alt_m: f64,
+    pub status_every_s: f64,
+}
+
+/// A simulated serial device: the master of a raw pseudo-terminal.
+/// Non-blocking: bytes that do not fit (nobody reading) are dropped, as a
+/// UART with nobody listening would. The slave is kept open so the port
+/// exists (and keeps its raw mode) before and between `reckon run`s.
+struct PtyPort {
+    master: File,
+    _slave: OwnedFd,
+    slave_path: PathBuf,
+    dropped_bytes: u64,
+}
+
+impl PtyPort {
+    fn open() -> anyhow::Result<PtyPort> {
+        use nix::fcntl::{fcntl, FcntlArg, FdFlag, OFlag};
+        use nix::sys::termios;
+        let pty = nix::pty::openpty(None, None).context("openpty")?;
+        let mut t = termios::tcgetattr(&pty.slave).context("tcgetattr")?;
+        termios::cfmakeraw(&mut t);
+        termios::tcsetattr(&pty.slave, termios::SetArg::TCSANOW, &t).context("tcsetattr")?;
+        let slave_path = nix::unistd::ttyname(&pty.slave).context("ttyname")?;
+        let fl = fcntl(pty.master.as_raw_fd(), FcntlArg::F_GETFL).context("F_GETFL")?;
+        fcntl(
+            pty.master.as_raw_fd(),
+            FcntlArg::F_SETFL(OFlag::from_bits_truncate(fl) | OFlag::O_NONBLOCK),
+        )
+        .context("F_SETFL")?;
+        for fd in [pty.master.as_raw_fd(), pty.slave.as_raw_fd()] {
+            fcntl(fd, FcntlArg::F_SETFD(FdFlag::FD_CLOEXEC)).context("F_SETFD")?;
+        }
+        Ok(PtyPort {
+            master: File::from(pty.master),
+            _slave: pty.slave,
+            slave_path,
+            dropped_bytes: 0,
+        })
+    }
+
+    fn send(&mut self, bytes: &[u8]) {
+        if bytes.is_empty() {
+            return;
+        }
+        match (&self.master).write(bytes) {
+            Ok(n) => self.dropped_bytes += (bytes.len() - n) as u64,
+            Err(_) => self.dropped_bytes += bytes.len() as u64,
+        }
+    }
+}
+
+fn unix_now_us() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_micros() as u64)
+        .unwrap_or(0)
+}
+
+/// `udpin:HOST:PORT` / `tcpin:HOST:PORT` → where the simulated autopilot listens.
+fn parse_listen(url: &str) -> anyhow::Result<(SimTransport, SocketAddr)> {
+    let (transport, rest) = if let Some(r) = url.strip_prefix("udpin:") {
+        (SimTransport::Udp, r)
+    } else if let Some(r) = url.strip_prefix("tcpin:") {
+        (SimTransport::Tcp, r)
+    } else {
+        bail!("--mavlink {url}: expected udpin:HOST:PORT or tcpin:HOST:PORT");
+    };
+    let addr = rest
+        .parse()
+        .with_context(|| format!("--mavlink {url}: not an address HOST:PORT"))?;
+    Ok((transport, addr))
+}
+
+/// The `reckon run` configuration for these ports (config/sim-loopback.toml
+/// with the real paths and URL).
+fn reckon_config(scenario: &Scenario, url: &str, dvl: &Path, heading: &Path) -> String {
+    let dvl_protocol = match scenario.dvl.format {
+        DvlFormat::Wrz => "wl-serial",
+        DvlFormat::Pd6 => "pd6",
+    };
+    format!(
+        "# Written by `reckon sim --live` (scenario {name}): run\n\
+         #   reckon run --config THIS_FILE\n\
+         state_file = \"sim-state.json\"\n\n\
+         [mavlink]\nurl = \"{url}\"\ndepth_source = \"scaled_pressure2\"\nstream_hz = 10.0\nreconnect_max_s = 2.0\n\n\
+         [nav]\ndvl_latency_ms = {lat}\n\n\
+         [nav.surfacing]\ndwell_s = 2.0\n\n\
+         [nav.calibration]\nmin_baseline_m = 20.0\n\n\
+         [dvl]\npath = \"{dvl}\"\nprotocol = \"{dvl_protocol}\"\n\n\
+         [heading]\npath = \"{heading}\"\nprotocol = \"nmea\"\n\n\
+         [outputs.gps_input]\nenabled = true\ngps_id = 1\n\n\
+         [recorder]\nenabled = true\ndir = \"logs\"\n",
+        name = scenario.name,
+        lat = scenario.nav.dvl_latency_ms,
+        dvl = dvl.display(),
+        heading = heading.display(),
+    )
+}
+
+/// One truth.csv row (the fixture's columns).
+fn truth_row(unix_us: u64, t: &TruthState, roll_deg: f64, pitch_deg: f64) -> String {
+    format!(
+        "{:.3},{},{},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3}\n",
+        unix_us as f64 * 1e-6,
+        (t.lat_deg * 1e7).round() as i64,
+        (t.lon_deg * 1e7).round() as i64,
+        -t.depth_m,
+        t.velocity_ned_m_s[0],
+        t.velocity_ned_m_s[1],
+        t.velocity_ned_m_s[2],
+        t.heading_deg,
+        roll_deg,
+        pitch_deg
+    )
+}
+
+struct Outputs {
+    dvl: PtyPort,
+    heading: PtyPort,
+    csv: Option<std::io::BufWriter<File>>,
+}
+
+impl Outputs {
+    fn open(
+        scenario: &Scenario,
+        opts: &LiveOptions,
+        reckon_url: &str,
+    ) -> anyhow::Result<Outputs> {
+        let dvl = PtyPort::open()?;
+        let heading = PtyPort::open()?;
+        // stdout: the ports (a user or a script reads them from here).
+        println!("dvl: {}", dvl.slave_path.display());
+        println!("heading: {}", heading.slave_path.display());
+        println!("mavlink: {reckon_url}");
+        if let Some(p) = &opts.write_config {
+            std::fs::write(
+                p,
+                reckon_config(scenario, reckon_url, &dvl.slave_path, &heading.slave_path),
+            )
+            .with_context(|| format!("writing {}", p.display()))?;
+            println!("config: {}", p.display());
+        }
+        let csv = match &opts.truth_csv {
+            Some(p) => {
+                let mut w = std::io::BufWriter::new(
+                    File::create(p).with_context(|| format!("creating {}", p.display()))?,
+                );
+                w.write_all(b"t_unix,lat_e7,lon_e7,alt_m,vn,ve,vd,yaw_deg,roll_deg,pitch_deg\n")?;
+                Some(w)
+            }
+            None => None,
+        };
+        println!("ready");
+        let _ = std::io::stdout().flush();
+        Ok(Outputs {
+            dvl,
+            heading,
+            csv,
+        })
+    }
+
+    fn write_step(&mut self, step: &crate::sim::Step) {
+        self.dvl.send(&step.bytes_for(Port::Dvl));
+        self.heading.send(&step.bytes_for(Port::Heading));
+    }
+}
+
+/// Run the live mode until `--duration-s`, the end of the mission (own
+/// vehicle), or Ctrl-C / SIGTERM.
+pub fn main(mut scenario: Scenario, seed: u64, opts: LiveOptions) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        opts.duration_s.is_none_or(|d| d > 0.0 && d.is_finite()),
+        "--duration-s must be a positive number of seconds"
+    );
+    anyhow::ensure!(
+        opts.gps_on_depth_m < opts.gps_off_depth_m,
+        "--gps-on-depth-m must be shallower than --gps-off-depth-m"
+    );
+    // The sensors' timestamps (wrz time of validity) are real UTC.
+    scenario.start.unix_time_s = unix_now_us() as f64 * 1e-6;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    rt.block_on(async move {
+        let (tx, stop) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            super::run::wait_for_signal().await;
+            tracing::info!("signal received: shutting down");
+            let _ = tx.send(true);
+        });
+        match opts.truth_from.clone() {
+            None => own_vehicle(scenario, seed, opts, stop).await,
+            Some(url) => truth_from(scenario, seed, opts, &url, stop).await,
+        }
+    })
+}
+
+async fn own_vehicle(
+    scenario: Scenario,
+    seed: u64,
+    opts: LiveOptions,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> anyhow::Result<()> {
+    let (transport, bind) = parse_listen(&opts.mavlink)?;
+    let mut sim = Simulator::new(&scenario, seed)?;
+    let first = sim.step_until(0);
+    let shared = Arc::new(Mutex::new(first.autopilot_truth(true)));
+    let truth_src = shared.clone();
+    let cfg = SimAutopilotConfig {
+        transport,
+        surface_depth_m: scenario.gps.antenna_depth_m,
+        ..Default::default()
+    };
+    let ap = SimAutopilot::start_at(
+        cfg,
+        move |_t: f64| *truth_src.lock().unwrap_or_else(|p| p.into_inner()),
+        bind,
+    )
+    .await
+    .with_context(|| format!("binding {}", opts.mavlink))?;
+    let reckon_url = ap.url();
+    let mut out = Outputs::open(&scenario, &opts, &reckon_url)?;
+    tracing::info!(
+        scenario = %scenario.name, seed, autopilot = %ap.addr(),
+        dvl = %out.dvl.slave_path.display(), heading = %out.heading.slave_path.display(),
+        "live simulation: point `reckon run` at these ports and at {reckon_url}"
+    );
+    let t0 = Instant::now();
+    let mut tick = tokio::time::interval(Duration::from_millis(10));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut next_status_s = 0.0;
+    let mut next_csv_us = 0u64;
+    loop {
+        tokio::select! {
+            _ = stop.changed() => break,
+            _ = tick.tick() => {}
+        }
+        let elapsed = t0.elapsed();
+        if opts.duration_s.is_some_and(|d| elapsed.as_secs_f64() >= d) {
+            tracing::info!("--duration-s reached");
+            break;
+        }
+        let step = sim.step_until(elapsed.as_micros() as u64);
+        out.write_step(&step);
+        *shared.lock().unwrap_or_else(|p| p.into_inner()) = step.autopilot_truth(true);
+        if let Some(w) = out.csv.as_mut() {
+            if step.truth.time_us >= next_csv_us {
+                next_csv_us = step.truth.time_us + 50_000;
+                let _ = w.write_all(truth_row(unix_now_us(), &step.truth, 0.0, 0.0).as_bytes());
+            }
+        }
+        let t_s = elapsed.as_secs_f64();
+        if t_s >= next_status_s {
+            next_status_s += opts.status_every_s;
+            status_line(t_s, &step, &ap);
+        }
+        if sim.is_finished() {
+            tracing::info!("mission finished");
+            break;
+        }
+    }
+    if let Some(mut w) = out.csv.take() {
+        w.flush()?;
+    }
+    tracing::info!(
+        dvl_dropped_bytes = out.dvl.dropped_bytes,
+        heading_dropped_bytes = out.heading.dropped_bytes,
+        "live simulation stopped"
+    );
+    Ok(())
+}
+
+/// One log line: where the vehicle is and what reckon's last GPS_INPUT said.
+fn status_line(t_s: f64, step: &crate::sim::Step, ap: &SimAutopilot) {
+    let rx = ap.received();
+    let gps_inputs = autopilot::count(&rx, 232);
+    let last = rx.iter().rev().find_map(|r| match &r.msg {
+        AnyMessage::Apm(MavMessage::GPS_INPUT(g)) => Some(g.clone()),
+        _ => None,
+    });
+    let truth = step.truth.position();
+    match last {
+        Some(g) => {
+            let p = crate::geo::GeoPoint::from_degrees(g.lat as f64 * 1e-7, g.lon as f64 * 1e-7);
+            let err_m = crate::geo::EllipsoidName::Wgs84
+                .ellipsoid()
+                .distance_m(p, truth);
+            tracing::info!(
+                t_s = format!("{t_s:.1}"),
+                depth_m = format!("{:.2}", step.truth.depth_m),
+                surfaced = step.at_surface,
+                gps_inputs,
+                gps_input_error_m = format!("{err_m:.2}"),
+                horiz_accuracy_m = g.horiz_accuracy,
+                fix_type = g.fix_type as u8,
+                "live"
+            );
+        }
+        None => tracing::info!(
+            t_s = format!("{t_s:.1}"),
+            depth_m = format!("{:.2}", step.truth.depth_m),
+            surfaced = step.at_surface,
+            "live: no GPS_INPUT from reckon yet"
+        ),
+    }
+}
+
+/// Our MAVLink identity towards the SITL (a GCS-like component).
+const OUR_SYSTEM: u8 = 255;
+const OUR_COMPONENT: u8 = 192;
+const MSG_SIM_STATE: u32 = 108;
+
+struct Mav {
+    seq: u8,
+}
+
+impl Mav {
+    fn frame(&mut self, msg: MavMessage) -> Vec<u8> {
+        let h = mavlink::MavHeader {
+            system_id: OUR_SYSTEM as u32,
+            component_id: OUR_COMPONENT,
+            sequence: self.seq,
+        };
+        self.seq = self.seq.wrapping_add(1);
+        encode_v2(h, &AnyMessage::Apm(msg))
+    }
+    fn heartbeat(&mut self) -> Vec<u8> {
+        self.frame(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: apm::MavType::MAV_TYPE_GCS,
+            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: apm::MavModeFlag::empty(),
+            system_status: apm::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        }))
+    }
+    fn request_sim_state(&mut self, target: (u8, u8)) -> Vec<u8> {
+        self.frame(MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+            param1: MSG_SIM_STATE as f32,
+            param2: 50_000.0, // µs: 20 Hz
+            param3: 0.0,
+            param4: 0.0,
+            param5: 0.0,
+            param6: 0.0,
+            param7: 0.0,
+            command: apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            target_system: target.0,
+            target_component: target.1,
+            confirmation: 0,
+        }))
+    }
+    fn param_set(&mut self, target: (u8, u8), name: &str, value: f32) -> Vec<u8> {
+        self.frame(MavMessage::PARAM_SET(apm::PARAM_SET_DATA {
+            param_value: value,
+            target_system: target.0,
+            target_component: target.1,
+            param_id: name.into(),
+            param_type: apm::MavParamType::MAV_PARAM_TYPE_INT8,
+        }))
+    }
+}
+
+/// A SIM_STATE as the simulator's truth at `time_us` (simulated µs).
+/// Depth = `surface_alt_m` − altitude. Returns the truth and (roll, pitch) in degrees.
+pub fn truth_from_sim_state(
+    s: &apm::SIM_STATE_DATA,
+    time_us: u64,
+    surface_alt_m: f64,
+) -> Option<(TruthState, f64, f64)> {
+    let (lat_deg, lon_deg) = if s.lat_int != 0 || s.lon_int != 0 {
+        (s.lat_int as f64 * 1e-7, s.lon_int as f64 * 1e-7)
+    } else {
+        (s.lat as f64, s.lon as f64)
+    };
+    let vals = [lat_deg, lon_deg, s.alt as f64, s.vn as f64, s.ve as f64, s.vd as f64, s.yaw as f64];
+    if vals.iter().any(|v| !v.is_finite()) || lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
+        return None;
+    }
+    let v = [s.vn as f64, s.ve as f64, s.vd as f64];
+    Some((
+        TruthState {
+            time_us,
+            lat_deg,
+            lon_deg,
+            depth_m: surface_alt_m - s.alt as f64,
+            heading_deg: crate::geo::wrap_360((s.yaw as f64).to_degrees()),
+            speed_through_water_m_s: v[0].hypot(v[1]),
+            velocity_ned_m_s: v,
+            distance_m: 0.0,
+            leg: 0,
+            finished: false,
+        },
+        (s.roll as f64).to_degrees(),
+        (s.pitch as f64).to_degrees(),
+    ))
+}
+
+async fn truth_from(
+    scenario: Scenario,
+    seed: u64,
+    opts: LiveOptions,
+    url: &str,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> anyhow::Result<()> {
+    let Some(addr) = url.strip_prefix("tcpout:") else {
+        bail!("--truth-from {url}: expected tcpout:HOST:PORT (an ArduPilot SITL's TCP port, e.g. tcpout:127.0.0.1:5763)");
+    };
+    let stream = tokio::net::TcpStream::connect(addr)
+        .await
+        .with_context(|| format!("connecting to the SITL at {addr}"))?;
+    let _ = stream.set_nodelay(true);
+    let (mut rd, mut wr) = stream.into_split();
+    let mut sim = Simulator::new(&scenario, seed)?;
+    let mut out = Outputs::open(&scenario, &opts, "(the SITL: point reckon run at it)")?;
+    tracing::info!(
+        sitl = %addr,
+        dvl = %out.dvl.slave_path.display(), heading = %out.heading.slave_path.display(),
+        "live simulation from the SITL's SIM_STATE"
+    );
+    let mut mav = Mav { seq: 0 };
+    let mut frames = FrameBuffer::new();
+    let mut buf = vec![0u8; 65536];
+    let mut target: Option<(u8, u8)> = None;
+    let mut t0: Option<Instant> = None;
+    let start = Instant::now();
+    let mut housekeeping = tokio::time::interval(Duration::from_secs(1));
+    let mut last_request: Option<Instant> = None;
+    let mut gps_enabled = true;
+    let mut gps_switched = false;
+    let mut sim_states = 0u64;
+    let mut rejected = 0u64;
+    let mut next_status_s = 0.0;
+    loop {
+        tokio::select! {
+            _ = stop.changed() => break,
+            _ = housekeeping.tick() => {
+                if opts.duration_s.is_some_and(|d| start.elapsed().as_secs_f64() >= d) {
+                    tracing::info!("--duration-s reached");
+                    break;
+                }
+                wr.write_all(&mav.heartbeat()).await.context("writing to the SITL")?;
+                if let Some(tg) = target {
+                    let stale = t0.is_none() || sim_states == 0;
+                    if stale && last_request.is_none_or(|t| t.elapsed() >= Duration::from_secs(3)) {
+                        wr.write_all(&mav.request_sim_state(tg)).await?;
+                        last_request = Some(Instant::now());
+                        tracing::info!(system = tg.0, "SIM_STATE requested at 20 Hz");
+                    }
+                }
+            }
+            r = rd.read(&mut buf) => {
+                let n = match r {
+                    Ok(0) => { tracing::warn!("the SITL closed the connection"); break }
+                    Ok(n) => n,
+                    Err(e) => { tracing::warn!(error = %e, "reading from the SITL"); break }
+                };
+                for f in frames.push(&buf[..n]) {
+                    let AnyMessage::Apm(m) = f.msg else { continue };
+                    match m {
+                        MavMessage::HEARTBEAT(h) if target.is_none()
+                            && h.mavtype != apm::MavType::MAV_TYPE_GCS
+                            && h.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID => {
+                            let tg = (f.header.system_id as u8, f.header.component_id);
+                            target = Some(tg);
+                            tracing::info!(system = tg.0, "autopilot found");
+                            wr.write_all(&mav.request_sim_state(tg)).await?;
+                            last_request = Some(Instant::now());
+                        }
+                        MavMessage::SIM_STATE(s) => {
+                            let t0 = *t0.get_or_insert_with(Instant::now);
+                            let time_us = t0.elapsed().as_micros() as u64;
+                            let Some((truth, roll, pitch)) = truth_from_sim_state(&s, time_us, opts.surface_alt_m) else {
+                                rejected += 1;
+                                continue;
+                            };
+                            sim_states += 1;
+                            let step = sim.step_external(truth);
+                            out.write_step(&step);
+                            if let Some(w) = out.csv.as_mut() {
+                                let _ = w.write_all(truth_row(unix_now_us(), &truth, roll, pitch).as_bytes());
+                            }
+                            if let Some(tg) = target {
+                                let want = if gps_enabled && truth.depth_m > opts.gps_off_depth_m {
+                                    Some(false)
+                                } else if !gps_enabled && truth.depth_m < opts.gps_on_depth_m {
+                                    Some(true)
+                                } else { None };
+                                if let Some(on) = want {
+                                    wr.write_all(&mav.param_set(tg, "SIM_GPS1_ENABLE", if on { 1.0 } else { 0.0 })).await?;
+                                    gps_enabled = on;
+                                    gps_switched = true;
+                                    tracing::info!(depth_m = format!("{:.2}", truth.depth_m), "SIM_GPS1_ENABLE = {}", on as u8);
+                                }
+                            }
+                            let t_s = time_us as f64 * 1e-6;
+                            if t_s >= next_status_s {
+                                next_status_s += opts.status_every_s;
+                                tracing::info!(t_s = format!("{t_s:.1}"), sim_states, rejected,
+                                    lat_deg = truth.lat_deg, lon_deg = truth.lon_deg,
+                                    depth_m = format!("{:.2}", truth.depth_m),
+                                    heading_deg = format!("{:.1}", truth.heading_deg), gps1 = gps_enabled, "live");
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+    }
+    if gps_switched && !gps_enabled {
+        if let Some(tg) = target {
+            let _ = wr.write_all(&mav.param_set(tg, "SIM_GPS1_ENABLE", 1.0)).await;
+            let _ = wr.flush().await;
+            tracing::info!("SIM_GPS1_ENABLE = 1 (restored at exit)");
+        }
+    }
+    if let Some(mut w) = out.csv.take() {
+        w.flush()?;
+    }
+    tracing::info!(sim_states, rejected, dvl_dropped_bytes = out.dvl.dropped_bytes, "live simulation stopped");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn listen_urls_parse_and_bad_ones_are_refused() {
+        let (t, a) = parse_listen("udpin:127.0.0.1:14551").unwrap();
+        assert_eq!(t, SimTransport::Udp);
+        assert_eq!(a.port(), 14551);
+        assert_eq!(parse_listen("tcpin:0.0.0.0:5760").unwrap().0, SimTransport::Tcp);
+        assert!(parse_listen("udpout:127.0.0.1:1").is_err());
+        assert!(parse_listen("tcpin:localhost").is_err());
+    }
+
+    #[test]
+    fn sim_state_becomes_truth_with_depth_and_heading() {
+        let s = apm::SIM_STATE_DATA {
+            lat: 47.6,
+            lon: -122.3,
+            lat_int: 476_000_100,
+            lon_int: -1_223_000_000,
+            alt: -4.5,
+            vn: 1.0,
+            ve: -1.0,
+            vd: 0.2,
+            yaw: -std::f32::consts::FRAC_PI_2,
+            ..Default::default()
+        };
+        let (t, _, _) = truth_from_sim_state(&s, 7, 0.0).unwrap();
+        assert_eq!(t.time_us, 7);
+        assert!((t.lat_deg - 47.60001).abs() < 1e-9);
+        assert!((t.depth_m - 4.5).abs() < 1e-6);
+        assert!((t.heading_deg - 270.0).abs() < 1e-4);
+        assert_eq!(t.velocity_ned_m_s, [1.0, -1.0, 0.2f32 as f64]);
+        let bad = apm::SIM_STATE_DATA {
+            vn: f32::NAN,
+            ..s.clone()
+        };
+        assert!(truth_from_sim_state(&bad, 0, 0.0).is_none());
+        let old = apm::SIM_STATE_DATA {
+            lat_int: 0,
+            lon_int: 0,
+            ..s
+        };
+        let (t, _, _) = truth_from_sim_state(&old, 0, 0.0).unwrap();
+        assert!((t.lat_deg - 47.6).abs() < 1e-5, "float lat used without lat_int");
+    }
+
+    #[test]
+    fn the_written_config_loads() {
+        let s = Scenario::load("lake").unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("reckon.toml");
+        std::fs::write(
+            &p,
+            reckon_config(&s, "udpout:127.0.0.1:14551", Path::new("/dev/pts/7"), Path::new("/dev/pts/8")),
+        )
+        .unwrap();
+        let cfg = crate::app::config::Config::load(&p).unwrap();
+        assert_eq!(cfg.mavlink.url, "udpout:127.0.0.1:14551");
+        assert_eq!(cfg.nav.dvl_latency_ms, 20.0);
+    }
+}
