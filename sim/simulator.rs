@@ -872,8 +872,8 @@ mod tests {
         for r in recs {
             assert!(r.valid);
             assert_eq!(r.true_velocity_frd_m_s, body);
-            for j in 0..3 {
-                let d = r.measured_velocity_frd_m_s[j] - want[j];
+            for (j, (m, w)) in r.measured_velocity_frd_m_s.iter().zip(want).enumerate() {
+                let d = m - w;
                 assert!(d.abs() < 5.0 * sigma + 1e-9, "axis {j}: {d} vs σ {sigma}");
             }
         }

@@ -58,7 +58,12 @@ pub struct Args {
     #[arg(long, value_name = "M", default_value_t = 1.0)]
     pub gps_on_depth_m: f64,
     /// With --truth-from: the SITL altitude of the water surface (m); depth = this − SIM_STATE alt.
-    #[arg(long, value_name = "M", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     pub surface_alt_m: f64,
     /// With --live: seconds between status log lines.
     #[arg(long, value_name = "S", default_value_t = 5.0)]

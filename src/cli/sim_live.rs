@@ -165,11 +165,7 @@ struct Outputs {
 }
 
 impl Outputs {
-    fn open(
-        scenario: &Scenario,
-        opts: &LiveOptions,
-        reckon_url: &str,
-    ) -> anyhow::Result<Outputs> {
+    fn open(scenario: &Scenario, opts: &LiveOptions, reckon_url: &str) -> anyhow::Result<Outputs> {
         let dvl = PtyPort::open()?;
         let heading = PtyPort::open()?;
         // stdout: the ports (a user or a script reads them from here).
@@ -196,11 +192,7 @@ impl Outputs {
         };
         println!("ready");
         let _ = std::io::stdout().flush();
-        Ok(Outputs {
-            dvl,
-            heading,
-            csv,
-        })
+        Ok(Outputs { dvl, heading, csv })
     }
 
     fn write_step(&mut self, step: &crate::sim::Step) {
@@ -417,7 +409,15 @@ pub fn truth_from_sim_state(
     } else {
         (s.lat as f64, s.lon as f64)
     };
-    let vals = [lat_deg, lon_deg, s.alt as f64, s.vn as f64, s.ve as f64, s.vd as f64, s.yaw as f64];
+    let vals = [
+        lat_deg,
+        lon_deg,
+        s.alt as f64,
+        s.vn as f64,
+        s.ve as f64,
+        s.vd as f64,
+        s.yaw as f64,
+    ];
     if vals.iter().any(|v| !v.is_finite()) || lat_deg.abs() > 90.0 || lon_deg.abs() > 180.0 {
         return None;
     }
@@ -554,7 +554,9 @@ async fn truth_from(
     }
     if gps_switched && !gps_enabled {
         if let Some(tg) = target {
-            let _ = wr.write_all(&mav.param_set(tg, "SIM_GPS1_ENABLE", 1.0)).await;
+            let _ = wr
+                .write_all(&mav.param_set(tg, "SIM_GPS1_ENABLE", 1.0))
+                .await;
             let _ = wr.flush().await;
             tracing::info!("SIM_GPS1_ENABLE = 1 (restored at exit)");
         }
@@ -562,7 +564,12 @@ async fn truth_from(
     if let Some(mut w) = out.csv.take() {
         w.flush()?;
     }
-    tracing::info!(sim_states, rejected, dvl_dropped_bytes = out.dvl.dropped_bytes, "live simulation stopped");
+    tracing::info!(
+        sim_states,
+        rejected,
+        dvl_dropped_bytes = out.dvl.dropped_bytes,
+        "live simulation stopped"
+    );
     Ok(())
 }
 
@@ -575,7 +582,10 @@ mod tests {
         let (t, a) = parse_listen("udpin:127.0.0.1:14551").unwrap();
         assert_eq!(t, SimTransport::Udp);
         assert_eq!(a.port(), 14551);
-        assert_eq!(parse_listen("tcpin:0.0.0.0:5760").unwrap().0, SimTransport::Tcp);
+        assert_eq!(
+            parse_listen("tcpin:0.0.0.0:5760").unwrap().0,
+            SimTransport::Tcp
+        );
         assert!(parse_listen("udpout:127.0.0.1:1").is_err());
         assert!(parse_listen("tcpin:localhost").is_err());
     }
@@ -611,7 +621,10 @@ mod tests {
             ..s
         };
         let (t, _, _) = truth_from_sim_state(&old, 0, 0.0).unwrap();
-        assert!((t.lat_deg - 47.6).abs() < 1e-5, "float lat used without lat_int");
+        assert!(
+            (t.lat_deg - 47.6).abs() < 1e-5,
+            "float lat used without lat_int"
+        );
     }
 
     #[test]
@@ -621,7 +634,12 @@ mod tests {
         let p = d.path().join("reckon.toml");
         std::fs::write(
             &p,
-            reckon_config(&s, "udpout:127.0.0.1:14551", Path::new("/dev/pts/7"), Path::new("/dev/pts/8")),
+            reckon_config(
+                &s,
+                "udpout:127.0.0.1:14551",
+                Path::new("/dev/pts/7"),
+                Path::new("/dev/pts/8"),
+            ),
         )
         .unwrap();
         let cfg = crate::app::config::Config::load(&p).unwrap();
