@@ -632,18 +632,20 @@ mod tests {
         let s = Scenario::load("lake").unwrap();
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("reckon.toml");
+        let (dvl, hdg) = (PtyPort::open().unwrap(), PtyPort::open().unwrap());
         std::fs::write(
             &p,
             reckon_config(
                 &s,
                 "udpout:127.0.0.1:14551",
-                Path::new("/dev/pts/7"),
-                Path::new("/dev/pts/8"),
+                &dvl.slave_path,
+                &hdg.slave_path,
             ),
         )
         .unwrap();
         let cfg = crate::app::config::Config::load(&p).unwrap();
         assert_eq!(cfg.mavlink.url, "udpout:127.0.0.1:14551");
         assert_eq!(cfg.nav.dvl_latency_ms, 20.0);
+        assert_eq!(cfg.dvl.unwrap().path, dvl.slave_path);
     }
 }
