@@ -172,3 +172,193 @@ fn sim_live_for_60_s_with_reckon_run_attached_gps_input_tracks_the_truth_within_
         errs[errs.len() / 2]
     );
 }
+
+/// One row of `--truth-csv` with what the DVL model needs.
+struct StateRow {
+    t_us: u64,
+    v_ned_m_s: [f64; 3],
+    yaw_deg: f64,
+}
+
+fn read_states(path: &Path) -> Vec<StateRow> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            StateRow {
+                t_us: (f[0] * 1e6).round() as u64,
+                v_ned_m_s: [f[4], f[5], f[6]],
+                yaw_deg: f[7],
+            }
+        })
+        .collect()
+}
+
+/// Read a pseudo-terminal slave until the other side goes away.
+fn drain_tty(path: std::path::PathBuf) -> std::thread::JoinHandle<Vec<u8>> {
+    std::thread::spawn(move || {
+        use std::io::Read;
+        let mut f = std::fs::File::open(&path).expect("open the pty slave");
+        let mut got = Vec::new();
+        let mut buf = [0u8; 4096];
+        loop {
+            match f.read(&mut buf) {
+                Ok(0) | Err(_) => break, // EIO: the simulator closed the master
+                Ok(n) => got.extend_from_slice(&buf[..n]),
+            }
+        }
+        got
+    })
+}
+
+/// `--truth-from` against a small pymavlink "SITL" that plays the SIM_STATE
+/// stream ArduSub SITL sent in the fixture flight (autopilot-view.tlog):
+/// SIM_STATE is requested at 20 Hz, the DVL's velocities are the truth's
+/// body velocity rotated by −β and divided by k within the configured
+/// noise, the heading is the truth's yaw, and SIM_GPS1_ENABLE is set to 0
+/// once below 4 m and restored at exit.
+#[test]
+fn truth_from_a_sitl_sim_state_stream_drives_the_dvl_and_switches_the_gps() {
+    use std::io::BufRead;
+    let py = common::python::require_pymavlink();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap();
+    let out_json = d.path().join("sitl.json");
+    // 22 s of the fixture: the end of the surface leg and the dive through 4 m.
+    let mut player = std::process::Command::new(&py)
+        .arg(root.join("tests/python/sitl_sim_state_player.py"))
+        .arg(root.join("tests/fixtures/ardusub-sitl/autopilot-view.tlog"))
+        .args(["1797303003.0", "22"])
+        .arg(&out_json)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(player.stdout.take().unwrap()).lines();
+    let first = lines.next().expect("the player's port line").unwrap();
+    let port: u16 = first.strip_prefix("port ").expect(&first).parse().unwrap();
+    let _player = common::process::Reaped(player);
+
+    let scenario = root.join("tests/fixtures/sim-live/live-60s.toml");
+    let truth_csv = d.path().join("truth.csv");
+    let sim_out = d.path().join("sim.out");
+    let mut cmd = reckon();
+    cmd.current_dir(d.path())
+        .args(["sim", "--live", "--duration-s", "28", "--scenario"])
+        .arg(&scenario)
+        .args(["--truth-from", &format!("tcpout:127.0.0.1:{port}")])
+        .arg("--truth-csv")
+        .arg(&truth_csv)
+        .stdout(std::fs::File::create(&sim_out).unwrap());
+    let mut sim = Reckon::spawn(cmd, d.path().join("sim.log"));
+    sim.wait_log_line("live simulation from the SITL", Duration::from_secs(30));
+    let stdout = std::fs::read_to_string(&sim_out).unwrap();
+    let path_of = |key: &str| {
+        stdout
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .unwrap_or_else(|| panic!("no {key} in {stdout}"))
+            .into()
+    };
+    let dvl = drain_tty(path_of("dvl: "));
+    let hdg = drain_tty(path_of("heading: "));
+    sim.wait_log_line("SIM_STATE requested at 20 Hz", Duration::from_secs(30));
+    sim.wait_log_line("live simulation stopped", Duration::from_secs(90));
+    let (st, log) = sim.stop();
+    assert!(st.success(), "{st}\n{log}");
+    assert!(log.contains("SIM_GPS1_ENABLE = 0"), "{log}");
+    assert!(
+        log.contains("SIM_GPS1_ENABLE = 1 (restored at exit)"),
+        "{log}"
+    );
+    let dvl = String::from_utf8_lossy(&dvl.join().unwrap()).into_owned();
+    let hdg = String::from_utf8_lossy(&hdg.join().unwrap()).into_owned();
+
+    // What the "SITL" received.
+    assert_eq!(lines.next().map(|l| l.unwrap()).as_deref(), Some("done"));
+    let got: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&out_json).unwrap()).unwrap();
+    assert!(got["sim_states_sent"].as_u64().unwrap() > 200, "{got}");
+    assert!(got["heartbeats"].as_u64().unwrap() >= 10, "{got}");
+    assert!(
+        got["commands"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c["command"] == 511
+                && c["param1"] == 108.0
+                && c["param2"] == 50000.0
+                && c["target_system"] == 1),
+        "{got}"
+    );
+    let sets = got["param_sets"].as_array().unwrap();
+    assert_eq!(sets.len(), 2, "{got}");
+    assert_eq!(sets[0]["param_id"], "SIM_GPS1_ENABLE");
+    assert_eq!(sets[0]["value"], 0.0);
+    let at_m = sets[0]["depth_m"].as_f64().unwrap();
+    assert!(at_m > 4.0 && at_m < 4.3, "switched off at {at_m} m");
+    assert_eq!(sets[1]["param_id"], "SIM_GPS1_ENABLE");
+    assert_eq!(sets[1]["value"], 1.0);
+
+    // The DVL: R(−β)·(v_body / k) + noise, v_body from the SIM_STATE the
+    // ping fell before (the model samples between consecutive states).
+    let states = read_states(&truth_csv);
+    assert!(states.len() > 200, "{} states", states.len());
+    let (k, beta_rad, sigma) = (1.03f64, 2.0f64.to_radians(), 0.01f64);
+    let (sb, cb) = beta_rad.sin_cos();
+    let mut n = 0;
+    let mut worst = 0.0f64;
+    let mut moving = 0;
+    for line in dvl.lines().filter(|l| l.starts_with("wrz,")) {
+        let f: Vec<&str> = line.split(',').collect();
+        if f[4] != "y" {
+            continue;
+        }
+        let v: Vec<f64> = f[1..4].iter().map(|x| x.parse().unwrap()).collect();
+        let tov_us: u64 = f[8].parse().unwrap();
+        let i = states.partition_point(|s| s.t_us < tov_us);
+        if i == 0 || i >= states.len() {
+            continue;
+        }
+        let (a, b) = (&states[i - 1], &states[i]);
+        let w = (tov_us - a.t_us) as f64 / (b.t_us - a.t_us) as f64;
+        let dy = (b.yaw_deg - a.yaw_deg + 540.0).rem_euclid(360.0) - 180.0;
+        let (s, c) = (a.yaw_deg + w * dy).to_radians().sin_cos();
+        let [vn, ve, vd] = b.v_ned_m_s;
+        let body = [vn * c + ve * s, -vn * s + ve * c, vd];
+        let want = [
+            (body[0] * cb + body[1] * sb) / k,
+            (-body[0] * sb + body[1] * cb) / k,
+            body[2] / k,
+        ];
+        for j in 0..3 {
+            worst = worst.max((v[j] - want[j]).abs());
+        }
+        if body[0].hypot(body[1]) > 0.5 {
+            moving += 1;
+        }
+        n += 1;
+    }
+    eprintln!(
+        "{n} DVL pings ({moving} moving > 0.5 m/s): worst axis error {worst:.4} m/s (σ {sigma})"
+    );
+    assert!(n > 120, "{n} DVL pings in ~20 s at 8 Hz");
+    assert!(moving > 40, "{moving} pings while moving");
+    // 5σ of the configured noise plus the 1 mm/s of the sentence.
+    assert!(worst < 5.0 * sigma + 0.001, "worst {worst} m/s");
+    // The heading: $HEHDT of the truth's yaw (a FOG: errors well under 1°).
+    let hdts: Vec<f64> = hdg
+        .lines()
+        .filter_map(|l| l.strip_prefix("$HEHDT,"))
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(hdts.len() > 150, "{} headings", hdts.len());
+    let yaws: Vec<f64> = states.iter().map(|s| s.yaw_deg).collect();
+    for h in &hdts {
+        let near = yaws
+            .iter()
+            .map(|y| ((h - y + 540.0f64).rem_euclid(360.0) - 180.0).abs())
+            .fold(f64::MAX, f64::min);
+        assert!(near < 1.0, "heading {h} far from every true yaw");
+    }
+}

@@ -144,7 +144,7 @@ fn reckon_config(scenario: &Scenario, url: &str, dvl: &Path, heading: &Path) -> 
 /// One truth.csv row (the fixture's columns).
 fn truth_row(unix_us: u64, t: &TruthState, roll_deg: f64, pitch_deg: f64) -> String {
     format!(
-        "{:.3},{},{},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3}\n",
+        "{:.6},{},{},{:.3},{:.4},{:.4},{:.4},{:.3},{:.3},{:.3}\n",
         unix_us as f64 * 1e-6,
         (t.lat_deg * 1e7).round() as i64,
         (t.lon_deg * 1e7).round() as i64,
@@ -455,7 +455,9 @@ async fn truth_from(
         .with_context(|| format!("connecting to the SITL at {addr}"))?;
     let _ = stream.set_nodelay(true);
     let (mut rd, mut wr) = stream.into_split();
-    let mut sim = Simulator::new(&scenario, seed)?;
+    // Made at the first SIM_STATE, so that the sensors' UTC (simulated time
+    // 0 = that SIM_STATE's arrival) is the host's clock.
+    let mut sim: Option<Simulator> = None;
     let mut out = Outputs::open(&scenario, &opts, "(the SITL: point reckon run at it)")?;
     tracing::info!(
         sitl = %addr,
@@ -507,11 +509,17 @@ async fn truth_from(
                             && h.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID => {
                             let tg = (f.header.system_id as u8, f.header.component_id);
                             target = Some(tg);
-                            tracing::info!(system = tg.0, "autopilot found");
+                            tracing::info!(system = tg.0, "autopilot found; SIM_STATE requested at 20 Hz");
                             wr.write_all(&mav.request_sim_state(tg)).await?;
                             last_request = Some(Instant::now());
                         }
                         MavMessage::SIM_STATE(s) => {
+                            if sim.is_none() {
+                                let mut sc = scenario.clone();
+                                sc.start.unix_time_s = unix_now_us() as f64 * 1e-6;
+                                sim = Some(Simulator::new(&sc, seed)?);
+                            }
+                            let Some(sim) = sim.as_mut() else { continue };
                             let t0 = *t0.get_or_insert_with(Instant::now);
                             let time_us = t0.elapsed().as_micros() as u64;
                             let Some((truth, roll, pitch)) = truth_from_sim_state(&s, time_us, opts.surface_alt_m) else {
@@ -522,7 +530,7 @@ async fn truth_from(
                             let step = sim.step_external(truth);
                             out.write_step(&step);
                             if let Some(w) = out.csv.as_mut() {
-                                let _ = w.write_all(truth_row(unix_now_us(), &truth, roll, pitch).as_bytes());
+                                let _ = w.write_all(truth_row(sim.unix_time_us(truth.time_us), &truth, roll, pitch).as_bytes());
                             }
                             if let Some(tg) = target {
                                 let want = if gps_enabled && truth.depth_m > opts.gps_off_depth_m {
