@@ -65,6 +65,9 @@ pub struct Args {
         allow_negative_numbers = true
     )]
     pub surface_alt_m: f64,
+    /// With --truth-from: the URL `reckon run` uses to reach the SITL, for --write-config.
+    #[arg(long, value_name = "URL", default_value = "tcpout:127.0.0.1:5762")]
+    pub reckon_mavlink: String,
     /// With --live: seconds between status log lines.
     #[arg(long, value_name = "S", default_value_t = 5.0)]
     pub status_every_s: f64,
@@ -114,6 +117,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                 gps_on_depth_m: args.gps_on_depth_m,
                 surface_alt_m: args.surface_alt_m,
                 status_every_s: args.status_every_s,
+                reckon_mavlink: args.reckon_mavlink,
             },
         )?;
         return Ok(ExitCode::SUCCESS);

@@ -43,6 +43,8 @@ pub struct LiveOptions {
     pub gps_on_depth_m: f64,
     pub surface_alt_m: f64,
     pub status_every_s: f64,
+    /// With `truth_from`: the URL `reckon run` uses to reach the SITL (for `--write-config`).
+    pub reckon_mavlink: String,
 }
 
 /// A simulated serial device: the master of a raw pseudo-terminal.
@@ -117,7 +119,13 @@ fn parse_listen(url: &str) -> anyhow::Result<(SimTransport, SocketAddr)> {
 
 /// The `reckon run` configuration for these ports (config/sim-loopback.toml
 /// with the real paths and URL).
-fn reckon_config(scenario: &Scenario, url: &str, dvl: &Path, heading: &Path) -> String {
+fn reckon_config(
+    scenario: &Scenario,
+    url: &str,
+    dvl: &Path,
+    heading: &Path,
+    surface_depth_m: f64,
+) -> String {
     let dvl_protocol = match scenario.dvl.format {
         DvlFormat::Wrz => "wl-serial",
         DvlFormat::Pd6 => "pd6",
@@ -128,7 +136,7 @@ fn reckon_config(scenario: &Scenario, url: &str, dvl: &Path, heading: &Path) -> 
          state_file = \"sim-state.json\"\n\n\
          [mavlink]\nurl = \"{url}\"\ndepth_source = \"scaled_pressure2\"\nstream_hz = 10.0\nreconnect_max_s = 2.0\n\n\
          [nav]\ndvl_latency_ms = {lat}\n\n\
-         [nav.surfacing]\ndwell_s = 2.0\n\n\
+         [nav.surfacing]\ndwell_s = 2.0\nsurface_depth_m = {surface_depth_m}\n\n\
          [nav.calibration]\nmin_baseline_m = 20.0\n\n\
          [dvl]\npath = \"{dvl}\"\nprotocol = \"{dvl_protocol}\"\n\n\
          [heading]\npath = \"{heading}\"\nprotocol = \"nmea\"\n\n\
@@ -175,7 +183,15 @@ impl Outputs {
         if let Some(p) = &opts.write_config {
             std::fs::write(
                 p,
-                reckon_config(scenario, reckon_url, &dvl.slave_path, &heading.slave_path),
+                reckon_config(
+                    scenario,
+                    reckon_url,
+                    &dvl.slave_path,
+                    &heading.slave_path,
+                    // ArduSub SITL floats at 0.48 m and its SCALED_PRESSURE2
+                    // reads ~0.68 m at rest (the fixture's README).
+                    if opts.truth_from.is_some() { 1.0 } else { 0.5 },
+                ),
             )
             .with_context(|| format!("writing {}", p.display()))?;
             println!("config: {}", p.display());
@@ -255,6 +271,11 @@ async fn own_vehicle(
     )
     .await
     .with_context(|| format!("binding {}", opts.mavlink))?;
+    // The parameters of the fixture's ArduSub SITL (tests/fixtures/ardusub-sitl/ardusub.parm),
+    // so `reckon check --probe-s` reads what a real one would answer.
+    for (name, value) in ARDUSUB_PARAMS {
+        ap.set_param(name, *value);
+    }
     let reckon_url = ap.url();
     let mut out = Outputs::open(&scenario, &opts, &reckon_url)?;
     tracing::info!(
@@ -306,6 +327,17 @@ async fn own_vehicle(
     );
     Ok(())
 }
+
+/// ArduSub parameters for reckon's GPS_INPUT as GPS2 (docs/sitl.md).
+const ARDUSUB_PARAMS: &[(&str, f32)] = &[
+    ("GPS1_TYPE", 1.0),
+    ("GPS2_TYPE", 14.0),
+    ("GPS_AUTO_SWITCH", 1.0),
+    ("GPS_PRIMARY", 0.0),
+    ("EK3_SRC1_POSXY", 3.0),
+    ("EK3_SRC1_VELXY", 3.0),
+    ("EK3_SRC1_POSZ", 1.0),
+];
 
 /// One log line: where the vehicle is and what reckon's last GPS_INPUT said.
 fn status_line(t_s: f64, step: &crate::sim::Step, ap: &SimAutopilot) {
@@ -458,7 +490,7 @@ async fn truth_from(
     // Made at the first SIM_STATE, so that the sensors' UTC (simulated time
     // 0 = that SIM_STATE's arrival) is the host's clock.
     let mut sim: Option<Simulator> = None;
-    let mut out = Outputs::open(&scenario, &opts, "(the SITL: point reckon run at it)")?;
+    let mut out = Outputs::open(&scenario, &opts, &opts.reckon_mavlink)?;
     tracing::info!(
         sitl = %addr,
         dvl = %out.dvl.slave_path.display(), heading = %out.heading.slave_path.display(),
@@ -648,6 +680,7 @@ mod tests {
                 "udpout:127.0.0.1:14551",
                 &dvl.slave_path,
                 &hdg.slave_path,
+                0.5,
             ),
         )
         .unwrap();
