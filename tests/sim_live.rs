@@ -113,7 +113,7 @@ fn sim_live_for_60_s_with_reckon_run_attached_gps_input_tracks_the_truth_within_
     let (st, run_log) = run.stop();
     assert!(st.success(), "reckon run: {st}\n{run_log}");
     assert!(
-        run_log.contains("calibration"),
+        run_log.contains("adopted=true"),
         "reckon calibrated on the surface leg:\n{run_log}"
     );
 
