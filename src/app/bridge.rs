@@ -28,6 +28,7 @@ use crate::link::inbound::{self, AutopilotSample};
 use crate::link::outbound::{self, AutopilotContext, Origin, Outputs};
 use crate::link::protocol::ProtocolEvent;
 use crate::link::task::LinkEvent;
+use crate::nav::smoother::{DiveCollector, DiveRecord};
 use crate::nav::{
     CalibrationState, NavConfig, NavConfigError, NavEvent, NavSolution, Navigator, SurfaceState,
 };
@@ -139,6 +140,10 @@ pub struct Bridge {
     /// When on, every navigator event is kept for [`Bridge::drain_events`].
     keep_events: bool,
     events: Vec<NavEvent>,
+    /// When on ([`Bridge::collect_dives`]), the dives cut from exactly what
+    /// the navigator is fed, for the smoother.
+    dive_collector: Option<DiveCollector>,
+    dives: Vec<DiveRecord>,
     pub stats: BridgeStats,
 }
 
@@ -175,6 +180,8 @@ impl Bridge {
             last_logged_status: None,
             keep_events: false,
             events: Vec::new(),
+            dive_collector: None,
+            dives: Vec::new(),
             stats: BridgeStats::default(),
         })
     }
@@ -188,6 +195,24 @@ impl Bridge {
     /// The navigator events kept since the last call.
     pub fn drain_events(&mut self) -> std::vec::Drain<'_, NavEvent> {
         self.events.drain(..)
+    }
+
+    /// Cut the navigator's input and event stream into dives
+    /// ([`DiveRecord`], for `nav::smoother`); off by default. The live run
+    /// and the replay both collect here, so they cannot differ.
+    pub fn collect_dives(&mut self, on: bool) {
+        self.dive_collector = on.then(DiveCollector::new);
+        self.dives.clear();
+    }
+
+    /// The dives closed (by a good fix after resurfacing) since the last call.
+    pub fn take_dives(&mut self) -> Vec<DiveRecord> {
+        std::mem::take(&mut self.dives)
+    }
+
+    /// The dive still open (never closed by a good fix), ending collection.
+    pub fn finish_dives(&mut self) -> Option<DiveRecord> {
+        self.dive_collector.take()?.finish()
     }
 
     pub fn navigator(&self) -> &Navigator {
@@ -223,7 +248,18 @@ impl Bridge {
             self.utc.update(*u);
         }
         self.stats.inputs.count(input);
-        for ev in self.nav.push(input) {
+        if let Some(c) = self.dive_collector.as_mut() {
+            c.push_input(input);
+        }
+        let events = self.nav.push(input);
+        if let Some(c) = self.dive_collector.as_mut() {
+            for ev in &events {
+                if let Some(d) = c.push_event(ev, self.nav.calibration(), self.nav.baselines()) {
+                    self.dives.push(d);
+                }
+            }
+        }
+        for ev in events {
             if self.keep_events {
                 self.events.push(ev.clone());
             }

@@ -22,6 +22,7 @@ use crate::app::state;
 use crate::link::dialect::AnyMessage;
 use crate::link::protocol::{ProtocolConfig, ProtocolEvent, PROVISIONAL_SYSTEM_ID};
 use crate::link::task::{link_task, Clock, FrameTap, LinkEvent, LinkTaskConfig};
+use crate::nav::smoother::{smooth_dive, DiveRecord, SmootherConfig, SMOOTHED_CSV_HEADER};
 use crate::nav::CalibrationState;
 use crate::record::{LinkTap, Recorder, RecorderHandle, Tap, TimeBase};
 use crate::sample::UtcSample;
@@ -146,6 +147,48 @@ struct Edges {
     tap: Tap<RecorderHandle>,
     outgoing: mpsc::Sender<AnyMessage>,
     dropped: u64,
+    time_base: TimeBase,
+    /// With the recorder on: the smoother's settings (from `[nav]`) and the
+    /// dive files being smoothed and written on blocking threads.
+    smoother: SmootherConfig,
+    dive_writes: Vec<tokio::task::JoinHandle<()>>,
+}
+
+/// Smooth one closed dive and write it atomically (temporary file, then
+/// rename) as `dir/dive-YYYYMMDDTHHMMSSZ.csv`. Runs on a blocking thread.
+fn write_dive(dir: &std::path::Path, name: &str, rec: &DiveRecord, cfg: &SmootherConfig) {
+    let dive = match smooth_dive(rec, cfg) {
+        Ok(d) => d,
+        Err(r) => {
+            tracing::warn!(file = name, reason = %r, "dive not smoothed, no dive file");
+            return;
+        }
+    };
+    let mut text = String::with_capacity(80 * (dive.points.len() + 1));
+    text.push_str(SMOOTHED_CSV_HEADER);
+    text.push('\n');
+    for row in dive.to_csv_rows() {
+        text.push_str(&row);
+        text.push('\n');
+    }
+    let path = dir.join(name);
+    let tmp = dir.join(format!(".{name}.tmp"));
+    let res = std::fs::create_dir_all(dir)
+        .and_then(|()| std::fs::write(&tmp, text.as_bytes()))
+        .and_then(|()| std::fs::rename(&tmp, &path));
+    match res {
+        Ok(()) => tracing::info!(
+            path = %path.display(),
+            points = dive.points.len(),
+            closure_m = dive.closure_m,
+            max_correction_m = dive.max_correction_m,
+            "smoothed dive written"
+        ),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            tracing::error!(path = %path.display(), error = %e, "cannot write the dive file");
+        }
+    }
 }
 
 impl Edges {
@@ -229,6 +272,21 @@ impl Edges {
                 }
                 Action::PersistCalibration(c) => self.persist(c),
             }
+        }
+    }
+
+    /// Dives the bridge closed: smoothed and written on a blocking thread,
+    /// never on this task (the live outputs are not delayed).
+    fn dives(&mut self, bridge: &mut Bridge) {
+        self.dive_writes.retain(|h| !h.is_finished());
+        for rec in bridge.take_dives() {
+            let dir = self.cfg.recorder.dir.clone();
+            let name =
+                crate::record::time::dive_file_name(self.time_base.to_unix_us(rec.start_fix.time_us));
+            let cfg = self.smoother.clone();
+            self.dive_writes.push(tokio::task::spawn_blocking(move || {
+                write_dive(&dir, &name, &rec, &cfg)
+            }));
         }
     }
 
@@ -365,7 +423,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         tap,
         outgoing: link.outgoing.clone(),
         dropped: 0,
+        time_base,
+        smoother: SmootherConfig::from_nav(bridge.navigator().config()),
+        dive_writes: Vec::new(),
     };
+    // Dive files go beside the tlogs; without the recorder there are none
+    // (the replay of a log could not reproduce them).
+    if edges.recorder.is_enabled() {
+        bridge.collect_dives(true);
+    } else {
+        tracing::info!("flight recorder off: no smoothed dive files");
+    }
     let web_thread = match web_server {
         Some(server) => Some(start_web(server, &mut edges, &mut bridge, &shutdown)?),
         None => None,
@@ -406,6 +474,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         }
         edges.observe(&mut bridge);
         edges.act(&mut actions, &mut bridge.stats);
+        edges.dives(&mut bridge);
     }
     tracing::info!(stats = ?bridge.stats, "shutting down");
     drop(sensors.rx);
@@ -417,6 +486,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     if let Some(t) = web_thread {
         let join = tokio::task::spawn_blocking(move || t.join());
         let _ = tokio::time::timeout(Duration::from_secs(2), join).await;
+    }
+    for h in edges.dive_writes.drain(..) {
+        let _ = tokio::time::timeout(Duration::from_secs(5), h).await;
     }
     // The link task is done: every frame it sent is in the queue. Close last.
     match edges.recorder.flush_and_close().await {

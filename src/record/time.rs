@@ -57,6 +57,13 @@ pub fn format_utc_compact(time_unix_us: u64) -> String {
     )
 }
 
+/// The live run's smoothed-dive file name, `dive-YYYYMMDDTHHMMSSZ.csv`,
+/// from the Unix time (µs) of the dive's start fix. The replay names a dive
+/// with the same function, from its time map.
+pub fn dive_file_name(start_fix_unix_us: u64) -> String {
+    format!("dive-{}.csv", format_utc_compact(start_fix_unix_us))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -67,6 +74,10 @@ mod tests {
         assert_eq!(
             format_utc_compact(1_797_113_734_000_000),
             "20261212T221534Z"
+        );
+        assert_eq!(
+            dive_file_name(1_797_113_734_999_999),
+            "dive-20261212T221534Z.csv"
         );
         let tb = TimeBase {
             unix_offset_us: 1_000_000,
