@@ -415,3 +415,95 @@ fn a_rotated_log_replays_as_one_stream_from_its_directory() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn replay_smooths_every_dive_of_the_synthetic_mission_only_when_asked() {
+    let d = tempfile::tempdir().unwrap();
+    let mission = Mission::default();
+    let (_live, path) = record_mission(d.path(), &mission);
+
+    // A plain replay does not cut dives.
+    let (_, plain) = replay_collect(&path, &ReplayOptions::default());
+    assert!(plain.dives.is_empty() && plain.smoothed_dives.is_empty());
+
+    let opts = ReplayOptions {
+        smooth_dives: true,
+        ..Default::default()
+    };
+    let (_, report) = replay_collect(&path, &opts);
+    // Smoothing changes nothing of the navigation itself.
+    assert_eq!(report.solutions, plain.solutions);
+    assert!(report.determinism.identical(), "{:?}", report.determinism);
+    assert_eq!(
+        report.dives.len(),
+        mission.dives as usize,
+        "{:#?}",
+        report.dives
+    );
+    assert_eq!(report.smoothed_dives.len(), report.dives.len());
+    let resets: Vec<_> = report
+        .surfacings
+        .iter()
+        .filter(|s| s.dr_error_m.is_some())
+        .collect();
+    assert_eq!(resets.len(), report.dives.len());
+    for (s, d) in report.dives.iter().zip(&report.smoothed_dives) {
+        assert!(s.smoothed && s.reason.is_none(), "{s:?}");
+        let end = s.end_time_us.expect("closed by a fix");
+        assert!(end > s.start_time_us);
+        // The dive spans the submerged part of the mission (300 s each).
+        let span_s = (end - s.start_time_us) as f64 * 1e-6;
+        assert!(
+            span_s > 0.9 * mission.dive_s && span_s < mission.dive_s + mission.surface_s,
+            "{span_s}"
+        );
+        assert_eq!(s.closure_m, Some(d.closure_m));
+        assert_eq!(s.max_correction_m, Some(d.max_correction_m));
+        assert_eq!(s.k, Some(d.k));
+        assert_eq!(s.beta_deg, Some(d.beta_deg));
+        assert_eq!(s.distance_m, Some(d.distance_m));
+        // The dive's own distance: 1.5 m/s over most of 300 s.
+        let dist = s.distance_m.unwrap();
+        assert!(dist > 350.0 && dist < 460.0, "{dist}");
+        assert!(d.closure_m.is_finite() && d.closure_m > 0.0);
+        assert!(d.max_correction_m > 0.0 && d.max_correction_m.is_finite());
+        // Smoothed k, β near the mission's truth.
+        assert!((d.k - mission.k_true).abs() < 0.02, "k {}", d.k);
+        assert!(
+            (d.beta_deg - mission.beta_true_deg).abs() < 1.0,
+            "β {}",
+            d.beta_deg
+        );
+        // The track starts near the start fix and ends on the end fix.
+        let last = d.points.last().unwrap();
+        assert!(last.time_us <= end && last.time_us + 2_000_000 > end);
+        // The live run's file name: the start fix's UTC time.
+        let unix_s = mission.time_base.to_unix_us(s.start_time_us) / 1_000_000;
+        let secs_of_day = unix_s % 86_400;
+        assert_eq!(
+            s.file,
+            format!(
+                "dive-20261212T{:02}{:02}{:02}Z.csv",
+                secs_of_day / 3600,
+                secs_of_day % 3600 / 60,
+                secs_of_day % 60
+            )
+        );
+    }
+    // The CSV: one header, then every dive's rows in order.
+    let csv = reckon::replay::output::smoothed_csv(&report);
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some(reckon::nav::smoother::SMOOTHED_CSV_HEADER)
+    );
+    let rows: Vec<&str> = lines.collect();
+    let n: usize = report.smoothed_dives.iter().map(|d| d.points.len()).sum();
+    assert_eq!(rows.len(), n);
+    assert!(n > 1000, "{n}");
+    let times: Vec<u64> = rows
+        .iter()
+        .map(|r| r.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]));
+}

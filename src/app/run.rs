@@ -281,8 +281,9 @@ impl Edges {
         self.dive_writes.retain(|h| !h.is_finished());
         for rec in bridge.take_dives() {
             let dir = self.cfg.recorder.dir.clone();
-            let name =
-                crate::record::time::dive_file_name(self.time_base.to_unix_us(rec.start_fix.time_us));
+            let name = crate::record::time::dive_file_name(
+                self.time_base.to_unix_us(rec.start_fix.time_us),
+            );
             let cfg = self.smoother.clone();
             self.dive_writes.push(tokio::task::spawn_blocking(move || {
                 write_dive(&dir, &name, &rec, &cfg)

@@ -1,6 +1,8 @@
 //! `reckon replay LOG.tlog`: re-run the navigator over a recorded tlog.
 
-use crate::replay::output::{write_plots, write_track, CsvTrack, TrackFormat};
+use crate::replay::output::{
+    write_plots, write_smoothed_track, write_track, CsvTrack, TrackFormat,
+};
 use crate::replay::{load_config, load_outputs_config, EventHook, OutputHook, ReplayOptions};
 use anyhow::Context;
 use std::io::IsTerminal;
@@ -23,6 +25,11 @@ pub struct Args {
     /// Write the track: `.csv` (every solution), `.geojson` or `.kml`.
     #[arg(long)]
     pub track: Option<PathBuf>,
+    /// Write the smoothed track of every dive: `.csv` (the columns of
+    /// `reckon run`'s `dive-*.csv` files, all dives in order under one
+    /// header), `.geojson` or `.kml` (a line per dive).
+    #[arg(long)]
+    pub smoothed_track: Option<PathBuf>,
     /// Write `track.svg` and `error.svg` into this directory.
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -68,6 +75,7 @@ pub(crate) fn options(
         outputs,
         autopilot,
         reckon,
+        smooth_dives: false,
     })
 }
 
@@ -86,7 +94,16 @@ pub(crate) fn progress_bar() -> indicatif::ProgressBar {
 }
 
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
-    let opts = options(args.config.as_ref(), args.autopilot, args.reckon)?;
+    let mut opts = options(args.config.as_ref(), args.autopilot, args.reckon)?;
+    if let Some(p) = &args.smoothed_track {
+        if TrackFormat::from_path(p).is_none() {
+            anyhow::bail!(
+                "{}: unknown smoothed track format (use .csv, .geojson or .kml)",
+                p.display()
+            );
+        }
+    }
+    opts.smooth_dives = args.smoothed_track.is_some() || args.json.is_some();
     let csv_path = args
         .track
         .as_ref()
@@ -131,6 +148,9 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         if TrackFormat::from_path(p) != Some(TrackFormat::Csv) {
             write_track(p, &report)?;
         }
+    }
+    if let Some(p) = &args.smoothed_track {
+        write_smoothed_track(p, &report)?;
     }
     if let Some(p) = &args.outputs {
         write_outputs(p, &report, &out_msgs.into_inner())?;
@@ -200,6 +220,19 @@ fn print_summary(report: &crate::replay::ReplayReport, elapsed: f64) {
                 "  surfacing {}: DR error {:.2} m over {:.1} m",
                 s.reset_counter, e, s.distance_m
             );
+        }
+    }
+    for d in &report.dives {
+        match (d.smoothed, d.closure_m, d.max_correction_m) {
+            (true, Some(c), Some(m)) => eprintln!(
+                "  dive {}: smoothed, closure {c:.2} m, largest correction {m:.2} m",
+                d.file
+            ),
+            _ => eprintln!(
+                "  dive {}: not smoothed ({})",
+                d.file,
+                d.reason.as_deref().unwrap_or("?")
+            ),
         }
     }
     if st.corrupt > 0 || st.garbage_bytes > 0 {

@@ -20,6 +20,7 @@ use crate::link::dialect::{self, reckon, AnyMessage};
 use crate::link::framing;
 use crate::link::protocol::{LinkProtocol, ProtocolConfig};
 use crate::link::task::{link_events_for, LinkEvent};
+use crate::nav::smoother::{smooth_dive, DiveRecord, SmoothedDive, SmootherConfig};
 use crate::nav::{CalibrationState, NavConfig, NavEvent, NavSolution, Navigator};
 use crate::record::{ReadStats, RecordRef, TlogReader};
 use crate::sample::UtcSample;
@@ -55,6 +56,10 @@ pub struct ReplayOptions {
     pub autopilot: Option<(u8, u8)>,
     /// reckon's identity; default: the sender of the first reckon sample message.
     pub reckon: Option<(u8, u8)>,
+    /// Cut the log into dives and smooth each ([`ReplayReport::dives`],
+    /// `--smoothed-track`); off by default so a plain replay stays as fast.
+    #[serde(default)]
+    pub smooth_dives: bool,
 }
 
 /// Mapping from the tlog's Unix timestamps to reckon's host clock:
@@ -148,6 +153,31 @@ pub struct CalibrationPoint {
     pub reason: String,
 }
 
+/// One dive of the log (from the last good fix before it to the first good
+/// fix after it) and what the smoother made of it (`dives` in `--json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiveSummary {
+    /// Host time of the start fix (µs).
+    pub start_time_us: u64,
+    /// Host time of the end fix; `null` for a dive the log ends in.
+    pub end_time_us: Option<u64>,
+    pub smoothed: bool,
+    /// Why the dive was not smoothed (absent when it was).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Real-time dead reckoning's end against the end fix (m); `null` when not smoothed.
+    pub closure_m: Option<f64>,
+    /// Largest distance of the smoothed track from the real-time one (m).
+    pub max_correction_m: Option<f64>,
+    /// The smoothed calibration.
+    pub k: Option<f64>,
+    pub beta_deg: Option<f64>,
+    /// Distance travelled over the dive (m).
+    pub distance_m: Option<f64>,
+    /// The name `reckon run` gives this dive's file (`dive-YYYYMMDDTHHMMSSZ.csv`).
+    pub file: String,
+}
+
 /// Comparison of the outputs recorded live with the replayed ones.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Determinism {
@@ -218,6 +248,12 @@ pub struct ReplayReport {
     pub recorded_outputs: std::collections::BTreeMap<String, u64>,
     /// Displacement baselines the navigator formed (surface legs, dives).
     pub baselines_formed: u64,
+    /// Every dive, in order, with its smoothing (only with
+    /// [`ReplayOptions::smooth_dives`]; empty otherwise).
+    pub dives: Vec<DiveSummary>,
+    /// The smoothed dives (those of `dives` with `smoothed: true`, in order).
+    #[serde(skip)]
+    pub smoothed_dives: Vec<SmoothedDive>,
     #[serde(skip)]
     pub track: Vec<TrackPoint>,
     /// Every baseline of the log, for `reckon calibrate`'s batch identification.
@@ -255,6 +291,8 @@ pub struct Replayer<'a> {
     distance_before_reset_m: f64,
     last_track_us: Option<u64>,
     hook: Option<EventHook<'a>>,
+    /// With [`ReplayOptions::smooth_dives`]: the smoother's settings.
+    smoother: Option<SmootherConfig>,
 }
 
 const RECENT: usize = 512;
@@ -268,6 +306,7 @@ impl<'a> Replayer<'a> {
         };
         let mut bridge = Bridge::new(&cfg, None).map_err(|e| ReplayError::Config(e.to_string()))?;
         bridge.keep_events(true);
+        bridge.collect_dives(opts.smooth_dives);
         let reckon = opts.reckon.unwrap_or(scan.reckon);
         let protocol = LinkProtocol::new(ProtocolConfig {
             system_id: opts.mavlink.system_id,
@@ -296,6 +335,9 @@ impl<'a> Replayer<'a> {
             distance_before_reset_m: 0.0,
             last_track_us: None,
             hook: None,
+            smoother: opts
+                .smooth_dives
+                .then(|| SmootherConfig::from_nav(&opts.nav)),
         })
     }
 
@@ -419,6 +461,9 @@ impl<'a> Replayer<'a> {
                 h(e);
             }
         }
+        for rec in self.bridge.take_dives() {
+            self.smooth(&rec);
+        }
         if let Some(b) = self.bridge.navigator().baselines().last() {
             if self.report.baselines.last() != Some(b) {
                 self.report.baselines.push(*b);
@@ -437,6 +482,40 @@ impl<'a> Replayer<'a> {
                 }
             }
         }
+    }
+
+    /// Smooth one dive as `reckon run` does, into the report.
+    fn smooth(&mut self, rec: &DiveRecord) {
+        let Some(cfg) = &self.smoother else {
+            return;
+        };
+        let file =
+            crate::record::time::dive_file_name(self.time_map.unix_us(rec.start_fix.time_us));
+        let mut summary = DiveSummary {
+            start_time_us: rec.start_fix.time_us,
+            end_time_us: rec.end_fix.map(|f| f.time_us),
+            smoothed: false,
+            reason: None,
+            closure_m: None,
+            max_correction_m: None,
+            k: None,
+            beta_deg: None,
+            distance_m: None,
+            file,
+        };
+        match smooth_dive(rec, cfg) {
+            Ok(d) => {
+                summary.smoothed = true;
+                summary.closure_m = Some(d.closure_m);
+                summary.max_correction_m = Some(d.max_correction_m);
+                summary.k = Some(d.k);
+                summary.beta_deg = Some(d.beta_deg);
+                summary.distance_m = Some(d.distance_m);
+                self.report.smoothed_dives.push(d);
+            }
+            Err(r) => summary.reason = Some(r.to_string()),
+        }
+        self.report.dives.push(summary);
     }
 
     fn digest(&mut self, e: &NavEvent) {
@@ -566,6 +645,9 @@ impl<'a> Replayer<'a> {
 
     /// Close the replay.
     pub fn finish(mut self, reader: ReadStats) -> ReplayReport {
+        if let Some(rec) = self.bridge.finish_dives() {
+            self.smooth(&rec);
+        }
         let r = &mut self.report;
         r.reader = reader;
         r.duration_s = match (r.first_time_us, r.last_time_us) {

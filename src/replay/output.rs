@@ -2,6 +2,7 @@
 //! (decimated to ≥ 1 s), and SVG plots of the track and the error curve.
 
 use super::{ReplayReport, TrackPoint};
+use crate::nav::smoother::SMOOTHED_CSV_HEADER;
 use crate::nav::SurfaceState;
 use crate::nav::{NavEvent, NavSolution};
 use std::io::{self, Write};
@@ -182,6 +183,90 @@ pub fn write_track(path: &Path, report: &ReplayReport) -> anyhow::Result<()> {
         ),
     };
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `--smoothed-track`: every smoothed dive of the replay. CSV: one header
+/// ([`SMOOTHED_CSV_HEADER`]), then each dive's rows in order — each dive's
+/// part is byte for byte the file `reckon run` wrote for it. GeoJSON / KML:
+/// one LineString per dive.
+pub fn write_smoothed_track(path: &Path, report: &ReplayReport) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let text = match TrackFormat::from_path(path) {
+        Some(TrackFormat::Csv) => smoothed_csv(report),
+        Some(TrackFormat::GeoJson) => serde_json::to_string_pretty(&smoothed_geojson(report))?,
+        Some(TrackFormat::Kml) => smoothed_kml(report),
+        None => anyhow::bail!(
+            "{}: unknown track format (use .csv, .geojson or .kml)",
+            path.display()
+        ),
+    };
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The CSV of [`write_smoothed_track`].
+pub fn smoothed_csv(report: &ReplayReport) -> String {
+    let mut s = format!("{SMOOTHED_CSV_HEADER}\n");
+    for d in &report.smoothed_dives {
+        for row in d.to_csv_rows() {
+            s.push_str(&row);
+            s.push('\n');
+        }
+    }
+    s
+}
+
+/// The smoothed dives of `report` with their summaries.
+fn smoothed_with_summary(
+    report: &ReplayReport,
+) -> impl Iterator<Item = (&super::DiveSummary, &crate::nav::smoother::SmoothedDive)> {
+    report
+        .dives
+        .iter()
+        .filter(|d| d.smoothed)
+        .zip(report.smoothed_dives.iter())
+}
+
+fn smoothed_geojson(report: &ReplayReport) -> serde_json::Value {
+    use serde_json::json;
+    let features: Vec<_> = smoothed_with_summary(report)
+        .map(|(s, d)| {
+            let coords: Vec<_> = d
+                .points
+                .iter()
+                .map(|p| json!([p.lon_deg, p.lat_deg]))
+                .collect();
+            json!({
+                "type": "Feature",
+                "properties": {"name": format!("smoothed dive {}", s.file), "start_time_us": s.start_time_us,
+                               "end_time_us": s.end_time_us, "closure_m": d.closure_m,
+                               "max_correction_m": d.max_correction_m, "k": d.k, "beta_deg": d.beta_deg,
+                               "distance_m": d.distance_m, "points": d.points.len()},
+                "geometry": {"type": "LineString", "coordinates": coords}
+            })
+        })
+        .collect();
+    json!({"type": "FeatureCollection", "features": features})
+}
+
+fn smoothed_kml(report: &ReplayReport) -> String {
+    let mut s = String::from(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<kml xmlns=\"http://www.opengis.net/kml/2.2\">\n<Document>\n<name>reckon smoothed dives</name>\n",
+    );
+    for (sum, d) in smoothed_with_summary(report) {
+        s.push_str(&format!(
+            "<Placemark><name>{}</name><LineString><tessellate>1</tessellate><coordinates>\n",
+            xml_escape(&format!(
+                "smoothed dive {}, closure {:.2} m",
+                sum.file, d.closure_m
+            ))
+        ));
+        for p in &d.points {
+            s.push_str(&format!("{:.8},{:.8},0\n", p.lon_deg, p.lat_deg));
+        }
+        s.push_str("</coordinates></LineString></Placemark>\n");
+    }
+    s.push_str("</Document>\n</kml>\n");
+    s
 }
 
 /// Local north/east (m) of a point relative to an origin (equirectangular, plots only).
