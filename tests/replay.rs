@@ -506,4 +506,54 @@ fn replay_smooths_every_dive_of_the_synthetic_mission_only_when_asked() {
         .map(|r| r.split(',').next().unwrap().parse().unwrap())
         .collect();
     assert!(times.windows(2).all(|w| w[0] < w[1]));
+
+    // GeoJSON and KML: a line per smoothed dive, every point on it.
+    let gj = d.path().join("smoothed.geojson");
+    reckon::replay::output::write_smoothed_track(&gj, &report).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&gj).unwrap()).unwrap();
+    let features = v["features"].as_array().unwrap();
+    assert_eq!(features.len(), report.smoothed_dives.len());
+    for (f, dive) in features.iter().zip(&report.smoothed_dives) {
+        assert_eq!(f["geometry"]["type"], "LineString");
+        let c = f["geometry"]["coordinates"].as_array().unwrap();
+        assert_eq!(c.len(), dive.points.len());
+        // (serde_json parses floats to within an ulp)
+        let lat0 = c[0][1].as_f64().unwrap();
+        assert!((lat0 - dive.points[0].lat_deg).abs() < 1e-12, "{lat0}");
+        let closure = f["properties"]["closure_m"].as_f64().unwrap();
+        assert!((closure - dive.closure_m).abs() < 1e-12, "{closure}");
+    }
+    let kml = d.path().join("smoothed.kml");
+    reckon::replay::output::write_smoothed_track(&kml, &report).unwrap();
+    let k = std::fs::read_to_string(&kml).unwrap();
+    assert_eq!(
+        k.matches("<LineString>").count(),
+        report.smoothed_dives.len()
+    );
+    assert!(
+        reckon::replay::output::write_smoothed_track(&d.path().join("x.txt"), &report).is_err()
+    );
+
+    // A log that ends inside the second dive: that dive is reported, unsmoothed, with why.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = d.path().join("cut.tlog");
+    std::fs::write(&cut, &bytes[..bytes.len() * 3 / 4]).unwrap();
+    let (_, cut_report) = replay_collect(&cut, &opts);
+    assert_eq!(cut_report.dives.len(), 2, "{:#?}", cut_report.dives);
+    assert_eq!(cut_report.dives[0], report.dives[0]);
+    let open = &cut_report.dives[1];
+    assert!(!open.smoothed && open.end_time_us.is_none(), "{open:?}");
+    assert!(open.closure_m.is_none() && open.max_correction_m.is_none());
+    assert!(
+        open.reason
+            .as_deref()
+            .is_some_and(|r| r.contains("without a good fix")),
+        "{open:?}"
+    );
+    assert_eq!(cut_report.smoothed_dives.len(), 1);
+    let json = serde_json::to_value(&cut_report).unwrap();
+    assert_eq!(json["dives"][0].get("reason"), None);
+    assert_eq!(json["dives"][1]["smoothed"], false);
+    assert!(json["dives"][1]["end_time_us"].is_null());
 }
