@@ -423,15 +423,20 @@ fn replay_smooths_every_dive_of_the_synthetic_mission_only_when_asked() {
     let (_live, path) = record_mission(d.path(), &mission);
 
     // A plain replay does not cut dives.
-    let (_, plain) = replay_collect(&path, &ReplayOptions::default());
+    let (plain_events, plain) = replay_collect(&path, &ReplayOptions::default());
     assert!(plain.dives.is_empty() && plain.smoothed_dives.is_empty());
 
     let opts = ReplayOptions {
         smooth_dives: true,
         ..Default::default()
     };
-    let (_, report) = replay_collect(&path, &opts);
-    // Smoothing changes nothing of the navigation itself.
+    let (events, report) = replay_collect(&path, &opts);
+    // Smoothing changes nothing of the navigation itself, nor what is sent.
+    assert!(
+        events == plain_events,
+        "collecting dives changed the navigator's events"
+    );
+    assert_eq!(report.outputs, plain.outputs);
     assert_eq!(report.solutions, plain.solutions);
     assert!(report.determinism.identical(), "{:?}", report.determinism);
     assert_eq!(
