@@ -852,7 +852,10 @@ mod tests {
             ("statustext", "warning", 3)
         );
         assert_eq!(m[0].age_s, 1.0);
-        assert_eq!(m[1].text, "w99");
+        assert_eq!(
+            m[1].text,
+            crate::nav::NavWarning::DvlGapNotBridged { gap_s: 99.0 }.to_string()
+        );
     }
 
     #[test]
