@@ -4,8 +4,9 @@
 //! [`decode`]), and split a byte stream into frames ([`FrameBuffer`]).
 //!
 //! The CRC and signature checks are mavlink-core's own
-//! ([`mavlink::MAVLinkV1MessageRaw`], [`mavlink::MAVLinkV2MessageRaw`],
-//! [`mavlink::SigningData::verify_signature`]). mavlink-core's readers are
+//! ([`mavlink::calculate_crc`] with the dialect's `CRC_EXTRA`, and
+//! [`mavlink::SigningData::verify_signature`] on a
+//! [`mavlink::MAVLinkV2MessageRaw`]). mavlink-core's readers are
 //! not used for the frame boundaries because they pull from a `Read` and
 //! give no way to keep a partial frame between two reads without losing
 //! it, nor to learn a frame's length and header before its id is known
@@ -149,23 +150,20 @@ fn raw_v2(frame: &[u8]) -> mavlink::MAVLinkV2MessageRaw {
     raw
 }
 
-/// Check the CRC of `frame` (exactly one whole frame described by `h`) with
-/// mavlink-core's raw frame types and the dialect's `CRC_EXTRA`.
+/// Check the CRC of `frame` (exactly one whole frame described by `h`):
+/// mavlink-core's X.25 ([`mavlink::calculate_crc`]) with the dialect's
+/// `CRC_EXTRA`, computed in place (no copy of the frame: the tlog reader
+/// checks millions of records a second).
 pub fn check(h: &FrameHeader, frame: &[u8]) -> Crc {
-    if frame.len() < h.frame_len {
+    let end = h.payload_offset + h.payload_len;
+    if frame.len() < h.frame_len || frame.len() < end + 2 {
         return Crc::Invalid;
     }
     if !is_known_id(h.msg_id) {
         return Crc::UnknownId;
     }
-    let ok = if h.version == 1 {
-        let mut raw = mavlink::MAVLinkV1MessageRaw::new();
-        raw.as_mut_slice()[..h.frame_len].copy_from_slice(&frame[..h.frame_len]);
-        raw.has_valid_crc::<AnyMessage>()
-    } else {
-        raw_v2(frame).has_valid_crc::<AnyMessage>()
-    };
-    if ok {
+    let want = u16::from_le_bytes([frame[end], frame[end + 1]]);
+    if mavlink::calculate_crc(&frame[1..end], AnyMessage::extra_crc(h.msg_id)) == want {
         Crc::Valid
     } else {
         Crc::Invalid

@@ -288,6 +288,8 @@ pub struct Replayer<'a> {
     /// A restored calibration was installed from the log.
     restored_calibration: bool,
     actions: Vec<Action>,
+    /// The bridge's events of one record (reused: no allocation per record).
+    events: Vec<NavEvent>,
     output_hook: Option<OutputHook<'a>>,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
@@ -300,6 +302,16 @@ pub struct Replayer<'a> {
 }
 
 const RECENT: usize = 512;
+
+/// One more `name` (allocating the key only the first time).
+fn count(map: &mut std::collections::BTreeMap<String, u64>, name: &str) {
+    match map.get_mut(name) {
+        Some(n) => *n += 1,
+        None => {
+            map.insert(name.to_string(), 1);
+        }
+    }
+}
 
 impl<'a> Replayer<'a> {
     pub fn new(opts: &ReplayOptions, scan: LogScan) -> Result<Self, ReplayError> {
@@ -328,6 +340,7 @@ impl<'a> Replayer<'a> {
             utc_seeded: false,
             restored_calibration: false,
             actions: Vec::new(),
+            events: Vec::new(),
             output_hook: None,
             report: ReplayReport {
                 time_map: Some(scan.time_map),
@@ -405,7 +418,8 @@ impl<'a> Replayer<'a> {
         let f = framing::ReceivedFrame {
             header: h.mav_header(),
             msg,
-            raw: rec.frame.to_vec(),
+            // The bridge never reads the bytes (the recorder already holds them).
+            raw: Vec::new(),
         };
         match self.fixed_autopilot {
             Some(id) if id == (h.sys_id, h.comp_id) => vec![LinkEvent::Frame {
@@ -461,11 +475,10 @@ impl<'a> Replayer<'a> {
             // Other frames of reckon's: what it injected (not inputs).
             other => {
                 self.report.other_frames += 1;
-                *self
-                    .report
-                    .recorded_outputs
-                    .entry(crate::link::protocol::name(&other).to_string())
-                    .or_insert(0) += 1;
+                count(
+                    &mut self.report.recorded_outputs,
+                    crate::link::protocol::name(&other),
+                );
             }
         }
     }
@@ -482,13 +495,16 @@ impl<'a> Replayer<'a> {
     /// What the bridge did with the record: events into the report, the
     /// messages it would send counted (and shown to the output hook).
     fn digest_bridge(&mut self, t: u64) {
-        let events: Vec<NavEvent> = self.bridge.drain_events().collect();
+        let mut events = std::mem::take(&mut self.events);
+        events.extend(self.bridge.drain_events());
         for e in &events {
             self.digest(e);
             if let Some(h) = self.hook.as_mut() {
                 h(e);
             }
         }
+        events.clear();
+        self.events = events;
         for rec in self.bridge.take_dives() {
             self.smooth(&rec);
         }
@@ -500,11 +516,7 @@ impl<'a> Replayer<'a> {
         }
         for a in self.actions.drain(..) {
             if let Action::Send(m) = a {
-                *self
-                    .report
-                    .outputs
-                    .entry(crate::link::protocol::name(&m).to_string())
-                    .or_insert(0) += 1;
+                count(&mut self.report.outputs, crate::link::protocol::name(&m));
                 if let Some(h) = self.output_hook.as_mut() {
                     h(t, &m);
                 }
