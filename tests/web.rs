@@ -452,6 +452,7 @@ fn check_status_keys(s: &Value) {
             ("name", "string"),
             ("device", "string"),
             ("protocol", "string"),
+            ("detected", "string|null"),
             ("state", "string"),
             ("samples", "number"),
             ("samples_per_s", "number"),
@@ -659,6 +660,9 @@ listen = "127.0.0.1:{port}"
         assert_eq!(sensors.len(), 2);
         assert_eq!(sensors[0]["name"], "DVL");
         assert_eq!(sensors[0]["protocol"], "wl-serial");
+        // Receiving: the format being read is known.
+        assert_eq!(sensors[0]["detected"], "wl-serial");
+        assert_eq!(sensors[1]["detected"], "nmea");
         assert_eq!(sensors[0]["state"], "receiving");
         assert!(sensors[0]["samples_per_s"].as_f64().unwrap() > 2.0);
         assert_eq!(sensors[1]["name"], "heading");

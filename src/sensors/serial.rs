@@ -146,6 +146,9 @@ pub struct SensorHealth {
     pub raw_dropped: u64,
     /// Injected-clock time of the last valid sample (µs).
     pub last_sample_time_us: Option<u64>,
+    /// The format the decoder is reading: what `auto` detection locked onto,
+    /// or the configured format once a sample decoded; `None` before.
+    pub detected: Option<Format>,
 }
 
 impl Default for SensorHealth {
@@ -160,6 +163,7 @@ impl Default for SensorHealth {
             opens: 0,
             raw_dropped: 0,
             last_sample_time_us: None,
+            detected: None,
         }
     }
 }
@@ -420,7 +424,11 @@ async fn connection<S: AsyncRead + AsyncWrite + Unpin + Send>(
             *backoff = settings.reopen_min;
         }
         let rejects = super::detect::add(past, decoder.rejects());
+        let detected = decoder.detected_format();
         health.send_modify(|s| {
+            s.detected = detected.or(s.detected).or_else(|| {
+                (samples > 0 && settings.protocol != Format::Auto).then_some(settings.protocol)
+            });
             s.bytes += n as u64;
             s.samples += samples;
             s.other_items += others;
@@ -485,6 +493,32 @@ mod tests {
     }
 
     /// A duplex in-memory port: the task reads what the test writes.
+    #[tokio::test]
+    async fn health_says_which_format_auto_detection_found() {
+        let (tx, mut rx) = mpsc::channel(64);
+        let (ends_tx, mut ends_rx) = mpsc::unbounded_channel();
+        let opener = move || {
+            let (task_side, test_side) = tokio::io::duplex(4096);
+            let _ = ends_tx.send(test_side);
+            async move { Ok::<_, std::io::Error>(task_side) }
+        };
+        let cfg = SerialConfig::new("mem", Format::Auto);
+        let clock = Arc::new(|| 1_000_000u64);
+        let h = spawn(source_task(cfg.source(), opener, clock, tx, None));
+        let mut end = ends_rx.recv().await.unwrap();
+        assert_eq!(h.health.borrow().detected, None, "nothing read yet");
+        for _ in 0..3 {
+            end.write_all(b"wrx,112.83,0.007,0.017,0.006,0.000,0.93,y,0*d2\n")
+                .await
+                .unwrap();
+        }
+        let _ = within(rx.recv()).await;
+        let mut health = h.health.clone();
+        within(health.wait_for(|s| s.detected == Some(Format::WlSerial)))
+            .await
+            .unwrap();
+    }
+
     #[tokio::test]
     async fn silent_then_receiving_then_reopen_after_eof() {
         let (tx, mut rx) = mpsc::channel(64);

@@ -158,6 +158,9 @@ pub struct PortStatus {
     pub name: String,
     pub device: String,
     pub protocol: String,
+    /// The format being read: what `auto` detection found, or the configured
+    /// one once a sample decoded; `null` before.
+    pub detected: Option<String>,
     /// `opening`, `open`, `receiving`, `silent`, `disconnected`.
     pub state: &'static str,
     pub samples: u64,
@@ -575,6 +578,11 @@ impl StatusBoard {
                     name: name.clone(),
                     device: p.device.clone(),
                     protocol: p.protocol.clone(),
+                    detected: p.health.detected.and_then(|f| {
+                        serde_json::to_value(f)
+                            .ok()
+                            .and_then(|v| v.as_str().map(str::to_string))
+                    }),
                     state: port_state_name(p.health.state),
                     samples: p.health.samples,
                     samples_per_s,

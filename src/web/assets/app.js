@@ -113,7 +113,9 @@ function renderStatus(s) {
   ], "no origin reset yet", 6);
 
   rows($("sensors").tBodies[0], s.sensors, (p) => [
-    p.name, p.device, p.protocol, [p.state, "st-" + p.state],
+    p.name, p.device,
+    (p.detected && p.detected !== p.protocol) ? p.protocol + " → " + p.detected : p.protocol,
+    [p.state, "st-" + p.state],
     [num(p.samples_per_s, 1), "num"], [String(p.samples), "num"],
     [String(p.rejects), "num"], age(p.last_sample_age_s) + (p.last_error ? " · " + p.last_error : ""),
   ], "no sensor port", 8);
