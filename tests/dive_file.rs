@@ -9,9 +9,8 @@
 
 mod common;
 
-use common::{process::*, pty::*, wire::*};
-use reckon::geo::{EllipsoidName, GeoPoint};
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
+use common::{mission::Straight, process::*, pty::*};
+use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -28,54 +27,17 @@ const DIVE_FROM_S: f64 = 10.0;
 const DIVE_UNTIL_S: f64 = 20.0;
 const END_S: f64 = 40.0;
 
-fn truth(t: f64) -> TruthState {
-    let p = EllipsoidName::Wgs84.ellipsoid().direct(
-        GeoPoint::from_degrees(LAT0, LON0),
-        HEADING_DEG,
-        SPEED_M_S * t,
-    );
-    TruthState {
-        lat_deg: p.lat_deg(),
-        lon_deg: p.lon_deg(),
-        depth_m: if (DIVE_FROM_S..DIVE_UNTIL_S).contains(&t) {
-            3.0
-        } else {
-            0.0
-        },
-        heading_deg: HEADING_DEG,
-        roll_deg: 0.0,
-        pitch_deg: 0.0,
-        unix_time_us: UNIX0_US + (t * 1e6) as u64,
-    }
-}
-
-/// DVL at 5 Hz, heading at 10 Hz, paced by the truth clock.
-fn spawn_sensors(
-    t0: Instant,
-    dvl: PtyDevice,
-    hdg: PtyDevice,
-    stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<(PtyDevice, PtyDevice)> {
-    std::thread::spawn(move || {
-        let mut i = 0u64;
-        while !stop.load(Ordering::Relaxed) {
-            let t = i as f64 * 0.1;
-            if t > END_S {
-                break;
-            }
-            if let Some(wait) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
-                std::thread::sleep(wait); // pacing the simulated sensors, not synchronisation
-            }
-            hdg.send(hehdt(HEADING_DEG).as_bytes());
-            if i.is_multiple_of(2) {
-                let v = [SPEED_M_S / K_TRUE, 0.0, 0.0];
-                dvl.send(wrz(v, true, 10.0, UNIX0_US + (t * 1e6) as u64).as_bytes());
-            }
-            i += 1;
-        }
-        (dvl, hdg)
-    })
-}
+const MISSION: Straight = Straight {
+    lat0_deg: LAT0,
+    lon0_deg: LON0,
+    heading_deg: HEADING_DEG,
+    speed_m_s: SPEED_M_S,
+    k_true: K_TRUE,
+    dive_from_s: DIVE_FROM_S,
+    dive_until_s: DIVE_UNTIL_S,
+    unix0_us: UNIX0_US,
+    end_s: END_S,
+};
 
 fn dive_files(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -103,7 +65,7 @@ async fn run_dive_file_equals_replay_smoothed_track() {
             default_interval_s: 0.1,
             ..Default::default()
         },
-        move |_t: f64| truth(t0.elapsed().as_secs_f64()),
+        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
     )
     .await
     .unwrap();
@@ -143,7 +105,7 @@ dir = "{logs}"
     .unwrap();
     let mut run = Reckon::run(&config, dir.path().join("reckon.log"));
     let stop = Arc::new(AtomicBool::new(false));
-    let writer = spawn_sensors(t0, dvl, hdg, stop.clone());
+    let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
 
     // The dive file appears at the resurfacing (good fix after the 2 s dwell).
     let deadline = Instant::now() + Duration::from_secs(60);

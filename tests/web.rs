@@ -5,10 +5,9 @@
 
 mod common;
 
-use common::{process::Reckon, pty::PtyDevice, wire::*};
-use reckon::geo::{EllipsoidName, GeoPoint};
+use common::{mission::Straight, process::Reckon, pty::PtyDevice};
 use reckon::nav::{CalibrationState, NavEvent};
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
+use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
 use reckon::web::board::{StatusBoard, StatusView};
 use reckon::web::{WebConfig, WebServer, WebState};
 use serde_json::Value;
@@ -319,49 +318,17 @@ const HEADING_DEG: f64 = 30.0;
 const DIVE_S: f64 = 14.0;
 const UP_S: f64 = 26.0;
 
-fn truth(t: f64) -> TruthState {
-    let p = EllipsoidName::Wgs84.ellipsoid().direct(
-        GeoPoint::from_degrees(LAT0, LON0),
-        HEADING_DEG,
-        SPEED_M_S * t,
-    );
-    TruthState {
-        lat_deg: p.lat_deg(),
-        lon_deg: p.lon_deg(),
-        depth_m: if (DIVE_S..UP_S).contains(&t) {
-            3.0
-        } else {
-            0.0
-        },
-        heading_deg: HEADING_DEG,
-        roll_deg: 0.0,
-        pitch_deg: 0.0,
-        unix_time_us: UNIX0_US + (t * 1e6) as u64,
-    }
-}
-
-fn spawn_sensors(
-    t0: Instant,
-    dvl: PtyDevice,
-    hdg: PtyDevice,
-    stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
-        let mut i = 0u64;
-        while !stop.load(Ordering::Relaxed) && i < 1200 {
-            let t = i as f64 * 0.1;
-            if let Some(wait) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
-                std::thread::sleep(wait); // pacing the simulated sensors
-            }
-            hdg.send(hehdt(HEADING_DEG).as_bytes());
-            if i.is_multiple_of(2) {
-                let v = [SPEED_M_S / K_TRUE, 0.0, 0.0];
-                dvl.send(wrz(v, true, 10.0, UNIX0_US + (t * 1e6) as u64).as_bytes());
-            }
-            i += 1;
-        }
-    })
-}
+const MISSION: Straight = Straight {
+    lat0_deg: LAT0,
+    lon0_deg: LON0,
+    heading_deg: HEADING_DEG,
+    speed_m_s: SPEED_M_S,
+    k_true: K_TRUE,
+    dive_from_s: DIVE_S,
+    dive_until_s: UP_S,
+    unix0_us: UNIX0_US,
+    end_s: 120.0,
+};
 
 fn wait_until<T>(limit: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
     let t = Instant::now();
@@ -572,7 +539,7 @@ async fn live_api_and_the_page_in_a_real_browser() {
             default_interval_s: 0.1,
             ..Default::default()
         },
-        move |_t: f64| truth(t0.elapsed().as_secs_f64()),
+        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
     )
     .await
     .unwrap();
@@ -618,7 +585,7 @@ listen = "127.0.0.1:{port}"
     .unwrap();
     let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
     let stop = Arc::new(AtomicBool::new(false));
-    let writer = spawn_sensors(t0, dvl, hdg, stop.clone());
+    let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
     let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     let log_path = dir.path().join("reckon.log");
     let log = move || std::fs::read_to_string(&log_path).unwrap_or_default();

@@ -1065,7 +1065,14 @@ enabled = true
             }),
             &mut out,
         );
-        for i in 0..5u64 {
+        push_still(&mut b, 5, &mut out);
+        (b, out)
+    }
+
+    /// `n` heading and DVL samples of a vehicle standing still, 0.2 s apart
+    /// from 2.1 s.
+    fn push_still(b: &mut Bridge, n: u64, out: &mut Vec<Action>) {
+        for i in 0..n {
             let t = 2_100_000 + i * 200_000;
             b.push(
                 &Input::Heading(crate::sample::HeadingSample {
@@ -1075,7 +1082,7 @@ enabled = true
                     pitch_deg: None,
                     valid: true,
                 }),
-                &mut out,
+                out,
             );
             b.push(
                 &Input::Dvl(crate::sample::DvlSample {
@@ -1087,10 +1094,9 @@ enabled = true
                     altitude_m: Some(5.0),
                     device_time_of_validity_us: None,
                 }),
-                &mut out,
+                out,
             );
         }
-        (b, out)
     }
 
     #[test]
@@ -1284,31 +1290,7 @@ enabled = true
                 }),
                 &mut out,
             );
-            for i in 0..3u64 {
-                let t = 2_100_000 + i * 200_000;
-                b.push(
-                    &Input::Heading(crate::sample::HeadingSample {
-                        time_us: t,
-                        heading_deg: 90.0,
-                        roll_deg: None,
-                        pitch_deg: None,
-                        valid: true,
-                    }),
-                    &mut out,
-                );
-                b.push(
-                    &Input::Dvl(crate::sample::DvlSample {
-                        time_us: t + 1,
-                        velocity_frd_m_s: [0.0, 0.0, 0.0],
-                        valid: true,
-                        fom_m_s: None,
-                        covariance_frd: None,
-                        altitude_m: Some(5.0),
-                        device_time_of_validity_us: None,
-                    }),
-                    &mut out,
-                );
-            }
+            push_still(&mut b, 3, &mut out);
             let last = *b.navigator().solution().unwrap();
             let solutions_before = b.stats.solutions;
             out.clear();

@@ -22,6 +22,8 @@
 //!   deadline, until a predicate holds over what the simulated autopilot
 //!   (`reckon::sim::autopilot`) received, failing with the STATUSTEXTs and
 //!   reckon's log — and `typed` / `statustext` to pick messages out.
+//! * [`mission`]: `Straight`, a straight-line mission (truth for the
+//!   simulated autopilot, paced pty sensors) for tests that fly `reckon run`.
 //! * [`tlog`]: the tlogs and raw captures reckon recorded (`find_tlog`,
 //!   `tlog_records`, `tlog_counts`, `raw_capture_text`).
 //! * [`python`]: the interpreter with pymavlink (`$RECKON_PYTHON`, else
@@ -35,6 +37,7 @@
 #![allow(dead_code)]
 
 pub mod frames;
+pub mod mission;
 pub mod process;
 pub mod pty;
 pub mod python;
