@@ -281,7 +281,7 @@ pub struct GpsInputConfig {
     pub enabled: bool,
     /// 0-based GPS instance on the autopilot (1 = GPS2 when GPS1 is a real receiver).
     pub gps_id: u8,
-    /// Maximum rate (Hz).
+    /// Send rate (Hz), on the outputs' own clock (independent of the DVL rate).
     pub rate_hz: f64,
     /// fix_type 3 while the horizontal σ is at most this (m) ...
     pub fix3_max_sigma_m: f64,
@@ -328,11 +328,48 @@ impl Default for GpsInputConfig {
     }
 }
 
-/// An output with only an on/off switch.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+/// Default send rate of every output (Hz).
+pub const DEFAULT_OUTPUT_RATE_HZ: f64 = 5.0;
+
+/// An output with only an on/off switch and its send rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Toggle {
     pub enabled: bool,
+    /// Send rate (Hz), on the outputs' own clock.
+    pub rate_hz: f64,
+}
+
+impl Default for Toggle {
+    fn default() -> Self {
+        Toggle {
+            enabled: false,
+            rate_hz: DEFAULT_OUTPUT_RATE_HZ,
+        }
+    }
+}
+
+impl Toggle {
+    /// Enabled, at the default rate.
+    pub fn on() -> Toggle {
+        Toggle {
+            enabled: true,
+            ..Toggle::default()
+        }
+    }
+}
+
+/// Which heading the outputs give as the vehicle's yaw (`[outputs] yaw_reference`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum YawReference {
+    /// The heading sensor's heading as reported (β not applied): the hull
+    /// is the heading sensor's frame.
+    #[default]
+    HeadingSensor,
+    /// Heading + β: the DVL's forward axis, the course frame the navigator
+    /// integrates in: the hull is the DVL's frame.
+    Dvl,
 }
 
 /// `[outputs.vision_position_delta]`.
@@ -343,6 +380,8 @@ pub struct VisionDeltaConfig {
     /// The autopilot's VIS_VERR_MIN / VIS_VERR_MAX (m/s): confidence is mapped through them.
     pub verr_min_m_s: f64,
     pub verr_max_m_s: f64,
+    /// Send rate (Hz), on the outputs' own clock.
+    pub rate_hz: f64,
 }
 
 impl Default for VisionDeltaConfig {
@@ -351,6 +390,7 @@ impl Default for VisionDeltaConfig {
             enabled: false,
             verr_min_m_s: 0.1,
             verr_max_m_s: 0.9,
+            rate_hz: DEFAULT_OUTPUT_RATE_HZ,
         }
     }
 }
@@ -371,6 +411,8 @@ pub enum OdometryFlavour {
 pub struct OdometryConfig {
     pub enabled: bool,
     pub flavour: OdometryFlavour,
+    /// Send rate (Hz), on the outputs' own clock.
+    pub rate_hz: f64,
 }
 
 impl Default for OdometryConfig {
@@ -378,6 +420,7 @@ impl Default for OdometryConfig {
         OdometryConfig {
             enabled: false,
             flavour: OdometryFlavour::Px4,
+            rate_hz: DEFAULT_OUTPUT_RATE_HZ,
         }
     }
 }
@@ -426,10 +469,20 @@ impl Default for AnnounceConfig {
     }
 }
 
+/// Default of `[outputs] propagate_max_ms`.
+pub const DEFAULT_PROPAGATE_MAX_MS: f64 = 1000.0;
+
 /// `[outputs]`: every encoder is selectable, several at once.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OutputsConfig {
+    /// Which heading is the vehicle's yaw in GPS_INPUT, VISION_*_ESTIMATE
+    /// and ODOMETRY (and the body frame of their velocities).
+    pub yaw_reference: YawReference,
+    /// The latest solution is propagated to each send time for at most this
+    /// long (ms); an older solution is not sent (the DVL-silence rules,
+    /// `on_dvl_silent`, take over).
+    pub propagate_max_ms: f64,
     pub gps_input: GpsInputConfig,
     pub vision_position_delta: VisionDeltaConfig,
     pub vision_speed_estimate: Toggle,
@@ -439,6 +492,24 @@ pub struct OutputsConfig {
     pub set_gps_global_origin: SetOriginConfig,
     pub ekf_origin: Option<EkfOriginConfig>,
     pub announce: AnnounceConfig,
+}
+
+impl Default for OutputsConfig {
+    fn default() -> Self {
+        OutputsConfig {
+            yaw_reference: YawReference::default(),
+            propagate_max_ms: DEFAULT_PROPAGATE_MAX_MS,
+            gps_input: GpsInputConfig::default(),
+            vision_position_delta: VisionDeltaConfig::default(),
+            vision_speed_estimate: Toggle::default(),
+            vision_position_estimate: Toggle::default(),
+            global_vision_position_estimate: Toggle::default(),
+            odometry: OdometryConfig::default(),
+            set_gps_global_origin: SetOriginConfig::default(),
+            ekf_origin: None,
+            announce: AnnounceConfig::default(),
+        }
+    }
 }
 
 fn lat_lon(key: &str, lat: f64, lon: f64) -> Result<(), ConfigValueError> {
@@ -468,6 +539,43 @@ impl OutputsConfig {
     }
 
     pub fn validate(&self, mavlink: &MavlinkConfig) -> Result<(), ConfigValueError> {
+        within(
+            "outputs.propagate_max_ms",
+            self.propagate_max_ms,
+            1.0,
+            2000.0,
+        )?;
+        for (key, enabled, rate_hz) in [
+            (
+                "outputs.vision_position_delta.rate_hz",
+                self.vision_position_delta.enabled,
+                self.vision_position_delta.rate_hz,
+            ),
+            (
+                "outputs.vision_speed_estimate.rate_hz",
+                self.vision_speed_estimate.enabled,
+                self.vision_speed_estimate.rate_hz,
+            ),
+            (
+                "outputs.vision_position_estimate.rate_hz",
+                self.vision_position_estimate.enabled,
+                self.vision_position_estimate.rate_hz,
+            ),
+            (
+                "outputs.global_vision_position_estimate.rate_hz",
+                self.global_vision_position_estimate.enabled,
+                self.global_vision_position_estimate.rate_hz,
+            ),
+            (
+                "outputs.odometry.rate_hz",
+                self.odometry.enabled,
+                self.odometry.rate_hz,
+            ),
+        ] {
+            if enabled {
+                within(key, rate_hz, 0.1, 100.0)?;
+            }
+        }
         let g = &self.gps_input;
         if g.enabled {
             if g.gps_id > 1 {

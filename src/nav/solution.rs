@@ -4,7 +4,7 @@
 //! was unusable), the step's FRD displacement for VISION_POSITION_DELTA,
 //! and the honest 1σ position and velocity uncertainty.
 
-use crate::geo::{wrap_360, wrap_pi};
+use crate::geo::{wrap_360, wrap_pi, Ellipsoid, GeoPoint};
 use crate::nav::dr::{ne_to_frd, HeadingAt, StepNoise};
 use crate::nav::dvl_aid::PrevDvl;
 use crate::nav::navigator::{NavEvent, Navigator};
@@ -69,6 +69,91 @@ pub struct NavSolution {
     pub beta_deg: f64,
 }
 
+/// What propagating a solution to a later time needs of the navigator: its
+/// σ model's parameters, the calibration's uncertainty and the coast limit
+/// ([`Navigator::propagation`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Propagation {
+    pub ellipsoid: Ellipsoid,
+    /// σ_k / k of the calibration in use.
+    pub k_rel_sigma: f64,
+    /// σ_β of the calibration in use (rad).
+    pub beta_sigma_rad: f64,
+    /// `nav.unmodelled_error_fraction`.
+    pub unmodelled_error_fraction: f64,
+    /// `nav.lost_lock_speed_m_s`: σ growth while no velocity moves the position.
+    pub lost_lock_speed_m_s: f64,
+    /// The position is never advanced over more than this (s): the
+    /// `lost_lock_policy`'s coast limit.
+    pub coast_limit_s: f64,
+}
+
+impl NavSolution {
+    /// This solution propagated to `time_us` (≥ its own time; an earlier
+    /// time gives it unchanged) over the real elapsed time, by the
+    /// navigator's own growth model:
+    /// * with a usable velocity, the position advances by the calibrated
+    ///   NED velocity over the elapsed time, but over at most
+    ///   `coast_limit_s`; σ² grows as a dead-reckoning step of that length
+    ///   would grow it (white velocity noise, the k/β uncertainty on the net
+    ///   displacement, the unmodelled fraction of the distance), the rest of
+    ///   the time at `lost_lock_speed_m_s`;
+    /// * without one (`velocity_valid = false`) the position holds and σ
+    ///   grows at `lost_lock_speed_m_s`, as [`Navigator::held_solution`]:
+    ///   no velocity is made up (the velocities stay NaN).
+    ///
+    /// σ never shrinks. The step fields (`delta_*`) are zero: nothing was
+    /// integrated. Pure: no clock is read.
+    pub fn propagated(&self, time_us: u64, p: &Propagation) -> NavSolution {
+        let mut s = *self;
+        if time_us <= self.time_us {
+            return s;
+        }
+        let dt_s = (time_us - self.time_us) as f64 * 1e-6;
+        s.time_us = time_us;
+        s.delta_position_frd_m = [0.0; 3];
+        s.delta_time_us = 0;
+        s.delta_yaw_rad = 0.0;
+        let [vn, ve, _] = self.velocity_ned_m_s;
+        let grow_lost = |sigma_m: f64, t_s: f64| sigma_m + p.lost_lock_speed_m_s.abs() * t_s;
+        if !(self.velocity_valid && vn.is_finite() && ve.is_finite()) {
+            s.horizontal_sigma_m = grow_lost(self.horizontal_sigma_m, dt_s);
+            return s;
+        }
+        let adv_s = dt_s.min(p.coast_limit_s.max(0.0));
+        let (dn, de) = (vn * adv_s, ve * adv_s);
+        let from = GeoPoint::from_degrees(self.lat_deg, self.lon_deg);
+        let Ok(to) = p.ellipsoid.offset(from, dn, de) else {
+            s.horizontal_sigma_m = grow_lost(self.horizontal_sigma_m, dt_s);
+            return s;
+        };
+        s.lat_deg = to.lat_deg();
+        s.lon_deg = to.lon_deg();
+        s.position_ned_m[0] += dn;
+        s.position_ned_m[1] += de;
+        let d_m = dn.hypot(de);
+        s.distance_since_reset_m += d_m;
+        // The σ model of `DeadReckoner::sigma_m`, one step of `adv_s`: the
+        // white part of the velocity σ (the solution's σ less the k/β part
+        // on the speed), the k/β uncertainty on the net displacement (an
+        // upper bound: as if this step moved straight away from the
+        // origin), the unmodelled fraction of the distance.
+        let cal_rel2 = p.k_rel_sigma.powi(2) + p.beta_sigma_rad.powi(2);
+        let speed = vn.hypot(ve);
+        let white2 = (self.velocity_sigma_m_s.powi(2) - speed * speed * cal_rel2).max(0.0);
+        let net = self.position_ned_m[0].hypot(self.position_ned_m[1]);
+        let net = if net.is_finite() { net } else { 0.0 };
+        let dist = self.distance_since_reset_m.max(0.0);
+        let f = p.unmodelled_error_fraction;
+        let grow2 = white2 * adv_s * adv_s
+            + 0.5 * cal_rel2 * ((net + d_m).powi(2) - net * net)
+            + f * f * ((dist + d_m).powi(2) - dist * dist);
+        let sigma = (self.horizontal_sigma_m.powi(2) + grow2.max(0.0)).sqrt();
+        s.horizontal_sigma_m = grow_lost(sigma, dt_s - adv_s);
+        s
+    }
+}
+
 /// What one DVL sample did, handed from `dvl_aid` to the solution assembly.
 pub(super) struct DvlStep {
     /// Time of validity (µs).
@@ -94,6 +179,19 @@ pub(super) struct DvlStep {
 }
 
 impl Navigator {
+    /// The parameters [`NavSolution::propagated`] needs: the σ model's and
+    /// the calibration in use.
+    pub fn propagation(&self) -> Propagation {
+        Propagation {
+            ellipsoid: self.ell,
+            k_rel_sigma: self.cal.k_sigma / self.cal.k,
+            beta_sigma_rad: self.cal.beta_sigma_deg.to_radians(),
+            unmodelled_error_fraction: self.cfg.unmodelled_error_fraction,
+            lost_lock_speed_m_s: self.cfg.lost_lock_speed_m_s,
+            coast_limit_s: self.cfg.lost_lock_policy.coast_limit_s(&self.cfg),
+        }
+    }
+
     /// Per-step noise of the σ model with velocity white noise
     /// `velocity_sigma_m_s` and the calibration in use.
     pub(super) fn step_noise(&self, velocity_sigma_m_s: f64) -> StepNoise {
@@ -218,5 +316,155 @@ impl Navigator {
             + (speed_cal * step.noise.k_rel_sigma).powi(2)
             + (speed_cal * step.noise.beta_sigma_rad).powi(2))
         .sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nav::{LostLockPolicy, NavConfig};
+    use crate::sample::{DvlSample, HeadingSample, Input};
+
+    /// A navigator with an origin, fed `n` samples of a vehicle heading
+    /// east at 1.5 m/s with DVL every `period_us`, k and β uncertain.
+    fn moving(cfg: NavConfig, n: u64, period_us: u64) -> (Navigator, Vec<NavSolution>) {
+        let mut nav = Navigator::new(cfg).unwrap();
+        nav.set_calibration(crate::nav::CalibrationState {
+            k: 1.02,
+            beta_deg: 1.5,
+            k_sigma: 0.004,
+            beta_sigma_deg: 0.3,
+            baselines: 2,
+        });
+        nav.set_origin(0, -36.8, 174.7, 1.0);
+        let mut sols = Vec::new();
+        for i in 0..n {
+            let t = 1_000_000 + i * period_us;
+            nav.push(&Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 90.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            }));
+            nav.push(&Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: [1.5, 0.0, 0.0],
+                valid: true,
+                fom_m_s: Some(0.02),
+                covariance_frd: None,
+                altitude_m: Some(8.0),
+                device_time_of_validity_us: None,
+            }));
+            sols.extend(nav.solution().copied().filter(|s| s.time_us == t));
+        }
+        (nav, sols)
+    }
+
+    fn ne_between(a: &NavSolution, b: &NavSolution) -> (f64, f64) {
+        Ellipsoid::WGS84
+            .local_ne_m(
+                GeoPoint::from_degrees(a.lat_deg, a.lon_deg),
+                GeoPoint::from_degrees(b.lat_deg, b.lon_deg),
+            )
+            .unwrap()
+    }
+
+    #[test]
+    fn propagation_matches_the_navigators_next_step_and_never_shrinks_sigma() {
+        let (nav, sols) = moving(NavConfig::default(), 60, 300_000);
+        let p = nav.propagation();
+        assert!(p.k_rel_sigma > 0.0 && p.beta_sigma_rad > 0.0);
+        for w in sols.windows(2).skip(5) {
+            let (a, b) = (w[0], w[1]);
+            let prop = a.propagated(b.time_us, &p);
+            assert_eq!(prop.time_us, b.time_us);
+            // The navigator integrated the same constant velocity.
+            let (dn, de) = ne_between(&prop, &b);
+            assert!(dn.hypot(de) < 1e-6, "{dn} {de}");
+            assert!((prop.distance_since_reset_m - b.distance_since_reset_m).abs() < 1e-6);
+            // σ: at least the navigator's own, and the same growth within 1 %.
+            let (grow_nav, grow_prop) = (
+                b.horizontal_sigma_m - a.horizontal_sigma_m,
+                prop.horizontal_sigma_m - a.horizontal_sigma_m,
+            );
+            assert!(grow_nav > 0.0);
+            assert!(
+                grow_prop >= grow_nav - 1e-12 && grow_prop <= 1.01 * grow_nav + 1e-9,
+                "σ growth {grow_prop} vs the navigator's {grow_nav}"
+            );
+            assert_eq!(prop.velocity_ned_m_s, a.velocity_ned_m_s);
+            assert!(prop.velocity_valid);
+            assert_eq!(
+                (prop.delta_time_us, prop.delta_position_frd_m),
+                (0, [0.0; 3])
+            );
+        }
+        // Half-way: half the step, σ in between.
+        let (a, b) = (sols[20], sols[21]);
+        let half = a.propagated((a.time_us + b.time_us) / 2, &p);
+        let (_, de) = ne_between(&a, &half);
+        assert!((de - 1.5 * 0.15 * 1.02).abs() < 0.01, "{de}");
+        assert!(half.horizontal_sigma_m > a.horizontal_sigma_m);
+        assert!(half.horizontal_sigma_m < b.horizontal_sigma_m);
+        // Not after the solution: unchanged.
+        assert_eq!(a.propagated(a.time_us, &p), a);
+        assert_eq!(a.propagated(a.time_us - 1, &p), a);
+    }
+
+    #[test]
+    fn propagation_never_advances_beyond_the_coast_limit() {
+        for (policy, limit_s) in [(LostLockPolicy::Hold, 10.0), (LostLockPolicy::Coast, 60.0)] {
+            let cfg = NavConfig {
+                lost_lock_policy: policy,
+                ..NavConfig::default()
+            };
+            let (nav, sols) = moving(cfg, 20, 200_000);
+            let p = nav.propagation();
+            assert_eq!(p.coast_limit_s, limit_s);
+            let a = *sols.last().unwrap();
+            let speed = a.velocity_ned_m_s[0].hypot(a.velocity_ned_m_s[1]);
+            let at_limit = a.propagated(a.time_us + (limit_s * 1e6) as u64, &p);
+            for extra_s in [1.0, 50.0, 500.0] {
+                let dt_s = limit_s + extra_s;
+                let prop = a.propagated(a.time_us + (dt_s * 1e6) as u64, &p);
+                let (dn, de) = ne_between(&a, &prop);
+                assert!(
+                    (dn.hypot(de) - speed * limit_s).abs() < 1e-3,
+                    "{policy:?}: moved {} m in {dt_s} s, limit {} m",
+                    dn.hypot(de),
+                    speed * limit_s
+                );
+                // Beyond the limit σ grows at lost_lock_speed_m_s (1 m/s).
+                let expect = at_limit.horizontal_sigma_m + extra_s;
+                assert!((prop.horizontal_sigma_m - expect).abs() < 1e-6);
+            }
+        }
+    }
+
+    #[test]
+    fn propagation_without_a_valid_velocity_holds_the_position_and_grows_sigma() {
+        let (nav, sols) = moving(NavConfig::default(), 20, 200_000);
+        let p = nav.propagation();
+        let mut a = *sols.last().unwrap();
+        a.velocity_valid = false;
+        a.velocity_ned_m_s = [f64::NAN; 3];
+        a.velocity_frd_m_s = [f64::NAN; 3];
+        for dt_s in [0.1, 0.5, 2.0, 30.0] {
+            let prop = a.propagated(a.time_us + (dt_s * 1e6) as u64, &p);
+            assert_eq!((prop.lat_deg, prop.lon_deg), (a.lat_deg, a.lon_deg));
+            assert_eq!(prop.position_ned_m, a.position_ned_m);
+            assert!(!prop.velocity_valid);
+            assert!(prop.velocity_ned_m_s.iter().all(|v| v.is_nan()));
+            assert!(prop.velocity_frd_m_s.iter().all(|v| v.is_nan()));
+            let expect = a.horizontal_sigma_m + 1.0 * dt_s;
+            assert!((prop.horizontal_sigma_m - expect).abs() < 1e-9);
+        }
+        // Flagged valid but NaN: not a velocity either.
+        let mut b = *sols.last().unwrap();
+        b.velocity_ned_m_s = [f64::NAN; 3];
+        let prop = b.propagated(b.time_us + 500_000, &p);
+        assert_eq!((prop.lat_deg, prop.lon_deg), (b.lat_deg, b.lon_deg));
+        assert!(prop.horizontal_sigma_m > b.horizontal_sigma_m);
     }
 }

@@ -299,7 +299,7 @@ fn vision_position_estimate_is_ned_from_the_ekf_origin_with_covariance() {
 #[test]
 fn reset_counter_bumps_on_origin_changes_and_reboots() {
     let cfg = OutputsConfig {
-        vision_position_estimate: Toggle { enabled: true },
+        vision_position_estimate: Toggle::on(),
         ..Default::default()
     };
     let mut out = Outputs::new(cfg);
