@@ -160,6 +160,8 @@ impl Rig {
         for d in decoded {
             self.bridge.on_sensor(d, actions);
         }
+        // The outputs' own clock, due at the sample (5 Hz DVL, 5 Hz outputs).
+        self.bridge.on_output_tick(self.t_us, actions);
         let mut n = 0;
         for a in actions.drain(..) {
             if let Action::Send(m) = a {
@@ -318,6 +320,7 @@ fn web_clients_do_not_slow_navigation(
                 for d in decoded {
                     rig.bridge.on_sensor(d, actions);
                 }
+                rig.bridge.on_output_tick(rig.t_us, actions);
                 if let Some(b) = board.as_mut() {
                     for ev in rig.bridge.drain_events() {
                         b.on_nav_event(&ev);

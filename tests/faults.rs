@@ -910,6 +910,8 @@ enabled = true
                     &mut out,
                 );
             }
+            // The outputs' own clock, ticked every 0.1 s of this loop.
+            b.on_output_tick(us, &mut out);
             for a in &out {
                 match a {
                     Action::Send(AnyMessage::Apm(MavMessage::STATUSTEXT(s))) => {

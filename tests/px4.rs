@@ -90,6 +90,7 @@ fn fly(flavour: OdometryFlavour) -> Flight {
         odometry: OdometryConfig {
             enabled: true,
             flavour,
+            ..Default::default()
         },
         set_gps_global_origin: SetOriginConfig {
             enabled: true,

@@ -549,8 +549,10 @@ impl Bridge {
             self.warned_no_ekf_origin = true;
             tracing::warn!("VISION_POSITION_ESTIMATE held back: the autopilot's EKF origin is unknown (no GPS_GLOBAL_ORIGIN yet; set outputs.ekf_origin or enable outputs.set_gps_global_origin)");
         }
+        // The outputs go on their own clock (`on_output_tick`); a new
+        // solution only sets the EKF origin when configured.
         self.ctx.unix_time_us = self.utc.unix_us_at(sol.time_us);
-        for m in self.outputs.on_solution(sol, &self.ctx) {
+        for m in self.outputs.on_new_solution(sol, &self.ctx) {
             out.push(Action::Send(m));
         }
     }
@@ -736,39 +738,48 @@ impl Bridge {
         }
     }
 
-    /// Whether [`Bridge::on_output_tick`] has anything to do: GPS_INPUT on
-    /// with `on_dvl_silent = "degrade"`.
+    /// Whether GPS_INPUT goes on with the held position while the DVL is
+    /// silent: GPS_INPUT on with `on_dvl_silent = "degrade"`.
     pub fn degrades_on_dvl_silence(&self) -> bool {
         let g = &self.outputs.config().gps_input;
         g.enabled && g.on_dvl_silent == OnDvlSilent::Degrade
     }
 
-    /// At the GPS_INPUT rate, host time `time_us`: with the DVL silent
-    /// (the latest solution older than `nav.dvl_max_gap_ms`) and
-    /// `on_dvl_silent = "degrade"`, GPS_INPUT of the held solution, σ
-    /// growing at `lost_lock_speed_m_s`, no velocity, the fix type falling
-    /// with σ. Output only: navigation is untouched (a replay reproduces it
-    /// without these ticks).
+    /// When [`Bridge::on_output_tick`] is next due (host µs): `None` with no
+    /// output enabled; at or before now when due.
+    pub fn next_output_due_us(&self) -> Option<u64> {
+        self.outputs.next_due_us()
+    }
+
+    /// A tick of the outputs' own clock at host time `time_us` (the run
+    /// loop at [`Bridge::next_output_due_us`], the replay on a simulated
+    /// clock): every output due at its `rate_hz` is sent from the latest
+    /// solution propagated to `time_us` (`NavSolution::propagated`: the
+    /// navigator's σ model, the coast limit, no velocity made up), while
+    /// that solution is at most `[outputs] propagate_max_ms` old. Older,
+    /// nothing is sent — except, with the DVL silent (older than
+    /// `nav.dvl_max_gap_ms`) and `on_dvl_silent = "degrade"`, GPS_INPUT of
+    /// the held solution, σ growing at `lost_lock_speed_m_s`, no velocity,
+    /// the fix type falling with σ. Output only: navigation is untouched
+    /// (a replay reproduces it whatever the ticks).
     pub fn on_output_tick(&mut self, time_us: u64, out: &mut Vec<Action>) {
-        if !self.degrades_on_dvl_silence() {
-            return;
+        let mut sols = outbound::TickSolutions::default();
+        if let Some(last) = self.nav.solution() {
+            let age_us = time_us.saturating_sub(last.time_us);
+            let fresh_us = (self.outputs.config().propagate_max_ms * 1000.0) as u64;
+            let silent_us = (self.nav.config().dvl_max_gap_ms * 1000.0) as u64;
+            if age_us <= fresh_us {
+                sols.fresh = Some(last.propagated(time_us, &self.nav.propagation()));
+            } else if age_us > silent_us && self.degrades_on_dvl_silence() {
+                sols.held_gps = self.nav.held_solution(time_us);
+            }
         }
-        let Some(last) = self.nav.solution() else {
-            return;
-        };
-        let silent_us = (self.nav.config().dvl_max_gap_ms * 1000.0) as u64;
-        if time_us.saturating_sub(last.time_us) <= silent_us {
-            return;
+        self.outputs
+            .set_beta_sigma_deg(self.nav.calibration().beta_sigma_deg);
+        self.ctx.unix_time_us = self.utc.unix_us_at(time_us);
+        for m in self.outputs.on_tick(time_us, &sols, &self.ctx) {
+            out.push(Action::Send(m));
         }
-        let Some(held) = self.nav.held_solution(time_us) else {
-            return;
-        };
-        let unix = self.utc.unix_us_at(time_us);
-        out.push(Action::Send(outbound::gps_input(
-            &held,
-            &self.outputs.config().gps_input,
-            unix,
-        )));
     }
 
     /// Once a second: status for the ground station.
@@ -1101,7 +1112,10 @@ enabled = true
 
     #[test]
     fn a_recent_submerged_state_is_resumed_at_the_first_depth_with_sigma_grown_by_the_outage() {
-        let (b, out) = restart(saved(29.0, SurfaceState::Submerged), 10.0, None);
+        let (mut b, mut out) = restart(saved(29.0, SurfaceState::Submerged), 10.0, None);
+        // The outputs' clock ticks at the latest solution's time.
+        let t_last = b.navigator().solution().unwrap().time_us;
+        b.on_output_tick(t_last, &mut out);
         // Outage in UTC: saved 29 s before host time 0, resumed at 2 s.
         let resume: Vec<&reckon::RECKON_RESUME_DATA> = out
             .iter()

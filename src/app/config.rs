@@ -407,4 +407,42 @@ gps_id = 1
             "expected the three example configurations, found {n}"
         );
     }
+
+    #[test]
+    fn output_clock_and_yaw_reference_keys_parse_with_defaults_and_refuse_bad_values() {
+        use crate::link::config::YawReference;
+        let c = Config::from_toml(MINIMAL, "t.toml").unwrap();
+        assert_eq!(c.outputs.yaw_reference, YawReference::HeadingSensor);
+        assert_eq!(c.outputs.propagate_max_ms, 1000.0);
+        assert_eq!(c.outputs.gps_input.rate_hz, 5.0);
+        assert_eq!(c.outputs.odometry.rate_hz, 5.0);
+        assert_eq!(c.outputs.vision_speed_estimate.rate_hz, 5.0);
+        let text = MINIMAL.replace(
+            "[outputs.gps_input]",
+            "[outputs]\nyaw_reference = \"dvl\"\npropagate_max_ms = 400.0\n[outputs.odometry]\nenabled = true\nrate_hz = 12.5\n[outputs.gps_input]",
+        );
+        let c = Config::from_toml(&text, "t.toml").unwrap();
+        c.validate(true).unwrap();
+        assert_eq!(c.outputs.yaw_reference, YawReference::Dvl);
+        assert_eq!(c.outputs.propagate_max_ms, 400.0);
+        assert_eq!(c.outputs.odometry.rate_hz, 12.5);
+        let (k, r) = err(&MINIMAL.replace(
+            "[outputs.gps_input]",
+            "[outputs]\nyaw_reference = \"compass\"\n[outputs.gps_input]",
+        ));
+        assert_eq!(k, "outputs.yaw_reference");
+        assert!(r.contains("heading_sensor") && r.contains("dvl"), "{r}");
+        let (k, _) = err(&MINIMAL.replace(
+            "[outputs.gps_input]",
+            "[outputs]\npropagate_max_ms = 0.0\n[outputs.gps_input]",
+        ));
+        assert_eq!(k, "outputs.propagate_max_ms");
+        let (k, _) = err(&MINIMAL.replace(
+            "[outputs.gps_input]",
+            "[outputs.vision_speed_estimate]\nenabled = true\nrate_hz = 0.0\n[outputs.gps_input]",
+        ));
+        assert_eq!(k, "outputs.vision_speed_estimate.rate_hz");
+        let (k, _) = err(&MINIMAL.replace("gps_id = 1", "gps_id = 1\nrate_hz = 500.0"));
+        assert_eq!(k, "outputs.gps_input.rate_hz");
+    }
 }

@@ -556,12 +556,12 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         None => None,
     };
     edges.act(&mut actions, &mut bridge.stats);
-    // GPS_INPUT of the held position while the DVL is silent (`degrade`).
-    let degrade = bridge.degrades_on_dvl_silence();
-    let mut output_tick = tokio::time::interval(Duration::from_secs_f64(
-        1.0 / edges.cfg.outputs.gps_input.rate_hz.max(0.1),
-    ));
-    output_tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // The outputs' own clock: the loop sleeps until the bridge's next
+    // output deadline (host µs on `clock`), whatever the DVL does; a late
+    // wake-up sends each due output once (the schedule never bursts).
+    let deadline =
+        |due_us: u64| tokio::time::Instant::from_std(start + Duration::from_micros(due_us));
+    let mut next_output_us = bridge.next_output_due_us();
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -585,7 +585,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                 None if *shutdown.borrow() => break,
                 None => anyhow::bail!("the MAVLink link task ended"),
             },
-            _ = output_tick.tick(), if degrade => bridge.on_output_tick(clock(), &mut actions),
+            _ = tokio::time::sleep_until(deadline(next_output_us.unwrap_or(0))), if next_output_us.is_some() => {
+                bridge.on_output_tick(clock(), &mut actions);
+            }
             _ = status.tick() => {
                 bridge.on_status_tick(&mut actions);
                 for (name, s) in &sensors.handles {
@@ -603,6 +605,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         edges.observe(&mut bridge);
         edges.act(&mut actions, &mut bridge.stats);
         edges.dives(&mut bridge);
+        next_output_us = bridge.next_output_due_us();
     }
     tracing::info!(stats = ?bridge.stats, "shutting down");
     shut_down(edges, &bridge, sensors, link, link_join, web_thread).await?;

@@ -291,6 +291,8 @@ pub struct Replayer<'a> {
     /// The bridge's events of one record (reused: no allocation per record).
     events: Vec<NavEvent>,
     output_hook: Option<OutputHook<'a>>,
+    /// The last tick of the simulated outputs' clock (host µs).
+    last_tick_us: Option<u64>,
     report: ReplayReport,
     recent: VecDeque<NavSolution>,
     recent_cal: VecDeque<reckon::RECKON_CALIBRATION_DATA>,
@@ -342,6 +344,7 @@ impl<'a> Replayer<'a> {
             actions: Vec::new(),
             events: Vec::new(),
             output_hook: None,
+            last_tick_us: None,
             report: ReplayReport {
                 time_map: Some(scan.time_map),
                 reckon_id: Some(reckon),
@@ -390,6 +393,7 @@ impl<'a> Replayer<'a> {
                 unix_time_us: rec.time_unix_us,
             });
         }
+        self.tick_outputs(t);
         let inputs_before = self.bridge.stats.inputs.total();
         let ours =
             h.comp_id == self.reckon.1 && (self.reckon_any_system || h.sys_id == self.reckon.0);
@@ -410,6 +414,46 @@ impl<'a> Replayer<'a> {
             self.report.last_time_us = Some(self.report.last_time_us.map_or(t, |l| l.max(t)));
         }
         self.digest_bridge(t);
+    }
+
+    /// The outputs' own clock, simulated: every output deadline up to host
+    /// time `t` (the next record's) is ticked at its own time, as the live
+    /// run loop does, at the `[outputs]` rates — from the first record on,
+    /// restarting when the host clock goes back (a log of a later run).
+    /// The messages are counted and shown to the output hook with their
+    /// tick time. Navigation does not depend on these ticks.
+    fn tick_outputs(&mut self, t: u64) {
+        match self.last_tick_us {
+            // A new host time base (more than 1 s back; records may be a
+            // little out of order): the schedule restarts at `t`.
+            Some(prev) if t.saturating_add(1_000_000) < prev => {
+                self.bridge.on_output_tick(t, &mut self.actions);
+                self.drain_tick(t);
+                self.last_tick_us = Some(t);
+            }
+            Some(_) => {}
+            None => self.last_tick_us = Some(t),
+        }
+        while let Some(due) = self.bridge.next_output_due_us() {
+            if due > t {
+                break;
+            }
+            let at = due.max(self.last_tick_us.unwrap_or(t));
+            self.bridge.on_output_tick(at, &mut self.actions);
+            self.drain_tick(at);
+            self.last_tick_us = Some(at);
+        }
+    }
+
+    fn drain_tick(&mut self, at: u64) {
+        for a in self.actions.drain(..) {
+            if let Action::Send(m) = a {
+                count(&mut self.report.outputs, crate::link::protocol::name(&m));
+                if let Some(h) = self.output_hook.as_mut() {
+                    h(at, &m);
+                }
+            }
+        }
     }
 
     /// The link events the live link task made of this autopilot frame.

@@ -289,6 +289,19 @@ pub fn live_run_with<S: RecordSink>(
             bridge.on_status_tick(&mut actions);
             next_tick_us += 1_000_000;
         }
+        // The outputs' own clock, as the live run loop ticks it.
+        while let Some(due) = bridge.next_output_due_us() {
+            if due > t {
+                break;
+            }
+            let at = due.max(mission.t0_us);
+            bridge.on_output_tick(at, &mut actions);
+            for a in actions.drain(..) {
+                if let Action::Send(m) = a {
+                    tap.log(at, &m);
+                }
+            }
+        }
         match &h {
             Happening::Frame(f) => {
                 tap.frame(t, f);

@@ -15,13 +15,16 @@
 
 mod announce;
 mod gps_input;
+pub mod schedule;
 mod vision;
 
 pub use announce::*;
 pub use gps_input::*;
+pub use schedule::{OutputKind, Schedule};
 pub use vision::*;
 
-use crate::link::config::OutputsConfig;
+use crate::geo::{wrap_360, wrap_pi};
+use crate::link::config::{OutputsConfig, YawReference};
 use crate::link::dialect::AnyMessage;
 use crate::nav::NavSolution;
 
@@ -52,6 +55,62 @@ pub struct Outputs {
     origin_sent_this_boot: bool,
     last_gps_input_us: Option<u64>,
     vert_sigma_m: f64,
+    /// The outputs' own clock.
+    schedule: Schedule,
+    /// The last VISION_POSITION_DELTA sent from a tick: (time, yaw (deg)).
+    last_delta: Option<(u64, f64)>,
+    /// σ_β of the calibration in use (deg), for the yaw σ with
+    /// `yaw_reference = "dvl"`.
+    beta_sigma_deg: f64,
+}
+
+/// What a tick of the outputs' clock sends from.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TickSolutions {
+    /// The latest solution propagated to the tick's time, when it is fresh
+    /// enough to be sent (`[outputs] propagate_max_ms`).
+    pub fresh: Option<NavSolution>,
+    /// With the DVL silent and `on_dvl_silent = "degrade"`: the held
+    /// solution GPS_INPUT sends instead.
+    pub held_gps: Option<NavSolution>,
+}
+
+/// The solution in the frame `yaw` names the vehicle's: for
+/// [`YawReference::Dvl`] the heading is heading + β (the DVL's forward
+/// axis, the course frame the velocity was integrated in) and the body-FRD
+/// velocity and step displacement are re-expressed in that frame; for
+/// [`YawReference::HeadingSensor`] the solution as it is.
+pub fn in_yaw_reference(sol: &NavSolution, yaw: YawReference) -> NavSolution {
+    let mut s = *sol;
+    if yaw == YawReference::Dvl {
+        let h_rad = (sol.heading_deg + sol.beta_deg).to_radians();
+        let beta_rad = sol.beta_deg.to_radians();
+        s.heading_deg = wrap_360(sol.heading_deg + sol.beta_deg);
+        let [vn, ve, vd] = sol.velocity_ned_m_s;
+        let (vf, vs) = crate::nav::dr::ne_to_frd(vn, ve, h_rad);
+        s.velocity_frd_m_s = [vf, vs, vd];
+        // The step displacement rotated by −β (FRD of the heading sensor → FRD of the DVL).
+        let [df, ds, dd] = sol.delta_position_frd_m;
+        let (sb, cb) = beta_rad.sin_cos();
+        s.delta_position_frd_m = [cb * df + sb * ds, -sb * df + cb * ds, dd];
+    }
+    s
+}
+
+/// 1σ of the yaw the outputs report (rad): the heading sensor's assumed
+/// σ ([`ATTITUDE_SIGMA_RAD`]), and with `yaw_reference = "dvl"` also σ_β.
+pub fn yaw_sigma_rad(yaw: YawReference, beta_sigma_deg: f64) -> f64 {
+    match yaw {
+        YawReference::HeadingSensor => ATTITUDE_SIGMA_RAD,
+        YawReference::Dvl => {
+            let b = beta_sigma_deg.to_radians();
+            if b.is_finite() {
+                ATTITUDE_SIGMA_RAD.hypot(b)
+            } else {
+                ATTITUDE_SIGMA_RAD
+            }
+        }
+    }
 }
 
 impl Outputs {
@@ -62,6 +121,7 @@ impl Outputs {
             alt_m: o.alt_m,
         });
         let vert_sigma_m = cfg.gps_input.vertical_accuracy_m;
+        let schedule = Schedule::new(&cfg);
         Outputs {
             cfg,
             ekf_origin,
@@ -69,6 +129,149 @@ impl Outputs {
             origin_sent_this_boot: false,
             last_gps_input_us: None,
             vert_sigma_m,
+            schedule,
+            last_delta: None,
+            beta_sigma_deg: 0.0,
+        }
+    }
+
+    /// σ_β (deg) of the calibration in use (the yaw σ with `yaw_reference = "dvl"`).
+    pub fn set_beta_sigma_deg(&mut self, beta_sigma_deg: f64) {
+        self.beta_sigma_deg = beta_sigma_deg;
+    }
+
+    fn yaw_sigma_rad(&self) -> f64 {
+        yaw_sigma_rad(self.cfg.yaw_reference, self.beta_sigma_deg)
+    }
+
+    /// The earliest deadline of the outputs' clock (µs): `None` with no
+    /// output enabled, at or before now when a tick is due.
+    pub fn next_due_us(&self) -> Option<u64> {
+        self.schedule.next_due_us()
+    }
+
+    /// SET_GPS_GLOBAL_ORIGIN when configured and not yet sent this boot
+    /// (at a new solution: it needs the DR origin).
+    pub fn on_new_solution(&mut self, sol: &NavSolution, ap: &AutopilotContext) -> Vec<AnyMessage> {
+        let mut out = Vec::new();
+        self.origin(sol, ap, &mut out);
+        out
+    }
+
+    /// A tick of the outputs' own clock at `time_us`: every output due
+    /// (each at its `rate_hz`) is encoded from `sols.fresh`, the latest
+    /// solution propagated to `time_us`, with `time_usec` = the send time;
+    /// GPS_INPUT from `sols.held_gps` instead when the DVL is silent and
+    /// `on_dvl_silent = "degrade"`. A due output with nothing to send from
+    /// sends nothing (its deadline moves on all the same).
+    pub fn on_tick(
+        &mut self,
+        time_us: u64,
+        sols: &TickSolutions,
+        ap: &AutopilotContext,
+    ) -> Vec<AnyMessage> {
+        let mut out = Vec::new();
+        let due = self.schedule.due(time_us);
+        if due.is_empty() {
+            return out;
+        }
+        let yaw = self.cfg.yaw_reference;
+        let fresh = sols.fresh.map(|s| in_yaw_reference(&s, yaw));
+        let yaw_sigma = self.yaw_sigma_rad();
+        let vert = self.vert_sigma_m;
+        for kind in due {
+            match kind {
+                OutputKind::GpsInput => {
+                    let held = sols.held_gps.map(|s| in_yaw_reference(&s, yaw));
+                    if let Some(s) = fresh.or(held) {
+                        out.push(gps_input(&s, &self.cfg.gps_input, ap.unix_time_us));
+                    }
+                }
+                OutputKind::VisionPositionDelta => {
+                    let m = fresh.and_then(|s| self.tick_delta(&s));
+                    if m.is_none() {
+                        self.last_delta = None;
+                    }
+                    out.extend(m);
+                }
+                OutputKind::VisionSpeedEstimate => {
+                    out.extend(fresh.and_then(|s| vision_speed_estimate(&s)));
+                }
+                OutputKind::VisionPositionEstimate => {
+                    if let (Some(s), Some(o)) = (fresh, self.ekf_origin) {
+                        let rc = self.reset_counter(&s);
+                        out.extend(vision_position_estimate_yaw(&s, &o, rc, vert, yaw_sigma));
+                    }
+                }
+                OutputKind::GlobalVisionPositionEstimate => {
+                    if let (Some(s), Some(o)) = (fresh, self.ekf_origin) {
+                        let rc = self.reset_counter(&s);
+                        out.extend(global_vision_position_estimate_yaw(
+                            &s, &o, rc, vert, yaw_sigma,
+                        ));
+                    }
+                }
+                OutputKind::Odometry => {
+                    if let Some(s) = fresh {
+                        let rc = self.reset_counter(&s);
+                        out.extend(odometry_yaw(
+                            &s,
+                            self.cfg.odometry.flavour,
+                            self.ekf_origin.as_ref(),
+                            rc,
+                            vert,
+                            yaw_sigma,
+                        ));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// VISION_POSITION_DELTA at a tick: the body-FRD velocity over the time
+    /// since the previous delta (one period for the first, or after more
+    /// than two periods), the heading change over the same time. Nothing
+    /// without bottom lock.
+    fn tick_delta(&mut self, s: &NavSolution) -> Option<AnyMessage> {
+        let period_us = self
+            .schedule
+            .period_us(OutputKind::VisionPositionDelta)
+            .unwrap_or(200_000);
+        let (dt_us, dyaw) = match self.last_delta {
+            Some((t, yaw)) if s.time_us > t && s.time_us - t <= 2 * period_us => {
+                (s.time_us - t, wrap_pi((s.heading_deg - yaw).to_radians()))
+            }
+            _ => (period_us, 0.0),
+        };
+        let dt_s = dt_us as f64 * 1e-6;
+        let mut d = *s;
+        d.delta_time_us = dt_us;
+        d.delta_yaw_rad = dyaw;
+        d.delta_position_frd_m = s.velocity_frd_m_s.map(|v| v * dt_s);
+        let m = vision_position_delta(&d, &self.cfg.vision_position_delta)?;
+        self.last_delta = Some((s.time_us, s.heading_deg));
+        Some(m)
+    }
+
+    fn origin(&mut self, sol: &NavSolution, ap: &AutopilotContext, out: &mut Vec<AnyMessage>) {
+        let so = &self.cfg.set_gps_global_origin;
+        if so.enabled && !self.origin_sent_this_boot {
+            if let Some(sysid) = ap.vehicle_system_id {
+                let alt_m = so.alt_m.or(sol.origin_alt_m);
+                let o = alt_m.map(|alt_m| Origin {
+                    lat_deg: so.lat_deg.unwrap_or(sol.origin_lat_deg),
+                    lon_deg: so.lon_deg.unwrap_or(sol.origin_lon_deg),
+                    alt_m,
+                });
+                if let Some((o, m)) =
+                    o.and_then(|o| Some((o, set_gps_global_origin(sysid, &o, ap.unix_time_us)?)))
+                {
+                    out.push(m);
+                    self.origin_sent_this_boot = true;
+                    self.on_ekf_origin(o);
+                }
+            }
         }
     }
 
@@ -108,31 +311,21 @@ impl Outputs {
         sol.reset_counter.wrapping_add(self.origin_resets)
     }
 
-    /// Every enabled output for one solution.
+    /// Every enabled output for one solution, at the solution's time (the
+    /// per-solution form, without the outputs' clock: `reckon run` and the
+    /// replay use [`Outputs::on_tick`]; this one serves tests and tools
+    /// that score the encoders solution by solution). GPS_INPUT is
+    /// rate-limited to its `rate_hz`.
     pub fn on_solution(&mut self, sol: &NavSolution, ap: &AutopilotContext) -> Vec<AnyMessage> {
         let mut out = Vec::new();
-        let so = &self.cfg.set_gps_global_origin;
-        if so.enabled && !self.origin_sent_this_boot {
-            if let Some(sysid) = ap.vehicle_system_id {
-                // The altitude: configured, else that of the fix the DR
-                // origin was set from (GPS_RAW_INT `alt`, MSL). Without
-                // either, nothing is sent: altitude 0 would put the
-                // autopilot's local z at minus the site altitude.
-                let alt_m = so.alt_m.or(sol.origin_alt_m);
-                let o = alt_m.map(|alt_m| Origin {
-                    lat_deg: so.lat_deg.unwrap_or(sol.origin_lat_deg),
-                    lon_deg: so.lon_deg.unwrap_or(sol.origin_lon_deg),
-                    alt_m,
-                });
-                if let Some((o, m)) =
-                    o.and_then(|o| Some((o, set_gps_global_origin(sysid, &o, ap.unix_time_us)?)))
-                {
-                    out.push(m);
-                    self.origin_sent_this_boot = true;
-                    self.on_ekf_origin(o);
-                }
-            }
-        }
+        // The altitude: configured, else that of the fix the DR origin was
+        // set from (GPS_RAW_INT `alt`, MSL). Without either, nothing is
+        // sent: altitude 0 would put the autopilot's local z at minus the
+        // site altitude.
+        self.origin(sol, ap, &mut out);
+        let yaw = self.cfg.yaw_reference;
+        let yaw_sigma = self.yaw_sigma_rad();
+        let sol = &in_yaw_reference(sol, yaw);
         let g = &self.cfg.gps_input;
         if g.enabled {
             let period_us = (1e6 / g.rate_hz) as u64;
@@ -154,24 +347,32 @@ impl Outputs {
         let rc = self.reset_counter(sol);
         if let Some(o) = self.ekf_origin {
             if self.cfg.vision_position_estimate.enabled {
-                out.extend(vision_position_estimate(sol, &o, rc, self.vert_sigma_m));
-            }
-            if self.cfg.global_vision_position_estimate.enabled {
-                out.extend(global_vision_position_estimate(
+                out.extend(vision_position_estimate_yaw(
                     sol,
                     &o,
                     rc,
                     self.vert_sigma_m,
+                    yaw_sigma,
+                ));
+            }
+            if self.cfg.global_vision_position_estimate.enabled {
+                out.extend(global_vision_position_estimate_yaw(
+                    sol,
+                    &o,
+                    rc,
+                    self.vert_sigma_m,
+                    yaw_sigma,
                 ));
             }
         }
         if self.cfg.odometry.enabled {
-            out.extend(odometry(
+            out.extend(odometry_yaw(
                 sol,
                 self.cfg.odometry.flavour,
                 self.ekf_origin.as_ref(),
                 rc,
                 self.vert_sigma_m,
+                yaw_sigma,
             ));
         }
         out

@@ -455,3 +455,141 @@ fn statustext_and_named_value_float_truncate() {
     assert_eq!(n.name.to_str().unwrap(), "DR_SIG_TOO");
     assert_eq!(n.value, 1.5);
 }
+
+fn yaw_cfg(yaw: crate::link::config::YawReference) -> OutputsConfig {
+    let mut cfg = OutputsConfig {
+        yaw_reference: yaw,
+        ekf_origin: Some(crate::link::config::EkfOriginConfig {
+            lat_deg: -33.8697,
+            lon_deg: 151.20984,
+            alt_m: 0.0,
+        }),
+        vision_position_estimate: Toggle::on(),
+        ..OutputsConfig::default()
+    };
+    cfg.gps_input.enabled = true;
+    cfg.odometry.enabled = true;
+    cfg.odometry.flavour = OdometryFlavour::Ardupilot;
+    cfg
+}
+
+/// The yaw reference at the outbound level: GPS_INPUT yaw, the ODOMETRY
+/// and VISION_POSITION_ESTIMATE yaw and yaw variance, ODOMETRY's body
+/// velocity, for both choices.
+#[test]
+fn yaw_reference_heading_sensor_or_dvl_sets_yaw_its_sigma_and_the_body_frame() {
+    use crate::link::config::YawReference;
+    let mut sol = solution();
+    sol.beta_deg = 3.0;
+    sol.heading_deg = 359.0;
+    // A body velocity consistent with the NED one at the sensor heading.
+    let (vf, vs) = crate::nav::dr::ne_to_frd(0.5, 0.2, 359.0f64.to_radians());
+    sol.velocity_frd_m_s = [vf, vs, 0.01];
+    let beta_sigma_deg = 0.4;
+    let ap = AutopilotContext::default();
+    let mut seen = Vec::new();
+    for yaw in [YawReference::HeadingSensor, YawReference::Dvl] {
+        let mut o = Outputs::new(yaw_cfg(yaw));
+        o.set_beta_sigma_deg(beta_sigma_deg);
+        let sols = TickSolutions {
+            fresh: Some(sol),
+            held_gps: None,
+        };
+        let msgs = o.on_tick(sol.time_us, &sols, &ap);
+        assert_eq!(msgs.len(), 3, "{msgs:?}");
+        let (mut g, mut odo, mut vpe) = (None, None, None);
+        for m in &msgs {
+            match m {
+                AnyMessage::Apm(MavMessage::GPS_INPUT(d)) => g = Some(d.clone()),
+                AnyMessage::Apm(MavMessage::ODOMETRY(d)) => odo = Some(d.clone()),
+                AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) => vpe = Some(d.clone()),
+                _ => {}
+            }
+        }
+        let (g, odo, vpe) = (g.unwrap(), odo.unwrap(), vpe.unwrap());
+        let (yaw_cdeg, yaw_deg, sigma_rad) = match yaw {
+            // The sensor's heading as reported; its 1° σ.
+            YawReference::HeadingSensor => (35900, 359.0, ATTITUDE_SIGMA_RAD),
+            // Heading + β = 362° = 2°; σ grows by σ_β.
+            YawReference::Dvl => (
+                200,
+                2.0,
+                ATTITUDE_SIGMA_RAD.hypot(beta_sigma_deg.to_radians()),
+            ),
+        };
+        assert_eq!(g.yaw, yaw_cdeg, "{yaw:?}");
+        let want = crate::geo::wrap_pi(f64::to_radians(yaw_deg));
+        assert!((vpe.yaw as f64 - want).abs() < 1e-5, "{yaw:?}: {}", vpe.yaw);
+        let var = (sigma_rad * sigma_rad) as f32;
+        assert!((vpe.covariance[20] - var).abs() < 1e-9, "{yaw:?}");
+        assert!((odo.pose_covariance[20] - var).abs() < 1e-9, "{yaw:?}");
+        // Roll and pitch keep the attitude σ.
+        let att = (ATTITUDE_SIGMA_RAD * ATTITUDE_SIGMA_RAD) as f32;
+        assert_eq!(odo.pose_covariance[15], att);
+        // ODOMETRY's quaternion yaw and body-FRD velocity in the same frame:
+        // rotated back by that yaw they give the NED velocity.
+        let q = odo.q.map(f64::from);
+        let qyaw =
+            (2.0 * (q[0] * q[3] + q[1] * q[2])).atan2(1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]));
+        assert!(
+            (crate::geo::wrap_pi(qyaw - want)).abs() < 1e-3,
+            "{yaw:?}: {qyaw}"
+        );
+        let (c, s) = (qyaw.cos(), qyaw.sin());
+        let (vx, vy) = (odo.vx as f64, odo.vy as f64);
+        let (vn, ve) = (c * vx - s * vy, s * vx + c * vy);
+        assert!(
+            (vn - 0.5).abs() < 1e-3 && (ve - 0.2).abs() < 1e-3,
+            "{yaw:?}: {vn} {ve}"
+        );
+        seen.push(g.yaw);
+    }
+    assert_ne!(seen[0], seen[1]);
+}
+
+#[test]
+fn the_tick_sends_each_output_at_its_own_rate_with_the_send_time() {
+    let mut cfg = yaw_cfg(crate::link::config::YawReference::HeadingSensor);
+    cfg.gps_input.rate_hz = 2.0;
+    cfg.odometry.rate_hz = 10.0;
+    cfg.vision_position_estimate.enabled = false;
+    cfg.vision_position_delta.enabled = true;
+    cfg.vision_position_delta.rate_hz = 4.0;
+    let mut o = Outputs::new(cfg);
+    let ap = AutopilotContext::default();
+    let sol = solution();
+    let mut counts = std::collections::BTreeMap::new();
+    let mut deltas = Vec::new();
+    for i in 0..1000u64 {
+        let t = sol.time_us + i * 10_000;
+        let mut s = sol;
+        s.time_us = t; // as if propagated to t
+        let fresh = TickSolutions {
+            fresh: Some(s),
+            held_gps: None,
+        };
+        for m in o.on_tick(t, &fresh, &ap) {
+            *counts.entry(m.message_name()).or_insert(0u32) += 1;
+            match &m {
+                AnyMessage::Apm(MavMessage::ODOMETRY(d)) => assert_eq!(d.time_usec, t),
+                AnyMessage::Apm(MavMessage::VISION_POSITION_DELTA(d)) => {
+                    assert_eq!(d.time_usec, t);
+                    deltas.push(d.clone());
+                }
+                _ => {}
+            }
+        }
+    }
+    // 10 s: 2, 10 and 4 Hz.
+    assert_eq!(counts["GPS_INPUT"], 20);
+    assert_eq!(counts["ODOMETRY"], 100);
+    assert_eq!(counts["VISION_POSITION_DELTA"], 40);
+    // Each delta spans the time since the previous one: velocity × 0.25 s.
+    for d in &deltas {
+        assert_eq!(d.time_delta_usec, 250_000);
+        assert!((d.position_delta[0] as f64 - 0.53 * 0.25).abs() < 1e-6);
+    }
+    // Nothing fresh: nothing sent, deadlines move on.
+    let none = TickSolutions::default();
+    assert!(o.on_tick(sol.time_us + 20_000_000, &none, &ap).is_empty());
+}

@@ -83,6 +83,16 @@ pub fn ned_from_origin_m(sol: &NavSolution, origin: &Origin) -> Option<[f64; 3]>
 /// Upper-triangle 6×6 pose covariance (x y z roll pitch yaw), row-major:
 /// indices 0, 6, 11 are the x, y, z variances; 15, 18, 20 roll, pitch, yaw.
 pub fn pose_covariance(h_sigma_m: f64, v_sigma_m: f64, att_sigma_rad: f64) -> [f32; 21] {
+    pose_covariance_yaw(h_sigma_m, v_sigma_m, att_sigma_rad, att_sigma_rad)
+}
+
+/// [`pose_covariance`] with the yaw σ apart from roll and pitch (rad).
+pub fn pose_covariance_yaw(
+    h_sigma_m: f64,
+    v_sigma_m: f64,
+    att_sigma_rad: f64,
+    yaw_sigma_rad: f64,
+) -> [f32; 21] {
     let mut c = [0.0f32; 21];
     c[0] = (h_sigma_m * h_sigma_m) as f32;
     c[6] = c[0];
@@ -90,12 +100,13 @@ pub fn pose_covariance(h_sigma_m: f64, v_sigma_m: f64, att_sigma_rad: f64) -> [f
     let a = (att_sigma_rad * att_sigma_rad) as f32;
     c[15] = a;
     c[18] = a;
-    c[20] = a;
+    c[20] = (yaw_sigma_rad * yaw_sigma_rad) as f32;
     c
 }
 
-/// Attitude σ assumed for the pose covariance (rad).
-const ATTITUDE_SIGMA_RAD: f64 = 0.0175;
+/// Attitude σ assumed for the pose covariance (rad): roll, pitch and the
+/// heading sensor's heading (1°).
+pub const ATTITUDE_SIGMA_RAD: f64 = 0.0175;
 
 fn rpy_rad(sol: &NavSolution) -> [f32; 3] {
     [
@@ -112,6 +123,7 @@ fn vision_pose(
     origin: &Origin,
     reset_counter: u8,
     vert_sigma_m: f64,
+    yaw_sigma_rad: f64,
 ) -> Option<apm::VISION_POSITION_ESTIMATE_DATA> {
     let [x, y, z] = ned_from_origin_m(sol, origin)?;
     let [roll, pitch, yaw] = rpy_rad(sol);
@@ -123,7 +135,12 @@ fn vision_pose(
         roll,
         pitch,
         yaw,
-        covariance: pose_covariance(sol.horizontal_sigma_m, vert_sigma_m, ATTITUDE_SIGMA_RAD),
+        covariance: pose_covariance_yaw(
+            sol.horizontal_sigma_m,
+            vert_sigma_m,
+            ATTITUDE_SIGMA_RAD,
+            yaw_sigma_rad,
+        ),
         reset_counter,
     })
 }
@@ -134,7 +151,18 @@ pub fn vision_position_estimate(
     reset_counter: u8,
     vert_sigma_m: f64,
 ) -> Option<AnyMessage> {
-    vision_pose(sol, origin, reset_counter, vert_sigma_m)
+    vision_position_estimate_yaw(sol, origin, reset_counter, vert_sigma_m, ATTITUDE_SIGMA_RAD)
+}
+
+/// [`vision_position_estimate`] with the yaw σ of the yaw reference (rad).
+pub fn vision_position_estimate_yaw(
+    sol: &NavSolution,
+    origin: &Origin,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+    yaw_sigma_rad: f64,
+) -> Option<AnyMessage> {
+    vision_pose(sol, origin, reset_counter, vert_sigma_m, yaw_sigma_rad)
         .map(|d| AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)))
 }
 
@@ -144,7 +172,24 @@ pub fn global_vision_position_estimate(
     reset_counter: u8,
     vert_sigma_m: f64,
 ) -> Option<AnyMessage> {
-    vision_pose(sol, origin, reset_counter, vert_sigma_m).map(|d| {
+    global_vision_position_estimate_yaw(
+        sol,
+        origin,
+        reset_counter,
+        vert_sigma_m,
+        ATTITUDE_SIGMA_RAD,
+    )
+}
+
+/// [`global_vision_position_estimate`] with the yaw σ of the yaw reference (rad).
+pub fn global_vision_position_estimate_yaw(
+    sol: &NavSolution,
+    origin: &Origin,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+    yaw_sigma_rad: f64,
+) -> Option<AnyMessage> {
+    vision_pose(sol, origin, reset_counter, vert_sigma_m, yaw_sigma_rad).map(|d| {
         AnyMessage::Apm(MavMessage::GLOBAL_VISION_POSITION_ESTIMATE(
             apm::GLOBAL_VISION_POSITION_ESTIMATE_DATA {
                 usec: d.usec,
@@ -190,6 +235,25 @@ pub fn odometry(
     origin: Option<&Origin>,
     reset_counter: u8,
     vert_sigma_m: f64,
+) -> Option<AnyMessage> {
+    odometry_yaw(
+        sol,
+        flavour,
+        origin,
+        reset_counter,
+        vert_sigma_m,
+        ATTITUDE_SIGMA_RAD,
+    )
+}
+
+/// [`odometry`] with the yaw σ of the yaw reference (rad).
+pub fn odometry_yaw(
+    sol: &NavSolution,
+    flavour: OdometryFlavour,
+    origin: Option<&Origin>,
+    reset_counter: u8,
+    vert_sigma_m: f64,
+    yaw_sigma_rad: f64,
 ) -> Option<AnyMessage> {
     let [x, y, z] = match origin {
         Some(o) => ned_from_origin_m(sol, o)?,
@@ -242,7 +306,12 @@ pub fn odometry(
         rollspeed: f32::NAN,
         pitchspeed: f32::NAN,
         yawspeed: f32::NAN,
-        pose_covariance: pose_covariance(sol.horizontal_sigma_m, vert_sigma_m, ATTITUDE_SIGMA_RAD),
+        pose_covariance: pose_covariance_yaw(
+            sol.horizontal_sigma_m,
+            vert_sigma_m,
+            ATTITUDE_SIGMA_RAD,
+            yaw_sigma_rad,
+        ),
         velocity_covariance: vel_cov,
         frame_id,
         child_frame_id: apm::MavFrame::MAV_FRAME_BODY_FRD,
