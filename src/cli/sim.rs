@@ -25,6 +25,10 @@ pub struct Args {
     /// Run N seeds and print CEP50 / R95 of the terminal error and the calibration's efficiency.
     #[arg(long, value_name = "N")]
     pub monte_carlo: Option<usize>,
+    /// With --monte-carlo: compare the lost-bottom-lock policies instead (hold; coast with the
+    /// bridge published at once; coast with it blended over `bridge_blend_s`) on the same seeds.
+    #[arg(long, requires = "monte_carlo")]
+    pub lost_lock: bool,
     /// List the built-in scenarios and exit.
     #[arg(long)]
     pub list: bool,
@@ -132,6 +136,27 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     };
     if let Some(n) = args.monte_carlo {
         anyhow::ensure!(n >= 2, "--monte-carlo needs at least 2 runs");
+        if args.lost_lock {
+            let blend_s = if scenario.nav.bridge_blend_s > 0.0 {
+                scenario.nav.bridge_blend_s
+            } else {
+                crate::nav::NavConfig::default().bridge_blend_s
+            };
+            let variants = sim::lost_lock::Variant::standard(blend_s);
+            tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "lost-lock comparison");
+            let stats = sim::lost_lock::compare_variants(&scenario, seed, n, &variants)?;
+            print_table(format!(
+                "reckon sim --monte-carlo --lost-lock — scenario `{}`, seeds {}–{}\n{}",
+                scenario.name,
+                seed,
+                seed + n as u64 - 1,
+                sim::lost_lock::table(&stats)
+            ));
+            if let Some(target) = &args.json {
+                emit_json(target, &serde_json::to_value(&stats)?)?;
+            }
+            return Ok(ExitCode::SUCCESS);
+        }
         tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
         let (mc, reports) = sim::monte_carlo(&scenario, seed, n, |i| {
             if i % 10 == 0 {

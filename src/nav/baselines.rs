@@ -6,6 +6,7 @@
 
 use crate::geo::GeoPoint;
 use crate::nav::calib::{identify, Baseline, BaselineKind, CalibError, Estimate, SolveOptions};
+use crate::nav::chain::ChainFix;
 use crate::nav::navigator::{NavEvent, Navigator};
 use crate::nav::warning::{baseline_kind_text, NavWarning};
 use serde::{Deserialize, Serialize};
@@ -58,7 +59,7 @@ impl Navigator {
                 // segment is used only when long enough (no warning for it).
                 let segments = self.cfg.calibration.surface_segment_m > 0.0;
                 if !segments || b.net_m() >= self.cfg.calibration.min_baseline_m {
-                    self.add_baseline_and_identify(time_us, b, ev);
+                    self.add_baseline_and_identify(time_us, b, (&start, &end), ev);
                 }
             }
         }
@@ -74,7 +75,7 @@ impl Navigator {
         if let Some(start) = self.pending_dive.take() {
             if start.breaks == snap.breaks {
                 let b = self.baseline(BaselineKind::Dive, &start, &snap);
-                self.add_baseline_and_identify(time_us, b, ev);
+                self.add_baseline_and_identify(time_us, b, (&start, &snap), ev);
             } else {
                 ev.push(NavEvent::Warning {
                     time_us,
@@ -95,10 +96,7 @@ impl Navigator {
     /// segment's first fix reaches `surface_segment_m`, the segment becomes
     /// a baseline and the next one starts at this fix. Consecutive segments
     /// share a fix, so their GPS errors are correlated (and GPS error is
-    /// correlated over minutes): each is still weighted as an independent
-    /// two-fix baseline, σ_D = √2·σ_GPS. On the simulator's `lake` that
-    /// leaves the reported σ_k ~7 % below the observed spread (docs/sim.md);
-    /// a joint weighting of one phase's stretches is left open.
+    /// correlated over minutes): they are weighted jointly, see `chain`.
     fn close_surface_segment(&mut self, time_us: u64, snap: &FixSnapshot, ev: &mut Vec<NavEvent>) {
         let seg_m = self.cfg.calibration.surface_segment_m;
         let Some(start) = self.leg_start else {
@@ -114,7 +112,7 @@ impl Navigator {
         let du = (snap.u_ne_m[0] - start.u_ne_m[0]).hypot(snap.u_ne_m[1] - start.u_ne_m[1]);
         if du >= seg_m {
             let b = self.baseline(BaselineKind::SurfaceLeg, &start, snap);
-            self.add_baseline_and_identify(time_us, b, ev);
+            self.add_baseline_and_identify(time_us, b, (&start, snap), ev);
             self.leg_start = Some(*snap);
         }
     }
@@ -138,8 +136,16 @@ impl Navigator {
         }
     }
 
-    /// Keep a usable baseline, re-identify k and β and apply the adoption rule.
-    fn add_baseline_and_identify(&mut self, time_us: u64, b: Baseline, ev: &mut Vec<NavEvent>) {
+    /// Keep a usable baseline, re-identify k and β and apply the adoption
+    /// rule. The baseline (between the fixes `ends`) joins the chain of
+    /// baselines sharing fixes and is kept in its decorrelated form.
+    fn add_baseline_and_identify(
+        &mut self,
+        time_us: u64,
+        b: Baseline,
+        ends: (&FixSnapshot, &FixSnapshot),
+        ev: &mut Vec<NavEvent>,
+    ) {
         if !self.cfg.calibration.enabled || !b.gps_ne_m.iter().all(|x| x.is_finite()) {
             return;
         }
@@ -154,6 +160,11 @@ impl Navigator {
             });
             return;
         }
+        let chain_fix = |s: &FixSnapshot| ChainFix {
+            time_us: s.time_us,
+            sigma_m: s.sigma_m,
+        };
+        let b = self.chain.whiten(&b, chain_fix(ends.0), chain_fix(ends.1));
         if self.baselines.len() == MAX_BASELINES {
             self.baselines.remove(0);
         }

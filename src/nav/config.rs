@@ -52,6 +52,12 @@ pub struct NavConfig {
     /// `coast` (coast on it up to `bridge_max_s`, then hold). σ grows at
     /// `lost_lock_speed_m_s` either way; the gap is bridged when lock returns.
     pub lost_lock_policy: LostLockPolicy,
+    /// When lock returns and the bridged gap moves the position away from
+    /// where it coasted, the published position moves there linearly over
+    /// this long instead of jumping (σ covers the part not yet applied);
+    /// the calibration integrals take the bridge at once. 0: jump at once
+    /// (announced with a new `reset_counter` when larger than σ) (s).
+    pub bridge_blend_s: f64,
     /// After a restart under water, dead reckoning resumes from the
     /// persisted navigation state only if it is at most this old (s, UTC);
     /// its σ grows by `lost_lock_speed_m_s` × the outage. 0 disables resuming.
@@ -100,6 +106,11 @@ pub struct CalibrationConfig {
     /// dive (or on a vehicle that never dives). 0: one baseline per surface
     /// phase, closed at the dive (the old rule).
     pub surface_segment_m: f64,
+    /// Correlation time of the GPS fixes' error (s), for the joint weighting
+    /// of baselines that share fixes (`nav::chain`): fix errors correlate as
+    /// exp(−Δt/τ). 0: fixes independent (only a shared fix correlates).
+    /// Default 60 s: standalone GNSS errors wander over minutes (docs/sim.md).
+    pub gps_error_correlation_s: f64,
     /// Huber threshold in units of the baseline's σ (IRLS).
     pub huber_threshold: f64,
     /// `batch` (re-solve over all baselines, robust) or `recursive` (RLS
@@ -155,6 +166,7 @@ impl Default for NavConfig {
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
             lost_lock_policy: LostLockPolicy::Coast,
+            bridge_blend_s: 10.0,
             resume_max_age_s: 120.0,
         }
     }
@@ -170,6 +182,7 @@ impl Default for CalibrationConfig {
             beta_sigma_deg: 5.0,
             min_baseline_m: 50.0,
             surface_segment_m: 100.0,
+            gps_error_correlation_s: 60.0,
             huber_threshold: 2.5,
             method: CalibrationMethod::Batch,
             forgetting_factor: 0.9,
@@ -284,6 +297,9 @@ impl NavConfig {
         if !(finite_nonneg(self.bridge_sigma_m_s) && self.bridge_sigma_m_s < 5.0) {
             return err("bridge_sigma_m_s", "must be in [0, 5) m/s");
         }
+        if !(finite_nonneg(self.bridge_blend_s) && self.bridge_blend_s <= 600.0) {
+            return err("bridge_blend_s", "must be in [0, 600] s");
+        }
         Ok(())
     }
 }
@@ -316,6 +332,12 @@ impl CalibrationConfig {
             return err(
                 "calibration.surface_segment_m",
                 "must be 0 (off) or at least calibration.min_baseline_m",
+            );
+        }
+        if !(finite_nonneg(c.gps_error_correlation_s) && c.gps_error_correlation_s <= 86_400.0) {
+            return err(
+                "calibration.gps_error_correlation_s",
+                "must be between 0 (fixes independent) and 86400 s",
             );
         }
         if !(c.huber_threshold > 0.0) {

@@ -2,15 +2,19 @@
 //! − `dvl_latency_ms`) and with the heading interpolated to that time, is
 //! checked (bottom lock, plausibility, heading), then integrated by the
 //! trapezoid from the previous valid velocity. While the velocity is
-//! unusable the position coasts on the last valid velocity for at most
-//! `coast_max_s`, then holds, with σ growing at `lost_lock_speed_m_s`. When
-//! it returns within `bridge_max_s` the coasting is undone and the gap is
-//! bridged by interpolating between the velocities either side (position
-//! and calibration integrals); a longer gap breaks the baselines across it.
+//! unusable the position coasts on the last valid velocity (for
+//! `coast_max_s` or `bridge_max_s`, by `lost_lock_policy`), then holds,
+//! with σ growing at `lost_lock_speed_m_s`. When it returns within
+//! `bridge_max_s` the coasting is undone and the gap is bridged by
+//! interpolating between the velocities either side (position and
+//! calibration integrals); the published position then moves to the
+//! bridged one over `bridge_blend_s` ([`Blend`]) instead of jumping. A
+//! longer gap breaks the baselines across it.
 
+use crate::geo::GeoPoint;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
 use crate::nav::navigator::{NavEvent, Navigator};
-use crate::nav::solution::DvlStep;
+use crate::nav::solution::{Blend, DvlStep, JUMP_FLOOR_M};
 use crate::nav::warning::NavWarning;
 use crate::sample::DvlSample;
 
@@ -218,6 +222,11 @@ impl Navigator {
         } else {
             (t.saturating_sub(self.last_reset_us)) as f64 * 1e-6
         };
+        let coasted = self
+            .dr_at_gap
+            .is_some()
+            .then(|| self.dr.as_ref().map(|d| d.position()))
+            .flatten();
         if let Some(saved) = self.dr_at_gap.take() {
             self.dr = Some(saved);
         }
@@ -237,7 +246,31 @@ impl Navigator {
         if !normal {
             dr.grow_unmeasured_sigma(since_s, self.cfg.bridge_sigma_m_s);
         }
+        if let Some(from) = coasted {
+            let to = dr.position();
+            self.start_blend(t, from, to);
+        }
         step
+    }
+
+    /// The bridge moved the position from where it coasted (`from`) to
+    /// `to`: publish the move over `bridge_blend_s` rather than as a jump
+    /// (`Blend`; a blend still running is carried into the new one).
+    fn start_blend(&mut self, t: u64, from: GeoPoint, to: GeoPoint) {
+        if self.cfg.bridge_blend_s <= 0.0 {
+            self.blend = None;
+            return;
+        }
+        let Ok((dn, de)) = self.ell.local_ne_m(to, from) else {
+            return;
+        };
+        let (rn, re) = self.blend.map(|b| b.offset_at(t)).unwrap_or((0.0, 0.0));
+        let offset_ne_m = (dn + rn, de + re);
+        self.blend = (offset_ne_m.0.hypot(offset_ne_m.1) > JUMP_FLOOR_M).then_some(Blend {
+            offset_ne_m,
+            start_us: t,
+            duration_s: self.cfg.bridge_blend_s,
+        });
     }
 
     /// Velocity unusable after valid `p`: save the dead reckoner at the gap
@@ -273,9 +306,11 @@ mod tests {
 
     #[test]
     fn bottom_lock_loss_holds_position_and_grows_sigma() {
-        // The `hold` policy (coast 10 s, then hold); `coast` is below.
+        // The `hold` policy (coast 10 s, then hold); `coast` is below. The
+        // bridge is published at once here (blending is tested below).
         let mut nav = Navigator::new(NavConfig {
             lost_lock_policy: crate::nav::LostLockPolicy::Hold,
+            bridge_blend_s: 0.0,
             ..NavConfig::default()
         })
         .unwrap();
@@ -512,5 +547,85 @@ mod tests {
             assert!((s.lat_deg - 10.0).abs() < 1e-12);
         }
         assert_eq!(nav.rejected_dvl(), 2);
+    }
+
+    /// Issue 16.6: with lock back after a gap the vehicle turned in, the
+    /// bridged correction reaches the published position over
+    /// `bridge_blend_s` with no step larger than σ and no new reset counter,
+    /// and afterwards the position is exactly the bridged one.
+    #[test]
+    fn a_bridged_correction_is_blended_in_without_a_jump() {
+        let run = |blend_s: f64| {
+            let mut nav = Navigator::new(NavConfig {
+                bridge_blend_s: blend_s,
+                ..NavConfig::default()
+            })
+            .unwrap();
+            nav.set_origin(0, 10.0, 10.0, 1.0);
+            let mut sols = Vec::new();
+            let mut jumps = 0;
+            for i in 0..400u64 {
+                let t = i * 200_000;
+                // East, then (while lock is lost, 20–45 s) turning to north.
+                let heading_deg = if i < 100 { 90.0 } else { 0.0 };
+                let valid = !(100..225).contains(&i);
+                nav.push(&Input::Heading(HeadingSample {
+                    time_us: t,
+                    heading_deg,
+                    roll_deg: None,
+                    pitch_deg: None,
+                    valid: true,
+                }));
+                let ev = nav.push(&Input::Dvl(DvlSample {
+                    time_us: t,
+                    velocity_frd_m_s: if valid { [1.5, 0.0, 0.0] } else { [0.0; 3] },
+                    valid,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: None,
+                    device_time_of_validity_us: None,
+                }));
+                jumps += ev
+                    .iter()
+                    .filter(|e| {
+                        matches!(e, NavEvent::Warning { warning, .. }
+                        if matches!(warning, crate::nav::NavWarning::PositionJump { .. }))
+                    })
+                    .count();
+                sols.push(*nav.solution().unwrap());
+            }
+            (sols, jumps)
+        };
+        let ell = Ellipsoid::WGS84;
+        let p = |s: &crate::nav::NavSolution| GeoPoint::from_degrees(s.lat_deg, s.lon_deg);
+        let (at_once, jumps_at_once) = run(0.0);
+        let (blended, jumps_blended) = run(10.0);
+        // Lock returns at sample 225: the coasted track went on east, the
+        // bridge turns it north — a correction of tens of metres.
+        let correction_m = ell.distance_m(p(&at_once[225]), p(&blended[225]));
+        assert!(correction_m > 20.0, "{correction_m}");
+        assert_eq!(jumps_at_once, 1, "published at once: one announced jump");
+        assert_eq!(jumps_blended, 0, "blended: no jump");
+        assert_eq!(
+            blended.last().unwrap().reset_counter,
+            at_once.last().unwrap().reset_counter - 1
+        );
+        for w in blended.windows(2) {
+            let step_m = ell.distance_m(p(&w[0]), p(&w[1]));
+            assert!(
+                step_m <= w[1].horizontal_sigma_m,
+                "{step_m} > σ {}",
+                w[1].horizontal_sigma_m
+            );
+        }
+        // σ covers the offset not yet applied.
+        for i in 225..275 {
+            let off_m = ell.distance_m(p(&at_once[i]), p(&blended[i]));
+            assert!(blended[i].horizontal_sigma_m >= off_m, "{i}");
+        }
+        // 10 s (50 samples) later the published position is the bridged one.
+        for i in 276..400 {
+            assert!(ell.distance_m(p(&at_once[i]), p(&blended[i])) < 1e-6, "{i}");
+        }
     }
 }

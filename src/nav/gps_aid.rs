@@ -90,6 +90,7 @@ impl Navigator {
         } else if let Some(dr) = self.dr.as_mut() {
             dr.slave_to(filtered, sigma_f);
             self.dr_at_gap = None;
+            self.blend = None;
             self.last_reset_us = g.time_us;
         }
         if snap.clean {
@@ -195,6 +196,7 @@ impl Navigator {
         ));
         self.reset_counter = self.reset_counter.wrapping_add(1);
         self.dr_at_gap = None;
+        self.blend = None;
         self.last_reset_us = time_us;
         self.leg_start = None;
         ev.push(NavEvent::OriginReset {

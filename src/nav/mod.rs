@@ -10,6 +10,7 @@
 
 pub mod baselines;
 pub mod calib;
+pub mod chain;
 pub mod config;
 pub mod dr;
 mod dvl_aid;

@@ -12,12 +12,13 @@
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::baselines::{CalibrationState, FixSnapshot};
 use crate::nav::calib::{Baseline, RecursiveCalibration};
+use crate::nav::chain::BaselineChain;
 use crate::nav::config::{CalibrationMethod, NavConfig, NavConfigError};
 use crate::nav::dr::{DeadReckoner, HeadingBuffer};
 use crate::nav::dvl_aid::PrevDvl;
 use crate::nav::gps_aid::DR_GATE_OVERRIDE_FIXES;
 use crate::nav::gps_filter::GpsFilter;
-use crate::nav::solution::NavSolution;
+use crate::nav::solution::{Blend, NavSolution};
 use crate::nav::surfacing::SurfacingMachine;
 use crate::nav::warning::NavWarning;
 use crate::nav::SurfaceState;
@@ -90,6 +91,8 @@ pub struct Navigator {
     pub(super) last_solution: Option<NavSolution>,
     pub(super) cal: CalibrationState,
     pub(super) baselines: Vec<Baseline>,
+    /// Baselines sharing fixes, for their joint weighting.
+    pub(super) chain: BaselineChain,
     pub(super) recursive: Option<RecursiveCalibration>,
     /// ∫ R(H)·v_measured dt and the lever-arm part since start, (north, east).
     pub(super) u_total_ne_m: [f64; 2],
@@ -100,6 +103,8 @@ pub struct Navigator {
     /// Dive start waiting for a clean fix after resurfacing.
     pub(super) pending_dive: Option<FixSnapshot>,
     pub(super) lock_gap_open: bool,
+    /// A bridged correction still being blended into the published position.
+    pub(super) blend: Option<Blend>,
     /// Recent fixes refused by the DR glitch gate (bounded).
     pub(super) dr_gate_rejects: Vec<(u64, GeoPoint)>,
     /// While surface fixes are refused: their distance from our position (m).
@@ -156,6 +161,7 @@ impl Navigator {
                 baselines: 0,
             },
             baselines: Vec::new(),
+            chain: BaselineChain::new(cfg.calibration.gps_error_correlation_s),
             recursive,
             u_total_ne_m: [0.0; 2],
             lever_total_ne_m: [0.0; 2],
@@ -163,6 +169,7 @@ impl Navigator {
             leg_start: None,
             dive_start: None,
             pending_dive: None,
+            blend: None,
             lock_gap_open: false,
             dr_gate_rejects: Vec::with_capacity(DR_GATE_OVERRIDE_FIXES),
             gps_disagreement_m: 0.0,
@@ -221,6 +228,7 @@ impl Navigator {
             self.cfg.unmodelled_error_fraction,
         ));
         self.dr_at_gap = None;
+        self.blend = None;
         self.last_reset_us = time_us;
         self.reset_counter = self.reset_counter.wrapping_add(1);
         true

@@ -14,7 +14,29 @@ use serde::{Deserialize, Serialize};
 
 /// A move below this is never a jump, whatever σ says (m): GPS-slaved
 /// solutions at the surface have σ near the receiver's accuracy.
-pub(super) const JUMP_FLOOR_M: f64 = 0.5;
+pub const JUMP_FLOOR_M: f64 = 0.5;
+
+/// A bridged correction being blended into the published position
+/// (`[nav] bridge_blend_s`): the published position is the dead reckoner's
+/// plus `offset_ne_m`, shrinking linearly to zero over `duration_s` from
+/// `start_us`, and its σ covers the offset still applied. The calibration
+/// integrals and the dead reckoner itself took the bridge at once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Blend {
+    /// Coasted position − bridged position at `start_us`, (north, east) (m).
+    pub(super) offset_ne_m: (f64, f64),
+    pub(super) start_us: u64,
+    pub(super) duration_s: f64,
+}
+
+impl Blend {
+    /// The offset still applied at `t` (north, east) (m).
+    pub(super) fn offset_at(&self, t: u64) -> (f64, f64) {
+        let elapsed_s = t.saturating_sub(self.start_us) as f64 * 1e-6;
+        let left = (1.0 - elapsed_s / self.duration_s).clamp(0.0, 1.0);
+        (self.offset_ne_m.0 * left, self.offset_ne_m.1 * left)
+    }
+}
 
 /// The dead-reckoned solution after one DVL step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -115,7 +137,18 @@ impl Navigator {
             .map(|h| h.heading_rad)
             .or_else(|| self.headings.latest().map(|(_, h)| h))
             .unwrap_or(0.0);
-        let pos = dr.position();
+        let mut sigma_m = dr.sigma_m(step.noise).hypot(0.5 * self.gps_disagreement_m);
+        let mut pos = dr.position();
+        if let Some(b) = self.blend {
+            let (on, oe) = b.offset_at(step.time_us);
+            match self.ell.offset(pos, on, oe) {
+                Ok(p) if on != 0.0 || oe != 0.0 => {
+                    pos = p;
+                    sigma_m = sigma_m.hypot(on.hypot(oe));
+                }
+                _ => self.blend = None,
+            }
+        }
         let (pn, pe) = self
             .ell
             .local_ne_m(origin, pos)
@@ -126,7 +159,6 @@ impl Navigator {
             Some(s) => wrap_pi(heading_rad - s.heading_deg.to_radians()),
             None => 0.0,
         };
-        let sigma_m = dr.sigma_m(step.noise).hypot(0.5 * self.gps_disagreement_m);
         let distance_since_reset_m = dr.distance_m();
         self.check_jump(step, pos, sigma_m, ev);
         let sol = NavSolution {
