@@ -85,7 +85,11 @@ struct Flight {
 }
 
 fn fly(flavour: OdometryFlavour) -> Flight {
-    let mut nav = Navigator::new(NavConfig::default()).unwrap();
+    fly_with(NavConfig::default(), flavour)
+}
+
+fn fly_with(cfg: NavConfig, flavour: OdometryFlavour) -> Flight {
+    let mut nav = Navigator::new(cfg).unwrap();
     let mut out = Outputs::new(OutputsConfig {
         odometry: OdometryConfig {
             enabled: true,
@@ -215,7 +219,13 @@ fn position_stays_fused_without_bottom_lock_under_the_px4_rule() {
 
 #[test]
 fn every_published_jump_has_a_new_reset_counter() {
-    let f = fly(OdometryFlavour::Px4);
+    // The bridge published at once (`bridge_blend_s = 0`), so the lock
+    // loss makes a jump; the default blends it in (next test).
+    let cfg = NavConfig {
+        bridge_blend_s: 0.0,
+        ..NavConfig::default()
+    };
+    let f = fly_with(cfg, OdometryFlavour::Px4);
     let jumps: Vec<_> = f
         .warnings
         .iter()
@@ -257,5 +267,65 @@ fn every_published_jump_has_a_new_reset_counter() {
     for w in odo.windows(2) {
         let d = w[1].reset_counter.wrapping_sub(w[0].reset_counter);
         assert!(d <= 1, "{} → {}", w[0].reset_counter, w[1].reset_counter);
+    }
+}
+
+/// Issue 16.6: with the default `bridge_blend_s` the same lock loss reaches
+/// PX4 without any jump: no announced jump, no extra reset counter (only
+/// the resurfacing's), and no ODOMETRY position step larger than its σ.
+#[test]
+fn a_blended_bridge_reaches_px4_without_a_jump() {
+    let f = fly(OdometryFlavour::Px4);
+    assert!(NavConfig::default().bridge_blend_s > 0.0);
+    let jumps = f
+        .warnings
+        .iter()
+        .filter(|w| matches!(w, NavWarning::PositionJump { .. }))
+        .count();
+    assert_eq!(jumps, 0, "{:?}", f.warnings);
+    let at_once = fly_with(
+        NavConfig {
+            bridge_blend_s: 0.0,
+            ..NavConfig::default()
+        },
+        OdometryFlavour::Px4,
+    );
+    let odo = odometry(&f.sent);
+    let mut ev = Px4Ev::new();
+    for o in &odo {
+        ev.on_odometry(o);
+    }
+    let mut ev_at_once = Px4Ev::new();
+    for o in &odometry(&at_once.sent) {
+        ev_at_once.on_odometry(o);
+    }
+    assert_eq!(ev.counts.unannounced_jumps, 0, "{:?}", ev.counts);
+    assert_eq!(
+        ev.counts.resets + 1,
+        ev_at_once.counts.resets,
+        "one reset fewer than publishing at once: {:?} vs {:?}",
+        ev.counts,
+        ev_at_once.counts
+    );
+    // Same end: after the blend both publish the bridged position.
+    let (a, b) = (
+        f.solutions.last().unwrap(),
+        at_once.solutions.last().unwrap(),
+    );
+    assert!((a.lat_deg - b.lat_deg).abs() < 1e-9 && (a.lon_deg - b.lon_deg).abs() < 1e-9);
+    for w in f.solutions.windows(2) {
+        if w[0].reset_counter != w[1].reset_counter {
+            continue; // the resurfacing's origin reset
+        }
+        let dn_m = (w[1].lat_deg - w[0].lat_deg) * 111_190.0;
+        let de_m = (w[1].lon_deg - w[0].lon_deg) * 111_190.0 * LAT0.to_radians().cos();
+        let step_m = dn_m.hypot(de_m);
+        // At most σ beyond a 2 m/s vehicle's 0.2 s step.
+        assert!(
+            step_m <= w[1].horizontal_sigma_m + 0.4 + 1e-6,
+            "{step_m} m > σ {} at {}",
+            w[1].horizontal_sigma_m,
+            w[1].time_us
+        );
     }
 }
