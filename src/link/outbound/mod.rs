@@ -53,7 +53,6 @@ pub struct Outputs {
     /// Added to the navigator's reset_counter: bumped when the EKF origin changes.
     origin_resets: u8,
     origin_sent_this_boot: bool,
-    last_gps_input_us: Option<u64>,
     vert_sigma_m: f64,
     /// The outputs' own clock.
     schedule: Schedule,
@@ -127,7 +126,6 @@ impl Outputs {
             ekf_origin,
             origin_resets: 0,
             origin_sent_this_boot: false,
-            last_gps_input_us: None,
             vert_sigma_m,
             schedule,
             last_delta: None,
@@ -311,70 +309,17 @@ impl Outputs {
         sol.reset_counter.wrapping_add(self.origin_resets)
     }
 
-    /// Every enabled output for one solution, at the solution's time (the
-    /// per-solution form, without the outputs' clock: `reckon run` and the
-    /// replay use [`Outputs::on_tick`]; this one serves tests and tools
-    /// that score the encoders solution by solution). GPS_INPUT is
-    /// rate-limited to its `rate_hz`.
+    /// The outputs for one solution at the solution's time: the origin
+    /// (when due) and a tick at `sol.time_us` — the same rules as `reckon
+    /// run`'s clock, for tests and tools that feed the encoders solution by
+    /// solution. Outputs not due at that time send nothing.
     pub fn on_solution(&mut self, sol: &NavSolution, ap: &AutopilotContext) -> Vec<AnyMessage> {
-        let mut out = Vec::new();
-        // The altitude: configured, else that of the fix the DR origin was
-        // set from (GPS_RAW_INT `alt`, MSL). Without either, nothing is
-        // sent: altitude 0 would put the autopilot's local z at minus the
-        // site altitude.
-        self.origin(sol, ap, &mut out);
-        let yaw = self.cfg.yaw_reference;
-        let yaw_sigma = self.yaw_sigma_rad();
-        let sol = &in_yaw_reference(sol, yaw);
-        let g = &self.cfg.gps_input;
-        if g.enabled {
-            let period_us = (1e6 / g.rate_hz) as u64;
-            // 10% slack so a 5 Hz DVL is not decimated to 2.5 Hz by jitter.
-            let due = self
-                .last_gps_input_us
-                .is_none_or(|t| sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t);
-            if due {
-                out.push(gps_input(sol, g, ap.unix_time_us));
-                self.last_gps_input_us = Some(sol.time_us);
-            }
-        }
-        if self.cfg.vision_position_delta.enabled {
-            out.extend(vision_position_delta(sol, &self.cfg.vision_position_delta));
-        }
-        if self.cfg.vision_speed_estimate.enabled {
-            out.extend(vision_speed_estimate(sol));
-        }
-        let rc = self.reset_counter(sol);
-        if let Some(o) = self.ekf_origin {
-            if self.cfg.vision_position_estimate.enabled {
-                out.extend(vision_position_estimate_yaw(
-                    sol,
-                    &o,
-                    rc,
-                    self.vert_sigma_m,
-                    yaw_sigma,
-                ));
-            }
-            if self.cfg.global_vision_position_estimate.enabled {
-                out.extend(global_vision_position_estimate_yaw(
-                    sol,
-                    &o,
-                    rc,
-                    self.vert_sigma_m,
-                    yaw_sigma,
-                ));
-            }
-        }
-        if self.cfg.odometry.enabled {
-            out.extend(odometry_yaw(
-                sol,
-                self.cfg.odometry.flavour,
-                self.ekf_origin.as_ref(),
-                rc,
-                self.vert_sigma_m,
-                yaw_sigma,
-            ));
-        }
+        let mut out = self.on_new_solution(sol, ap);
+        let sols = TickSolutions {
+            fresh: Some(*sol),
+            held_gps: None,
+        };
+        out.extend(self.on_tick(sol.time_us, &sols, ap));
         out
     }
 }

@@ -315,31 +315,37 @@ fn reset_counter_bumps_on_origin_changes_and_reboots() {
         alt_m: 0.0,
     };
     out.on_ekf_origin(o);
+    // Each call one second later: every call is a tick at which the output is due.
+    let mut t_us = solution().time_us;
+    let mut next = |reset_counter: Option<u8>| {
+        t_us += 1_000_000;
+        NavSolution {
+            time_us: t_us,
+            reset_counter: reset_counter.unwrap_or(solution().reset_counter),
+            ..solution()
+        }
+    };
     let rc = |m: &[AnyMessage]| match &m[0] {
         AnyMessage::Apm(MavMessage::VISION_POSITION_ESTIMATE(d)) => d.reset_counter,
         _ => panic!(),
     };
-    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
+    assert_eq!(rc(&out.on_solution(&next(None), &ap)), 3);
     out.on_ekf_origin(o); // same origin again: no bump
-    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 3);
+    assert_eq!(rc(&out.on_solution(&next(None), &ap)), 3);
     out.on_ekf_origin(Origin {
         lat_deg: -33.80,
         ..o
     });
-    assert_eq!(rc(&out.on_solution(&solution(), &ap)), 4);
+    assert_eq!(rc(&out.on_solution(&next(None), &ap)), 4);
     // Navigator origin reset bumps it too.
-    let sol = NavSolution {
-        reset_counter: 4,
-        ..solution()
-    };
-    assert_eq!(rc(&out.on_solution(&sol, &ap)), 5);
+    assert_eq!(rc(&out.on_solution(&next(Some(4)), &ap)), 5);
     out.on_reboot();
     assert!(
-        out.on_solution(&sol, &ap).is_empty(),
+        out.on_solution(&next(Some(4)), &ap).is_empty(),
         "origin forgotten after reboot"
     );
     out.on_ekf_origin(o);
-    assert_eq!(rc(&out.on_solution(&sol, &ap)), 6);
+    assert_eq!(rc(&out.on_solution(&next(Some(4)), &ap)), 6);
 }
 
 #[test]
