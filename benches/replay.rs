@@ -5,6 +5,8 @@
 //! -- --simple [TLOG]` writes the synthetic tlog (default
 //! `target/bench-replay.tlog`), times both best-of-5 and prints one JSON
 //! line — `scripts/bench-replay.sh` compares it with pymavlink on the same file.
+//! `-- --simple TLOG --keep` times an existing TLOG instead of writing one
+//! (two trees compared on the same input).
 
 use criterion::{Criterion, Throughput};
 use reckon::link::config::MavlinkConfig;
@@ -48,6 +50,15 @@ fn read_all(path: &Path) -> u64 {
     n
 }
 
+fn count_records(path: &Path) -> u64 {
+    let mut r = TlogReader::open(path).expect("open");
+    let mut n = 0;
+    while r.next_record().expect("read").is_some() {
+        n += 1;
+    }
+    n
+}
+
 fn replay_all(path: &Path) -> u64 {
     replay_file(path, &ReplayOptions::default(), None, |_, _| {})
         .expect("replay")
@@ -76,7 +87,13 @@ fn main() {
             .filter(|a| !a.starts_with('-'))
             .map(PathBuf::from)
             .unwrap_or_else(default_path);
-        let records = write_tlog(&path);
+        // `--keep`: time an existing TLOG as it is (e.g. one file for two
+        // trees compared in the same session) instead of writing it.
+        let records = if args.iter().any(|a| a == "--keep") {
+            count_records(&path)
+        } else {
+            write_tlog(&path)
+        };
         let read_s = best_of(5, || read_all(&path));
         let replay_s = best_of(5, || replay_all(&path));
         println!(

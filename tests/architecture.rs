@@ -220,3 +220,268 @@ fn the_checker_sees_edges_spawns_and_skips_test_modules() {
     let (_, no) = edges(&library_part("// tokio::spawn\nfn f() {}"));
     assert!(!no);
 }
+
+// ---------------------------------------------------------------------------
+// Long functions: no function in `src/` over `MAX_FN_LINES` lines unless its
+// doc comment says why (it must contain `LONG_REASON`).
+
+/// Longest a function may be (from its `fn` line to its closing brace).
+const MAX_FN_LINES: usize = 80;
+
+/// What a long function's doc comment must say, followed by the reason.
+const LONG_REASON: &str = "Long by design";
+
+/// `text` with comments and the contents of string and char literals
+/// replaced by spaces (newlines kept), so braces and `fn` in them are not
+/// code. Lifetimes (`'a`) stay.
+fn mask_non_code(text: &str) -> Vec<char> {
+    let c: Vec<char> = text.chars().collect();
+    let mut out = c.clone();
+    let blank = |out: &mut Vec<char>, from: usize, to: usize| {
+        for x in out.iter_mut().take(to.min(c.len())).skip(from) {
+            if *x != '\n' {
+                *x = ' ';
+            }
+        }
+    };
+    let ident = |ch: char| ch.is_alphanumeric() || ch == '_';
+    let mut i = 0;
+    while i < c.len() {
+        let next = c.get(i + 1).copied();
+        if c[i] == '/' && next == Some('/') {
+            let end = c[i..]
+                .iter()
+                .position(|&x| x == '\n')
+                .map_or(c.len(), |p| i + p);
+            blank(&mut out, i, end);
+            i = end;
+        } else if c[i] == '/' && next == Some('*') {
+            let (mut j, mut depth) = (i + 2, 1);
+            while j < c.len() && depth > 0 {
+                if c[j] == '/' && c.get(j + 1) == Some(&'*') {
+                    depth += 1;
+                    j += 2;
+                } else if c[j] == '*' && c.get(j + 1) == Some(&'/') {
+                    depth -= 1;
+                    j += 2;
+                } else {
+                    j += 1;
+                }
+            }
+            blank(&mut out, i, j);
+            i = j;
+        } else if c[i] == 'r'
+            && (i == 0 || !ident(c[i - 1]) || (c[i - 1] == 'b' && (i < 2 || !ident(c[i - 2]))))
+            && matches!(next, Some('"') | Some('#'))
+        {
+            // A raw string r"…", r#"…"#, br#"…"# (or an identifier starting with r#).
+            let hashes = c[i + 1..].iter().take_while(|&&x| x == '#').count();
+            if c.get(i + 1 + hashes) != Some(&'"') {
+                i += 1;
+                continue;
+            }
+            let body = i + 2 + hashes;
+            let mut j = body;
+            while j < c.len() {
+                if c[j] == '"'
+                    && c[j + 1..]
+                        .iter()
+                        .take(hashes)
+                        .filter(|&&x| x == '#')
+                        .count()
+                        == hashes
+                {
+                    break;
+                }
+                j += 1;
+            }
+            blank(&mut out, body, j);
+            i = j + 1 + hashes;
+        } else if c[i] == '"' {
+            let mut j = i + 1;
+            while j < c.len() && c[j] != '"' {
+                j += if c[j] == '\\' { 2 } else { 1 };
+            }
+            blank(&mut out, i + 1, j);
+            i = j + 1;
+        } else if c[i] == '\''
+            && (i == 0 || !ident(c[i - 1]) || (c[i - 1] == 'b' && (i < 2 || !ident(c[i - 2]))))
+        {
+            // A char literal ('x', '\n', '\u{7f}'), or a lifetime ('a).
+            if next == Some('\\') {
+                let end = c[i + 2..]
+                    .iter()
+                    .position(|&x| x == '\'')
+                    .map_or(c.len(), |p| i + 2 + p);
+                blank(&mut out, i + 1, end);
+                i = end + 1;
+            } else if c.get(i + 2) == Some(&'\'') {
+                blank(&mut out, i + 1, i + 2);
+                i += 3;
+            } else {
+                i += 1;
+            }
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+/// A function found in a source file.
+#[derive(Debug, PartialEq)]
+struct FnSpan {
+    name: String,
+    /// 1-based line of the `fn` keyword.
+    line: usize,
+    /// Lines from the `fn` line to the closing brace, both counted.
+    lines: usize,
+    /// Its doc comment (the `///` lines right above it, attributes skipped).
+    doc: String,
+}
+
+/// Every function with a body in `text` (nested ones too), by brace matching
+/// on the code with comments and literals masked.
+fn functions(text: &str) -> Vec<FnSpan> {
+    let code = mask_non_code(text);
+    let src: Vec<&str> = text.lines().collect();
+    let line_of = |pos: usize| code[..pos].iter().filter(|&&x| x == '\n').count() + 1;
+    let ident = |ch: char| ch.is_alphanumeric() || ch == '_';
+    let mut found = Vec::new();
+    let mut i = 0;
+    while i + 2 < code.len() {
+        let is_fn = code[i] == 'f'
+            && code[i + 1] == 'n'
+            && code[i + 2].is_whitespace()
+            && (i == 0 || !ident(code[i - 1]));
+        if !is_fn {
+            i += 1;
+            continue;
+        }
+        let mut j = i + 2;
+        while j < code.len() && code[j].is_whitespace() {
+            j += 1;
+        }
+        let name: String = code[j..].iter().take_while(|&&x| ident(x)).collect();
+        if name.is_empty() {
+            // `fn(u8) -> u8`, a function pointer type.
+            i += 2;
+            continue;
+        }
+        // The body's `{`, or `;` for a declaration without one.
+        let mut depth = 0i64;
+        let mut k = j;
+        while k < code.len() {
+            match code[k] {
+                '(' | '[' => depth += 1,
+                ')' | ']' => depth -= 1,
+                '{' | ';' if depth == 0 => break,
+                _ => {}
+            }
+            k += 1;
+        }
+        if k >= code.len() || code[k] == ';' {
+            i = k;
+            continue;
+        }
+        let mut braces = 0i64;
+        let mut end = k;
+        while end < code.len() {
+            match code[end] {
+                '{' => braces += 1,
+                '}' => {
+                    braces -= 1;
+                    if braces == 0 {
+                        break;
+                    }
+                }
+                _ => {}
+            }
+            end += 1;
+        }
+        let (first, last) = (line_of(i), line_of(end.min(code.len() - 1)));
+        let mut doc = Vec::new();
+        for l in src[..first - 1].iter().rev() {
+            let t = l.trim();
+            if let Some(d) = t.strip_prefix("///") {
+                doc.push(d.trim());
+            } else if !(t.starts_with("#[") || t.starts_with("#![")) {
+                break;
+            }
+        }
+        doc.reverse();
+        found.push(FnSpan {
+            name,
+            line: first,
+            lines: last - first + 1,
+            doc: doc.join(" "),
+        });
+        // Nested functions are found too: continue inside the body.
+        i = k + 1;
+    }
+    found
+}
+
+/// The functions of `text` over [`MAX_FN_LINES`] whose doc comment gives no reason.
+fn unexplained_long_functions(text: &str) -> Vec<FnSpan> {
+    functions(text)
+        .into_iter()
+        .filter(|f| f.lines > MAX_FN_LINES && !f.doc.contains(LONG_REASON))
+        .collect()
+}
+
+#[test]
+fn no_long_function_without_a_reason() {
+    let mut files = Vec::new();
+    rust_files(&Path::new(ROOT).join("src"), &mut files);
+    files.sort();
+    let mut long = Vec::new();
+    for f in &files {
+        for s in unexplained_long_functions(&std::fs::read_to_string(f).unwrap()) {
+            long.push(format!(
+                "{}:{}: fn {} is {} lines",
+                f.strip_prefix(ROOT).unwrap().display(),
+                s.line,
+                s.name,
+                s.lines
+            ));
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions over {MAX_FN_LINES} lines whose doc comment does not say \
+         \"{LONG_REASON}: <why>\" (split them, or say why not):\n{}",
+        long.join("\n")
+    );
+}
+
+#[test]
+fn the_length_checker_counts_bodies_and_reads_reasons() {
+    let body = |n: usize| "    let x = 1;\n".repeat(n);
+    let code = format!(
+        "/// Short.\nfn short() {{\n{}}}\n\
+         /// Long by design: one arm per message.\n#[allow(clippy::x)]\npub fn explained() {{\n{}}}\n\
+         // Not a doc comment.\nfn long_one(a: [u8; 2]) -> u8\nwhere u8: Copy\n{{\n    let s = \"}} fn inner_str() {{\";\n    let c = '{{';\n    let r = r#\"}}\"#;\n    /* }} */\n{}}}\n\
+         trait T {{ fn declared(&self); }}\n\
+         fn takes(f: fn(u8) -> u8) -> &'static str {{ fn nested() {{}} \"\" }}\n",
+        body(10),
+        body(90),
+        body(80)
+    );
+    let fns = functions(&code);
+    let names: Vec<&str> = fns.iter().map(|f| f.name.as_str()).collect();
+    assert_eq!(names, ["short", "explained", "long_one", "takes", "nested"]);
+    assert_eq!(fns[0].lines, 12);
+    assert_eq!(fns[0].doc, "Short.");
+    assert_eq!(fns[1].lines, 92);
+    assert!(fns[1].doc.starts_with(LONG_REASON), "{:?}", fns[1].doc);
+    // fn line, where, `{`, four lines of masked braces, 80 body lines, `}`.
+    assert_eq!(fns[2].lines, 2 + 1 + 4 + 80 + 1);
+    assert_eq!(fns[2].doc, "");
+    assert_eq!(fns[3].lines, 1);
+    let long: Vec<String> = unexplained_long_functions(&code)
+        .into_iter()
+        .map(|f| f.name)
+        .collect();
+    assert_eq!(long, ["long_one"]);
+}

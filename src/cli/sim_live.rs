@@ -472,6 +472,12 @@ pub fn truth_from_sim_state(
     ))
 }
 
+/// `reckon sim --live --truth-from`: the simulated sensors driven by an
+/// ArduPilot SITL's SIM_STATE.
+///
+/// Long by design: the one select loop of the SITL connection (heartbeat,
+/// SIM_STATE requests, the GPS switch by depth, status lines), whose state
+/// the arms share, then the GPS restored at exit.
 async fn truth_from(
     scenario: Scenario,
     seed: u64,

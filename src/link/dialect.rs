@@ -351,6 +351,8 @@ mod tests {
         }
     }
 
+    /// Long by design: one literal of every reckon message (each field set
+    /// to a distinct value), then one round trip per message.
     #[test]
     fn every_reckon_message_round_trips_through_a_v2_frame() {
         use reckon::*;

@@ -3,9 +3,12 @@
 //! fields ([`parse_header`]), check its CRC and decode it ([`check`],
 //! [`decode`]), and split a byte stream into frames ([`FrameBuffer`]).
 //!
-//! The CRC and signature checks are mavlink-core's own
-//! ([`mavlink::calculate_crc`] with the dialect's `CRC_EXTRA`, and
-//! [`mavlink::SigningData::verify_signature`] on a
+//! The CRC is MAVLink's X.25 (CRC-16/MCRF4XX) with the dialect's
+//! `CRC_EXTRA`, computed with the `crc` crate's slice-by-16 table: the same
+//! function as [`mavlink::calculate_crc`] (a test holds them equal), about
+//! a fifth of the replay's time with mavlink-core's byte-wise one. The
+//! signature check is mavlink-core's own
+//! ([`mavlink::SigningData::verify_signature`] on a
 //! [`mavlink::MAVLinkV2MessageRaw`]). mavlink-core's readers are
 //! not used for the frame boundaries because they pull from a `Read` and
 //! give no way to keep a partial frame between two reads without losing
@@ -150,10 +153,25 @@ fn raw_v2(frame: &[u8]) -> mavlink::MAVLinkV2MessageRaw {
     raw
 }
 
+/// MAVLink's X.25 checksum (CRC-16/MCRF4XX), table-driven. An immutable
+/// lookup table (8 KiB), not state.
+static X25: crc::Crc<u16, crc::Table<16>> =
+    crc::Crc::<u16, crc::Table<16>>::new(&crc::CRC_16_MCRF4XX);
+
+/// The MAVLink checksum of `data` (a frame from its length byte to the
+/// end of the payload) with the message's `CRC_EXTRA`: equal to
+/// [`mavlink::calculate_crc`].
+pub fn x25_crc(data: &[u8], extra_crc: u8) -> u16 {
+    let mut d = X25.digest();
+    d.update(data);
+    d.update(&[extra_crc]);
+    d.finalize()
+}
+
 /// Check the CRC of `frame` (exactly one whole frame described by `h`):
-/// mavlink-core's X.25 ([`mavlink::calculate_crc`]) with the dialect's
-/// `CRC_EXTRA`, computed in place (no copy of the frame: the tlog reader
-/// checks millions of records a second).
+/// MAVLink's X.25 ([`x25_crc`]) with the dialect's `CRC_EXTRA`, computed in
+/// place (no copy of the frame: the tlog reader checks millions of records
+/// a second).
 pub fn check(h: &FrameHeader, frame: &[u8]) -> Crc {
     let end = h.payload_offset + h.payload_len;
     if frame.len() < h.frame_len || frame.len() < end + 2 {
@@ -163,7 +181,7 @@ pub fn check(h: &FrameHeader, frame: &[u8]) -> Crc {
         return Crc::UnknownId;
     }
     let want = u16::from_le_bytes([frame[end], frame[end + 1]]);
-    if mavlink::calculate_crc(&frame[1..end], AnyMessage::extra_crc(h.msg_id)) == want {
+    if x25_crc(&frame[1..end], AnyMessage::extra_crc(h.msg_id)) == want {
         Crc::Valid
     } else {
         Crc::Invalid
@@ -393,6 +411,24 @@ mod tests {
             .collect();
         assert_eq!(got, vec![1, 3]);
         assert_eq!(fb.dropped_frames, 2);
+    }
+
+    #[test]
+    fn x25_is_mavlink_cores_crc() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for len in 0..300 {
+            let data: Vec<u8> = (0..len).map(|_| rng.gen()).collect();
+            let extra: u8 = rng.gen();
+            assert_eq!(
+                x25_crc(&data, extra),
+                mavlink::calculate_crc(&data, extra),
+                "{len} bytes, extra {extra}"
+            );
+        }
+        // CRC-16/MCRF4XX's check value (over "123456789", the last byte
+        // standing for CRC_EXTRA).
+        assert_eq!(x25_crc(b"12345678", b'9'), 0x6F91);
     }
 
     #[test]

@@ -416,25 +416,44 @@ async fn on_frame(
 
 /// The link task's rule for one received frame, sans-IO: the protocol's
 /// events (vehicle found, lost, rebooted) first, then the frame itself if
-/// it is the vehicle's. The replay applies the same rule to recorded frames.
-pub fn link_events_for(protocol: &mut LinkProtocol, now: u64, f: ReceivedFrame) -> Vec<LinkEvent> {
-    let (accepted, evs) = protocol.accept(now, &f.header, &f.msg);
-    let mut out: Vec<LinkEvent> = evs
+/// it is the vehicle's. The replay applies the same rule to recorded frames
+/// (through [`accept_frame`], which hands the frame on by reference).
+pub fn link_events_for(
+    protocol: &mut LinkProtocol,
+    now: u64,
+    f: ReceivedFrame,
+) -> impl Iterator<Item = LinkEvent> {
+    let mut events = Vec::new();
+    let accepted = accept_frame(protocol, now, &f.header, &f.msg, |e| events.push(e));
+    // An iterator, not a second Vec: no allocation for an ordinary frame.
+    events
         .into_iter()
-        .map(|event| LinkEvent::Protocol {
-            time_us: now,
-            event,
-        })
-        .collect();
-    if accepted {
-        out.push(LinkEvent::Frame {
+        .chain(accepted.then_some(LinkEvent::Frame {
             time_us: now,
             header: f.header,
             msg: f.msg,
             raw: f.raw,
+        }))
+}
+
+/// [`link_events_for`] without moving the frame: each protocol event is
+/// given to `event` first; then the answer says whether the frame is the
+/// vehicle's, to be handled as a [`LinkEvent::Frame`] would be.
+pub fn accept_frame(
+    protocol: &mut LinkProtocol,
+    now: u64,
+    header: &MavHeader,
+    msg: &AnyMessage,
+    mut event: impl FnMut(LinkEvent),
+) -> bool {
+    let (accepted, evs) = protocol.accept(now, header, msg);
+    for e in evs {
+        event(LinkEvent::Protocol {
+            time_us: now,
+            event: e,
         });
     }
-    out
+    accepted
 }
 
 fn encode(

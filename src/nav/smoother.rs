@@ -367,8 +367,9 @@ fn g_matrix(du: [f64; 2]) -> Matrix2<f64> {
     Matrix2::new(du[0], -du[1], du[1], du[0])
 }
 
-/// Smooth one dive. See the module documentation for the model.
-pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+/// The dive's end fix and the calibration before it, if both fixes and the
+/// calibration can be used.
+fn check_dive(rec: &DiveRecord) -> Result<(DiveFix, CalibrationState), SmoothRefusal> {
     let end = rec.end_fix.ok_or(SmoothRefusal::NoEndFix)?;
     if !rec.start_fix.is_valid() {
         return Err(SmoothRefusal::BadFix { which: "start" });
@@ -390,83 +391,100 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
             "the calibration before the dive is not finite".into(),
         ));
     }
-    let steps = integrate(rec, &end, cfg);
-    if steps.is_empty() {
-        return Err(SmoothRefusal::NoDvlSteps);
-    }
-    let ell = cfg.ellipsoid;
-    let origin = GeoPoint::from_degrees(rec.start_fix.lat_deg, rec.start_fix.lon_deg);
-    let end_p = GeoPoint::from_degrees(end.lat_deg, end.lon_deg);
-    let (zn, ze) = ell
-        .local_ne_m(origin, end_p)
-        .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
-    let last = *steps.last().expect("not empty");
+    Ok((end, cal))
+}
 
-    // (a) Re-identify with the dive's own baseline.
-    let beta_before = cal.beta_deg.to_radians();
-    let a_before = a_of(cal.k, beta_before);
-    let broken = steps.iter().any(|s| s.held);
-    let sigma_start = rec.start_fix.sigma_m.max(0.01);
-    let sigma_end = end.sigma_m.max(0.01);
+/// (a) Re-identify with the dive's own baseline (from the start fix to the
+/// end fix `gps_ne_m`, σ `sigma_m`): the rotation A to smooth about, and
+/// whether the dive's baseline was long enough to recalibrate. A dive with
+/// a break (a held step) keeps `a_before`.
+fn recalibrate(
+    rec: &DiveRecord,
+    end: &DiveFix,
+    steps: &[Step],
+    gps_ne_m: [f64; 2],
+    sigma_m: f64,
+    a_before: Vector2<f64>,
+    cfg: &SmootherConfig,
+) -> (Vector2<f64>, bool) {
+    if steps.iter().any(|s| s.held) {
+        return (a_before, false);
+    }
+    let last = steps.last().expect("not empty");
     let dive_baseline = Baseline {
         kind: BaselineKind::Dive,
         start_time_us: rec.start_fix.time_us,
         end_time_us: end.time_us,
         u_ne_m: last.u_ne,
         lever_ne_m: last.lever_ne,
-        gps_ne_m: [zn, ze],
-        sigma_m: sigma_start.hypot(sigma_end),
+        gps_ne_m,
+        sigma_m,
     };
     let mut baselines = rec.earlier_baselines.clone();
-    let mut recalibrated = false;
-    let mut a_new = a_before;
-    if !broken {
-        baselines.push(dive_baseline);
-        let opts = SolveOptions {
-            min_baseline_m: cfg.min_baseline_m,
-            huber_threshold: cfg.huber_threshold,
-            max_iterations: 20,
-        };
-        if let Ok(e) = identify(&baselines, opts) {
-            if dive_baseline.net_m() >= cfg.min_baseline_m {
-                recalibrated = true;
-            }
-            a_new = a_of(e.k, e.beta_rad);
-        }
+    baselines.push(dive_baseline);
+    let opts = SolveOptions {
+        min_baseline_m: cfg.min_baseline_m,
+        huber_threshold: cfg.huber_threshold,
+        max_iterations: 20,
+    };
+    match identify(&baselines, opts) {
+        Ok(e) => (
+            a_of(e.k, e.beta_rad),
+            dive_baseline.net_m() >= cfg.min_baseline_m,
+        ),
+        Err(_) => (a_before, false),
     }
+}
 
-    // Prior on the calibration error relative to a_new: the calibration in
-    // use during the dive, with its σ (Jacobian of (k, β) → (a1, a2)).
-    let (sb, cb) = beta_before.sin_cos();
+/// The state at the start fix: position error ~ the fix's σ, and the
+/// calibration error relative to `a_new` with the prior of the calibration
+/// in use during the dive, `cal` (Jacobian of (k, β) → (a1, a2)).
+fn prior(
+    cal: &CalibrationState,
+    a_before: Vector2<f64>,
+    a_new: Vector2<f64>,
+    sigma_start: f64,
+) -> (Vector4<f64>, Matrix4<f64>) {
+    let (sb, cb) = cal.beta_deg.to_radians().sin_cos();
     let j = Matrix2::new(cb, -cal.k * sb, sb, cal.k * cb);
     let k_sig = cal.k_sigma.max(1e-6);
     let b_sig = cal.beta_sigma_deg.to_radians().max(1e-6);
     let cov_a = j * Matrix2::new(k_sig * k_sig, 0.0, 0.0, b_sig * b_sig) * j.transpose();
+    let x0 = Vector4::new(0.0, 0.0, a_before[0] - a_new[0], a_before[1] - a_new[1]);
+    let mut p0 = Matrix4::zeros();
+    p0[(0, 0)] = sigma_start * sigma_start;
+    p0[(1, 1)] = sigma_start * sigma_start;
+    p0.fixed_view_mut::<2, 2>(2, 2).copy_from(&cov_a);
+    (x0, p0)
+}
 
-    // Distance of each step, and the random-walk density q_d = f²·D.
-    let step_len: Vec<f64> = steps
-        .iter()
-        .map(|s| {
-            let p = position(&a_new, s.du_ne, [0.0; 2]);
-            p[0].hypot(p[1])
-        })
-        .collect();
-    let distance_m: f64 = step_len.iter().sum();
-    let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
+/// (b) The forward pass's predictions: point 0 is the start fix (`x0`,
+/// `p0`), point i ≥ 1 ends step i−1; with each step's transition F.
+struct Forward {
+    x_pred: Vec<Vector4<f64>>,
+    p_pred: Vec<Matrix4<f64>>,
+    fs: Vec<Matrix4<f64>>,
+}
 
-    // (b) Forward pass. Point 0 is the start fix; point i ≥ 1 ends step i−1.
+/// Predict through every step; the random walk adds `q_d` per metre of
+/// `step_len` on top of each step's fixed variance.
+fn forward_pass(
+    steps: &[Step],
+    step_len: &[f64],
+    q_d: f64,
+    x0: Vector4<f64>,
+    p0: Matrix4<f64>,
+) -> Forward {
     let n = steps.len() + 1;
-    let mut x_pred = Vec::with_capacity(n);
-    let mut p_pred = Vec::with_capacity(n);
-    let mut x = Vector4::new(0.0, 0.0, a_before[0] - a_new[0], a_before[1] - a_new[1]);
-    let mut p = Matrix4::zeros();
-    p[(0, 0)] = sigma_start * sigma_start;
-    p[(1, 1)] = sigma_start * sigma_start;
-    p.fixed_view_mut::<2, 2>(2, 2).copy_from(&cov_a);
-    x_pred.push(x);
-    p_pred.push(p);
-    let mut fs = Vec::with_capacity(steps.len());
-    for (s, len) in steps.iter().zip(&step_len) {
+    let mut fw = Forward {
+        x_pred: Vec::with_capacity(n),
+        p_pred: Vec::with_capacity(n),
+        fs: Vec::with_capacity(steps.len()),
+    };
+    let (mut x, mut p) = (x0, p0);
+    fw.x_pred.push(x);
+    fw.p_pred.push(p);
+    for (s, len) in steps.iter().zip(step_len) {
         let mut f = Matrix4::identity();
         f.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(s.du_ne));
         let q = s.q_fixed_m2 + q_d * len;
@@ -474,24 +492,41 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
         p = f * p * f.transpose();
         p[(0, 0)] += q;
         p[(1, 1)] += q;
-        fs.push(f);
-        x_pred.push(x);
-        p_pred.push(p);
+        fw.fs.push(f);
+        fw.x_pred.push(x);
+        fw.p_pred.push(p);
     }
-    // The end fix: z = e_N + v.
-    let p_dr_end = position(&a_new, last.u_ne, last.lever_ne);
-    let z = Vector2::new(zn - p_dr_end[0], ze - p_dr_end[1]);
-    let residual_closure_m = z.norm();
-    let p_end = p_pred[n - 1];
+    fw
+}
+
+/// The end fix as a measurement of the last point's position error.
+struct Closure {
+    x_upd: Vector4<f64>,
+    p_upd: Matrix4<f64>,
+    chi2: f64,
+    residual_closure_m: f64,
+    closure_m: f64,
+}
+
+/// Update the last prediction with the end fix: z = e_N + v, `z` the fix
+/// minus the dead reckoning about `a_new`; gated by χ² (`closure_m`, the
+/// real-time track's closure, is reported with a refusal).
+fn close(
+    fw: &Forward,
+    z: Vector2<f64>,
+    sigma_end: f64,
+    closure_m: f64,
+    cfg: &SmootherConfig,
+) -> Result<Closure, SmoothRefusal> {
+    let n = fw.x_pred.len();
+    let p_end = fw.p_pred[n - 1];
     let s_mat =
         p_end.fixed_view::<2, 2>(0, 0).into_owned() + Matrix2::identity() * (sigma_end * sigma_end);
     let s_inv = s_mat
         .try_inverse()
         .ok_or_else(|| SmoothRefusal::Numerical("singular closure covariance".into()))?;
-    let nu = z - x_pred[n - 1].fixed_rows::<2>(0).into_owned();
+    let nu = z - fw.x_pred[n - 1].fixed_rows::<2>(0).into_owned();
     let chi2 = (nu.transpose() * s_inv * nu)[(0, 0)];
-    let p_rt_end = position(&a_before, last.u_ne, last.lever_ne);
-    let closure_m = (zn - p_rt_end[0]).hypot(ze - p_rt_end[1]);
     if !chi2.is_finite() {
         return Err(SmoothRefusal::Numerical("closure χ² not finite".into()));
     }
@@ -505,25 +540,54 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
     }
     let h_t = p_end.fixed_view::<4, 2>(0, 0).into_owned(); // P·Hᵀ
     let gain = h_t * s_inv;
-    let x_upd = x_pred[n - 1] + gain * nu;
-    let p_upd = p_end - gain * h_t.transpose();
+    Ok(Closure {
+        x_upd: fw.x_pred[n - 1] + gain * nu,
+        p_upd: p_end - gain * h_t.transpose(),
+        chi2,
+        residual_closure_m: z.norm(),
+        closure_m,
+    })
+}
 
-    // Backward (RTS) pass. Filtered = predicted before the end.
+/// The smoothed states and covariances, one per point.
+type SmoothedStates = (Vec<Vector4<f64>>, Vec<Matrix4<f64>>);
+
+/// Backward (RTS) pass from the updated last point. Filtered = predicted
+/// before the end.
+fn rts_backward(fw: &Forward, c: &Closure) -> Result<SmoothedStates, SmoothRefusal> {
+    let n = fw.x_pred.len();
     let mut xs = vec![Vector4::zeros(); n];
     let mut ps = vec![Matrix4::zeros(); n];
-    xs[n - 1] = x_upd;
-    ps[n - 1] = p_upd;
+    xs[n - 1] = c.x_upd;
+    ps[n - 1] = c.p_upd;
     for i in (0..n - 1).rev() {
-        let f = &fs[i];
-        let pp_inv = p_pred[i + 1]
+        let f = &fw.fs[i];
+        let pp_inv = fw.p_pred[i + 1]
             .try_inverse()
             .ok_or_else(|| SmoothRefusal::Numerical("singular predicted covariance".into()))?;
-        let c = p_pred[i] * f.transpose() * pp_inv;
-        xs[i] = x_pred[i] + c * (xs[i + 1] - x_pred[i + 1]);
-        ps[i] = p_pred[i] + c * (ps[i + 1] - p_pred[i + 1]) * c.transpose();
+        let g = fw.p_pred[i] * f.transpose() * pp_inv;
+        xs[i] = fw.x_pred[i] + g * (xs[i + 1] - fw.x_pred[i + 1]);
+        ps[i] = fw.p_pred[i] + g * (ps[i + 1] - fw.p_pred[i + 1]) * g.transpose();
     }
+    Ok((xs, ps))
+}
 
-    // Output.
+/// The smoothed track: each point's dead reckoning about `a_new` corrected
+/// by the smoothed error, on the ellipsoid from `origin`, with its
+/// correction from the real-time track (about `a_before`); and the largest
+/// correction.
+#[allow(clippy::too_many_arguments)] // the pieces of one dive, named
+fn smoothed_points(
+    rec: &DiveRecord,
+    steps: &[Step],
+    xs: &[Vector4<f64>],
+    ps: &[Matrix4<f64>],
+    a_new: &Vector2<f64>,
+    a_before: &Vector2<f64>,
+    origin: GeoPoint,
+    ell: Ellipsoid,
+) -> Result<(Vec<SmoothedPoint>, f64), SmoothRefusal> {
+    let n = xs.len();
     let mut points = Vec::with_capacity(n);
     let mut max_correction_m: f64 = 0.0;
     for i in 0..n {
@@ -533,9 +597,9 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
             let s = &steps[i - 1];
             (s.time_us, s.u_ne, s.lever_ne)
         };
-        let dr = position(&a_new, u, l);
+        let dr = position(a_new, u, l);
         let sm = Vector2::new(dr[0] + xs[i][0], dr[1] + xs[i][1]);
-        let rt = position(&a_before, u, l);
+        let rt = position(a_before, u, l);
         let correction_m = (sm - rt).norm();
         let sigma_m = (0.5 * (ps[i][(0, 0)] + ps[i][(1, 1)])).max(0.0).sqrt();
         let geo = ell
@@ -555,6 +619,61 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
             correction_m,
         });
     }
+    Ok((points, max_correction_m))
+}
+
+/// Smooth one dive. See the module documentation for the model: check the
+/// dive, re-integrate it, (a) re-identify the calibration with its own
+/// baseline, (b) run the forward pass, close it with the end fix and smooth
+/// backwards, and express the smoothed track and calibration.
+pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    let (end, cal) = check_dive(rec)?;
+    let steps = integrate(rec, &end, cfg);
+    if steps.is_empty() {
+        return Err(SmoothRefusal::NoDvlSteps);
+    }
+    let ell = cfg.ellipsoid;
+    let origin = GeoPoint::from_degrees(rec.start_fix.lat_deg, rec.start_fix.lon_deg);
+    let end_p = GeoPoint::from_degrees(end.lat_deg, end.lon_deg);
+    let (zn, ze) = ell
+        .local_ne_m(origin, end_p)
+        .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
+    let last = *steps.last().expect("not empty");
+
+    let a_before = a_of(cal.k, cal.beta_deg.to_radians());
+    let sigma_start = rec.start_fix.sigma_m.max(0.01);
+    let sigma_end = end.sigma_m.max(0.01);
+    let (a_new, recalibrated) = recalibrate(
+        rec,
+        &end,
+        &steps,
+        [zn, ze],
+        sigma_start.hypot(sigma_end),
+        a_before,
+        cfg,
+    );
+
+    // Distance of each step, and the random-walk density q_d = f²·D.
+    let step_len: Vec<f64> = steps
+        .iter()
+        .map(|s| {
+            let p = position(&a_new, s.du_ne, [0.0; 2]);
+            p[0].hypot(p[1])
+        })
+        .collect();
+    let distance_m: f64 = step_len.iter().sum();
+    let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
+    let (x0, p0) = prior(&cal, a_before, a_new, sigma_start);
+    let fw = forward_pass(&steps, &step_len, q_d, x0, p0);
+    let p_dr_end = position(&a_new, last.u_ne, last.lever_ne);
+    let z = Vector2::new(zn - p_dr_end[0], ze - p_dr_end[1]);
+    let p_rt_end = position(&a_before, last.u_ne, last.lever_ne);
+    let closure_m = (zn - p_rt_end[0]).hypot(ze - p_rt_end[1]);
+    let closure = close(&fw, z, sigma_end, closure_m, cfg)?;
+    let (xs, ps) = rts_backward(&fw, &closure)?;
+    let (points, max_correction_m) =
+        smoothed_points(rec, &steps, &xs, &ps, &a_new, &a_before, origin, ell)?;
+
     let a_s = Vector2::new(a_new[0] + xs[0][2], a_new[1] + xs[0][3]);
     let cov_s = ps[0].fixed_view::<2, 2>(2, 2).into_owned();
     let (k, beta_rad, k_sigma, beta_sigma_rad) =
@@ -562,9 +681,9 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
             .ok_or_else(|| SmoothRefusal::Numerical("smoothed calibration not finite".into()))?;
     Ok(SmoothedDive {
         points,
-        closure_m,
-        residual_closure_m,
-        closure_chi2: chi2,
+        closure_m: closure.closure_m,
+        residual_closure_m: closure.residual_closure_m,
+        closure_chi2: closure.chi2,
         max_correction_m,
         k,
         beta_deg: beta_rad.to_degrees(),
@@ -711,6 +830,9 @@ mod tests {
     /// Three legs with turns, 1 m/s, DVL 5 Hz (σ 1 cm/s), heading 10 Hz with a
     /// slow random-walk bias, unmodelled random-walk drift, GPS fixes with σ 2 m at both ends. The
     /// calibration before the dive is `cal_before`.
+    ///
+    /// Long by design: one mission written out in time order (truth, DVL,
+    /// heading, fixes share the random stream, so their order is the seed's).
     fn generate(seed: u64, cal_before: CalibrationState) -> Generated {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let ell = Ellipsoid::WGS84;
@@ -1067,6 +1189,9 @@ mod tests {
         assert!(smooth_dive(&r, &cfg).unwrap().recalibrated);
     }
 
+    /// Long by design: one scripted stream (surface with a fix, dive,
+    /// resurface to a good fix, dive again and leave it open), asserting on
+    /// the collector after each phase.
     #[test]
     fn collector_cuts_dives_from_the_navigator_stream() {
         use crate::nav::NavSolution;

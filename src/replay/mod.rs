@@ -6,7 +6,7 @@
 //! them) and the autopilot's frames (GPS, depth, time), maps the tlog's Unix
 //! timestamps back to reckon's host clock with a [`TimeMap`], and drives the
 //! live run's own [`Bridge`] in record order: autopilot frames become link
-//! events by the link task's rule (`link::task::link_events_for`), samples
+//! events by the link task's rule (`link::task::accept_frame`), samples
 //! become sensor items, and the bridge applies every rule the live run
 //! applies (the replay keeps none of its own). Recorded outputs
 //! (`RECKON_NAV_STATUS`, `RECKON_CALIBRATION`) are compared with the
@@ -19,7 +19,7 @@ use crate::app::bridge::{Action, Bridge, BridgeConfig};
 use crate::link::dialect::{self, reckon, AnyMessage};
 use crate::link::framing;
 use crate::link::protocol::{LinkProtocol, ProtocolConfig};
-use crate::link::task::{link_events_for, LinkEvent};
+use crate::link::task::accept_frame;
 use crate::nav::smoother::{smooth_dive, DiveRecord, SmoothedDive, SmootherConfig};
 use crate::nav::{CalibrationState, NavConfig, NavEvent, NavSolution, Navigator};
 use crate::record::{ReadStats, RecordRef, TlogReader};
@@ -394,13 +394,11 @@ impl<'a> Replayer<'a> {
         let ours =
             h.comp_id == self.reckon.1 && (self.reckon_any_system || h.sys_id == self.reckon.0);
         if ours {
-            self.push_ours(rec.time_unix_us, msg);
+            self.push_ours(rec.time_unix_us, &msg);
         } else if dialect::is_reckon_id(h.msg_id) {
             self.report.other_frames += 1;
         } else {
-            for ev in self.link_events(t, rec, msg) {
-                self.bridge.on_link(ev, &mut self.actions);
-            }
+            self.route_autopilot_frame(t, rec, &msg);
             if self.bridge.stats.inputs.total() == inputs_before {
                 self.report.other_frames += 1;
             }
@@ -412,42 +410,43 @@ impl<'a> Replayer<'a> {
         self.digest_bridge(t);
     }
 
-    /// The link events the live link task made of this autopilot frame.
-    fn link_events(&mut self, t: u64, rec: &RecordRef, msg: AnyMessage) -> Vec<LinkEvent> {
+    /// Give the bridge the link events the live link task made of this
+    /// autopilot frame, the frame by reference (it is large).
+    fn route_autopilot_frame(&mut self, t: u64, rec: &RecordRef, msg: &AnyMessage) {
         let h = rec.header;
-        let f = framing::ReceivedFrame {
-            header: h.mav_header(),
-            msg,
-            // The bridge never reads the bytes (the recorder already holds them).
-            raw: Vec::new(),
+        let accepted = match self.fixed_autopilot {
+            Some(id) => id == (h.sys_id, h.comp_id),
+            None => {
+                let (bridge, actions) = (&mut self.bridge, &mut self.actions);
+                let accepted = accept_frame(&mut self.protocol, t, &h.mav_header(), msg, |ev| {
+                    bridge.on_link(ev, actions)
+                });
+                // The live link task sends its TIMESYNC replies at once; the
+                // replay has no one to send them to (and must not keep them).
+                self.protocol.take_replies();
+                accepted
+            }
         };
-        match self.fixed_autopilot {
-            Some(id) if id == (h.sys_id, h.comp_id) => vec![LinkEvent::Frame {
-                time_us: t,
-                header: f.header,
-                msg: f.msg,
-                raw: f.raw,
-            }],
-            Some(_) => Vec::new(),
-            None => link_events_for(&mut self.protocol, t, f),
+        if accepted {
+            self.bridge.on_autopilot_frame(t, msg, &mut self.actions);
         }
     }
 
     /// One of reckon's own frames: a sample, a record to compare, or an output.
-    fn push_ours(&mut self, time_unix_us: u64, msg: AnyMessage) {
+    fn push_ours(&mut self, time_unix_us: u64, msg: &AnyMessage) {
         use reckon::MavMessage as R;
         match msg {
             AnyMessage::Reckon(R::RECKON_DVL_RAW(m)) => {
                 self.check_offset(time_unix_us, m.time_usec);
                 self.bridge
-                    .on_sensor(Decoded::Dvl((&m).into()), &mut self.actions);
+                    .on_sensor(Decoded::Dvl(m.into()), &mut self.actions);
             }
             AnyMessage::Reckon(R::RECKON_HEADING_RAW(m)) => {
                 self.check_offset(time_unix_us, m.time_usec);
                 self.bridge
-                    .on_sensor(Decoded::Heading((&m).into()), &mut self.actions);
+                    .on_sensor(Decoded::Heading(m.into()), &mut self.actions);
             }
-            AnyMessage::Reckon(R::RECKON_NAV_STATUS(n)) => self.compare_status(&n),
+            AnyMessage::Reckon(R::RECKON_NAV_STATUS(n)) => self.compare_status(n),
             // The calibration the live run restored from its state file:
             // installed as it did (the first record, logged at its start;
             // the copy it announced later changes nothing).
@@ -465,19 +464,19 @@ impl<'a> Replayer<'a> {
                     });
                 }
             }
-            AnyMessage::Reckon(R::RECKON_CALIBRATION(c)) => self.compare_calibration(&c),
+            AnyMessage::Reckon(R::RECKON_CALIBRATION(c)) => self.compare_calibration(c),
             // The live run resumed dead reckoning after a restart: so does
             // the replay, with the recorded values.
             AnyMessage::Reckon(R::RECKON_RESUME(m)) => {
                 self.report.resumes += 1;
-                self.bridge.resume(&dialect::Resume::from(&m));
+                self.bridge.resume(&dialect::Resume::from(m));
             }
             // Other frames of reckon's: what it injected (not inputs).
             other => {
                 self.report.other_frames += 1;
                 count(
                     &mut self.report.recorded_outputs,
-                    crate::link::protocol::name(&other),
+                    crate::link::protocol::name(other),
                 );
             }
         }
@@ -495,8 +494,9 @@ impl<'a> Replayer<'a> {
     /// What the bridge did with the record: events into the report, the
     /// messages it would send counted (and shown to the output hook).
     fn digest_bridge(&mut self, t: u64) {
+        // The bridge's kept events, taken by swapping buffers (no copy).
         let mut events = std::mem::take(&mut self.events);
-        events.extend(self.bridge.drain_events());
+        self.bridge.swap_events(&mut events);
         for e in &events {
             self.digest(e);
             if let Some(h) = self.hook.as_mut() {
@@ -505,8 +505,10 @@ impl<'a> Replayer<'a> {
         }
         events.clear();
         self.events = events;
-        for rec in self.bridge.take_dives() {
-            self.smooth(&rec);
+        if self.smoother.is_some() {
+            for rec in self.bridge.take_dives() {
+                self.smooth(&rec);
+            }
         }
         if let Some(b) = self.bridge.navigator().baselines().last() {
             if self.report.baselines.last() != Some(b) {
@@ -514,14 +516,16 @@ impl<'a> Replayer<'a> {
                 self.report.baselines_formed += 1;
             }
         }
-        for a in self.actions.drain(..) {
+        // By reference: a message is large, and only counted and shown.
+        for a in &self.actions {
             if let Action::Send(m) = a {
-                count(&mut self.report.outputs, crate::link::protocol::name(&m));
+                count(&mut self.report.outputs, crate::link::protocol::name(m));
                 if let Some(h) = self.output_hook.as_mut() {
-                    h(t, &m);
+                    h(t, m);
                 }
             }
         }
+        self.actions.clear();
     }
 
     /// Smooth one dive as `reckon run` does, into the report.
