@@ -10,7 +10,12 @@
 //! answers COMMAND_LONG SET_MESSAGE_INTERVAL with COMMAND_ACK and applies the
 //! interval; takes SET_GPS_GLOBAL_ORIGIN once per boot and then streams
 //! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
-//! ArduPilot does), so tests can check it is not taken as truth.
+//! ArduPilot does), so tests can check it is not taken as truth; and picks
+//! its primary GPS between its own receiver (GPS1) and reckon's GPS_INPUT
+//! (GPS2) by ArduPilot's rule ([`crate::sim::gps_primary`], with the
+//! `GPS_AUTO_SWITCH` / `GPS_PRIMARY` given by [`SimAutopilot::set_param`],
+//! else ArduPilot's defaults 1 / 0): [`SimAutopilot::gps_primary`] and
+//! [`SimAutopilot::gps_primary_switches`] say which and when.
 //! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only),
 //! TIMESYNC requests (tc1 = 0) once a second; every ODOMETRY goes through
 //! EKF2's external-vision rules ([`crate::sim::px4_ev`]).
@@ -18,6 +23,7 @@
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{encode_v2, AnyMessage};
 use crate::link::framing::FrameBuffer;
+use crate::sim::gps_primary::{GpsInstance, GpsSelector, Primary};
 use mavlink::{MavHeader, Message};
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -79,6 +85,9 @@ pub struct SimAutopilotConfig {
     /// Altitude of the water surface above mean sea level (m): GPS_RAW_INT
     /// `alt` at the surface, GLOBAL_POSITION_INT `alt` = this − depth.
     pub site_alt_msl_m: f64,
+    /// Satellites the vehicle's GPS reports with its 3D fix (GPS_RAW_INT
+    /// and the primary-GPS selection).
+    pub gps_satellites: u8,
 }
 
 impl Default for SimAutopilotConfig {
@@ -92,6 +101,7 @@ impl Default for SimAutopilotConfig {
             surface_pressure_hpa: 1013.25,
             water_density_kg_m3: 1025.0,
             site_alt_msl_m: 0.0,
+            gps_satellites: 12,
         }
     }
 }
@@ -124,6 +134,12 @@ struct Shared {
     faults: Faults,
     /// PX4 flavour: what EKF2's external-vision rules made of each ODOMETRY.
     px4_ev: crate::sim::px4_ev::Px4Ev,
+    /// ArduSub flavour: the primary-GPS selection, GPS2 (reckon's
+    /// GPS_INPUT, gps_id 1) as AP_GPS holds it, and every switch
+    /// (seconds since start, new primary).
+    gps_select: GpsSelector,
+    gps2: GpsInstance,
+    primary_switches: Vec<(f64, Primary)>,
 }
 
 /// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
@@ -149,6 +165,7 @@ struct Faults {
 pub struct SimAutopilot {
     addr: SocketAddr,
     transport: SimTransport,
+    flavour: Flavour,
     shared: Arc<Mutex<Shared>>,
     notify: Arc<Notify>,
     stop: watch::Sender<bool>,
@@ -209,6 +226,7 @@ impl SimAutopilot {
         Ok(SimAutopilot {
             addr,
             transport: cfg.transport,
+            flavour: cfg.flavour,
             shared,
             notify,
             stop,
@@ -275,6 +293,19 @@ impl SimAutopilot {
     /// (position fused, resets, unannounced jumps; see [`crate::sim::px4_ev`]).
     pub fn px4_ev_counts(&self) -> crate::sim::px4_ev::EvCounts {
         lock(&self.shared).px4_ev.counts
+    }
+
+    /// ArduSub flavour: the GPS the autopilot navigates on now (GPS1 from
+    /// boot, as ArduPilot starts; `None` for PX4).
+    pub fn gps_primary(&self) -> Option<Primary> {
+        let g = lock(&self.shared);
+        (self.flavour == Flavour::ArduSub).then(|| g.gps_select.primary())
+    }
+
+    /// ArduSub flavour: every change of primary GPS so far (seconds since
+    /// start, the new primary), in order.
+    pub fn gps_primary_switches(&self) -> Vec<(f64, Primary)> {
+        lock(&self.shared).primary_switches.clone()
     }
 
     /// SET_GPS_GLOBAL_ORIGIN refused because the origin was already set this boot.
@@ -465,7 +496,11 @@ impl Engine {
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
                 },
-                satellites_visible: if gps_fix { 12 } else { 0 },
+                satellites_visible: if gps_fix {
+                    self.cfg.gps_satellites
+                } else {
+                    0
+                },
                 h_acc: if gps_fix { 800 } else { 0 },
                 ..Default::default()
             }),
@@ -517,6 +552,8 @@ impl Engine {
             if g.reboot_requested {
                 g.reboot_requested = false;
                 g.origin = None;
+                g.gps_select = GpsSelector::default();
+                g.gps2 = GpsInstance::default();
                 self.boot_start = Instant::now();
             }
             let f = &g.faults;
@@ -528,6 +565,9 @@ impl Engine {
             (g.origin.clone(), (offset, f.gps_no_fix))
         };
         let s = self.truth.state(now_s);
+        if self.cfg.flavour == Flavour::ArduSub {
+            self.select_gps(shared, now_s, &s, gps_fault.1);
+        }
         let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
         ids.sort_unstable();
         let mut out = Vec::new();
@@ -550,6 +590,37 @@ impl Engine {
         }
         out.extend(self.storm(shared, now_s));
         out
+    }
+
+    /// ArduPilot's `update_primary` at this tick: GPS1 is the simulated
+    /// receiver (3D fix with `gps_satellites` at the surface, else no fix),
+    /// GPS2 reckon's last GPS_INPUT.
+    fn select_gps(&mut self, shared: &Mutex<Shared>, now_s: f64, s: &TruthState, no_fix: bool) {
+        let boot_ms = self.boot_ms() as u64;
+        let fix = s.depth_m <= self.cfg.surface_depth_m && !no_fix;
+        let gps1 = GpsInstance {
+            fix_type: if fix { 3 } else { 1 },
+            satellites: if fix { self.cfg.gps_satellites } else { 0 },
+            h_acc_m: fix.then_some(0.8),
+            last_ms: Some(boot_ms),
+        };
+        let mut g = lock(shared);
+        let param = |g: &Shared, name: &str, default: i32| {
+            g.params
+                .iter()
+                .find(|(n, _)| n == name)
+                .map_or(default, |(_, v)| v.round() as i32)
+        };
+        let auto_switch = param(&g, "GPS_AUTO_SWITCH", 1);
+        let primary = param(&g, "GPS_PRIMARY", 0);
+        let gps2 = g.gps2;
+        let before = g.gps_select.primary();
+        let after = g
+            .gps_select
+            .update(boot_ms, auto_switch, primary, [gps1, gps2]);
+        if after != before {
+            g.primary_switches.push((now_s, after));
+        }
     }
 
     /// Storm frames due now (fault hook).
@@ -628,6 +699,15 @@ impl Engine {
                 MavMessage::GPS_INPUT(gi)
                     if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
                 {
+                    let no_h_acc = gi
+                        .ignore_flags
+                        .contains(apm::GpsInputIgnoreFlags::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY);
+                    g.gps2 = GpsInstance {
+                        fix_type: gi.fix_type as u8,
+                        satellites: gi.satellites_visible,
+                        h_acc_m: (!no_h_acc).then_some(gi.horiz_accuracy),
+                        last_ms: Some(self.boot_ms() as u64),
+                    };
                     replies.push(MavMessage::GPS2_RAW(apm::GPS2_RAW_DATA {
                         time_usec: gi.time_usec,
                         lat: gi.lat,

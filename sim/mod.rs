@@ -14,6 +14,8 @@
 //! * [`plot`]: SVG plots like the paper's Fig. 4–7.
 //! * [`autopilot`]: the simulated MAVLink autopilot endpoint for loopback
 //!   runs (the link engineer's).
+//! * [`gps_primary`]: ArduPilot's primary-GPS selection (`AP_GPS::update_primary`),
+//!   which the simulated ArduSub applies to its GPS and reckon's GPS_INPUT.
 //! * [`lost_lock`]: the lost-bottom-lock policies compared by Monte Carlo.
 //! * [`px4_ev`]: what PX4 (mavlink_receiver + EKF2 external vision) does
 //!   with an ODOMETRY: position fused or not, resets, unannounced jumps.
@@ -24,6 +26,7 @@
 //! the DVL measures `R(−β)·(v_true_frd / k)`.
 
 pub mod autopilot;
+pub mod gps_primary;
 pub mod decode;
 pub mod lost_lock;
 pub mod plot;

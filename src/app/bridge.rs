@@ -136,6 +136,8 @@ pub struct Bridge {
     /// When each kind of navigator warning last went to the GCS.
     last_warning_us: std::collections::HashMap<&'static str, u64>,
     warned_no_ekf_origin: bool,
+    /// GPS_INPUT was yielding to the vehicle's GPS (the surface handover).
+    gps_yielding: bool,
     /// Last announced state of each sensor port (by name).
     port_states: std::collections::HashMap<String, PortState>,
     /// (surface state, bottom lock, reset counter) of the last logged status.
@@ -193,6 +195,7 @@ impl Bridge {
             last_bottom_lock: None,
             last_warning_us: std::collections::HashMap::new(),
             warned_no_ekf_origin: false,
+            gps_yielding: false,
             port_states: std::collections::HashMap::new(),
             last_logged_status: None,
             restored,
@@ -553,6 +556,30 @@ impl Bridge {
         for m in self.outputs.on_solution(sol, &self.ctx) {
             out.push(Action::Send(m));
         }
+        self.note_handover(sol.time_us, out);
+    }
+
+    /// Announce a change of the surface handover (docs/link.md): GPS_INPUT
+    /// yielding to the vehicle's own GPS, or reporting reckon's fix again.
+    fn note_handover(&mut self, time_us: u64, out: &mut Vec<Action>) {
+        let yielding = self.outputs.gps_yielding();
+        if yielding == self.gps_yielding {
+            return;
+        }
+        self.gps_yielding = yielding;
+        let (log, text) = if yielding {
+            (
+                "GPS handover: the vehicle's GPS has a 3D fix; GPS_INPUT says no fix",
+                "GPS handover: vehicle GPS (3D fix)",
+            )
+        } else {
+            (
+                "GPS handover: the vehicle's GPS lost its fix; GPS_INPUT reports reckon's fix",
+                "GPS handover: reckon's fix",
+            )
+        };
+        tracing::info!(time_us, yielding, "{log}");
+        self.text(out, MavSeverity::MAV_SEVERITY_INFO, text.into());
     }
 
     /// Long by design: one arm per navigator event, each turning it into its log line and announcements.
@@ -697,7 +724,12 @@ impl Bridge {
                 self.stats.autopilot_frames += 1;
                 for s in inbound::decode(&self.mavlink, &msg, time_us) {
                     match s {
-                        AutopilotSample::Input(i) => self.push(&i, out),
+                        AutopilotSample::Input(i) => {
+                            if let Input::Gps(g) = &i {
+                                self.outputs.on_vehicle_gps(g);
+                            }
+                            self.push(&i, out);
+                        }
                         AutopilotSample::AttitudeHeading(h) => {
                             let use_it = match self.mavlink.attitude_heading {
                                 AttitudeHeading::Off => false,
@@ -764,11 +796,10 @@ impl Bridge {
             return;
         };
         let unix = self.utc.unix_us_at(time_us);
-        out.push(Action::Send(outbound::gps_input(
-            &held,
-            &self.outputs.config().gps_input,
-            unix,
-        )));
+        out.push(Action::Send(
+            self.outputs.gps_input_message(&held, unix, time_us),
+        ));
+        self.note_handover(time_us, out);
     }
 
     /// Once a second: status for the ground station.

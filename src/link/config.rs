@@ -300,6 +300,29 @@ pub struct GpsInputConfig {
     /// with σ growing at `nav.lost_lock_speed_m_s` and the fix type falling
     /// by `fix3_max_sigma_m` / `fix2_max_sigma_m`.
     pub on_dvl_silent: OnDvlSilent,
+    /// The surface handover (docs/link.md "Surface handover"): `"yield"`
+    /// reports fix_type 1 (no fix) while the vehicle's own GPS
+    /// (`mavlink.gps_instance`) has a 3D fix or better, so ArduPilot's
+    /// primary-GPS selection prefers it at once; `"off"` always reports
+    /// the fix type by σ with `satellites_visible`.
+    pub handover: GpsHandover,
+    /// `"yield"`: the vehicle's GPS must have held a 3D fix this long (s)
+    /// before reckon yields (no flapping on a fix that comes and goes).
+    pub handover_settle_s: f64,
+    /// `"yield"`: a vehicle GPS report older than this (s) counts as no fix,
+    /// and reckon's fix is reported again at once.
+    pub handover_max_age_s: f64,
+}
+
+/// `[outputs.gps_input] handover`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GpsHandover {
+    /// Always report the fix type by σ and `satellites_visible`.
+    #[default]
+    Off,
+    /// Report no fix while the vehicle's own GPS has a 3D fix or better.
+    Yield,
 }
 
 /// `[outputs.gps_input] on_dvl_silent`.
@@ -324,6 +347,9 @@ impl Default for GpsInputConfig {
             send_yaw: true,
             vertical_accuracy_m: 0.3,
             on_dvl_silent: OnDvlSilent::Stop,
+            handover: GpsHandover::Off,
+            handover_settle_s: 2.0,
+            handover_max_age_s: 1.0,
         }
     }
 }
@@ -490,6 +516,18 @@ impl OutputsConfig {
             positive(
                 "outputs.gps_input.vertical_accuracy_m",
                 g.vertical_accuracy_m,
+            )?;
+            within(
+                "outputs.gps_input.handover_settle_s",
+                g.handover_settle_s,
+                0.0,
+                60.0,
+            )?;
+            within(
+                "outputs.gps_input.handover_max_age_s",
+                g.handover_max_age_s,
+                0.1,
+                10.0,
             )?;
             if !(g.fix2_max_sigma_m.is_finite() && g.fix2_max_sigma_m >= g.fix3_max_sigma_m) {
                 return Err(bad(

@@ -15,10 +15,12 @@
 
 mod announce;
 mod gps_input;
+mod handover;
 mod vision;
 
 pub use announce::*;
 pub use gps_input::*;
+pub use handover::*;
 pub use vision::*;
 
 use crate::link::config::OutputsConfig;
@@ -52,6 +54,10 @@ pub struct Outputs {
     origin_sent_this_boot: bool,
     last_gps_input_us: Option<u64>,
     vert_sigma_m: f64,
+    /// The vehicle's own GPS, for the surface handover.
+    vehicle_gps: VehicleGps,
+    /// Whether the last GPS_INPUT yielded to it.
+    gps_yielding: bool,
 }
 
 impl Outputs {
@@ -69,6 +75,8 @@ impl Outputs {
             origin_sent_this_boot: false,
             last_gps_input_us: None,
             vert_sigma_m,
+            vehicle_gps: VehicleGps::default(),
+            gps_yielding: false,
         }
     }
 
@@ -93,6 +101,39 @@ impl Outputs {
             self.origin_resets = self.origin_resets.wrapping_add(1);
         }
         self.ekf_origin = Some(o);
+    }
+
+    /// A report of the vehicle's own GPS receiver (GPS_RAW_INT / GPS2_RAW of
+    /// `mavlink.gps_instance`, from the autopilot: not a serial GNSS the
+    /// autopilot never sees), for the surface handover.
+    pub fn on_vehicle_gps(&mut self, s: &crate::sample::GpsSample) {
+        self.vehicle_gps.on_report(s, &self.cfg.gps_input);
+    }
+
+    /// What the handover knows of the vehicle's GPS.
+    pub fn vehicle_gps(&self) -> &VehicleGps {
+        &self.vehicle_gps
+    }
+
+    /// Whether the last GPS_INPUT yielded to the vehicle's GPS (fix_type 1).
+    pub fn gps_yielding(&self) -> bool {
+        self.gps_yielding
+    }
+
+    /// GPS_INPUT for `sol` at host time `now_us`, the surface handover
+    /// applied. Every GPS_INPUT reckon sends is built here.
+    pub fn gps_input_message(
+        &mut self,
+        sol: &NavSolution,
+        unix_time_us: Option<u64>,
+        now_us: u64,
+    ) -> AnyMessage {
+        let g = &self.cfg.gps_input;
+        let mut m = gps_input(sol, g, unix_time_us);
+        if let AnyMessage::Apm(crate::link::dialect::apm::MavMessage::GPS_INPUT(d)) = &mut m {
+            self.gps_yielding = apply_handover(d, g, &self.vehicle_gps, now_us);
+        }
+        m
     }
 
     /// The autopilot rebooted: its EKF origin is gone and may be set again.
@@ -141,7 +182,7 @@ impl Outputs {
                 .last_gps_input_us
                 .is_none_or(|t| sol.time_us >= t + period_us * 9 / 10 || sol.time_us < t);
             if due {
-                out.push(gps_input(sol, g, ap.unix_time_us));
+                out.push(self.gps_input_message(sol, ap.unix_time_us, sol.time_us));
                 self.last_gps_input_us = Some(sol.time_us);
             }
         }
