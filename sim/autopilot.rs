@@ -134,12 +134,22 @@ struct Shared {
     faults: Faults,
     /// PX4 flavour: what EKF2's external-vision rules made of each ODOMETRY.
     px4_ev: crate::sim::px4_ev::Px4Ev,
-    /// ArduSub flavour: the primary-GPS selection, GPS2 (reckon's
-    /// GPS_INPUT, gps_id 1) as AP_GPS holds it, and every switch
-    /// (seconds since start, new primary).
-    gps_select: GpsSelector,
+}
+
+/// ArduSub flavour: the primary-GPS selection, GPS2 (reckon's GPS_INPUT,
+/// gps_id 1) as AP_GPS holds it, and every switch (seconds since start, new
+/// primary). A lock of its own (taken after `Shared`'s, never before), so
+/// [`SimAutopilot::gps_primary_switches`] works inside a
+/// [`SimAutopilot::wait_for`] predicate.
+#[derive(Default)]
+struct GpsSelection {
+    select: GpsSelector,
     gps2: GpsInstance,
-    primary_switches: Vec<(f64, Primary)>,
+    switches: Vec<(f64, Primary)>,
+}
+
+fn lock_gps(m: &Mutex<GpsSelection>) -> std::sync::MutexGuard<'_, GpsSelection> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
@@ -167,6 +177,7 @@ pub struct SimAutopilot {
     transport: SimTransport,
     flavour: Flavour,
     shared: Arc<Mutex<Shared>>,
+    gps: Arc<Mutex<GpsSelection>>,
     notify: Arc<Notify>,
     stop: watch::Sender<bool>,
     start: Instant,
@@ -221,13 +232,15 @@ impl SimAutopilot {
                 (l.local_addr()?, Io::TcpListening(l))
             }
         };
-        let engine = Engine::new(cfg.clone(), Box::new(truth), start);
+        let gps = Arc::new(Mutex::new(GpsSelection::default()));
+        let engine = Engine::new(cfg.clone(), Box::new(truth), start, gps.clone());
         tokio::spawn(run(io, engine, shared.clone(), notify.clone(), stop_rx));
         Ok(SimAutopilot {
             addr,
             transport: cfg.transport,
             flavour: cfg.flavour,
             shared,
+            gps,
             notify,
             stop,
             start,
@@ -298,14 +311,14 @@ impl SimAutopilot {
     /// ArduSub flavour: the GPS the autopilot navigates on now (GPS1 from
     /// boot, as ArduPilot starts; `None` for PX4).
     pub fn gps_primary(&self) -> Option<Primary> {
-        let g = lock(&self.shared);
-        (self.flavour == Flavour::ArduSub).then(|| g.gps_select.primary())
+        let g = lock_gps(&self.gps);
+        (self.flavour == Flavour::ArduSub).then(|| g.select.primary())
     }
 
     /// ArduSub flavour: every change of primary GPS so far (seconds since
     /// start, the new primary), in order.
     pub fn gps_primary_switches(&self) -> Vec<(f64, Primary)> {
-        lock(&self.shared).primary_switches.clone()
+        lock_gps(&self.gps).switches.clone()
     }
 
     /// SET_GPS_GLOBAL_ORIGIN refused because the origin was already set this boot.
@@ -395,10 +408,16 @@ struct Engine {
     next_due_s: HashMap<u32, f64>,
     storm_since_s: Option<f64>,
     storm_done: u64,
+    gps: Arc<Mutex<GpsSelection>>,
 }
 
 impl Engine {
-    fn new(cfg: SimAutopilotConfig, truth: Box<dyn Truth>, start: Instant) -> Self {
+    fn new(
+        cfg: SimAutopilotConfig,
+        truth: Box<dyn Truth>,
+        start: Instant,
+        gps: Arc<Mutex<GpsSelection>>,
+    ) -> Self {
         let mut interval_s = HashMap::new();
         interval_s.insert(MSG_HEARTBEAT, 1.0);
         for id in [
@@ -425,6 +444,7 @@ impl Engine {
             next_due_s: HashMap::new(),
             storm_since_s: None,
             storm_done: 0,
+            gps,
         }
     }
 
@@ -496,11 +516,7 @@ impl Engine {
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
                 },
-                satellites_visible: if gps_fix {
-                    self.cfg.gps_satellites
-                } else {
-                    0
-                },
+                satellites_visible: if gps_fix { self.cfg.gps_satellites } else { 0 },
                 h_acc: if gps_fix { 800 } else { 0 },
                 ..Default::default()
             }),
@@ -552,8 +568,9 @@ impl Engine {
             if g.reboot_requested {
                 g.reboot_requested = false;
                 g.origin = None;
-                g.gps_select = GpsSelector::default();
-                g.gps2 = GpsInstance::default();
+                let mut sel = lock_gps(&self.gps);
+                sel.select = GpsSelector::default();
+                sel.gps2 = GpsInstance::default();
                 self.boot_start = Instant::now();
             }
             let f = &g.faults;
@@ -604,22 +621,24 @@ impl Engine {
             h_acc_m: fix.then_some(0.8),
             last_ms: Some(boot_ms),
         };
-        let mut g = lock(shared);
-        let param = |g: &Shared, name: &str, default: i32| {
-            g.params
-                .iter()
-                .find(|(n, _)| n == name)
-                .map_or(default, |(_, v)| v.round() as i32)
+        let (auto_switch, primary) = {
+            let g = lock(shared);
+            let param = |name: &str, default: i32| {
+                g.params
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map_or(default, |(_, v)| v.round() as i32)
+            };
+            (param("GPS_AUTO_SWITCH", 1), param("GPS_PRIMARY", 0))
         };
-        let auto_switch = param(&g, "GPS_AUTO_SWITCH", 1);
-        let primary = param(&g, "GPS_PRIMARY", 0);
-        let gps2 = g.gps2;
-        let before = g.gps_select.primary();
-        let after = g
-            .gps_select
+        let mut sel = lock_gps(&self.gps);
+        let gps2 = sel.gps2;
+        let before = sel.select.primary();
+        let after = sel
+            .select
             .update(boot_ms, auto_switch, primary, [gps1, gps2]);
         if after != before {
-            g.primary_switches.push((now_s, after));
+            sel.switches.push((now_s, after));
         }
     }
 
@@ -699,10 +718,10 @@ impl Engine {
                 MavMessage::GPS_INPUT(gi)
                     if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
                 {
-                    let no_h_acc = gi
-                        .ignore_flags
-                        .contains(apm::GpsInputIgnoreFlags::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY);
-                    g.gps2 = GpsInstance {
+                    let no_h_acc = gi.ignore_flags.contains(
+                        apm::GpsInputIgnoreFlags::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY,
+                    );
+                    lock_gps(&self.gps).gps2 = GpsInstance {
                         fix_type: gi.fix_type as u8,
                         satellites: gi.satellites_visible,
                         h_acc_m: (!no_h_acc).then_some(gi.horiz_accuracy),

@@ -225,29 +225,77 @@ mod tests {
         let mut sel = GpsSelector::default();
         // Both 3D from boot; GPS2 one satellite more: after 20 s since the
         // last swap (boot, 0 ms).
-        let t = first(&mut sel, 0, 60_000, 1, 0, |t| [g(3, 9, t), g(3, 10, t)], Primary::Gps2);
+        let t = first(
+            &mut sel,
+            0,
+            60_000,
+            1,
+            0,
+            |t| [g(3, 9, t), g(3, 10, t)],
+            Primary::Gps2,
+        );
         assert_eq!(t, Some(20_000));
         // GPS1 two more: 5 s after that swap.
-        let t = first(&mut sel, 20_020, 60_000, 1, 0, |t| [g(3, 12, t), g(3, 10, t)], Primary::Gps1);
+        let t = first(
+            &mut sel,
+            20_020,
+            60_000,
+            1,
+            0,
+            |t| [g(3, 12, t), g(3, 10, t)],
+            Primary::Gps1,
+        );
         assert_eq!(t, Some(25_000));
         // Equal satellites: never.
         assert_eq!(
-            first(&mut sel, 25_020, 90_000, 1, 0, |t| [g(3, 10, t), g(3, 10, t)], Primary::Gps2),
+            first(
+                &mut sel,
+                25_020,
+                90_000,
+                1,
+                0,
+                |t| [g(3, 10, t), g(3, 10, t)],
+                Primary::Gps2
+            ),
             None
         );
         // GPS1 loses its fix: GPS2 at once (no hysteresis on fix type).
         assert_eq!(
-            first(&mut sel, 90_000, 91_000, 1, 0, |t| [g(1, 0, t), g(3, 10, t)], Primary::Gps2),
+            first(
+                &mut sel,
+                90_000,
+                91_000,
+                1,
+                0,
+                |t| [g(1, 0, t), g(3, 10, t)],
+                Primary::Gps2
+            ),
             Some(90_000)
         );
         // GPS1 back with 3D and fewer satellites: stays on GPS2 for good.
         assert_eq!(
-            first(&mut sel, 90_020, 200_000, 1, 0, |t| [g(3, 9, t), g(3, 10, t)], Primary::Gps1),
+            first(
+                &mut sel,
+                90_020,
+                200_000,
+                1,
+                0,
+                |t| [g(3, 9, t), g(3, 10, t)],
+                Primary::Gps1
+            ),
             None
         );
         // ... but an RTK fix wins at once.
         assert_eq!(
-            first(&mut sel, 200_000, 201_000, 1, 0, |t| [g(6, 9, t), g(3, 10, t)], Primary::Gps1),
+            first(
+                &mut sel,
+                200_000,
+                201_000,
+                1,
+                0,
+                |t| [g(6, 9, t), g(3, 10, t)],
+                Primary::Gps1
+            ),
             Some(200_000)
         );
     }
@@ -258,33 +306,70 @@ mod tests {
         sel.update(0, 1, 0, [g(3, 10, 0), g(1, 0, 0)]);
         // GPS1 stops reporting at 1 s (last fix 3D): GPS2 (3D) wins only when
         // GPS1 has been silent for more than 4 s.
-        let t = first(&mut sel, 1_000, 10_000, 1, 0, |t| [g(3, 10, 1_000), g(3, 8, t)], Primary::Gps2);
+        let t = first(
+            &mut sel,
+            1_000,
+            10_000,
+            1,
+            0,
+            |t| [g(3, 10, 1_000), g(3, 8, t)],
+            Primary::Gps2,
+        );
         assert_eq!(t, Some(5_020));
-        assert_eq!(GpsInstance::default().at(0).fix_type, 0, "never heard: no GPS");
+        assert_eq!(
+            GpsInstance::default().at(0).fix_type,
+            0,
+            "never heard: no GPS"
+        );
     }
 
     #[test]
     fn use_none_and_primary_if_3d() {
         let mut sel = GpsSelector::default();
         // Mode 0: the primary parameter, whatever the fixes.
-        assert_eq!(sel.update(0, 0, 1, [g(6, 20, 0), g(1, 0, 0)]), Primary::Gps2);
-        assert_eq!(sel.update(20, 0, 0, [g(1, 0, 20), g(3, 10, 20)]), Primary::Gps1);
-        assert_eq!(sel.update(40, 0, 7, [g(1, 0, 40), g(3, 10, 40)]), Primary::Gps1, "out of range: 0");
+        assert_eq!(
+            sel.update(0, 0, 1, [g(6, 20, 0), g(1, 0, 0)]),
+            Primary::Gps2
+        );
+        assert_eq!(
+            sel.update(20, 0, 0, [g(1, 0, 20), g(3, 10, 20)]),
+            Primary::Gps1
+        );
+        assert_eq!(
+            sel.update(40, 0, 7, [g(1, 0, 40), g(3, 10, 40)]),
+            Primary::Gps1,
+            "out of range: 0"
+        );
         // Mode 4, primary GPS2: GPS2 while it has 3D, whatever GPS1 has.
         let mut sel = GpsSelector::default();
-        assert_eq!(sel.update(0, 4, 1, [g(6, 20, 0), g(3, 10, 0)]), Primary::Gps2);
+        assert_eq!(
+            sel.update(0, 4, 1, [g(6, 20, 0), g(3, 10, 0)]),
+            Primary::Gps2
+        );
         // GPS2 below 3D: use best, so GPS1 at once.
-        assert_eq!(sel.update(20, 4, 1, [g(3, 9, 20), g(1, 0, 20)]), Primary::Gps1);
+        assert_eq!(
+            sel.update(20, 4, 1, [g(3, 9, 20), g(1, 0, 20)]),
+            Primary::Gps1
+        );
         // Mode 4, primary GPS1: back to GPS1 the moment it has 3D.
         let mut sel = GpsSelector::default();
-        assert_eq!(sel.update(0, 4, 0, [g(1, 0, 0), g(3, 10, 0)]), Primary::Gps2);
-        assert_eq!(sel.update(20, 4, 0, [g(3, 5, 20), g(3, 10, 20)]), Primary::Gps1);
+        assert_eq!(
+            sel.update(0, 4, 0, [g(1, 0, 0), g(3, 10, 0)]),
+            Primary::Gps2
+        );
+        assert_eq!(
+            sel.update(20, 4, 0, [g(3, 5, 20), g(3, 10, 20)]),
+            Primary::Gps1
+        );
     }
 
     #[test]
     fn blend_while_both_have_a_fix_and_hard_switch_after_5_failures() {
         let mut sel = GpsSelector::default();
-        assert_eq!(sel.update(0, 2, 0, [g(3, 9, 0), g(3, 10, 0)]), Primary::Blended);
+        assert_eq!(
+            sel.update(0, 2, 0, [g(3, 9, 0), g(3, 10, 0)]),
+            Primary::Blended
+        );
         // GPS2 reports no fix: blending fails; the health counter reaches 50
         // after 5 failed updates (it was 0), then the hard switch (GPS1).
         let mut steps = Vec::new();
@@ -295,6 +380,9 @@ mod tests {
         assert_eq!(steps[4], Primary::Gps1);
         assert_eq!(steps[5], Primary::Gps1);
         // GPS1 loses its fix, GPS2 has 3D: blending still fails; use best.
-        assert_eq!(sel.update(200, 2, 0, [g(1, 0, 200), g(3, 10, 200)]), Primary::Gps2);
+        assert_eq!(
+            sel.update(200, 2, 0, [g(1, 0, 200), g(3, 10, 200)]),
+            Primary::Gps2
+        );
     }
 }

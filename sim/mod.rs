@@ -26,8 +26,8 @@
 //! the DVL measures `R(−β)·(v_true_frd / k)`.
 
 pub mod autopilot;
-pub mod gps_primary;
 pub mod decode;
+pub mod gps_primary;
 pub mod lost_lock;
 pub mod plot;
 pub mod px4_ev;

@@ -10,7 +10,7 @@
 //! set wrong, a device that delivered no sample), 2 a bad configuration.
 
 use crate::app::config::Config;
-use crate::link::config::{OdometryFlavour, OutputsConfig};
+use crate::link::config::{GpsHandover, GpsInputConfig, OdometryFlavour, OutputsConfig};
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::AnyMessage;
 use crate::link::protocol::{ProtocolConfig, ProtocolEvent, Vehicle};
@@ -101,7 +101,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         ok &= d.samples > 0;
     }
     if let Some(report) = &autopilot {
-        ok &= print_autopilot(report, args.probe_s);
+        ok &= print_autopilot(report, args.probe_s, &cfg);
     }
     Ok(if ok {
         ExitCode::SUCCESS
@@ -143,7 +143,7 @@ fn print_config(path: &std::path::Path, cfg: &Config) {
 }
 
 /// The autopilot probe's lines; false when something is wrong.
-fn print_autopilot(report: &AutopilotReport, probe_s: f64) -> bool {
+fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool {
     match report {
         AutopilotReport { vehicle: None, .. } => {
             println!("  autopilot: no vehicle heartbeat within {} s", probe_s);
@@ -163,9 +163,116 @@ fn print_autopilot(report: &AutopilotReport, probe_s: f64) -> bool {
                 ok &= verdict != Verdict::Wrong;
                 println!("  param {}", want.line(value.clone(), verdict));
             }
+            if let Some((verdict, line)) = handover_line(report, cfg) {
+                ok &= verdict != Verdict::Wrong;
+                println!("  handover: {line}");
+            }
             ok
         }
     }
+}
+
+/// The handover line of a probe that read GPS_AUTO_SWITCH (ArduSub with
+/// GPS_INPUT on), else `None`.
+fn handover_line(report: &AutopilotReport, cfg: &Config) -> Option<(Verdict, String)> {
+    if !cfg.outputs.gps_input.enabled {
+        return None;
+    }
+    let value = |name: &str| {
+        report
+            .params
+            .iter()
+            .find(|(w, _)| w.names.iter().any(|n| n == name))
+            .map(|(_, v)| v.as_ref().map(|(_, x)| *x))
+    };
+    let auto_switch = value("GPS_AUTO_SWITCH")?;
+    let primary = value("GPS_PRIMARY").flatten();
+    Some(handover_advice(
+        auto_switch,
+        primary,
+        &cfg.outputs.gps_input,
+        cfg.mavlink.gps_instance,
+    ))
+}
+
+/// What the vehicle will do with reckon's GPS_INPUT (instance `g.gps_id`)
+/// and its own GPS (instance `vehicle`) under ArduPilot's
+/// `GPS_AUTO_SWITCH` / `GPS_PRIMARY` (`AP_GPS::update_primary`; docs/link.md
+/// "Surface handover"), and whether that works: `Wrong` when reckon's GPS
+/// is never used, or the vehicle is left without a GPS fix at the surface,
+/// or flies on reckon's filtered fix there whatever its own GPS has.
+pub fn handover_advice(
+    auto_switch: Option<f32>,
+    primary: Option<f32>,
+    g: &GpsInputConfig,
+    vehicle: u8,
+) -> (Verdict, String) {
+    let (r, v) = (g.gps_id + 1, vehicle + 1);
+    let Some(mode) = auto_switch.map(|x| x.round() as i64) else {
+        return (
+            Verdict::NoAnswer,
+            "GPS_AUTO_SWITCH unknown: cannot say which GPS the vehicle will use".into(),
+        );
+    };
+    // ArduPilot takes an out-of-range GPS_PRIMARY as 0.
+    let (p, p_note) = match primary.map(|x| x.round() as i64) {
+        Some(p @ 0..=1) => (p as u8, String::new()),
+        Some(p) => (0, format!(" (GPS_PRIMARY {p} counts as 0)")),
+        None => (0, " (GPS_PRIMARY unknown: 0 assumed)".to_string()),
+    };
+    let yields = g.handover == GpsHandover::Yield;
+    let settle = g.handover_settle_s;
+    let (verdict, what) = match mode {
+        0 if p == vehicle => (
+            Verdict::Wrong,
+            format!("GPS_AUTO_SWITCH 0 (use primary), GPS_PRIMARY {p}: always GPS{v}, reckon's GPS{r} is never used; set GPS_AUTO_SWITCH 1 or 4"),
+        ),
+        0 if yields => (
+            Verdict::Wrong,
+            format!("GPS_AUTO_SWITCH 0 (use primary), GPS_PRIMARY {p}: always reckon's GPS{r}, which says no fix at the surface (handover = \"yield\"): no GPS at the surface; set GPS_AUTO_SWITCH 1 or 4"),
+        ),
+        0 => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 0 (use primary), GPS_PRIMARY {p}: always reckon's GPS{r}, at the surface its filtered GPS fix (GPS{v} is never used)"),
+        ),
+        1 if yields => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 1 (use best): GPS{v} once it has held a 3D fix for {settle} s (reckon then says no fix), reckon's GPS{r} at once when GPS{v} loses it"),
+        ),
+        1 => (
+            Verdict::Ok,
+            format!(
+                "GPS_AUTO_SWITCH 1 (use best), handover = \"off\": after a dive GPS{v} takes over from reckon's GPS{r} only with a better fix than 3D, or with at least {} satellites (after 20 s) / {} (after 5 s); consider handover = \"yield\"",
+                g.satellites_visible as u32 + 1,
+                g.satellites_visible as u32 + 2
+            ),
+        ),
+        2 if yields => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 2 (blend): reckon's GPS{r} underwater; at the surface blending stops once reckon says no fix ({settle} s after GPS{v} has a 3D fix) and GPS{v} is used"),
+        ),
+        2 => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 2 (blend), handover = \"off\": at the surface reckon's filtered GPS{r} is blended with GPS{v} by their accuracies; consider handover = \"yield\""),
+        ),
+        4 if p == vehicle => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 4 (primary if 3D), GPS_PRIMARY {p}: GPS{v} whenever it has a 3D fix, reckon's GPS{r} otherwise"),
+        ),
+        4 if yields => (
+            Verdict::Ok,
+            format!("GPS_AUTO_SWITCH 4 (primary if 3D), GPS_PRIMARY {p}: reckon's GPS{r} underwater; at the surface reckon says no fix ({settle} s after GPS{v} has a 3D fix) and GPS{v} is used"),
+        ),
+        4 => (
+            Verdict::Wrong,
+            format!("GPS_AUTO_SWITCH 4 (primary if 3D), GPS_PRIMARY {p}: reckon's GPS{r} whenever it reports a 3D fix, at the surface too; set handover = \"yield\" or GPS_PRIMARY {vehicle}"),
+        ),
+        m => (
+            Verdict::Wrong,
+            format!("GPS_AUTO_SWITCH {m} is not 0, 1, 2 or 4"),
+        ),
+    };
+    (verdict, format!("{what}{p_note}"))
 }
 
 // ---- sensor devices ----
@@ -446,6 +553,23 @@ pub fn wanted_params(o: &OutputsConfig, px4: bool) -> Vec<ParamWant> {
         add(
             &mut v,
             ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![3]), "gps_input"),
+        );
+        // Read for the handover line (what the vehicle will do): any valid value.
+        add(
+            &mut v,
+            ParamWant::new(
+                &["GPS_AUTO_SWITCH"],
+                Want::OneOf(vec![0, 1, 2, 4]),
+                "the surface handover",
+            ),
+        );
+        add(
+            &mut v,
+            ParamWant::new(
+                &["GPS_PRIMARY"],
+                Want::OneOf(vec![0, 1]),
+                "the surface handover",
+            ),
         );
     }
     let vel = o.vision_position_delta.enabled || o.vision_speed_estimate.enabled;
