@@ -390,3 +390,76 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
         "{gi:?}"
     );
 }
+
+// ---- `reckon check`: what the vehicle will do ----
+
+/// `reckon check --probe-s 5` against the simulated ArduSub with these
+/// GPS_AUTO_SWITCH / GPS_PRIMARY: (success, stdout).
+async fn check_with(auto_switch: f32, primary: f32, handover: &str) -> (bool, String) {
+    let sim = SimAutopilot::start(SimAutopilotConfig::default(), |_t: f64| {
+        reckon::sim::autopilot::TruthState {
+            lat_deg: 43.0,
+            lon_deg: 5.0,
+            depth_m: 0.0,
+            heading_deg: 0.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: 1_767_225_600_000_000,
+        }
+    })
+    .await
+    .unwrap();
+    for (name, value) in [
+        ("GPS2_TYPE", 14.0),
+        ("EK3_SRC1_POSXY", 3.0),
+        ("EK3_SRC1_VELXY", 3.0),
+        ("GPS_AUTO_SWITCH", auto_switch),
+        ("GPS_PRIMARY", primary),
+    ] {
+        sim.set_param(name, value);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("check.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "[mavlink]\nurl = \"{}\"\n[dvl]\npath = \"/dev/reckon-test-dvl\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"/dev/reckon-test-heading\"\nprotocol = \"nmea\"\n[outputs.gps_input]\nenabled = true\ngps_id = 1\nhandover = \"{handover}\"\n",
+            sim.url()
+        ),
+    )
+    .unwrap();
+    let out = tokio::task::spawn_blocking(move || {
+        common::process::reckon()
+            .args(["check", "--probe-s", "5", "--skip-devices", "--config"])
+            .arg(&path)
+            .output()
+            .unwrap()
+    })
+    .await
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    eprintln!("{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    (out.status.success(), stdout)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn check_says_what_the_vehicle_will_do() {
+    let (ok, stdout) = check_with(1.0, 0.0, "yield").await;
+    assert!(ok, "{stdout}");
+    assert!(stdout.contains("gps_input handover: yield (fix_type 1 while the vehicle's GPS1 has held a 3D fix for 2 s"), "{stdout}");
+    assert!(
+        stdout.contains("param GPS_AUTO_SWITCH = 1: ok (the surface handover)"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("handover: GPS_AUTO_SWITCH 1 (use best): GPS1 once it has held a 3D fix for 2 s (reckon then says no fix), reckon's GPS2 at once when GPS1 loses it"),
+        "{stdout}"
+    );
+    // Use primary with the vehicle's GPS as primary: reckon is never used.
+    let (ok, stdout) = check_with(0.0, 0.0, "yield").await;
+    assert!(!ok, "exit status 1: {stdout}");
+    assert!(
+        stdout.contains("handover: GPS_AUTO_SWITCH 0 (use primary), GPS_PRIMARY 0: always GPS1, reckon's GPS2 is never used"),
+        "{stdout}"
+    );
+}

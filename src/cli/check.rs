@@ -137,6 +137,21 @@ fn print_config(path: &std::path::Path, cfg: &Config) {
     for (output, p) in params {
         println!("  output {output}: {p}");
     }
+    let g = &cfg.outputs.gps_input;
+    if g.enabled {
+        match g.handover {
+            GpsHandover::Yield => println!(
+                "  gps_input handover: yield (fix_type 1 while the vehicle's GPS{} has held a 3D fix for {} s; reckon's fix again when it loses it or is silent {} s)",
+                cfg.mavlink.gps_instance + 1,
+                g.handover_settle_s,
+                g.handover_max_age_s
+            ),
+            GpsHandover::Off => println!(
+                "  gps_input handover: off (fix type by sigma, {} satellites, at the surface too)",
+                g.satellites_visible
+            ),
+        }
+    }
     if let Some(s) = &cfg.state_file {
         println!("  state file: {}", s.display());
     }
@@ -746,5 +761,130 @@ mod tests {
         );
         let line = w[0].line(Some(("EKF2_EV_CTRL".into(), 4.0)), Verdict::Wrong);
         assert!(line.contains("WRONG") && line.contains("0b101"), "{line}");
+        // GPS_INPUT on ArduSub: the two handover parameters are read too.
+        let w = wanted_params(&o, false);
+        let names: Vec<_> = w.iter().map(|p| p.names[0].as_str()).collect();
+        assert!(names.contains(&"GPS_AUTO_SWITCH") && names.contains(&"GPS_PRIMARY"));
+    }
+
+    #[test]
+    fn handover_advice_per_gps_auto_switch_and_gps_primary() {
+        let off = GpsInputConfig {
+            enabled: true,
+            gps_id: 1,
+            ..Default::default()
+        };
+        let yields = GpsInputConfig {
+            handover: GpsHandover::Yield,
+            ..off.clone()
+        };
+        let v = |a: Option<f32>, p: Option<f32>, g: &GpsInputConfig| handover_advice(a, p, g, 0);
+        // (GPS_AUTO_SWITCH, GPS_PRIMARY, handover) → verdict, words.
+        type Case<'a> = (
+            Option<f32>,
+            Option<f32>,
+            &'a GpsInputConfig,
+            Verdict,
+            &'a str,
+        );
+        let cases: &[Case] = &[
+            (
+                Some(0.0),
+                Some(0.0),
+                &yields,
+                Verdict::Wrong,
+                "reckon's GPS2 is never used",
+            ),
+            (
+                Some(0.0),
+                Some(1.0),
+                &yields,
+                Verdict::Wrong,
+                "no GPS at the surface",
+            ),
+            (
+                Some(0.0),
+                Some(1.0),
+                &off,
+                Verdict::Ok,
+                "always reckon's GPS2",
+            ),
+            (
+                Some(1.0),
+                Some(0.0),
+                &yields,
+                Verdict::Ok,
+                "held a 3D fix for 2 s",
+            ),
+            (
+                Some(1.0),
+                Some(0.0),
+                &off,
+                Verdict::Ok,
+                "at least 11 satellites (after 20 s) / 12 (after 5 s)",
+            ),
+            (Some(2.0), Some(0.0), &yields, Verdict::Ok, "blending stops"),
+            (Some(2.0), Some(0.0), &off, Verdict::Ok, "blended with GPS1"),
+            (
+                Some(4.0),
+                Some(0.0),
+                &off,
+                Verdict::Ok,
+                "GPS1 whenever it has a 3D fix",
+            ),
+            (
+                Some(4.0),
+                Some(1.0),
+                &yields,
+                Verdict::Ok,
+                "reckon says no fix",
+            ),
+            (
+                Some(4.0),
+                Some(1.0),
+                &off,
+                Verdict::Wrong,
+                "at the surface too",
+            ),
+            (
+                Some(3.0),
+                Some(0.0),
+                &yields,
+                Verdict::Wrong,
+                "not 0, 1, 2 or 4",
+            ),
+            (
+                None,
+                None,
+                &yields,
+                Verdict::NoAnswer,
+                "GPS_AUTO_SWITCH unknown",
+            ),
+        ];
+        for (a, p, g, want, words) in cases {
+            let (got, line) = v(*a, *p, g);
+            assert_eq!(got, *want, "{a:?} {p:?} {:?}: {line}", g.handover);
+            assert!(line.contains(words), "{a:?} {p:?}: {line}");
+        }
+        // GPS_PRIMARY unknown or out of range: ArduPilot's 0.
+        let (got, line) = v(Some(4.0), None, &off);
+        assert_eq!(got, Verdict::Ok);
+        assert!(line.contains("GPS_PRIMARY unknown: 0 assumed"), "{line}");
+        let (_, line) = v(Some(0.0), Some(5.0), &off);
+        assert!(
+            line.contains("GPS_PRIMARY 5 counts as 0") && line.contains("never used"),
+            "{line}"
+        );
+        // reckon as GPS1 and the vehicle's GPS as GPS2: the roles swap.
+        let first = GpsInputConfig {
+            gps_id: 0,
+            ..yields.clone()
+        };
+        let (got, line) = handover_advice(Some(4.0), Some(1.0), &first, 1);
+        assert_eq!(got, Verdict::Ok);
+        assert!(
+            line.contains("GPS2 whenever it has a 3D fix, reckon's GPS1 otherwise"),
+            "{line}"
+        );
     }
 }
