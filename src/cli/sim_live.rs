@@ -140,7 +140,7 @@ fn reckon_config(
          [nav.calibration]\nmin_baseline_m = 20.0\n\n\
          [dvl]\npath = \"{dvl}\"\nprotocol = \"{dvl_protocol}\"\n\n\
          [heading]\npath = \"{heading}\"\nprotocol = \"nmea\"\n\n\
-         [outputs.gps_input]\nenabled = true\ngps_id = 1\n\n\
+         [outputs.gps_input]\nenabled = true\ngps_id = 1\nhandover = \"yield\"\n\n\
          [recorder]\nenabled = true\ndir = \"logs\"\n",
         name = scenario.name,
         lat = scenario.nav.dvl_latency_ms,
@@ -339,7 +339,18 @@ const ARDUSUB_PARAMS: &[(&str, f32)] = &[
     ("EK3_SRC1_POSZ", 1.0),
 ];
 
-/// One log line: where the vehicle is and what reckon's last GPS_INPUT said.
+/// The simulated ArduSub's primary GPS, as a ground station would name it.
+fn primary_name(p: crate::sim::gps_primary::Primary) -> &'static str {
+    use crate::sim::gps_primary::Primary;
+    match p {
+        Primary::Gps1 => "GPS1",
+        Primary::Gps2 => "GPS2 (reckon)",
+        Primary::Blended => "blended",
+    }
+}
+
+/// One log line: where the vehicle is, what reckon's last GPS_INPUT said
+/// and which GPS the simulated ArduSub navigates on.
 fn status_line(t_s: f64, step: &crate::sim::Step, ap: &SimAutopilot) {
     let rx = ap.received();
     let gps_inputs = autopilot::count(&rx, 232);
@@ -362,6 +373,7 @@ fn status_line(t_s: f64, step: &crate::sim::Step, ap: &SimAutopilot) {
                 gps_input_error_m = format!("{err_m:.2}"),
                 horiz_accuracy_m = g.horiz_accuracy,
                 fix_type = g.fix_type as u8,
+                gps_primary = ap.gps_primary().map_or("-", primary_name),
                 "live"
             );
         }
