@@ -63,7 +63,12 @@ fn fly(handover: GpsHandover) -> (Mission, Flight) {
     outputs.gps_input.gps_id = 1;
     outputs.gps_input.handover = handover;
     let cfg = BridgeConfig {
-        nav: NavConfig::default(),
+        // Solutions at the DVL's time of validity, 100 ms before it was
+        // received: often before the latest GPS_RAW_INT.
+        nav: NavConfig {
+            dvl_latency_ms: 100.0,
+            ..NavConfig::default()
+        },
         mavlink: MavlinkConfig::default(),
         outputs,
     };
@@ -201,13 +206,20 @@ fn yield_hands_over_both_ways_in_every_switching_mode() {
             assert_eq!((fix, sats), (1, 0), "surfaced at {t} ms");
         }
     }
-    assert!(
-        f.texts
-            .iter()
-            .any(|t| t.contains("GPS handover: vehicle GPS"))
-            && f.texts
-                .iter()
-                .any(|t| t.contains("GPS handover: reckon's fix")),
+    // Announced once per change, no flapping: yield on the first leg,
+    // reckon's fix at the dive, yield again after resurfacing.
+    let handovers: Vec<_> = f
+        .texts
+        .iter()
+        .filter(|t| t.contains("GPS handover"))
+        .collect();
+    assert_eq!(
+        handovers,
+        [
+            "reckon: GPS handover: vehicle GPS (3D fix)",
+            "reckon: GPS handover: reckon's fix",
+            "reckon: GPS handover: vehicle GPS (3D fix)"
+        ],
         "{:?}",
         f.texts
     );
@@ -373,7 +385,13 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
         "GPS1 {:.2} s after resurfacing",
         to_gps1 - m.dive_until_s
     );
-    assert!(log.contains("GPS handover"), "{log}");
+    // One log line per change (yield, reckon's fix at the dive, yield): no
+    // flapping at the surface (a little slack for a loaded machine).
+    let changes = log.matches("GPS handover").count();
+    assert!(
+        (3..=5).contains(&changes),
+        "{changes} handover changes:\n{log}"
+    );
     // What the autopilot received: no fix while yielding, 3D underwater.
     let gi = typed(&sim.received(), |m| match m {
         apm::MavMessage::GPS_INPUT(g) => Some((g.fix_type as u8, g.satellites_visible)),

@@ -57,8 +57,9 @@ impl VehicleGps {
 }
 
 /// Whether reckon yields to the vehicle's GPS at host time `now_us`: the
-/// latest report is at most `handover_max_age_s` old and the fix has been
-/// 3D or better for at least `handover_settle_s`. Pure.
+/// latest report is at most `handover_max_age_s` from `now_us` (older, or
+/// newer: a solution's time of validity may precede the latest report) and
+/// the fix has been 3D or better for at least `handover_settle_s`. Pure.
 pub fn yields(cfg: &GpsInputConfig, gps: &VehicleGps, now_us: u64) -> bool {
     if cfg.handover != GpsHandover::Yield {
         return false;
@@ -68,8 +69,9 @@ pub fn yields(cfg: &GpsInputConfig, gps: &VehicleGps, now_us: u64) -> bool {
     };
     let max_age_us = (cfg.handover_max_age_s * 1e6) as u64;
     let settle_us = (cfg.handover_settle_s * 1e6) as u64;
-    // A report from the future (clock step) is not trusted either.
-    let fresh = now_us >= last && now_us - last <= max_age_us;
+    // `now_us` is a solution's time (the DVL's time of validity), which may
+    // be a little before the latest report: either way within the max age.
+    let fresh = now_us.abs_diff(last) <= max_age_us;
     fresh && now_us.saturating_sub(since) >= settle_us
 }
 
@@ -159,7 +161,10 @@ mod tests {
         let last = 19 * 200_000;
         assert!(yields(&cfg, &g, last + 1_000_000));
         assert!(!yields(&cfg, &g, last + 1_000_001), "older than 1 s");
-        assert!(!yields(&cfg, &g, last - 1), "a report from the future");
+        // A solution a little older than the latest report (the DVL's time
+        // of validity): still yielding.
+        assert!(yields(&cfg, &g, last - 150_000));
+        assert!(!yields(&cfg, &g, last - 1_000_001), "beyond the max age");
         // Reports resume after a 1.5 s gap: the settle time counts again.
         let back = last + 1_500_000;
         g.on_report(&report(back, 3), &cfg);
