@@ -176,6 +176,44 @@ mod tests {
     }
 
     #[test]
+    fn the_keys_parse_exactly_and_bad_values_name_the_key() {
+        let g: GpsInputConfig = toml::from_str(
+            "handover = \"yield\"\nhandover_settle_s = 3.0\nhandover_max_age_s = 0.5",
+        )
+        .unwrap();
+        assert_eq!(
+            (g.handover, g.handover_settle_s, g.handover_max_age_s),
+            (GpsHandover::Yield, 3.0, 0.5)
+        );
+        for bad in ["handover = \"fewer_satellites\"", "handover = true"] {
+            assert!(toml::from_str::<GpsInputConfig>(bad).is_err(), "{bad}");
+        }
+        let mavlink = crate::link::config::MavlinkConfig::default();
+        for (key, cfg) in [
+            (
+                "outputs.gps_input.handover_settle_s",
+                GpsInputConfig {
+                    handover_settle_s: -1.0,
+                    ..yielding()
+                },
+            ),
+            (
+                "outputs.gps_input.handover_max_age_s",
+                GpsInputConfig {
+                    handover_max_age_s: 0.0,
+                    ..yielding()
+                },
+            ),
+        ] {
+            let o = crate::link::config::OutputsConfig {
+                gps_input: cfg,
+                ..Default::default()
+            };
+            assert_eq!(o.validate(&mavlink).unwrap_err().key, key);
+        }
+    }
+
+    #[test]
     fn off_never_touches_the_message_and_yield_keeps_the_position() {
         let mut g = VehicleGps::default();
         for i in 0..20u64 {
