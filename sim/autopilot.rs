@@ -10,7 +10,12 @@
 //! answers COMMAND_LONG SET_MESSAGE_INTERVAL with COMMAND_ACK and applies the
 //! interval; takes SET_GPS_GLOBAL_ORIGIN once per boot and then streams
 //! GPS_GLOBAL_ORIGIN; echoes a GPS_INPUT with gps_id 1 back as GPS2_RAW (as
-//! ArduPilot does), so tests can check it is not taken as truth.
+//! ArduPilot does), so tests can check it is not taken as truth; and picks
+//! its primary GPS between its own receiver (GPS1) and reckon's GPS_INPUT
+//! (GPS2) by ArduPilot's rule ([`crate::sim::gps_primary`], with the
+//! `GPS_AUTO_SWITCH` / `GPS_PRIMARY` given by [`SimAutopilot::set_param`],
+//! else ArduPilot's defaults 1 / 0): [`SimAutopilot::gps_primary`] and
+//! [`SimAutopilot::gps_primary_switches`] say which and when.
 //! PX4 flavour: HEARTBEAT autopilot PX4, GPS_INPUT is ignored (recorded only),
 //! TIMESYNC requests (tc1 = 0) once a second; every ODOMETRY goes through
 //! EKF2's external-vision rules ([`crate::sim::px4_ev`]).
@@ -18,6 +23,7 @@
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::{encode_v2, AnyMessage};
 use crate::link::framing::FrameBuffer;
+use crate::sim::gps_primary::{GpsInstance, GpsSelector, Primary};
 use mavlink::{MavHeader, Message};
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -79,6 +85,9 @@ pub struct SimAutopilotConfig {
     /// Altitude of the water surface above mean sea level (m): GPS_RAW_INT
     /// `alt` at the surface, GLOBAL_POSITION_INT `alt` = this − depth.
     pub site_alt_msl_m: f64,
+    /// Satellites the vehicle's GPS reports with its 3D fix (GPS_RAW_INT
+    /// and the primary-GPS selection).
+    pub gps_satellites: u8,
 }
 
 impl Default for SimAutopilotConfig {
@@ -92,6 +101,7 @@ impl Default for SimAutopilotConfig {
             surface_pressure_hpa: 1013.25,
             water_density_kg_m3: 1025.0,
             site_alt_msl_m: 0.0,
+            gps_satellites: 12,
         }
     }
 }
@@ -126,6 +136,22 @@ struct Shared {
     px4_ev: crate::sim::px4_ev::Px4Ev,
 }
 
+/// ArduSub flavour: the primary-GPS selection, GPS2 (reckon's GPS_INPUT,
+/// gps_id 1) as AP_GPS holds it, and every switch (seconds since start, new
+/// primary). A lock of its own (taken after `Shared`'s, never before), so
+/// [`SimAutopilot::gps_primary_switches`] works inside a
+/// [`SimAutopilot::wait_for`] predicate.
+#[derive(Default)]
+struct GpsSelection {
+    select: GpsSelector,
+    gps2: GpsInstance,
+    switches: Vec<(f64, Primary)>,
+}
+
+fn lock_gps(m: &Mutex<GpsSelection>) -> std::sync::MutexGuard<'_, GpsSelection> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 /// Field faults the tests inject (see [`SimAutopilot::set_gps_fault`],
 /// [`SimAutopilot::set_storm`], [`SimAutopilot::drop_connection`]).
 #[derive(Default)]
@@ -149,7 +175,9 @@ struct Faults {
 pub struct SimAutopilot {
     addr: SocketAddr,
     transport: SimTransport,
+    flavour: Flavour,
     shared: Arc<Mutex<Shared>>,
+    gps: Arc<Mutex<GpsSelection>>,
     notify: Arc<Notify>,
     stop: watch::Sender<bool>,
     start: Instant,
@@ -204,12 +232,15 @@ impl SimAutopilot {
                 (l.local_addr()?, Io::TcpListening(l))
             }
         };
-        let engine = Engine::new(cfg.clone(), Box::new(truth), start);
+        let gps = Arc::new(Mutex::new(GpsSelection::default()));
+        let engine = Engine::new(cfg.clone(), Box::new(truth), start, gps.clone());
         tokio::spawn(run(io, engine, shared.clone(), notify.clone(), stop_rx));
         Ok(SimAutopilot {
             addr,
             transport: cfg.transport,
+            flavour: cfg.flavour,
             shared,
+            gps,
             notify,
             stop,
             start,
@@ -275,6 +306,19 @@ impl SimAutopilot {
     /// (position fused, resets, unannounced jumps; see [`crate::sim::px4_ev`]).
     pub fn px4_ev_counts(&self) -> crate::sim::px4_ev::EvCounts {
         lock(&self.shared).px4_ev.counts
+    }
+
+    /// ArduSub flavour: the GPS the autopilot navigates on now (GPS1 from
+    /// boot, as ArduPilot starts; `None` for PX4).
+    pub fn gps_primary(&self) -> Option<Primary> {
+        let g = lock_gps(&self.gps);
+        (self.flavour == Flavour::ArduSub).then(|| g.select.primary())
+    }
+
+    /// ArduSub flavour: every change of primary GPS so far (seconds since
+    /// start, the new primary), in order.
+    pub fn gps_primary_switches(&self) -> Vec<(f64, Primary)> {
+        lock_gps(&self.gps).switches.clone()
     }
 
     /// SET_GPS_GLOBAL_ORIGIN refused because the origin was already set this boot.
@@ -364,10 +408,16 @@ struct Engine {
     next_due_s: HashMap<u32, f64>,
     storm_since_s: Option<f64>,
     storm_done: u64,
+    gps: Arc<Mutex<GpsSelection>>,
 }
 
 impl Engine {
-    fn new(cfg: SimAutopilotConfig, truth: Box<dyn Truth>, start: Instant) -> Self {
+    fn new(
+        cfg: SimAutopilotConfig,
+        truth: Box<dyn Truth>,
+        start: Instant,
+        gps: Arc<Mutex<GpsSelection>>,
+    ) -> Self {
         let mut interval_s = HashMap::new();
         interval_s.insert(MSG_HEARTBEAT, 1.0);
         for id in [
@@ -394,6 +444,7 @@ impl Engine {
             next_due_s: HashMap::new(),
             storm_since_s: None,
             storm_done: 0,
+            gps,
         }
     }
 
@@ -465,7 +516,7 @@ impl Engine {
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
                 },
-                satellites_visible: if gps_fix { 12 } else { 0 },
+                satellites_visible: if gps_fix { self.cfg.gps_satellites } else { 0 },
                 h_acc: if gps_fix { 800 } else { 0 },
                 ..Default::default()
             }),
@@ -517,6 +568,9 @@ impl Engine {
             if g.reboot_requested {
                 g.reboot_requested = false;
                 g.origin = None;
+                let mut sel = lock_gps(&self.gps);
+                sel.select = GpsSelector::default();
+                sel.gps2 = GpsInstance::default();
                 self.boot_start = Instant::now();
             }
             let f = &g.faults;
@@ -528,6 +582,9 @@ impl Engine {
             (g.origin.clone(), (offset, f.gps_no_fix))
         };
         let s = self.truth.state(now_s);
+        if self.cfg.flavour == Flavour::ArduSub {
+            self.select_gps(shared, now_s, &s, gps_fault.1);
+        }
         let mut ids: Vec<u32> = self.interval_s.keys().copied().collect();
         ids.sort_unstable();
         let mut out = Vec::new();
@@ -550,6 +607,39 @@ impl Engine {
         }
         out.extend(self.storm(shared, now_s));
         out
+    }
+
+    /// ArduPilot's `update_primary` at this tick: GPS1 is the simulated
+    /// receiver (3D fix with `gps_satellites` at the surface, else no fix),
+    /// GPS2 reckon's last GPS_INPUT.
+    fn select_gps(&mut self, shared: &Mutex<Shared>, now_s: f64, s: &TruthState, no_fix: bool) {
+        let boot_ms = self.boot_ms() as u64;
+        let fix = s.depth_m <= self.cfg.surface_depth_m && !no_fix;
+        let gps1 = GpsInstance {
+            fix_type: if fix { 3 } else { 1 },
+            satellites: if fix { self.cfg.gps_satellites } else { 0 },
+            h_acc_m: fix.then_some(0.8),
+            last_ms: Some(boot_ms),
+        };
+        let (auto_switch, primary) = {
+            let g = lock(shared);
+            let param = |name: &str, default: i32| {
+                g.params
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map_or(default, |(_, v)| v.round() as i32)
+            };
+            (param("GPS_AUTO_SWITCH", 1), param("GPS_PRIMARY", 0))
+        };
+        let mut sel = lock_gps(&self.gps);
+        let gps2 = sel.gps2;
+        let before = sel.select.primary();
+        let after = sel
+            .select
+            .update(boot_ms, auto_switch, primary, [gps1, gps2]);
+        if after != before {
+            sel.switches.push((now_s, after));
+        }
     }
 
     /// Storm frames due now (fault hook).
@@ -628,6 +718,15 @@ impl Engine {
                 MavMessage::GPS_INPUT(gi)
                     if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
                 {
+                    let no_h_acc = gi.ignore_flags.contains(
+                        apm::GpsInputIgnoreFlags::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY,
+                    );
+                    lock_gps(&self.gps).gps2 = GpsInstance {
+                        fix_type: gi.fix_type as u8,
+                        satellites: gi.satellites_visible,
+                        h_acc_m: (!no_h_acc).then_some(gi.horiz_accuracy),
+                        last_ms: Some(self.boot_ms() as u64),
+                    };
                     replies.push(MavMessage::GPS2_RAW(apm::GPS2_RAW_DATA {
                         time_usec: gi.time_usec,
                         lat: gi.lat,

@@ -16,11 +16,13 @@
 mod announce;
 mod gps_input;
 pub mod schedule;
+mod handover;
 mod vision;
 
 pub use announce::*;
 pub use gps_input::*;
 pub use schedule::{OutputKind, Schedule};
+pub use handover::*;
 pub use vision::*;
 
 use crate::geo::{wrap_360, wrap_pi};
@@ -61,6 +63,10 @@ pub struct Outputs {
     /// σ_β of the calibration in use (deg), for the yaw σ with
     /// `yaw_reference = "dvl"`.
     beta_sigma_deg: f64,
+    /// The vehicle's own GPS, for the surface handover.
+    vehicle_gps: VehicleGps,
+    /// Whether the last GPS_INPUT yielded to it.
+    gps_yielding: bool,
 }
 
 /// What a tick of the outputs' clock sends from.
@@ -130,6 +136,8 @@ impl Outputs {
             schedule,
             last_delta: None,
             beta_sigma_deg: 0.0,
+            vehicle_gps: VehicleGps::default(),
+            gps_yielding: false,
         }
     }
 
@@ -182,7 +190,7 @@ impl Outputs {
                 OutputKind::GpsInput => {
                     let held = sols.held_gps.map(|s| in_yaw_reference(&s, yaw));
                     if let Some(s) = fresh.or(held) {
-                        out.push(gps_input(&s, &self.cfg.gps_input, ap.unix_time_us));
+                        out.push(self.gps_input_message(&s, ap.unix_time_us, time_us));
                     }
                 }
                 OutputKind::VisionPositionDelta => {
@@ -294,6 +302,39 @@ impl Outputs {
             self.origin_resets = self.origin_resets.wrapping_add(1);
         }
         self.ekf_origin = Some(o);
+    }
+
+    /// A report of the vehicle's own GPS receiver (GPS_RAW_INT / GPS2_RAW of
+    /// `mavlink.gps_instance`, from the autopilot: not a serial GNSS the
+    /// autopilot never sees), for the surface handover.
+    pub fn on_vehicle_gps(&mut self, s: &crate::sample::GpsSample) {
+        self.vehicle_gps.on_report(s, &self.cfg.gps_input);
+    }
+
+    /// What the handover knows of the vehicle's GPS.
+    pub fn vehicle_gps(&self) -> &VehicleGps {
+        &self.vehicle_gps
+    }
+
+    /// Whether the last GPS_INPUT yielded to the vehicle's GPS (fix_type 1).
+    pub fn gps_yielding(&self) -> bool {
+        self.gps_yielding
+    }
+
+    /// GPS_INPUT for `sol` at host time `now_us`, the surface handover
+    /// applied. Every GPS_INPUT reckon sends is built here.
+    pub fn gps_input_message(
+        &mut self,
+        sol: &NavSolution,
+        unix_time_us: Option<u64>,
+        now_us: u64,
+    ) -> AnyMessage {
+        let g = &self.cfg.gps_input;
+        let mut m = gps_input(sol, g, unix_time_us);
+        if let AnyMessage::Apm(crate::link::dialect::apm::MavMessage::GPS_INPUT(d)) = &mut m {
+            self.gps_yielding = apply_handover(d, g, &self.vehicle_gps, now_us);
+        }
+        m
     }
 
     /// The autopilot rebooted: its EKF origin is gone and may be set again.
