@@ -319,9 +319,10 @@ pub struct GpsInputConfig {
 #[serde(rename_all = "snake_case")]
 pub enum GpsHandover {
     /// Always report the fix type by σ and `satellites_visible`.
-    #[default]
     Off,
-    /// Report no fix while the vehicle's own GPS has a 3D fix or better.
+    /// Report no fix while the vehicle's own GPS has a 3D fix or better
+    /// (the default).
+    #[default]
     Yield,
 }
 
@@ -347,7 +348,7 @@ impl Default for GpsInputConfig {
             send_yaw: true,
             vertical_accuracy_m: 0.3,
             on_dvl_silent: OnDvlSilent::Stop,
-            handover: GpsHandover::Off,
+            handover: GpsHandover::Yield,
             handover_settle_s: 2.0,
             handover_max_age_s: 1.0,
         }

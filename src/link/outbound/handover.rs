@@ -229,8 +229,15 @@ mod tests {
             ..Default::default()
         };
         let mut m = built.clone();
-        let off = GpsInputConfig::default();
-        assert_eq!(off.handover, GpsHandover::Off, "the default");
+        assert_eq!(
+            GpsInputConfig::default().handover,
+            GpsHandover::Yield,
+            "the default"
+        );
+        let off = GpsInputConfig {
+            handover: GpsHandover::Off,
+            ..GpsInputConfig::default()
+        };
         assert!(!apply_handover(&mut m, &off, &g, now));
         assert_eq!(m, built);
         assert!(apply_handover(&mut m, &yielding(), &g, now));

@@ -15,14 +15,14 @@
 
 mod announce;
 mod gps_input;
-pub mod schedule;
 mod handover;
+pub mod schedule;
 mod vision;
 
 pub use announce::*;
 pub use gps_input::*;
-pub use schedule::{OutputKind, Schedule};
 pub use handover::*;
+pub use schedule::{OutputKind, Schedule};
 pub use vision::*;
 
 use crate::geo::{wrap_360, wrap_pi};
