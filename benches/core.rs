@@ -73,6 +73,7 @@ fn core(c: &mut Criterion) {
                 start_time_us: 0,
                 end_time_us: 1,
                 u_ne_m: [1000.0 * h.cos(), 1000.0 * h.sin()],
+                u_basis_ne_m: [[0.0; 2]; 4],
                 lever_ne_m: [0.0; 2],
                 gps_ne_m: [
                     1030.0 * (h + 0.03).cos(),

@@ -198,6 +198,7 @@ proptest! {
             start_time_us: 0,
             end_time_us: 1,
             u_ne_m: [u2 * 1000.0, u1 * 1000.0],
+            u_basis_ne_m: [[0.0; 2]; 4],
             lever_ne_m: [0.0; 2],
             gps_ne_m: [vn * 1000.0, ve * 1000.0],
             sigma_m: 3.0,

@@ -6,6 +6,8 @@
 
 use crate::geo::GeoPoint;
 use crate::nav::calib::{identify, Baseline, BaselineKind, CalibError, Estimate, SolveOptions};
+use crate::nav::config::HeadingModel;
+use crate::nav::deviation::{identify_deviation, DeviationOptions};
 use crate::nav::navigator::{NavEvent, Navigator};
 use crate::nav::warning::{baseline_kind_text, NavWarning};
 use serde::{Deserialize, Serialize};
@@ -38,6 +40,8 @@ pub(super) struct FixSnapshot {
     pub(super) position: GeoPoint,
     pub(super) sigma_m: f64,
     pub(super) u_ne_m: [f64; 2],
+    /// The deviation model's regressors at this fix (`Navigator::u_basis_total_ne_m`).
+    pub(super) u_basis_ne_m: [[f64; 2]; 4],
     pub(super) lever_ne_m: [f64; 2],
     /// Unbridgeable DVL gaps so far: a baseline is only valid between
     /// snapshots with the same count.
@@ -129,6 +133,12 @@ impl Navigator {
             start_time_us: a.time_us,
             end_time_us: b.time_us,
             u_ne_m: [b.u_ne_m[0] - a.u_ne_m[0], b.u_ne_m[1] - a.u_ne_m[1]],
+            u_basis_ne_m: std::array::from_fn(|j| {
+                [
+                    b.u_basis_ne_m[j][0] - a.u_basis_ne_m[j][0],
+                    b.u_basis_ne_m[j][1] - a.u_basis_ne_m[j][1],
+                ]
+            }),
             lever_ne_m: [
                 b.lever_ne_m[0] - a.lever_ne_m[0],
                 b.lever_ne_m[1] - a.lever_ne_m[1],
@@ -168,6 +178,40 @@ impl Navigator {
                 },
             }),
         }
+        if self.cfg.calibration.resolved_heading_model() == HeadingModel::Deviation {
+            self.identify_deviation_model(time_us, ev);
+        }
+    }
+
+    /// `heading_model = "deviation"`: re-solve the deviation model over the
+    /// kept baselines; the newest accepted solve (it uses every kept
+    /// baseline) replaces the model in use. A refusal keeps the model in use
+    /// (or the constant k, β) and says why and what to do.
+    fn identify_deviation_model(&mut self, time_us: u64, ev: &mut Vec<NavEvent>) {
+        let c = &self.cfg.calibration;
+        let opts = DeviationOptions {
+            min_baseline_m: c.min_baseline_m,
+            huber_threshold: c.huber_threshold,
+            max_iterations: 20,
+            harmonics: c.deviation_harmonics,
+            max_sigma_deg: c.deviation_max_sigma_deg,
+        };
+        let warning = match identify_deviation(&self.baselines, opts) {
+            Ok(model) => {
+                let (max_departure_deg, _) = model.departure_deg();
+                self.deviation = Some(model);
+                NavWarning::DeviationAdopted {
+                    harmonics: model.harmonics(),
+                    baselines: model.baselines,
+                    max_departure_deg,
+                }
+            }
+            Err(error) => NavWarning::DeviationRefused {
+                error,
+                kept_model: self.deviation.is_some(),
+            },
+        };
+        ev.push(NavEvent::Warning { time_us, warning });
     }
 
     /// Batch re-solve over the kept baselines, or one recursive update with

@@ -44,6 +44,11 @@ pub struct Baseline {
     pub end_time_us: u64,
     /// ∫ R(H)·v_measured dt, (north, east) (m).
     pub u_ne_m: [f64; 2],
+    /// The same integral weighted by cos H, sin H, cos 2H, sin 2H of the
+    /// measured heading (the deviation model's regressors, `nav::deviation`),
+    /// (north, east) (m). Zero for baselines formed without them.
+    #[serde(default)]
+    pub u_basis_ne_m: [[f64; 2]; 4],
     /// Lever-arm displacement −∫ R(H)·(ω × r) dt, (north, east) (m).
     pub lever_ne_m: [f64; 2],
     /// GPS displacement end − start, (north, east) (m).
@@ -335,6 +340,7 @@ pub fn identify_per_sample(
             start_time_us: 0,
             end_time_us: 0,
             u_ne_m: s.u_ne_m,
+            u_basis_ne_m: [[0.0; 2]; 4],
             lever_ne_m: [0.0; 2],
             gps_ne_m: s.gps_ne_m,
             sigma_m: s.sigma_m,
@@ -452,6 +458,7 @@ mod tests {
             start_time_us: 0,
             end_time_us: (steps as f64 * dt * 1e6) as u64,
             u_ne_m: u,
+            u_basis_ne_m: [[0.0; 2]; 4],
             lever_ne_m: [0.0; 2],
             gps_ne_m: [
                 truth[0] + gps_noise.0 - gps_noise.2,

@@ -3,6 +3,7 @@
 //! defaults, and the validation that refuses impossible values by key.
 
 use crate::geo::EllipsoidName;
+use crate::nav::deviation::DeviationModel;
 use serde::{Deserialize, Serialize};
 
 /// Navigator configuration (the `[nav]` table of the TOML configuration).
@@ -107,6 +108,32 @@ pub struct CalibrationConfig {
     pub method: CalibrationMethod,
     /// Forgetting factor of the recursive method (per baseline).
     pub forgetting_factor: f64,
+    /// `constant` (one k, β) or `deviation` (a heading-dependent complex
+    /// gain for magnetic headings, `nav::deviation`). Absent: chosen from
+    /// the heading source by the application (`deviation` when the heading
+    /// is the autopilot's compass yaw, `mavlink.attitude_heading =
+    /// "always"`; `constant` otherwise) — the navigator alone reads absent
+    /// as `constant`.
+    pub heading_model: Option<HeadingModel>,
+    /// Starting (or identified) deviation model, used with
+    /// `heading_model = "deviation"`: `{ c0 = [re, im], c1 = [re, im],
+    /// s1 = [re, im], c2 = [re, im], s2 = [re, im] }` (c2, s2 optional).
+    pub deviation: Option<DeviationModel>,
+    /// Highest harmonic of the deviation model identified (1 or 2).
+    pub deviation_harmonics: u8,
+    /// The deviation model is refused (the constant model kept) while the
+    /// 1σ of any harmonic coefficient exceeds this (deg, as an angle).
+    pub deviation_max_sigma_deg: f64,
+}
+
+/// `[nav.calibration] heading_model`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HeadingModel {
+    /// One scale factor k and misalignment β (FOG-class headings).
+    Constant,
+    /// g(H) = c0 + c1 cos H + s1 sin H (+ c2 cos 2H + s2 sin 2H): magnetic headings.
+    Deviation,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -173,6 +200,10 @@ impl Default for CalibrationConfig {
             huber_threshold: 2.5,
             method: CalibrationMethod::Batch,
             forgetting_factor: 0.9,
+            heading_model: None,
+            deviation: None,
+            deviation_harmonics: 2,
+            deviation_max_sigma_deg: 1.0,
         }
     }
 }
@@ -327,6 +358,40 @@ impl CalibrationConfig {
         if !(c.forgetting_factor > 0.0 && c.forgetting_factor <= 1.0) {
             return err("calibration.forgetting_factor", "must be in (0, 1]");
         }
+        self.validate_heading_model()
+    }
+
+    /// The model in use: `heading_model`, absent read as `constant`.
+    pub fn resolved_heading_model(&self) -> HeadingModel {
+        self.heading_model.unwrap_or(HeadingModel::Constant)
+    }
+
+    fn validate_heading_model(&self) -> Result<(), NavConfigError> {
+        let c = self;
+        let deviation = c.resolved_heading_model() == HeadingModel::Deviation;
+        if deviation && c.method == CalibrationMethod::Recursive {
+            return err(
+                "calibration.heading_model",
+                "\"deviation\" is identified by the batch method only (calibration.method = \"batch\")",
+            );
+        }
+        if !(1..=2).contains(&c.deviation_harmonics) {
+            return err("calibration.deviation_harmonics", "must be 1 or 2");
+        }
+        if !(c.deviation_max_sigma_deg > 0.0 && c.deviation_max_sigma_deg <= 10.0) {
+            return err("calibration.deviation_max_sigma_deg", "must be in (0, 10]°");
+        }
+        if let Some(m) = &c.deviation {
+            if !deviation {
+                return err(
+                    "calibration.deviation",
+                    "is used only with heading_model = \"deviation\"",
+                );
+            }
+            if let Err(reason) = m.validate() {
+                return err("calibration.deviation", reason);
+            }
+        }
         Ok(())
     }
 }
@@ -361,6 +426,42 @@ impl SurfacingConfig {
 #[cfg(test)]
 mod tests {
     use crate::nav::{NavConfig, Navigator};
+
+    #[test]
+    fn heading_model_key_is_exact_and_unknown_values_are_refused() {
+        use crate::nav::config::{CalibrationConfig, HeadingModel};
+        let c: CalibrationConfig = toml::from_str("heading_model = \"deviation\"").unwrap();
+        assert_eq!(c.heading_model, Some(HeadingModel::Deviation));
+        let c: CalibrationConfig = toml::from_str("heading_model = \"constant\"").unwrap();
+        assert_eq!(c.resolved_heading_model(), HeadingModel::Constant);
+        assert_eq!(
+            CalibrationConfig::default().resolved_heading_model(),
+            HeadingModel::Constant
+        );
+        let e = toml::from_str::<CalibrationConfig>("heading_model = \"harmonic\"")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("harmonic") && e.contains("constant") && e.contains("deviation"),
+            "{e}"
+        );
+        // A configured model with the constant model, or with the
+        // recursive method, is refused by key.
+        let mut cfg = NavConfig::default();
+        cfg.calibration.deviation =
+            Some(toml::from_str("c0 = [1.0, 0.0]\ns1 = [0.0, 0.05]").unwrap());
+        assert_eq!(
+            Navigator::new(cfg.clone()).err().unwrap().key,
+            "calibration.deviation"
+        );
+        cfg.calibration.heading_model = Some(HeadingModel::Deviation);
+        assert!(Navigator::new(cfg.clone()).is_ok());
+        cfg.calibration.method = crate::nav::CalibrationMethod::Recursive;
+        assert_eq!(
+            Navigator::new(cfg).err().unwrap().key,
+            "calibration.heading_model"
+        );
+    }
 
     #[test]
     fn bad_config_names_the_key() {

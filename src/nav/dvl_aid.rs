@@ -8,6 +8,7 @@
 //! bridged by interpolating between the velocities either side (position
 //! and calibration integrals); a longer gap breaks the baselines across it.
 
+use crate::nav::deviation::harmonic_basis;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
 use crate::nav::navigator::{NavEvent, Navigator};
 use crate::nav::solution::DvlStep;
@@ -23,6 +24,9 @@ pub(super) struct PrevDvl {
     pub(super) u_ne: (f64, f64),
     /// −R(H)(ω × r), (north, east).
     pub(super) lever_ne: (f64, f64),
+    /// The measured heading at the time of validity (rad): the deviation
+    /// model's gain depends on it.
+    pub(super) heading_rad: f64,
 }
 
 impl Navigator {
@@ -69,7 +73,7 @@ impl Navigator {
         };
         let explained_ne_m = match current {
             Some(c) if after_gap => {
-                let (vn, ve) = self.calibrated_ne(c.u_ne, c.lever_ne);
+                let (vn, ve) = self.calibrated_at(&c);
                 (vn * dt_any_s, ve * dt_any_s)
             }
             _ => step_ne_m,
@@ -142,6 +146,7 @@ impl Navigator {
             time_us: t,
             u_ne: (u2, u1),
             lever_ne: (-ln, -le),
+            heading_rad: h.heading_rad,
         }
     }
 
@@ -154,6 +159,28 @@ impl Navigator {
         );
         let (un, ue) = u;
         (a1 * un - a2 * ue + l.0, a1 * ue + a2 * un + l.1)
+    }
+
+    /// Calibrated NE velocity of one step: the deviation model's gain at
+    /// its heading when one is in use, else the constant k, β.
+    pub(super) fn calibrated_at(&self, p: &PrevDvl) -> (f64, f64) {
+        match self.deviation {
+            Some(m) => {
+                let (vn, ve) = m.apply(p.u_ne, p.heading_rad);
+                (vn + p.lever_ne.0, ve + p.lever_ne.1)
+            }
+            None => self.calibrated_ne(p.u_ne, p.lever_ne),
+        }
+    }
+
+    /// The deviation model's regressors: the trapezoid of f_j(H)·u between
+    /// `p` and `c` (cos H, sin H, cos 2H, sin 2H).
+    fn accumulate_basis(&mut self, p: &PrevDvl, c: &PrevDvl, gap_s: f64) {
+        let (fp, fc) = (harmonic_basis(p.heading_rad), harmonic_basis(c.heading_rad));
+        for (j, acc) in self.u_basis_total_ne_m.iter_mut().enumerate() {
+            acc[0] += 0.5 * (fp[j] * p.u_ne.0 + fc[j] * c.u_ne.0) * gap_s;
+            acc[1] += 0.5 * (fp[j] * p.u_ne.1 + fc[j] * c.u_ne.1) * gap_s;
+        }
     }
 
     /// A valid velocity after a valid one: one normal step, the bridge across
@@ -210,7 +237,18 @@ impl Navigator {
         self.u_total_ne_m[1] += u.1 * gap_s;
         self.lever_total_ne_m[0] += l.0 * gap_s;
         self.lever_total_ne_m[1] += l.1 * gap_s;
-        let (vn, ve) = self.calibrated_ne(u, l);
+        self.accumulate_basis(&p, &c, gap_s);
+        let (vn, ve) = match self.deviation {
+            // The gain at each end's heading, then the trapezoid.
+            Some(m) => {
+                let (a, b) = (
+                    m.apply(p.u_ne, p.heading_rad),
+                    m.apply(c.u_ne, c.heading_rad),
+                );
+                (0.5 * (a.0 + b.0) + l.0, 0.5 * (a.1 + b.1) + l.1)
+            }
+            None => self.calibrated_ne(u, l),
+        };
         // Undo the coasting and apply the bridged displacement,
         // from the last valid sample or the last reset if later.
         let since_s = if p.time_us >= self.last_reset_us {
@@ -251,7 +289,7 @@ impl Navigator {
             self.dr_at_gap = self.dr.clone();
         }
         let since_valid_s = (t - p.time_us) as f64 * 1e-6;
-        let (vn, ve) = self.calibrated_ne(p.u_ne, p.lever_ne);
+        let (vn, ve) = self.calibrated_at(&p);
         let coast_limit_s = self.cfg.lost_lock_policy.coast_limit_s(&self.cfg);
         let mut step_ne = (0.0, 0.0);
         if let Some(dr) = self.dr.as_mut() {

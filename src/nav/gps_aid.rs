@@ -162,6 +162,7 @@ impl Navigator {
             position: filtered,
             sigma_m,
             u_ne_m: self.u_total_ne_m,
+            u_basis_ne_m: self.u_basis_total_ne_m,
             lever_ne_m: self.lever_total_ne_m,
             breaks: self.breaks,
             clean: !self.lock_gap_open

@@ -6,11 +6,13 @@
 //! `navigator` (state, dispatch, events), `dvl_aid` (DVL integration),
 //! `gps_aid` (surface fixes and origin resets), `baselines` (calibration
 //! baselines and adoption), `solution` (σ model and [`NavSolution`]) and
-//! `warning` ([`NavWarning`]).
+//! `warning` ([`NavWarning`]); `deviation` is the heading-deviation model
+//! for magnetic headings (`[nav.calibration] heading_model`).
 
 pub mod baselines;
 pub mod calib;
 pub mod config;
+pub mod deviation;
 pub mod dr;
 mod dvl_aid;
 mod gps_aid;
@@ -27,7 +29,7 @@ pub mod warning;
 
 pub use baselines::CalibrationState;
 pub use config::{
-    CalibrationConfig, CalibrationMethod, LostLockPolicy, NavConfig, NavConfigError,
+    CalibrationConfig, CalibrationMethod, HeadingModel, LostLockPolicy, NavConfig, NavConfigError,
     SurfacingConfig,
 };
 pub use navigator::{NavEvent, Navigator};

@@ -12,7 +12,8 @@
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::baselines::{CalibrationState, FixSnapshot};
 use crate::nav::calib::{Baseline, RecursiveCalibration};
-use crate::nav::config::{CalibrationMethod, NavConfig, NavConfigError};
+use crate::nav::config::{CalibrationMethod, HeadingModel, NavConfig, NavConfigError};
+use crate::nav::deviation::DeviationModel;
 use crate::nav::dr::{DeadReckoner, HeadingBuffer};
 use crate::nav::dvl_aid::PrevDvl;
 use crate::nav::gps_aid::DR_GATE_OVERRIDE_FIXES;
@@ -94,6 +95,12 @@ pub struct Navigator {
     /// ∫ R(H)·v_measured dt and the lever-arm part since start, (north, east).
     pub(super) u_total_ne_m: [f64; 2],
     pub(super) lever_total_ne_m: [f64; 2],
+    /// ∫ f_j(H)·R(H)·v_measured dt for f_j = cos H, sin H, cos 2H, sin 2H
+    /// (the deviation model's regressors), (north, east).
+    pub(super) u_basis_total_ne_m: [[f64; 2]; 4],
+    /// The heading-deviation model in use (`heading_model = "deviation"`),
+    /// applied per sample instead of the constant k, β.
+    pub(super) deviation: Option<DeviationModel>,
     pub(super) last_clean_fix: Option<FixSnapshot>,
     pub(super) leg_start: Option<FixSnapshot>,
     pub(super) dive_start: Option<FixSnapshot>,
@@ -159,6 +166,11 @@ impl Navigator {
             recursive,
             u_total_ne_m: [0.0; 2],
             lever_total_ne_m: [0.0; 2],
+            u_basis_total_ne_m: [[0.0; 2]; 4],
+            deviation: match cfg.calibration.resolved_heading_model() {
+                HeadingModel::Deviation => cfg.calibration.deviation,
+                HeadingModel::Constant => None,
+            },
             last_clean_fix: None,
             leg_start: None,
             dive_start: None,
@@ -186,6 +198,23 @@ impl Navigator {
     /// The calibration in use.
     pub fn calibration(&self) -> CalibrationState {
         self.cal
+    }
+
+    /// The heading-deviation model in use, if any (`heading_model =
+    /// "deviation"` and one identified or configured).
+    pub fn deviation(&self) -> Option<&DeviationModel> {
+        self.deviation.as_ref()
+    }
+
+    /// Install a deviation model (e.g. persisted from an earlier run);
+    /// ignored unless `heading_model = "deviation"` or when implausible.
+    pub fn set_deviation(&mut self, model: DeviationModel) -> bool {
+        let ok = self.cfg.calibration.resolved_heading_model() == HeadingModel::Deviation
+            && model.validate().is_ok();
+        if ok {
+            self.deviation = Some(model);
+        }
+        ok
     }
 
     /// Baselines collected so far (for offline identification).

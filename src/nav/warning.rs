@@ -3,6 +3,7 @@
 //! log and, prefixed with `reckon: `, to the GCS as STATUSTEXT.
 
 use crate::nav::calib::{BaselineKind, CalibError};
+use crate::nav::deviation::DeviationRefusal;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -44,6 +45,21 @@ pub enum NavWarning {
         kind: BaselineKind,
         error: CalibError,
     },
+    /// `heading_model = "deviation"`: a heading-deviation model was
+    /// identified and is now applied per sample.
+    DeviationAdopted {
+        harmonics: u8,
+        baselines: u32,
+        /// Largest departure of β(H) from a constant correction (deg).
+        max_departure_deg: f64,
+    },
+    /// `heading_model = "deviation"`: no deviation model could be
+    /// identified (heading coverage, too few baselines); the model in use
+    /// (`kept_model`) or the constant k, β stays.
+    DeviationRefused {
+        error: DeviationRefusal,
+        kept_model: bool,
+    },
     /// The published position moved by more than its σ between two
     /// consecutive solutions without a dead-reckoning step explaining it
     /// (a bridged gap, a GPS filter restart, …): `reset_counter` was bumped.
@@ -72,6 +88,8 @@ impl NavWarning {
             NavWarning::BaselineTooShort { .. } => "baseline_too_short",
             NavWarning::NotReidentified { .. } => "not_reidentified",
             NavWarning::PositionJump { .. } => "position_jump",
+            NavWarning::DeviationAdopted { .. } => "deviation_adopted",
+            NavWarning::DeviationRefused { .. } => "deviation_refused",
         }
     }
 }
@@ -94,6 +112,24 @@ impl fmt::Display for NavWarning {
             } => write!(
                 f,
                 "position jumped {distance_m:.1} m (σ {sigma_m:.1} m): reset_counter {reset_counter}"
+            ),
+            NavWarning::DeviationAdopted {
+                harmonics,
+                baselines,
+                max_departure_deg,
+            } => write!(
+                f,
+                "heading deviation model adopted: {harmonics} harmonic(s) from {baselines} baselines, up to {max_departure_deg:.1}° from a constant β"
+            ),
+            NavWarning::DeviationRefused { error, kept_model } => write!(
+                f,
+                "heading deviation not identified: {error}; {}; {}",
+                if *kept_model {
+                    "keeping the deviation model in use"
+                } else {
+                    "keeping the constant k, β"
+                },
+                error.advice()
             ),
             NavWarning::NoHeadingAtDvlTime => {
                 f.write_str("no heading at the DVL time of validity: not integrating")
@@ -198,6 +234,25 @@ mod tests {
             (
                 NavWarning::DiveBaselineDiscarded { bridge_max_s: 60.0 },
                 "dive baseline discarded: DVL gap longer than 60 s during the dive",
+            ),
+            (
+                NavWarning::DeviationRefused {
+                    error: DeviationRefusal::Coverage {
+                        term: "s1".into(),
+                        worst_sigma_deg: 4.26,
+                        max_sigma_deg: 1.0,
+                    },
+                    kept_model: false,
+                },
+                "heading deviation not identified: the baselines' heading coverage cannot separate the deviation terms (1σ 4.26° > 1.00° on s1); keeping the constant k, β; do a compass swing at the surface with GPS (a slow circle, or a box of 100–150 m sides) and survey at several headings",
+            ),
+            (
+                NavWarning::DeviationAdopted {
+                    harmonics: 2,
+                    baselines: 14,
+                    max_departure_deg: 3.42,
+                },
+                "heading deviation model adopted: 2 harmonic(s) from 14 baselines, up to 3.4° from a constant β",
             ),
             (
                 NavWarning::BottomLockLost,
