@@ -1,7 +1,10 @@
 //! The fast run: the simulator owns time, sensor bytes go through the
 //! decoders, the samples feed two navigators (uncalibrated: k = 1, β = 0,
 //! calibration off; calibrated: calibration on), and the result is scored
-//! against truth out of sample.
+//! against truth out of sample. When the calibrated navigator uses the
+//! heading-deviation model (`heading_model = "deviation"`, the default for
+//! a magnetic/AHRS heading class), a third navigator runs the constant
+//! k, β model on the same samples, so both are scored on the same runs.
 //!
 //! Scoring: the scored dive is the last dive (or `scoring.dive`). The
 //! calibration in use when it starts was learnt only on earlier surface legs
@@ -16,10 +19,13 @@ use super::scenario::Scenario;
 use super::simulator::{Output, Port, Simulator};
 use super::truth::{interpolate, TruthState};
 use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::deviation::DeviationModel;
 use crate::nav::smoother::{
     smooth_dive, DiveCollector, SmoothRefusal, SmoothedDive, SmootherConfig,
 };
-use crate::nav::{CalibrationState, NavConfig, NavConfigError, NavEvent, Navigator};
+use crate::nav::{
+    CalibrationState, HeadingModel, NavConfig, NavConfigError, NavEvent, NavWarning, Navigator,
+};
 use crate::sample::Input;
 use serde::{Deserialize, Serialize};
 
@@ -80,6 +86,13 @@ pub struct RunResult {
     /// (`nav::smoother`, from the samples and fixes the recorder would hold),
     /// or why not; the last one may be a dive that never closed.
     pub smoothed_dives: Vec<Result<SmoothedDive, SmoothRefusal>>,
+    /// With the deviation model: the constant-model navigator's solutions
+    /// on the same samples (empty otherwise).
+    pub constant_model: Vec<Fix>,
+    /// The calibrated navigator's deviation model in use, after each change.
+    pub deviation_in_use: Vec<(u64, Option<DeviationModel>)>,
+    /// The deviation model's warnings (adopted / refused), as sent.
+    pub deviation_messages: Vec<(u64, String)>,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -172,11 +185,30 @@ pub struct SimReport {
     pub counts: SampleCounts,
     /// The smoothed track of the scored dive (closure-error smoother).
     pub smoothed: SmoothedReport,
+    /// The heading model of the calibrated navigator.
+    #[serde(default = "constant_model")]
+    pub heading_model: HeadingModel,
+    /// With the deviation model: the deviation model in use for the scored
+    /// dive (None: refused, the constant k, β was used) and the constant
+    /// model's score on the same samples.
+    #[serde(default)]
+    pub deviation: Option<DeviationModel>,
+    #[serde(default)]
+    pub constant_model: Option<Score>,
+    /// The deviation model's last message before the scored dive (why a
+    /// harmonic was refused, or what was adopted).
+    #[serde(default)]
+    pub deviation_message: Option<String>,
+}
+
+fn constant_model() -> HeadingModel {
+    HeadingModel::Constant
 }
 
 fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
     let mut cal = s.nav.clone();
     cal.calibration.enabled = true;
+    cal.calibration.heading_model = Some(heading_model(s));
     let mut unc = s.nav.clone();
     unc.calibration.enabled = false;
     unc.calibration.k = 1.0;
@@ -184,9 +216,27 @@ fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
     (unc, cal)
 }
 
+/// The calibrated navigator's heading model: `[nav.calibration]
+/// heading_model` when the scenario sets it, else by heading class
+/// (`fog`: constant; `ahrs`, `magnetic`: deviation).
+pub fn heading_model(s: &Scenario) -> HeadingModel {
+    s.nav
+        .calibration
+        .heading_model
+        .unwrap_or(s.heading.class.default_heading_model())
+}
+
 /// Run a scenario in-process, as fast as the CPU allows.
 pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let (unc_cfg, cal_cfg) = nav_configs(scenario);
+    let mut constant = if cal_cfg.calibration.resolved_heading_model() == HeadingModel::Deviation {
+        let mut c = cal_cfg.clone();
+        c.calibration.heading_model = Some(HeadingModel::Constant);
+        c.calibration.deviation = None;
+        Some(Navigator::new(c)?)
+    } else {
+        None
+    };
     let mut unc = Navigator::new(unc_cfg)?;
     let smoother_cfg = SmootherConfig::from_nav(&cal_cfg);
     let mut cal = Navigator::new(cal_cfg)?;
@@ -206,6 +256,9 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
         origin_resets: 0,
         counts: SampleCounts::default(),
         smoothed_dives: Vec::new(),
+        constant_model: Vec::new(),
+        deviation_in_use: vec![(0, cal.deviation().copied())],
+        deviation_messages: Vec::new(),
     };
     let mut inputs: Vec<Input> = Vec::new();
     let mut t_us = 0u64;
@@ -232,6 +285,13 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                         _ => {}
                     }
                 }
+                if let Some(c) = constant.as_mut() {
+                    for ev in c.push(&input) {
+                        if let NavEvent::Solution(s) = ev {
+                            res.constant_model.push(fix(&s));
+                        }
+                    }
+                }
                 let mut changed = false;
                 collector.push_input(&input);
                 for ev in cal.push(&input) {
@@ -256,7 +316,17 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                             });
                         }
                         NavEvent::OriginReset { .. } => res.origin_resets += 1,
-                        NavEvent::Warning { .. } => res.counts.warnings += 1,
+                        NavEvent::Warning { time_us, warning } => {
+                            res.counts.warnings += 1;
+                            if matches!(
+                                warning,
+                                NavWarning::DeviationAdopted { .. }
+                                    | NavWarning::DeviationRefused { .. }
+                            ) {
+                                changed = true;
+                                res.deviation_messages.push((time_us, warning.to_string()));
+                            }
+                        }
                         NavEvent::SurfaceState { .. } => changed = true,
                     }
                 }
@@ -269,6 +339,15 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                         .unwrap_or(true)
                     {
                         res.calibration_in_use.push((input.time_us(), c));
+                    }
+                    let d = cal.deviation().copied();
+                    if res
+                        .deviation_in_use
+                        .last()
+                        .map(|(_, l)| *l != d)
+                        .unwrap_or(true)
+                    {
+                        res.deviation_in_use.push((input.time_us(), d));
                     }
                 }
             }
@@ -607,6 +686,25 @@ impl RunResult {
             .iter()
             .all(|f| f.k == in_use.k && f.beta_deg == in_use.beta_deg);
         let smoothed = smoothed_report(self, &calib, t0, t1, tt);
+        let deviation = self
+            .deviation_in_use
+            .iter()
+            .rev()
+            .find(|(t, _)| *t <= t_nav_dive)
+            .and_then(|(_, d)| *d);
+        let constant_model = if self.constant_model.is_empty() {
+            None
+        } else {
+            Some(score_track(
+                "constant-model",
+                name,
+                &self.truth,
+                &self.constant_model,
+                t0,
+                t1,
+                tt,
+            )?)
+        };
         Ok(SimReport {
             scenario: name.clone(),
             seed: self.seed,
@@ -631,6 +729,15 @@ impl RunResult {
             heading_bias_deg: self.scenario.heading.errors().bias_deg,
             counts: self.counts,
             smoothed,
+            heading_model: heading_model(&self.scenario),
+            deviation,
+            constant_model,
+            deviation_message: self
+                .deviation_messages
+                .iter()
+                .rev()
+                .find(|(t, _)| *t <= t_nav_dive)
+                .map(|(_, m)| m.clone()),
         })
     }
 }
@@ -653,10 +760,21 @@ impl SimReport {
         ));
         s.push_str("| dead reckoning | end: abs. error | end: rel. | target point: abs. error | target point: rel. |\n");
         s.push_str("|---|---|---|---|---|\n");
-        for (name, sc) in [
+        let after = match (self.heading_model, &self.deviation) {
+            (HeadingModel::Deviation, Some(_)) => "after calibration (deviation model)",
+            (HeadingModel::Deviation, None) => {
+                "after calibration (deviation refused: constant k, β)"
+            }
+            (HeadingModel::Constant, _) => "after calibration",
+        };
+        let mut rows = vec![
             ("before calibration", &self.uncalibrated),
-            ("after calibration", &self.calibrated),
-        ] {
+            (after, &self.calibrated),
+        ];
+        if let Some(c) = &self.constant_model {
+            rows.push(("after calibration, constant k, β (same samples)", c));
+        }
+        for (name, sc) in rows {
             s.push_str(&format!(
                 "| {name} | {:.2} m | {:.2} % | {:.2} m | {:.2} % |\n",
                 sc.terminal_error_m,
@@ -704,6 +822,19 @@ impl SimReport {
             },
             self.calibration_dive_net_m
         ));
+        if let Some(m) = &self.deviation_message {
+            s.push_str(&format!("last deviation message before the dive: {m}\n"));
+        }
+        if let Some(d) = &self.deviation {
+            let (max, mean) = d.departure_deg();
+            s.push_str(&format!(
+                "heading deviation model: {} harmonic(s) from {} baselines; β(H) departs from a constant by up to {max:.2}° (mean {mean:.2}°)\n",
+                d.harmonics(),
+                d.baselines
+            ));
+        } else if self.heading_model == HeadingModel::Deviation {
+            s.push_str("heading deviation model: refused before the scored dive (the constant k, β was used)\n");
+        }
         s
     }
 }
@@ -744,6 +875,12 @@ pub struct MonteCarloReport {
     pub failed: usize,
     pub uncalibrated: ErrorStats,
     pub calibrated: ErrorStats,
+    /// With the deviation model: the constant k, β model on the same runs,
+    /// and the runs whose scored dive used a deviation model (not refused).
+    #[serde(default)]
+    pub constant_model: Option<ErrorStats>,
+    #[serde(default)]
+    pub deviation_runs: usize,
     pub k_true: f64,
     pub k_mean: f64,
     pub k_std: f64,
@@ -895,6 +1032,11 @@ pub fn monte_carlo(
             failed,
             uncalibrated: stats(&|r| &r.uncalibrated),
             calibrated: stats(&|r| &r.calibrated),
+            constant_model: reports
+                .iter()
+                .all(|r| r.constant_model.is_some())
+                .then(|| stats(&|r| r.constant_model.as_ref().expect("checked"))),
+            deviation_runs: reports.iter().filter(|r| r.deviation.is_some()).count(),
             k_true,
             k_mean,
             k_std,
@@ -929,10 +1071,21 @@ impl MonteCarloReport {
             self.failed
         );
         s.push_str("| dead reckoning | end CEP50 | end R95 | end mean | target CEP50 | target R95 |\n|---|---|---|---|---|---|\n");
-        for (n, e) in [
+        let mut rows = vec![
             ("before calibration", &self.uncalibrated),
-            ("after calibration", &self.calibrated),
-        ] {
+            (
+                if self.constant_model.is_some() {
+                    "after calibration (deviation model)"
+                } else {
+                    "after calibration"
+                },
+                &self.calibrated,
+            ),
+        ];
+        if let Some(c) = &self.constant_model {
+            rows.push(("after calibration, constant k, β (same runs)", c));
+        }
+        for (n, e) in rows {
             s.push_str(&format!(
                 "| {n} | {:.3} % | {:.3} % | {:.3} % | {:.3} % | {:.3} % |\n",
                 e.cep50_pct, e.r95_pct, e.mean_pct, e.target_cep50_pct, e.target_r95_pct
@@ -956,6 +1109,13 @@ impl MonteCarloReport {
             self.k_efficiency_ratio,
             self.beta_efficiency_ratio
         ));
+        if self.constant_model.is_some() {
+            s.push_str(&format!(
+                "heading deviation model in use on the scored dive in {} of {} runs (refused in the others: constant k, β)\n",
+                self.deviation_runs,
+                self.runs - self.failed
+            ));
+        }
         let m = &self.smoothing;
         s.push_str(&format!(
             "\nsmoothed vs real-time (after calibration) on the scored dive, {} runs smoothed, {} refused (means):\n\n| track | end error | largest error | median error |\n|---|---|---|---|\n| real-time | {:.2} m | {:.2} m | {:.2} m |\n| smoothed | {:.2} m | {:.2} m | {:.2} m |\n| ratio | {:.2} | {:.2} | {:.2} |\n\nper-run ratios (median over runs): largest {:.2}, median {:.2}; smoothed σ covers {:.1} % of points (2.45 σ)\n",

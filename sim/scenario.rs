@@ -39,6 +39,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("lake-ideal", include_str!("scenarios/lake-ideal.toml")),
     ("straight", include_str!("scenarios/straight.toml")),
     ("lake-bursts", include_str!("scenarios/lake-bursts.toml")),
+    ("magnetic", include_str!("scenarios/magnetic.toml")),
 ];
 
 /// The default scenario of `reckon sim`.
@@ -212,6 +213,21 @@ pub enum HeadingClass {
     Fog,
     /// Magnetic AHRS: ≈0.5° white, 1° bias, heading-dependent deviation.
     Ahrs,
+    /// Magnetic compass (a ROV's compass-fused yaw): ≈0.3° white, 0.5°
+    /// bias, and a realistic uncompensated deviation of 3° first and 1°
+    /// second harmonic (hard and soft iron, thruster currents).
+    Magnetic,
+}
+
+impl HeadingClass {
+    /// The calibrated navigator's heading model when the scenario sets
+    /// none: constant for a FOG, deviation for a magnetic/AHRS heading.
+    pub fn default_heading_model(self) -> crate::nav::HeadingModel {
+        match self {
+            HeadingClass::Fog => crate::nav::HeadingModel::Constant,
+            HeadingClass::Ahrs | HeadingClass::Magnetic => crate::nav::HeadingModel::Deviation,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -290,6 +306,15 @@ impl HeadingConfig {
                 phi1_deg: 30.0,
                 a2_deg: 0.5,
                 phi2_deg: -60.0,
+            },
+            HeadingClass::Magnetic => HeadingErrors {
+                white_sigma_deg: 0.3,
+                bias_deg: 0.5,
+                random_walk_deg_per_sqrt_h: 0.1,
+                a1_deg: 3.0,
+                phi1_deg: 40.0,
+                a2_deg: 1.0,
+                phi2_deg: -30.0,
             },
         };
         HeadingErrors {
