@@ -1203,6 +1203,9 @@ mod tests {
             origin_resets: 0,
             counts: SampleCounts::default(),
             smoothed_dives: Vec::new(),
+            constant_model: Vec::new(),
+            deviation_in_use: vec![(0, None)],
+            deviation_messages: Vec::new(),
         };
         let rep = r.report().unwrap();
         assert!(!rep.smoothed.smoothed && rep.smoothed.reason.is_some());

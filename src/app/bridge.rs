@@ -177,7 +177,12 @@ impl Bridge {
         cfg: &BridgeConfig,
         persisted: Option<CalibrationState>,
     ) -> Result<Bridge, NavConfigError> {
-        let mut nav = Navigator::new(cfg.nav.clone())?;
+        let mut nav_cfg = cfg.nav.clone();
+        nav_cfg.calibration.heading_model = Some(crate::app::config::resolve_heading_model(
+            &cfg.nav,
+            &cfg.mavlink,
+        ));
+        let mut nav = Navigator::new(nav_cfg)?;
         if let Some(c) = persisted {
             nav.set_calibration(c);
         }

@@ -19,7 +19,7 @@
 
 use crate::link::config::{AttitudeHeading, MavlinkConfig, OutputsConfig};
 use crate::link::url::LinkUrl;
-use crate::nav::NavConfig;
+use crate::nav::{CalibrationMethod, HeadingModel, NavConfig};
 use crate::sensors::serial::SerialConfig;
 use crate::sensors::tcp::TcpConfig;
 use serde::{Deserialize, Serialize};
@@ -149,6 +149,24 @@ pub fn load_bridge_config(path: &Path) -> Result<crate::app::bridge::BridgeConfi
         mavlink: t.mavlink,
         outputs: t.outputs,
     })
+}
+
+/// The heading model the navigator uses: `[nav.calibration] heading_model`
+/// when set; absent, `deviation` when the heading is the autopilot's
+/// compass-fused yaw (`mavlink.attitude_heading = "always"`, a magnetic
+/// source) with the batch method, else `constant` (a serial heading sensor
+/// is taken as FOG-class: set `heading_model = "deviation"` for a serial
+/// magnetic compass or AHRS).
+pub fn resolve_heading_model(nav: &NavConfig, mavlink: &MavlinkConfig) -> HeadingModel {
+    nav.calibration.heading_model.unwrap_or(
+        if mavlink.attitude_heading == AttitudeHeading::Always
+            && nav.calibration.method == CalibrationMethod::Batch
+        {
+            HeadingModel::Deviation
+        } else {
+            HeadingModel::Constant
+        },
+    )
 }
 
 impl Config {
@@ -362,6 +380,45 @@ gps_id = 1
         // A type error names the key too.
         let (k, _) = err(&MINIMAL.replace("gps_id = 1", "gps_id = \"one\""));
         assert_eq!(k, "outputs.gps_input.gps_id");
+    }
+
+    #[test]
+    fn heading_model_is_exact_refuses_unknown_values_and_follows_the_source() {
+        let (k, r) = err(&format!(
+            "{MINIMAL}\n[nav.calibration]\nheading_model = \"harmonic\"\n"
+        ));
+        assert_eq!(k, "nav.calibration.heading_model");
+        assert!(r.contains("constant") && r.contains("deviation"), "{r}");
+        let c = Config::from_toml(MINIMAL, "t.toml").unwrap();
+        // A serial heading sensor: constant (FOG-class) unless configured.
+        assert_eq!(
+            resolve_heading_model(&c.nav, &c.mavlink),
+            HeadingModel::Constant
+        );
+        // The autopilot's compass yaw: deviation.
+        let mut m = c.mavlink.clone();
+        m.attitude_heading = AttitudeHeading::Always;
+        assert_eq!(resolve_heading_model(&c.nav, &m), HeadingModel::Deviation);
+        // Explicit wins either way.
+        let c = Config::from_toml(
+            &format!("{MINIMAL}\n[nav.calibration]\nheading_model = \"constant\"\n"),
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(resolve_heading_model(&c.nav, &m), HeadingModel::Constant);
+        let c = Config::from_toml(
+            &format!(
+                "{MINIMAL}\n[nav.calibration]\nheading_model = \"deviation\"\ndeviation = {{ c0 = [0.97, 0.03], s1 = [-0.002, 0.05] }}\n"
+            ),
+            "t.toml",
+        )
+        .unwrap();
+        c.validate(true).unwrap();
+        assert_eq!(
+            resolve_heading_model(&c.nav, &c.mavlink),
+            HeadingModel::Deviation
+        );
+        assert_eq!(c.nav.calibration.deviation.unwrap().s1, [-0.002, 0.05]);
     }
 
     #[test]

@@ -187,6 +187,10 @@ pub enum DeviationRefusal {
         worst_sigma_deg: f64,
         max_sigma_deg: f64,
     },
+    /// The system is rank-deficient: the baselines are (nearly) all at
+    /// one heading, or one term has no regressor at all.
+    #[error("the baselines' heading coverage cannot separate the deviation terms ({term} cannot be told from the others: too few distinct headings)")]
+    Degenerate { term: String },
     #[error("{0}")]
     Calib(CalibError),
 }
@@ -263,7 +267,7 @@ fn solve(
         // magnitude by the coverage), and refuse a rank-deficient system.
         let d: Vec<f64> = (0..2 * n).map(|i| nm[(i, i)].max(0.0).sqrt()).collect();
         if let Some(i) = d.iter().position(|v| !(*v > 0.0 && v.is_finite())) {
-            return Err(coverage_refusal(TERM_NAMES[i / 2], opts));
+            return Err(coverage_refusal(TERM_NAMES[i / 2]));
         }
         let dinv =
             DMatrix::from_diagonal(&DVector::from_iterator(2 * n, d.iter().map(|v| 1.0 / v)));
@@ -276,7 +280,7 @@ fn solve(
                 (lo.min(*e), hi.max(*e))
             });
         if !(lo > hi * 1e-12) {
-            return Err(coverage_refusal("the harmonic terms", opts));
+            return Err(coverage_refusal("the harmonic terms"));
         }
         let inv = scaled
             .try_inverse()
@@ -367,11 +371,9 @@ fn solve(
 }
 
 /// A rank-deficient system: `term` cannot be told from the others at all.
-fn coverage_refusal(term: &str, opts: &DeviationOptions) -> DeviationRefusal {
-    DeviationRefusal::Coverage {
+fn coverage_refusal(term: &str) -> DeviationRefusal {
+    DeviationRefusal::Degenerate {
         term: term.to_string(),
-        worst_sigma_deg: f64::INFINITY,
-        max_sigma_deg: opts.max_sigma_deg,
     }
 }
 
@@ -567,20 +569,41 @@ mod tests {
             .collect();
         let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
         assert!(
-            matches!(e, DeviationRefusal::Coverage { .. }),
+            matches!(
+                e,
+                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
+            ),
             "not refused for coverage: {e:?}"
         );
         let text = e.to_string();
         assert!(text.contains("heading coverage"), "{text}");
         assert!(e.advice().contains("compass swing"));
+        // Legs of different lengths along one weaving heading: the rows
+        // differ, the harmonic terms are still far too poorly determined.
+        let bs: Vec<Baseline> = (0..10)
+            .map(|i| leg(&truth, 45.0, 10.0, 300.0 + 40.0 * i as f64, 2.0, &mut rng))
+            .collect();
+        let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
+            ),
+            "{e:?}"
+        );
         // Exactly one heading: the system is rank-deficient, refused too.
         let bs: Vec<Baseline> = (0..10)
             .map(|_| leg(&truth, 45.0, 0.0, 500.0, 2.0, &mut rng))
             .collect();
-        assert!(matches!(
-            identify_deviation(&bs, DeviationOptions::default()),
-            Err(DeviationRefusal::Coverage { .. })
-        ));
+        let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
+            ),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains("heading coverage"), "{e}");
         // Too few baselines for even the first harmonic.
         let few = [leg(&truth, 0.0, 0.0, 500.0, 2.0, &mut rng)];
         assert!(matches!(

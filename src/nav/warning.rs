@@ -119,11 +119,12 @@ impl fmt::Display for NavWarning {
                 max_departure_deg,
             } => write!(
                 f,
-                "heading deviation model adopted: {harmonics} harmonic(s) from {baselines} baselines, up to {max_departure_deg:.1}° from a constant β"
+                "deviation model on: {harmonics} harmonic(s), ±{max_departure_deg:.1}° ({baselines} baselines; β(H) departs from a constant β by up to that)"
             ),
+            // The first 42 characters are what a GCS shows (STATUSTEXT).
             NavWarning::DeviationRefused { error, kept_model } => write!(
                 f,
-                "heading deviation not identified: {error}; {}; {}",
+                "deviation refused: do a compass swing: {error}; {}; {}",
                 if *kept_model {
                     "keeping the deviation model in use"
                 } else {
@@ -244,7 +245,7 @@ mod tests {
                     },
                     kept_model: false,
                 },
-                "heading deviation not identified: the baselines' heading coverage cannot separate the deviation terms (1σ 4.26° > 1.00° on s1); keeping the constant k, β; do a compass swing at the surface with GPS (a slow circle, or a box of 100–150 m sides) and survey at several headings",
+                "deviation refused: do a compass swing: the baselines' heading coverage cannot separate the deviation terms (1σ 4.26° > 1.00° on s1); keeping the constant k, β; do a compass swing at the surface with GPS (a slow circle, or a box of 100–150 m sides) and survey at several headings",
             ),
             (
                 NavWarning::DeviationAdopted {
@@ -252,7 +253,7 @@ mod tests {
                     baselines: 14,
                     max_departure_deg: 3.42,
                 },
-                "heading deviation model adopted: 2 harmonic(s) from 14 baselines, up to 3.4° from a constant β",
+                "deviation model on: 2 harmonic(s), ±3.4° (14 baselines; β(H) departs from a constant β by up to that)",
             ),
             (
                 NavWarning::BottomLockLost,
