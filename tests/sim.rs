@@ -932,3 +932,86 @@ fn coasting_through_lock_loss_beats_holding() {
     );
     assert!(coast.sigma_coverage_95 >= 0.95, "{coast:?}");
 }
+
+// ---- heading-deviation model (magnetic headings) ----
+
+#[test]
+fn magnetic_heading_carries_a_few_degrees_of_first_and_second_harmonic_deviation() {
+    let s = Scenario::load("magnetic").unwrap();
+    let e = s.heading.errors();
+    assert!(
+        e.a1_deg >= 2.0 && e.a1_deg <= 5.0 && e.a2_deg >= 0.5,
+        "{e:?}"
+    );
+    let (err, psi) = heading_errors(&s, 23);
+    let resid: Vec<f64> = err
+        .iter()
+        .zip(&psi)
+        .map(|(x, p)| {
+            let r = p.to_radians();
+            x - e.a1_deg * (r + e.phi1_deg.to_radians()).sin()
+                - e.a2_deg * (2.0 * r + e.phi2_deg.to_radians()).sin()
+        })
+        .collect();
+    let (m, sd) = mean_std(&resid);
+    assert!((m - e.bias_deg).abs() < 0.15, "{m}");
+    assert!(sd < e.white_sigma_deg + 0.15, "{sd}");
+    // The swing and the survey cover the compass: the raw error spans
+    // most of the deviation curve's range.
+    let (lo, hi) = err
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(lo, hi), x| (lo.min(*x), hi.max(*x)));
+    assert!(hi - lo > 2.0 * e.a1_deg, "range {lo}..{hi}");
+}
+
+#[test]
+fn the_deviation_model_beats_the_constant_model_on_the_magnetic_scenario() {
+    let s = Scenario::load("magnetic").unwrap();
+    for seed in [1, 2] {
+        let r = reckon::sim::run(&s, seed).unwrap().report().unwrap();
+        let d = r
+            .deviation
+            .expect("a deviation model in use for the scored dive");
+        assert_eq!(d.harmonics(), 2, "{:?}", r.deviation_message);
+        let constant = r
+            .constant_model
+            .expect("constant model on the same samples");
+        assert!(
+            r.calibrated.relative_error < 0.012,
+            "seed {seed}: deviation model {:.3} %",
+            100.0 * r.calibrated.relative_error
+        );
+        assert!(
+            r.calibrated.relative_error < 0.5 * constant.relative_error,
+            "seed {seed}: deviation {:.3} % vs constant {:.3} %",
+            100.0 * r.calibrated.relative_error,
+            100.0 * constant.relative_error
+        );
+        // The constant β cannot absorb a 3° deviation on the scored headings.
+        assert!(constant.relative_error > 0.02, "{constant:?}");
+        assert!(r.calibration_fixed_during_dive);
+    }
+}
+
+#[test]
+fn the_ahrs_scenario_refuses_the_deviation_model_and_says_why() {
+    // Learnt at one heading (45°), scored at 100°/140°: no coverage.
+    let s = Scenario::load("ahrs").unwrap();
+    let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
+    assert!(r.deviation.is_none());
+    let m = r.deviation_message.expect("a refusal message");
+    assert!(
+        m.starts_with("deviation refused: do a compass swing")
+            && m.contains("keeping the constant"),
+        "{m}"
+    );
+    // The constant model on the same samples gives exactly the same track.
+    assert_eq!(r.constant_model.unwrap(), r.calibrated);
+    // FOG scenarios keep the constant model and run no second navigator.
+    let r = reckon::sim::run(&Scenario::load("lake").unwrap(), 1)
+        .unwrap()
+        .report()
+        .unwrap();
+    assert_eq!(r.heading_model, reckon::nav::HeadingModel::Constant);
+    assert!(r.constant_model.is_none() && r.deviation.is_none());
+}

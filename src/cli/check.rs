@@ -130,6 +130,7 @@ fn print_config(path: &std::path::Path, cfg: &Config) {
         Some(h) => println!("  heading: {} @ {} ({:?})", h.path, h.baud, h.protocol),
         None => println!("  heading: ATTITUDE.yaw from the autopilot"),
     }
+    println!("  {}", heading_model_line(cfg));
     let params = cfg.outputs.required_parameters();
     if params.is_empty() {
         println!("  outputs: none enabled (reckon will only listen and announce)");
@@ -139,6 +140,31 @@ fn print_config(path: &std::path::Path, cfg: &Config) {
     }
     if let Some(s) = &cfg.state_file {
         println!("  state file: {}", s.display());
+    }
+}
+
+/// What heading model the navigator will use, and for the deviation
+/// model what the user must do to get it identified.
+pub fn heading_model_line(cfg: &Config) -> String {
+    use crate::nav::HeadingModel;
+    let model = crate::app::config::resolve_heading_model(&cfg.nav, &cfg.mavlink);
+    let why = if cfg.nav.calibration.heading_model.is_some() {
+        "configured"
+    } else if model == HeadingModel::Deviation {
+        "the autopilot's compass yaw is the heading"
+    } else {
+        "default for a serial heading sensor; set heading_model = \"deviation\" for a magnetic compass or AHRS"
+    };
+    match (model, &cfg.nav.calibration.deviation) {
+        (HeadingModel::Constant, _) => format!("heading model: constant k, β ({why})"),
+        (HeadingModel::Deviation, Some(m)) => format!(
+            "heading model: deviation ({why}), starting from the configured {} harmonic(s) model (±{:.1}°)",
+            m.harmonics(),
+            m.departure_deg().0
+        ),
+        (HeadingModel::Deviation, None) => format!(
+            "heading model: deviation ({why}); none identified yet: do a compass swing at the surface with GPS (a slow circle, or a box of 100–150 m sides) and survey at several headings, then `reckon calibrate` prints it"
+        ),
     }
 }
 
@@ -587,6 +613,24 @@ async fn probe_autopilot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn heading_model_line_tells_what_to_do() {
+        let text = std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/sim-loopback.toml"),
+        )
+        .unwrap();
+        let mut cfg = Config::from_toml(&text, "sim-loopback.toml").unwrap();
+        cfg.nav.calibration.heading_model = None;
+        cfg.mavlink.attitude_heading = crate::link::config::AttitudeHeading::Off;
+        assert!(heading_model_line(&cfg).starts_with("heading model: constant"));
+        cfg.mavlink.attitude_heading = crate::link::config::AttitudeHeading::Always;
+        let line = heading_model_line(&cfg);
+        assert!(
+            line.contains("deviation") && line.contains("compass swing"),
+            "{line}"
+        );
+    }
 
     #[test]
     fn wanted_parameters_follow_the_outputs_and_the_autopilot() {
