@@ -36,8 +36,8 @@ use crate::nav::calib::{Baseline, CalibError};
 /// Basis functions of the gain at heading `h_rad`: 1, cos H, sin H, cos 2H, sin 2H.
 pub fn basis(h_rad: f64) -> [f64; 5] {
     let (s1, c1) = h_rad.sin_cos();
-    let (s2, c2) = (2.0 * h_rad).sin_cos();
-    [1.0, c1, s1, c2, s2]
+    // Double-angle formulas: one sin_cos per sample.
+    [1.0, c1, s1, c1 * c1 - s1 * s1, 2.0 * s1 * c1]
 }
 
 /// The basis functions beyond the constant (cos H, sin H, cos 2H, sin 2H).
@@ -109,7 +109,18 @@ impl DeviationModel {
     /// The calibrated (north, east) velocity g(H)·u for a measured-rotated
     /// velocity `u_ne` at heading `h_rad`.
     pub fn apply(&self, u_ne: (f64, f64), h_rad: f64) -> (f64, f64) {
-        let (gr, gi) = self.gain(h_rad);
+        self.apply_basis(u_ne, harmonic_basis(h_rad))
+    }
+
+    /// [`apply`](Self::apply) with the heading's [`harmonic_basis`] already computed.
+    pub fn apply_basis(&self, u_ne: (f64, f64), f: [f64; 4]) -> (f64, f64) {
+        let c = self.coefficients();
+        let mut g = (c[0][0], c[0][1]);
+        for j in 0..4 {
+            g.0 += f[j] * c[j + 1][0];
+            g.1 += f[j] * c[j + 1][1];
+        }
+        let (gr, gi) = g;
         (gr * u_ne.0 - gi * u_ne.1, gr * u_ne.1 + gi * u_ne.0)
     }
 
@@ -492,6 +503,14 @@ mod tests {
 
     #[test]
     fn basis_and_gain_are_consistent() {
+        for d in [-190.0f64, 0.0, 33.0, 90.0, 271.5] {
+            let h = d.to_radians();
+            let b = basis(h);
+            let want = [1.0, h.cos(), h.sin(), (2.0 * h).cos(), (2.0 * h).sin()];
+            for (x, y) in b.iter().zip(want) {
+                assert!((x - y).abs() < 1e-12, "{d}: {b:?}");
+            }
+        }
         let m = truth_model();
         for d in [0.0f64, 37.0, 90.0, 181.0, 359.0] {
             let h = d.to_radians();

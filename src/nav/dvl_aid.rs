@@ -24,9 +24,9 @@ pub(super) struct PrevDvl {
     pub(super) u_ne: (f64, f64),
     /// −R(H)(ω × r), (north, east).
     pub(super) lever_ne: (f64, f64),
-    /// The measured heading at the time of validity (rad): the deviation
-    /// model's gain depends on it.
-    pub(super) heading_rad: f64,
+    /// cos H, sin H, cos 2H, sin 2H of the measured heading at the time of
+    /// validity: the deviation model's gain and regressors' weights.
+    pub(super) basis: [f64; 4],
 }
 
 impl Navigator {
@@ -146,7 +146,7 @@ impl Navigator {
             time_us: t,
             u_ne: (u2, u1),
             lever_ne: (-ln, -le),
-            heading_rad: h.heading_rad,
+            basis: harmonic_basis(h.heading_rad),
         }
     }
 
@@ -166,7 +166,7 @@ impl Navigator {
     pub(super) fn calibrated_at(&self, p: &PrevDvl) -> (f64, f64) {
         match self.deviation {
             Some(m) => {
-                let (vn, ve) = m.apply(p.u_ne, p.heading_rad);
+                let (vn, ve) = m.apply_basis(p.u_ne, p.basis);
                 (vn + p.lever_ne.0, ve + p.lever_ne.1)
             }
             None => self.calibrated_ne(p.u_ne, p.lever_ne),
@@ -176,7 +176,7 @@ impl Navigator {
     /// The deviation model's regressors: the trapezoid of f_j(H)·u between
     /// `p` and `c` (cos H, sin H, cos 2H, sin 2H).
     fn accumulate_basis(&mut self, p: &PrevDvl, c: &PrevDvl, gap_s: f64) {
-        let (fp, fc) = (harmonic_basis(p.heading_rad), harmonic_basis(c.heading_rad));
+        let (fp, fc) = (p.basis, c.basis);
         for (j, acc) in self.u_basis_total_ne_m.iter_mut().enumerate() {
             acc[0] += 0.5 * (fp[j] * p.u_ne.0 + fc[j] * c.u_ne.0) * gap_s;
             acc[1] += 0.5 * (fp[j] * p.u_ne.1 + fc[j] * c.u_ne.1) * gap_s;
@@ -242,8 +242,8 @@ impl Navigator {
             // The gain at each end's heading, then the trapezoid.
             Some(m) => {
                 let (a, b) = (
-                    m.apply(p.u_ne, p.heading_rad),
-                    m.apply(c.u_ne, c.heading_rad),
+                    m.apply_basis(p.u_ne, p.basis),
+                    m.apply_basis(c.u_ne, c.basis),
                 );
                 (0.5 * (a.0 + b.0) + l.0, 0.5 * (a.1 + b.1) + l.1)
             }
