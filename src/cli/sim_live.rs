@@ -137,13 +137,18 @@ fn reckon_config(
          [mavlink]\nurl = \"{url}\"\ndepth_source = \"scaled_pressure2\"\nstream_hz = 10.0\nreconnect_max_s = 2.0\n\n\
          [nav]\ndvl_latency_ms = {lat}\n\n\
          [nav.surfacing]\ndwell_s = 2.0\nsurface_depth_m = {surface_depth_m}\n\n\
-         [nav.calibration]\nmin_baseline_m = 20.0\n\n\
+         [nav.calibration]\nmin_baseline_m = 20.0\n{heading_model}\n\
          [dvl]\npath = \"{dvl}\"\nprotocol = \"{dvl_protocol}\"\n\n\
          [heading]\npath = \"{heading}\"\nprotocol = \"nmea\"\n\n\
          [outputs.gps_input]\nenabled = true\ngps_id = 1\n\n\
          [recorder]\nenabled = true\ndir = \"logs\"\n",
         name = scenario.name,
         lat = scenario.nav.dvl_latency_ms,
+        // The scenario's heading class decides the model, as in the fast run.
+        heading_model = match crate::sim::run::heading_model(scenario) {
+            crate::nav::HeadingModel::Deviation => "heading_model = \"deviation\"\n",
+            crate::nav::HeadingModel::Constant => "",
+        },
         dvl = dvl.display(),
         heading = heading.display(),
     )
@@ -688,5 +693,21 @@ mod tests {
         assert_eq!(cfg.mavlink.url, "udpout:127.0.0.1:14551");
         assert_eq!(cfg.nav.dvl_latency_ms, 20.0);
         assert_eq!(cfg.dvl.unwrap().path, dvl.slave_path);
+        assert_eq!(cfg.nav.calibration.heading_model, None);
+        // A magnetic scenario's config asks for the deviation model.
+        let m = Scenario::load("magnetic").unwrap();
+        let text = reckon_config(
+            &m,
+            "udpout:127.0.0.1:14551",
+            &dvl.slave_path,
+            &hdg.slave_path,
+            0.5,
+        );
+        std::fs::write(&p, text).unwrap();
+        let cfg = crate::app::config::Config::load(&p).unwrap();
+        assert_eq!(
+            cfg.nav.calibration.heading_model,
+            Some(crate::nav::HeadingModel::Deviation)
+        );
     }
 }
