@@ -1074,10 +1074,13 @@ impl MonteCarloReport {
         let mut rows = vec![
             ("before calibration", &self.uncalibrated),
             (
-                if self.constant_model.is_some() {
-                    "after calibration (deviation model)"
-                } else {
-                    "after calibration"
+                match (self.constant_model.is_some(), self.deviation_runs) {
+                    (false, _) => "after calibration",
+                    (true, 0) => "after calibration (deviation refused: constant k, β)",
+                    (true, n) if n == self.runs - self.failed => {
+                        "after calibration (deviation model)"
+                    }
+                    (true, _) => "after calibration (deviation model where identified)",
                 },
                 &self.calibrated,
             ),
