@@ -320,6 +320,10 @@ reopen_max_s = 1.0
 enabled = true
 gps_id = 1
 fix3_max_sigma_m = 5.0
+# The fault tests read GPS_INPUT's fix type as reckon's own verdict; the
+# default surface handover reports "no fix" while the vehicle's GPS has one
+# (tests/handover.rs covers it).
+handover = "off"
 {gps_input_toml}
 [outputs.vision_position_delta]
 enabled = true
@@ -833,6 +837,10 @@ protocol = "nmea"
 enabled = true
 gps_id = 1
 fix3_max_sigma_m = 5.0
+# The fault tests read GPS_INPUT's fix type as reckon's own verdict; the
+# default surface handover reports "no fix" while the vehicle's GPS has one
+# (tests/handover.rs covers it).
+handover = "off"
 [outputs.vision_position_delta]
 enabled = true
 "#,

@@ -83,6 +83,11 @@ fn fly(handover: GpsHandover) -> (Mission, Flight) {
     let mut f = Flight::default();
     let mut actions = Vec::new();
     for (t, h) in mission.happenings() {
+        // The outputs' own clock, ticked up to this happening's time.
+        while let Some(due) = bridge.next_output_due_us().filter(|d| *d <= t) {
+            bridge.on_output_tick(due, &mut actions);
+            take(&mut actions, ms(due), &mut f);
+        }
         match h {
             Happening::Frame(bytes) => {
                 for mut rf in frames_in(&bytes, None) {
@@ -106,23 +111,28 @@ fn fly(handover: GpsHandover) -> (Mission, Flight) {
             Happening::Dvl(s) => bridge.on_sensor(Decoded::Dvl(s), &mut actions),
             Happening::Heading(s) => bridge.on_sensor(Decoded::Heading(s), &mut actions),
         }
-        for a in actions.drain(..) {
-            if let Action::Send(AnyMessage::Apm(m)) = a {
-                match m {
-                    apm::MavMessage::GPS_INPUT(g) => {
-                        assert_eq!(g.gps_id, 1);
-                        f.gps2.push((ms(t), g.fix_type as u8, g.satellites_visible));
-                    }
-                    apm::MavMessage::STATUSTEXT(s) => {
-                        f.texts.push(s.text.to_str().unwrap_or("").to_string())
-                    }
-                    _ => {}
-                }
-            }
-        }
+        take(&mut actions, ms(t), &mut f);
     }
     assert!(f.gps2.len() > 500, "{} GPS_INPUT", f.gps2.len());
     (mission, f)
+}
+
+/// The GPS_INPUTs and texts among `actions`, at `t_ms`.
+fn take(actions: &mut Vec<Action>, t_ms: u64, f: &mut Flight) {
+    for a in actions.drain(..) {
+        if let Action::Send(AnyMessage::Apm(m)) = a {
+            match m {
+                apm::MavMessage::GPS_INPUT(g) => {
+                    assert_eq!(g.gps_id, 1);
+                    f.gps2.push((t_ms, g.fix_type as u8, g.satellites_visible));
+                }
+                apm::MavMessage::STATUSTEXT(s) => {
+                    f.texts.push(s.text.to_str().unwrap_or("").to_string())
+                }
+                _ => {}
+            }
+        }
+    }
 }
 
 /// ArduPilot's `update_primary` at 50 Hz over the flight: every primary

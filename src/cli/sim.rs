@@ -87,6 +87,35 @@ fn emit_json(target: &str, value: &serde_json::Value) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--monte-carlo N --lost-lock`: the lost-lock variants on the same seeds.
+fn lost_lock(
+    scenario: &Scenario,
+    seed: u64,
+    n: usize,
+    json: Option<&str>,
+    print_table: impl Fn(String),
+) -> anyhow::Result<()> {
+    let blend_s = if scenario.nav.bridge_blend_s > 0.0 {
+        scenario.nav.bridge_blend_s
+    } else {
+        crate::nav::NavConfig::default().bridge_blend_s
+    };
+    let variants = sim::lost_lock::Variant::standard(blend_s);
+    tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "lost-lock comparison");
+    let stats = sim::lost_lock::compare_variants(scenario, seed, n, &variants)?;
+    print_table(format!(
+        "reckon sim --monte-carlo --lost-lock — scenario `{}`, seeds {}–{}\n{}",
+        scenario.name,
+        seed,
+        seed + n as u64 - 1,
+        sim::lost_lock::table(&stats)
+    ));
+    if let Some(target) = json {
+        emit_json(target, &serde_json::to_value(&stats)?)?;
+    }
+    Ok(())
+}
+
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     if args.list {
         for (name, text) in sim::scenario::BUILT_IN {
@@ -137,24 +166,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(n) = args.monte_carlo {
         anyhow::ensure!(n >= 2, "--monte-carlo needs at least 2 runs");
         if args.lost_lock {
-            let blend_s = if scenario.nav.bridge_blend_s > 0.0 {
-                scenario.nav.bridge_blend_s
-            } else {
-                crate::nav::NavConfig::default().bridge_blend_s
-            };
-            let variants = sim::lost_lock::Variant::standard(blend_s);
-            tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "lost-lock comparison");
-            let stats = sim::lost_lock::compare_variants(&scenario, seed, n, &variants)?;
-            print_table(format!(
-                "reckon sim --monte-carlo --lost-lock — scenario `{}`, seeds {}–{}\n{}",
-                scenario.name,
-                seed,
-                seed + n as u64 - 1,
-                sim::lost_lock::table(&stats)
-            ));
-            if let Some(target) = &args.json {
-                emit_json(target, &serde_json::to_value(&stats)?)?;
-            }
+            lost_lock(&scenario, seed, n, args.json.as_deref(), print_table)?;
             return Ok(ExitCode::SUCCESS);
         }
         tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");

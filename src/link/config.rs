@@ -565,6 +565,8 @@ impl OutputsConfig {
             || self.odometry.enabled
     }
 
+    /// Refuse impossible `[outputs]` values, naming the key.
+    /// Long by design: one check per key, in the order of the table.
     pub fn validate(&self, mavlink: &MavlinkConfig) -> Result<(), ConfigValueError> {
         within(
             "outputs.propagate_max_ms",

@@ -59,8 +59,8 @@ struct Member {
     end: ChainFix,
     /// Row of the Cholesky factor (entries for members 0..=this).
     l_row: Vec<f64>,
-    /// The whitened, unit-σ equation: u, lever, gps (north, east).
-    w: [f64; 6],
+    /// The whitened, unit-σ equation (see [`pack`]).
+    w: [f64; EQ],
 }
 
 /// The baselines since the chain last restarted, with the Cholesky factor
@@ -123,14 +123,7 @@ impl BaselineChain {
         if !continues || self.members.len() >= MAX_CHAIN || !valid(start) || !valid(end) {
             self.members.clear();
         }
-        let x = [
-            raw.u_ne_m[0],
-            raw.u_ne_m[1],
-            raw.lever_ne_m[0],
-            raw.lever_ne_m[1],
-            raw.gps_ne_m[0],
-            raw.gps_ne_m[1],
-        ];
+        let x = pack(raw);
         // New row of L: L_mj = (S_mj − Σ_{k<j} L_mk·L_jk) / L_jj.
         let mut l_row = Vec::with_capacity(self.members.len() + 1);
         for (j, mj) in self.members.iter().enumerate() {
@@ -171,7 +164,7 @@ impl BaselineChain {
         raw: &Baseline,
         start: ChainFix,
         end: ChainFix,
-        x: [f64; 6],
+        x: [f64; EQ],
     ) -> Baseline {
         let s = self.noise_cov(start, end, start, end);
         if !(s.is_finite() && s > 0.0) {
@@ -189,8 +182,24 @@ impl BaselineChain {
     }
 }
 
+/// Numbers of one baseline equation: u (2), lever (2), GPS (2) and the
+/// deviation model's basis-weighted integrals (4 × 2) — every regressor and
+/// the observation, all of which the whitening combines alike.
+const EQ: usize = 14;
+
+fn pack(b: &Baseline) -> [f64; EQ] {
+    let mut x = [0.0; EQ];
+    x[..2].copy_from_slice(&b.u_ne_m);
+    x[2..4].copy_from_slice(&b.lever_ne_m);
+    x[4..6].copy_from_slice(&b.gps_ne_m);
+    for (j, u) in b.u_basis_ne_m.iter().enumerate() {
+        x[6 + 2 * j..8 + 2 * j].copy_from_slice(u);
+    }
+    x
+}
+
 /// The unit-σ equation `w` as a baseline with `raw`'s net length.
-fn rescaled(raw: &Baseline, w: &[f64; 6]) -> Baseline {
+fn rescaled(raw: &Baseline, w: &[f64; EQ]) -> Baseline {
     let net_w = w[0].hypot(w[1]);
     let net_raw = raw.net_m();
     let scale = if net_w > 0.0 && net_raw > 0.0 {
@@ -198,10 +207,12 @@ fn rescaled(raw: &Baseline, w: &[f64; 6]) -> Baseline {
     } else {
         1.0
     };
+    let v = |i: usize| [w[i] * scale, w[i + 1] * scale];
     Baseline {
-        u_ne_m: [w[0] * scale, w[1] * scale],
-        lever_ne_m: [w[2] * scale, w[3] * scale],
-        gps_ne_m: [w[4] * scale, w[5] * scale],
+        u_ne_m: v(0),
+        lever_ne_m: v(2),
+        gps_ne_m: v(4),
+        u_basis_ne_m: std::array::from_fn(|j| v(6 + 2 * j)),
         sigma_m: scale,
         ..*raw
     }
@@ -226,6 +237,7 @@ mod tests {
             start_time_us: a.time_us,
             end_time_us: b.time_us,
             u_ne_m: u,
+            u_basis_ne_m: [[0.0; 2]; 4],
             lever_ne_m: [0.0, 0.0],
             gps_ne_m: gps,
             sigma_m: a.sigma_m.hypot(b.sigma_m),

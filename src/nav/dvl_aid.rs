@@ -12,6 +12,7 @@
 //! longer gap breaks the baselines across it.
 
 use crate::geo::GeoPoint;
+use crate::nav::deviation::harmonic_basis;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
 use crate::nav::navigator::{NavEvent, Navigator};
 use crate::nav::solution::{Blend, DvlStep, JUMP_FLOOR_M};
@@ -27,6 +28,9 @@ pub(super) struct PrevDvl {
     pub(super) u_ne: (f64, f64),
     /// −R(H)(ω × r), (north, east).
     pub(super) lever_ne: (f64, f64),
+    /// cos H, sin H, cos 2H, sin 2H of the measured heading at the time of
+    /// validity: the deviation model's gain and regressors' weights.
+    pub(super) basis: [f64; 4],
 }
 
 impl Navigator {
@@ -73,7 +77,7 @@ impl Navigator {
         };
         let explained_ne_m = match current {
             Some(c) if after_gap => {
-                let (vn, ve) = self.calibrated_ne(c.u_ne, c.lever_ne);
+                let (vn, ve) = self.calibrated_at(&c);
                 (vn * dt_any_s, ve * dt_any_s)
             }
             _ => step_ne_m,
@@ -146,6 +150,7 @@ impl Navigator {
             time_us: t,
             u_ne: (u2, u1),
             lever_ne: (-ln, -le),
+            basis: harmonic_basis(h.heading_rad),
         }
     }
 
@@ -158,6 +163,28 @@ impl Navigator {
         );
         let (un, ue) = u;
         (a1 * un - a2 * ue + l.0, a1 * ue + a2 * un + l.1)
+    }
+
+    /// Calibrated NE velocity of one step: the deviation model's gain at
+    /// its heading when one is in use, else the constant k, β.
+    pub(super) fn calibrated_at(&self, p: &PrevDvl) -> (f64, f64) {
+        match self.deviation {
+            Some(m) => {
+                let (vn, ve) = m.apply_basis(p.u_ne, p.basis);
+                (vn + p.lever_ne.0, ve + p.lever_ne.1)
+            }
+            None => self.calibrated_ne(p.u_ne, p.lever_ne),
+        }
+    }
+
+    /// The deviation model's regressors: the trapezoid of f_j(H)·u between
+    /// `p` and `c` (cos H, sin H, cos 2H, sin 2H).
+    fn accumulate_basis(&mut self, p: &PrevDvl, c: &PrevDvl, gap_s: f64) {
+        let (fp, fc) = (p.basis, c.basis);
+        for (j, acc) in self.u_basis_total_ne_m.iter_mut().enumerate() {
+            acc[0] += 0.5 * (fp[j] * p.u_ne.0 + fc[j] * c.u_ne.0) * gap_s;
+            acc[1] += 0.5 * (fp[j] * p.u_ne.1 + fc[j] * c.u_ne.1) * gap_s;
+        }
     }
 
     /// A valid velocity after a valid one: one normal step, the bridge across
@@ -214,7 +241,18 @@ impl Navigator {
         self.u_total_ne_m[1] += u.1 * gap_s;
         self.lever_total_ne_m[0] += l.0 * gap_s;
         self.lever_total_ne_m[1] += l.1 * gap_s;
-        let (vn, ve) = self.calibrated_ne(u, l);
+        self.accumulate_basis(&p, &c, gap_s);
+        let (vn, ve) = match self.deviation {
+            // The gain at each end's heading, then the trapezoid.
+            Some(m) => {
+                let (a, b) = (
+                    m.apply_basis(p.u_ne, p.basis),
+                    m.apply_basis(c.u_ne, c.basis),
+                );
+                (0.5 * (a.0 + b.0) + l.0, 0.5 * (a.1 + b.1) + l.1)
+            }
+            None => self.calibrated_ne(u, l),
+        };
         // Undo the coasting and apply the bridged displacement,
         // from the last valid sample or the last reset if later.
         let since_s = if p.time_us >= self.last_reset_us {
@@ -284,7 +322,7 @@ impl Navigator {
             self.dr_at_gap = self.dr.clone();
         }
         let since_valid_s = (t - p.time_us) as f64 * 1e-6;
-        let (vn, ve) = self.calibrated_ne(p.u_ne, p.lever_ne);
+        let (vn, ve) = self.calibrated_at(&p);
         let coast_limit_s = self.cfg.lost_lock_policy.coast_limit_s(&self.cfg);
         let mut step_ne = (0.0, 0.0);
         if let Some(dr) = self.dr.as_mut() {
@@ -304,6 +342,8 @@ mod tests {
     use crate::nav::{NavConfig, NavEvent, Navigator};
     use crate::sample::{DvlSample, HeadingSample, Input};
 
+    /// Long by design: one scripted lock loss walked through in order
+    /// (lost, coasted, held, bridged), each step asserted where it happens.
     #[test]
     fn bottom_lock_loss_holds_position_and_grows_sigma() {
         // The `hold` policy (coast 10 s, then hold); `coast` is below. The
