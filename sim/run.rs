@@ -90,6 +90,9 @@ pub struct SampleCounts {
     pub gps: u64,
     pub depth: u64,
     pub utc: u64,
+    /// Autopilot roll/pitch samples.
+    #[serde(default)]
+    pub attitude: u64,
     pub rejected_lines: u64,
     pub warnings: u64,
 }
@@ -305,6 +308,7 @@ fn count(c: &mut SampleCounts, i: &Input) {
         Input::Gps(_) => c.gps += 1,
         Input::Depth(_) => c.depth += 1,
         Input::Utc(_) => c.utc += 1,
+        Input::Attitude(_) => c.attitude += 1,
     }
 }
 

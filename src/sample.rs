@@ -48,6 +48,18 @@ pub struct HeadingSample {
     pub valid: bool,
 }
 
+/// Roll and pitch from the autopilot's attitude estimate (MAVLink
+/// ATTITUDE), for levelling the DVL velocity (`src/nav/level.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AttitudeSample {
+    /// Host receive time (µs), used as the time of validity.
+    pub time_us: u64,
+    /// Roll, degrees, positive starboard side down.
+    pub roll_deg: f64,
+    /// Pitch, degrees, positive nose up.
+    pub pitch_deg: f64,
+}
+
 /// One GNSS fix (from the autopilot's real receiver or a serial NMEA GNSS).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GpsSample {
@@ -85,6 +97,8 @@ pub enum Input {
     Gps(GpsSample),
     Depth(DepthSample),
     Utc(UtcSample),
+    /// The autopilot's roll and pitch.
+    Attitude(AttitudeSample),
 }
 
 impl Input {
@@ -95,6 +109,7 @@ impl Input {
             Input::Gps(s) => s.time_us,
             Input::Depth(s) => s.time_us,
             Input::Utc(s) => s.time_us,
+            Input::Attitude(s) => s.time_us,
         }
     }
 }

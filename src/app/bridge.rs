@@ -66,6 +66,9 @@ pub struct InputCounts {
     pub gps: u64,
     pub depth: u64,
     pub utc: u64,
+    /// Autopilot roll/pitch (ATTITUDE), for levelling the DVL velocity.
+    #[serde(default)]
+    pub attitude: u64,
 }
 
 impl InputCounts {
@@ -76,11 +79,12 @@ impl InputCounts {
             Input::Gps(_) => self.gps += 1,
             Input::Depth(_) => self.depth += 1,
             Input::Utc(_) => self.utc += 1,
+            Input::Attitude(_) => self.attitude += 1,
         }
     }
 
     pub fn total(&self) -> u64 {
-        self.dvl + self.heading + self.gps + self.depth + self.utc
+        self.dvl + self.heading + self.gps + self.depth + self.utc + self.attitude
     }
 }
 
@@ -699,6 +703,17 @@ impl Bridge {
                     match s {
                         AutopilotSample::Input(i) => self.push(&i, out),
                         AutopilotSample::AttitudeHeading(h) => {
+                            // Roll/pitch always reach the navigator (its
+                            // `attitude_source` decides); the yaw only by the
+                            // `attitude_heading` rule.
+                            if let (Some(roll_deg), Some(pitch_deg)) = (h.roll_deg, h.pitch_deg) {
+                                let a = crate::sample::AttitudeSample {
+                                    time_us: h.time_us,
+                                    roll_deg,
+                                    pitch_deg,
+                                };
+                                self.push(&Input::Attitude(a), out);
+                            }
                             let use_it = match self.mavlink.attitude_heading {
                                 AttitudeHeading::Off => false,
                                 AttitudeHeading::Always => true,

@@ -56,6 +56,29 @@ pub struct NavConfig {
     /// persisted navigation state only if it is at most this old (s, UTC);
     /// its σ grows by `lost_lock_speed_m_s` × the outage. 0 disables resuming.
     pub resume_max_age_s: f64,
+    /// Where roll and pitch for levelling the DVL velocity come from
+    /// (`src/nav/level.rs`): `auto` (the heading sensor's when its samples
+    /// carry roll/pitch, else the autopilot's ATTITUDE, else level with a
+    /// warning), `heading_sensor`, `autopilot` or `level` (the paper's 2-D
+    /// eq. 5). With an explicit source, a DVL sample without a fresh
+    /// attitude (same age rules as heading) is not used.
+    pub attitude_source: AttitudeSource,
+}
+
+/// `[nav] attitude_source`: where roll and pitch come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttitudeSource {
+    /// The freshest of: heading sensor, autopilot, level; every change of
+    /// the source in use is announced.
+    #[default]
+    Auto,
+    /// Roll/pitch carried by the heading samples (PASHR, PIXSE ATITUD, …).
+    HeadingSensor,
+    /// The autopilot's ATTITUDE roll/pitch.
+    Autopilot,
+    /// Ignore attitude: the vehicle is taken as level (2-D dead reckoning).
+    Level,
 }
 
 /// The live position while bottom lock is lost (`[nav] lost_lock_policy`).
@@ -156,6 +179,7 @@ impl Default for NavConfig {
             bridge_sigma_m_s: 0.1,
             lost_lock_policy: LostLockPolicy::Coast,
             resume_max_age_s: 120.0,
+            attitude_source: AttitudeSource::Auto,
         }
     }
 }

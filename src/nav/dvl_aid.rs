@@ -1,6 +1,8 @@
 //! DVL integration: each DVL sample, at its time of validity (receive time
-//! − `dvl_latency_ms`) and with the heading interpolated to that time, is
-//! checked (bottom lock, plausibility, heading), then integrated by the
+//! − `dvl_latency_ms`) and with the heading and the attitude (roll/pitch,
+//! from `attitude_source`) interpolated to that time, is checked (bottom
+//! lock, plausibility, heading, attitude), levelled (`nav::level`), then
+//! integrated by the
 //! trapezoid from the previous valid velocity. While the velocity is
 //! unusable the position coasts on the last valid velocity for at most
 //! `coast_max_s`, then holds, with σ growing at `lost_lock_speed_m_s`. When
@@ -8,7 +10,9 @@
 //! bridged by interpolating between the velocities either side (position
 //! and calibration integrals); a longer gap breaks the baselines across it.
 
+use crate::nav::config::AttitudeSource;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
+use crate::nav::level::{level_frd, Attitude, AttitudeUsed};
 use crate::nav::navigator::{NavEvent, Navigator};
 use crate::nav::solution::DvlStep;
 use crate::nav::warning::NavWarning;
@@ -23,6 +27,8 @@ pub(super) struct PrevDvl {
     pub(super) u_ne: (f64, f64),
     /// −R(H)(ω × r), (north, east).
     pub(super) lever_ne: (f64, f64),
+    /// Measured velocity levelled by roll and pitch, down component (m/s).
+    pub(super) down_m_s: f64,
 }
 
 impl Navigator {
@@ -36,15 +42,17 @@ impl Navigator {
             return; // duplicate or out of order
         }
         let heading = self.headings.at(t);
-        let usable = self.check_dvl(d, t, heading.is_some(), ev);
+        let attitude = self.attitude_at(t);
+        let usable = self.check_dvl(d, t, heading.is_some(), attitude, ev);
         let sigma_v = d
             .fom_m_s
             .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
             .unwrap_or(self.cfg.dvl_velocity_sigma_m_s);
         let noise = self.step_noise(sigma_v);
         let current = heading
+            .zip(attitude)
             .filter(|_| usable)
-            .map(|h| self.measured_step(t, d.velocity_frd_m_s, h));
+            .map(|(h, (a, _))| self.measured_step(t, d.velocity_frd_m_s, h, a));
         let dt_any_s = self
             .last_dvl_us
             .map(|l| (t - l) as f64 * 1e-6)
@@ -79,6 +87,9 @@ impl Navigator {
                 time_us: t,
                 explained_ne_m,
                 heading,
+                attitude: attitude
+                    .filter(|(_, used)| *used != AttitudeUsed::Level)
+                    .map(|(a, _)| a),
                 velocity_frd_m_s: d.velocity_frd_m_s,
                 current,
                 step_ne_m,
@@ -90,18 +101,46 @@ impl Navigator {
         );
     }
 
-    /// Is the sample's velocity usable (valid, plausible, with heading)?
-    /// Counts the unusable ones and warns on every change.
+    /// Roll and pitch at time of validity `t` from `attitude_source`, and
+    /// which source gave them; `None` when the configured source has no
+    /// fresh attitude (never bridged: the heading's age rules). `auto`
+    /// takes the heading sensor's, else the autopilot's, else level.
+    fn attitude_at(&self, t: u64) -> Option<(Attitude, AttitudeUsed)> {
+        let sensor = || {
+            self.att_sensor
+                .at(t)
+                .map(|a| (a, AttitudeUsed::HeadingSensor))
+        };
+        let autopilot = || {
+            self.att_autopilot
+                .at(t)
+                .map(|a| (a, AttitudeUsed::Autopilot))
+        };
+        match self.cfg.attitude_source {
+            AttitudeSource::Level => Some((Attitude::LEVEL, AttitudeUsed::Level)),
+            AttitudeSource::HeadingSensor => sensor(),
+            AttitudeSource::Autopilot => autopilot(),
+            AttitudeSource::Auto => sensor()
+                .or_else(autopilot)
+                .or(Some((Attitude::LEVEL, AttitudeUsed::Level))),
+        }
+    }
+
+    /// Is the sample's velocity usable (valid, plausible, with heading and
+    /// an attitude within ±`MAX_PITCH_DEG`)? Counts the unusable ones and
+    /// warns on every change, and on every change of the attitude source.
     fn check_dvl(
         &mut self,
         d: &DvlSample,
         t: u64,
         has_heading: bool,
+        attitude: Option<(Attitude, AttitudeUsed)>,
         ev: &mut Vec<NavEvent>,
     ) -> bool {
         let v = d.velocity_frd_m_s;
         let speed = v[0].hypot(v[1]);
         let plausible = v.iter().all(|x| x.is_finite()) && speed <= self.cfg.max_speed_m_s;
+        let attitude_in_range = attitude.is_some_and(|(a, _)| a.is_usable());
         if !has_heading && self.heading_ok {
             ev.push(NavEvent::Warning {
                 time_us: t,
@@ -109,9 +148,19 @@ impl Navigator {
             });
         }
         self.heading_ok = has_heading;
-        let usable = d.valid && plausible && has_heading;
+        let usable = d.valid && plausible && has_heading && attitude_in_range;
         if !usable {
             self.rejected_dvl += 1;
+        }
+        if let Some((_, used)) = attitude.filter(|_| usable) {
+            if self.attitude_used != Some(used) && self.cfg.attitude_source != AttitudeSource::Level
+            {
+                ev.push(NavEvent::Warning {
+                    time_us: t,
+                    warning: NavWarning::AttitudeSource { source: used },
+                });
+            }
+            self.attitude_used = Some(used);
         }
         if usable != self.velocity_valid {
             let warning = if usable {
@@ -120,8 +169,14 @@ impl Navigator {
                 NavWarning::BottomLockLost
             } else if !plausible {
                 NavWarning::DvlVelocityAbsurd
-            } else {
+            } else if !has_heading {
                 NavWarning::DvlVelocityWithoutHeading
+            } else if let Some((a, _)) = attitude {
+                NavWarning::AttitudeOutOfRange {
+                    pitch_deg: a.pitch_rad.to_degrees(),
+                }
+            } else {
+                NavWarning::DvlVelocityWithoutAttitude
             };
             ev.push(NavEvent::Warning {
                 time_us: t,
@@ -132,16 +187,18 @@ impl Navigator {
         usable
     }
 
-    /// The measured velocity rotated by the gyro heading, and the lever-arm
-    /// part, at time of validity `t`.
-    fn measured_step(&self, t: u64, v_frd_m_s: [f64; 3], h: HeadingAt) -> PrevDvl {
-        let (u1, u2) = regressors_u(v_frd_m_s, h.heading_rad);
+    /// The measured velocity levelled by roll and pitch and rotated by the
+    /// gyro heading, and the lever-arm part, at time of validity `t`.
+    fn measured_step(&self, t: u64, v_frd_m_s: [f64; 3], h: HeadingAt, att: Attitude) -> PrevDvl {
+        let v_lev = level_frd(v_frd_m_s, att);
+        let (u1, u2) = regressors_u(v_lev, h.heading_rad);
         let lever_frd = lever_arm_velocity_frd(self.cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s);
         let (ln, le) = frd_to_ne(lever_frd, h.heading_rad);
         PrevDvl {
             time_us: t,
             u_ne: (u2, u1),
             lever_ne: (-ln, -le),
+            down_m_s: v_lev[2],
         }
     }
 
@@ -512,5 +569,243 @@ mod tests {
             assert!((s.lat_deg - 10.0).abs() < 1e-12);
         }
         assert_eq!(nav.rejected_dvl(), 2);
+    }
+
+    /// The `run_mission` world flown pitched and rolled (heading-sensor
+    /// roll/pitch on every heading sample, the DVL measuring in the
+    /// tilted body frame): the surface leg rolls ±3° in waves, the dive
+    /// pitches −4° trim with ±15° transitions.
+    fn pitched_world() -> World {
+        use crate::nav::level::{unlevel_to_frd, Attitude};
+        let mut w = World::new();
+        w.run(400.0, 1.5, 0.0, true);
+        w.depth_m = 10.0;
+        w.run(600.0, 1.5, 0.15, false);
+        w.run(400.0, 1.5, 0.0, false);
+        w.depth_m = 0.0;
+        w.run(30.0, 0.5, 0.0, true);
+        let surface_end_us = 1_000_000 + 400 * 1_000_000;
+        let dive_end_us = surface_end_us + 1000 * 1_000_000;
+        let attitude_deg = |t_us: u64| -> (f64, f64) {
+            let t = t_us as f64 * 1e-6;
+            if t_us <= surface_end_us || t_us > dive_end_us {
+                (
+                    3.0 * (t / 6.0 * std::f64::consts::TAU).sin(),
+                    1.5 * (t / 5.0 * std::f64::consts::TAU).cos(),
+                )
+            } else {
+                let into = (t_us - surface_end_us) as f64 * 1e-6;
+                let transition = 15.0 * (-into / 30.0).exp();
+                (
+                    0.5 * (t / 9.0).sin(),
+                    -4.0 - transition + 2.0 * (t / 40.0).sin(),
+                )
+            }
+        };
+        for i in w.inputs.iter_mut() {
+            match i {
+                Input::Heading(h) => {
+                    let (r, p) = attitude_deg(h.time_us);
+                    h.roll_deg = Some(r);
+                    h.pitch_deg = Some(p);
+                }
+                Input::Dvl(d) => {
+                    let (r, p) = attitude_deg(d.time_us);
+                    d.velocity_frd_m_s =
+                        unlevel_to_frd(d.velocity_frd_m_s, Attitude::from_degrees(r, p));
+                }
+                _ => {}
+            }
+        }
+        w
+    }
+
+    fn dive_error(events: &[NavEvent]) -> f64 {
+        events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::OriginReset {
+                    dr_error_m: Some(x),
+                    ..
+                } => Some(*x),
+                _ => None,
+            })
+            .next()
+            .unwrap()
+    }
+
+    #[test]
+    fn pitched_and_rolled_vehicle_is_levelled_and_calibrates_exactly() {
+        let w = pitched_world();
+        let run = |source| {
+            let mut nav = Navigator::new(NavConfig {
+                attitude_source: source,
+                ..NavConfig::default()
+            })
+            .unwrap();
+            let mut events = Vec::new();
+            for i in &w.inputs {
+                events.extend(nav.push(i));
+            }
+            (events, nav)
+        };
+        let (ev3, nav3) = run(crate::nav::AttitudeSource::Auto);
+        let cal = nav3.calibration();
+        assert!((cal.k - K_TRUE).abs() < 0.002, "k {}", cal.k);
+        assert!(
+            (cal.beta_deg - BETA_TRUE_DEG).abs() < 0.1,
+            "β {}",
+            cal.beta_deg
+        );
+        let err3 = dive_error(&ev3);
+        assert!(err3 < 3.0, "3-D dive error {err3}");
+        assert!(ev3.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning {
+                warning: crate::nav::NavWarning::AttitudeSource {
+                    source: crate::nav::level::AttitudeUsed::HeadingSensor
+                },
+                ..
+            }
+        )));
+        // The same samples, attitude ignored (2-D eq. 5): k absorbs the
+        // wrong thing and the dive under-reads its distance.
+        let (ev2, _) = run(crate::nav::AttitudeSource::Level);
+        let err2 = dive_error(&ev2);
+        assert!(err2 > 10.0 * err3 && err2 > 2.0, "2-D {err2} vs 3-D {err3}");
+        // The down velocity is the levelled one: ~0 for a vehicle that
+        // flies level over ground with its nose down.
+        let s = nav3.solution().unwrap();
+        assert!(
+            s.velocity_ned_m_s[2].abs() < 0.05,
+            "{:?}",
+            s.velocity_ned_m_s
+        );
+    }
+
+    fn push_pair(nav: &mut Navigator, t: u64, att: Option<(f64, f64)>) -> Vec<NavEvent> {
+        let mut ev = nav.push(&Input::Heading(HeadingSample {
+            time_us: t,
+            heading_deg: 0.0,
+            roll_deg: None,
+            pitch_deg: None,
+            valid: true,
+        }));
+        if let Some((r, p)) = att {
+            ev.extend(nav.push(&Input::Attitude(crate::sample::AttitudeSample {
+                time_us: t,
+                roll_deg: r,
+                pitch_deg: p,
+            })));
+        }
+        ev.extend(nav.push(&Input::Dvl(DvlSample {
+            time_us: t,
+            velocity_frd_m_s: [1.0, 0.0, 0.0],
+            valid: true,
+            fom_m_s: None,
+            covariance_frd: None,
+            altitude_m: None,
+            device_time_of_validity_us: None,
+        })));
+        ev
+    }
+
+    fn has(ev: &[NavEvent], want: crate::nav::NavWarning) -> bool {
+        ev.iter()
+            .any(|e| matches!(e, NavEvent::Warning { warning, .. } if *warning == want))
+    }
+
+    #[test]
+    fn autopilot_attitude_levels_and_stale_attitude_is_never_bridged() {
+        use crate::nav::NavWarning as W;
+        let mut nav = Navigator::new(NavConfig {
+            attitude_source: crate::nav::AttitudeSource::Autopilot,
+            ..NavConfig::default()
+        })
+        .unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        let ev = push_pair(&mut nav, 100_000, Some((0.0, 30.0)));
+        assert!(has(
+            &ev,
+            W::AttitudeSource {
+                source: crate::nav::level::AttitudeUsed::Autopilot
+            }
+        ));
+        let s = nav.solution().unwrap();
+        assert!(s.velocity_valid);
+        assert!((s.velocity_ned_m_s[0] - 30f64.to_radians().cos()).abs() < 1e-9);
+        assert!((s.velocity_ned_m_s[2] + 0.5).abs() < 1e-9, "climbing");
+        assert!((s.pitch_deg.unwrap() - 30.0).abs() < 1e-9);
+        // Attitude stops: within heading_max_age_ms (500 ms) the nearest is
+        // used, beyond it the velocity is refused, with a warning.
+        push_pair(&mut nav, 400_000, None);
+        assert!(nav.solution().unwrap().velocity_valid);
+        let before = nav.rejected_dvl();
+        let ev = push_pair(&mut nav, 800_000, None);
+        assert!(has(&ev, W::DvlVelocityWithoutAttitude), "{ev:?}");
+        assert!(!nav.solution().unwrap().velocity_valid);
+        assert_eq!(nav.rejected_dvl(), before + 1);
+        // Back after a 3 s hole: the hole itself is not interpolated across.
+        push_pair(&mut nav, 3_800_000, Some((0.0, 0.0)));
+        assert!(nav.att_autopilot.at(2_000_000).is_none());
+        assert!(nav.solution().unwrap().velocity_valid);
+    }
+
+    #[test]
+    fn pitch_beyond_80_deg_is_refused_and_counted() {
+        use crate::nav::NavWarning as W;
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        push_pair(&mut nav, 100_000, Some((0.0, 10.0)));
+        assert!(nav.solution().unwrap().velocity_valid);
+        let ev = push_pair(&mut nav, 200_000, Some((0.0, 85.0)));
+        assert!(ev.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning { warning: W::AttitudeOutOfRange { pitch_deg }, .. } if (*pitch_deg - 85.0).abs() < 1e-9
+        )), "{ev:?}");
+        assert!(!nav.solution().unwrap().velocity_valid);
+        assert_eq!(nav.rejected_dvl(), 1);
+        push_pair(&mut nav, 300_000, Some((0.0, -79.0)));
+        assert!(nav.solution().unwrap().velocity_valid);
+    }
+
+    #[test]
+    fn auto_warns_once_when_level_then_takes_the_autopilot() {
+        use crate::nav::NavWarning as W;
+        let mut nav = Navigator::new(NavConfig::default()).unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        let level = W::AttitudeSource {
+            source: crate::nav::level::AttitudeUsed::Level,
+        };
+        let mut n_level = 0;
+        for i in 1..20u64 {
+            let ev = push_pair(&mut nav, i * 100_000, None);
+            n_level += usize::from(has(&ev, level.clone()));
+            assert!(nav.solution().unwrap().velocity_valid);
+        }
+        assert_eq!(n_level, 1, "one warning");
+        let ev = push_pair(&mut nav, 2_000_000, Some((2.0, -4.0)));
+        assert!(has(
+            &ev,
+            W::AttitudeSource {
+                source: crate::nav::level::AttitudeUsed::Autopilot
+            }
+        ));
+        // Configured level: never a warning about it.
+        let mut nav = Navigator::new(NavConfig {
+            attitude_source: crate::nav::AttitudeSource::Level,
+            ..NavConfig::default()
+        })
+        .unwrap();
+        nav.set_origin(0, 10.0, 10.0, 1.0);
+        let ev = push_pair(&mut nav, 100_000, Some((0.0, 30.0)));
+        assert!(!ev.iter().any(|e| matches!(
+            e,
+            NavEvent::Warning {
+                warning: W::AttitudeSource { .. },
+                ..
+            }
+        )));
+        assert!((nav.solution().unwrap().velocity_ned_m_s[0] - 1.0).abs() < 1e-12);
     }
 }

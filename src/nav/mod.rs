@@ -15,6 +15,7 @@ pub mod dr;
 mod dvl_aid;
 mod gps_aid;
 pub mod gps_filter;
+pub mod level;
 pub mod metrics;
 pub mod navigator;
 pub mod rls;
@@ -27,8 +28,8 @@ pub mod warning;
 
 pub use baselines::CalibrationState;
 pub use config::{
-    CalibrationConfig, CalibrationMethod, LostLockPolicy, NavConfig, NavConfigError,
-    SurfacingConfig,
+    AttitudeSource, CalibrationConfig, CalibrationMethod, LostLockPolicy, NavConfig,
+    NavConfigError, SurfacingConfig,
 };
 pub use navigator::{NavEvent, Navigator};
 pub use solution::NavSolution;

@@ -17,6 +17,7 @@ use crate::nav::dr::{DeadReckoner, HeadingBuffer};
 use crate::nav::dvl_aid::PrevDvl;
 use crate::nav::gps_aid::DR_GATE_OVERRIDE_FIXES;
 use crate::nav::gps_filter::GpsFilter;
+use crate::nav::level::{AttitudeBuffer, AttitudeUsed};
 use crate::nav::solution::NavSolution;
 use crate::nav::surfacing::SurfacingMachine;
 use crate::nav::warning::NavWarning;
@@ -70,6 +71,11 @@ pub struct Navigator {
     pub(super) surf: SurfacingMachine,
     pub(super) headings: HeadingBuffer,
     pub(super) roll_pitch_deg: (Option<f64>, Option<f64>),
+    /// Roll/pitch carried by heading samples, and the autopilot's (ATTITUDE).
+    pub(super) att_sensor: AttitudeBuffer,
+    pub(super) att_autopilot: AttitudeBuffer,
+    /// The attitude source used at the last DVL sample (announced on change).
+    pub(super) attitude_used: Option<AttitudeUsed>,
     pub(super) gps: GpsFilter,
     pub(super) dr: Option<DeadReckoner>,
     pub(super) origin: Option<GeoPoint>,
@@ -136,6 +142,15 @@ impl Navigator {
             surf: SurfacingMachine::new(cfg.surfacing.clone()),
             headings: HeadingBuffer::new(HEADING_BUFFER, (cfg.heading_max_age_ms * 1000.0) as u64),
             roll_pitch_deg: (None, None),
+            att_sensor: AttitudeBuffer::new(
+                HEADING_BUFFER,
+                (cfg.heading_max_age_ms * 1000.0) as u64,
+            ),
+            att_autopilot: AttitudeBuffer::new(
+                HEADING_BUFFER,
+                (cfg.heading_max_age_ms * 1000.0) as u64,
+            ),
+            attitude_used: None,
             gps: GpsFilter::new(ell, cfg.gps_forgetting_factor, cfg.gps_gate_m),
             dr: None,
             origin: None,
@@ -294,6 +309,9 @@ impl Navigator {
             Input::Gps(g) => self.on_gps(g, &mut ev),
             Input::Dvl(d) => self.on_dvl(d, &mut ev),
             Input::Utc(_) => {}
+            Input::Attitude(a) => {
+                self.att_autopilot.push(a.time_us, a.roll_deg, a.pitch_deg);
+            }
         }
         ev
     }
@@ -302,6 +320,9 @@ impl Navigator {
         if h.valid && h.heading_deg.is_finite() {
             self.headings.push(h.time_us, h.heading_deg.to_radians());
             self.roll_pitch_deg = (h.roll_deg, h.pitch_deg);
+            if let (Some(r), Some(p)) = (h.roll_deg, h.pitch_deg) {
+                self.att_sensor.push(h.time_us, r, p);
+            }
         }
     }
 

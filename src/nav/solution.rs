@@ -75,6 +75,9 @@ pub(super) struct DvlStep {
     pub(super) time_us: u64,
     /// Heading interpolated to the time of validity, if any.
     pub(super) heading: Option<HeadingAt>,
+    /// Roll/pitch that levelled the step (None when taken as level or
+    /// without attitude).
+    pub(super) attitude: Option<crate::nav::level::Attitude>,
     /// The measured DVL velocity, FRD (m/s), usable or not.
     pub(super) velocity_frd_m_s: [f64; 3],
     /// The step's rotated velocity when it was usable.
@@ -144,8 +147,14 @@ impl Navigator {
             delta_time_us: (step.step_dt_s * 1e6).round() as u64,
             delta_yaw_rad,
             heading_deg: wrap_360(heading_rad.to_degrees()),
-            roll_deg: self.roll_pitch_deg.0,
-            pitch_deg: self.roll_pitch_deg.1,
+            roll_deg: step
+                .attitude
+                .map(|a| a.roll_rad.to_degrees())
+                .or(self.roll_pitch_deg.0),
+            pitch_deg: step
+                .attitude
+                .map(|a| a.pitch_rad.to_degrees())
+                .or(self.roll_pitch_deg.1),
             horizontal_sigma_m: sigma_m,
             velocity_sigma_m_s: self.velocity_sigma_m_s(step),
             velocity_valid: step.current.is_some(),
@@ -202,7 +211,8 @@ impl Navigator {
             Some(c) => {
                 let (vn, ve) = self.calibrated_ne(c.u_ne, c.lever_ne);
                 let (vf, vs) = ne_to_frd(vn, ve, heading_rad);
-                let vd = self.cal.k * step.velocity_frd_m_s[2];
+                // The levelled down velocity (roll/pitch applied), scaled by k.
+                let vd = self.cal.k * c.down_m_s;
                 ([vn, ve, vd], [vf, vs, vd])
             }
             None => ([f64::NAN; 3], [f64::NAN; 3]),

@@ -3,6 +3,7 @@
 //! log and, prefixed with `reckon: `, to the GCS as STATUSTEXT.
 
 use crate::nav::calib::{BaselineKind, CalibError};
+use crate::nav::level::AttitudeUsed;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -52,6 +53,16 @@ pub enum NavWarning {
         sigma_m: f64,
         reset_counter: u8,
     },
+    /// The roll/pitch used to level the DVL velocity now comes from
+    /// `source` (`attitude_source = "auto"`: announced on every change;
+    /// `Level` means no fresh attitude: the vehicle is taken as level).
+    AttitudeSource { source: AttitudeUsed },
+    /// A valid DVL velocity that cannot be used for want of a fresh
+    /// attitude from the configured `attitude_source`.
+    DvlVelocityWithoutAttitude,
+    /// The attitude at a DVL sample's time of validity is beyond
+    /// ±`MAX_PITCH_DEG` (or not finite): the sample is refused and counted.
+    AttitudeOutOfRange { pitch_deg: f64 },
 }
 
 impl NavWarning {
@@ -72,6 +83,9 @@ impl NavWarning {
             NavWarning::BaselineTooShort { .. } => "baseline_too_short",
             NavWarning::NotReidentified { .. } => "not_reidentified",
             NavWarning::PositionJump { .. } => "position_jump",
+            NavWarning::AttitudeSource { .. } => "attitude_source",
+            NavWarning::DvlVelocityWithoutAttitude => "dvl_velocity_without_attitude",
+            NavWarning::AttitudeOutOfRange { .. } => "attitude_out_of_range",
         }
     }
 }
@@ -95,6 +109,17 @@ impl fmt::Display for NavWarning {
                 f,
                 "position jumped {distance_m:.1} m (σ {sigma_m:.1} m): reset_counter {reset_counter}"
             ),
+            NavWarning::AttitudeSource { source } => match source {
+                AttitudeUsed::HeadingSensor => f.write_str("attitude: heading sensor roll/pitch"),
+                AttitudeUsed::Autopilot => f.write_str("attitude: autopilot roll/pitch"),
+                AttitudeUsed::Level => f.write_str("no roll/pitch: DVL taken as level"),
+            },
+            NavWarning::DvlVelocityWithoutAttitude => {
+                f.write_str("no fresh roll/pitch at the DVL time: not integrating")
+            }
+            NavWarning::AttitudeOutOfRange { pitch_deg } => {
+                write!(f, "pitch {pitch_deg:.1} deg beyond ±80: DVL sample refused")
+            }
             NavWarning::NoHeadingAtDvlTime => {
                 f.write_str("no heading at the DVL time of validity: not integrating")
             }
