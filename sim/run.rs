@@ -1,7 +1,10 @@
 //! The fast run: the simulator owns time, sensor bytes go through the
 //! decoders, the samples feed two navigators (uncalibrated: k = 1, β = 0,
 //! calibration off; calibrated: calibration on), and the result is scored
-//! against truth out of sample.
+//! against truth out of sample. When the truth vehicle pitches and rolls
+//! (`[attitude] model` not `level`), a third navigator, calibrated with
+//! `attitude_source = "level"`, gets the same samples: the 2-D result
+//! (attitude ignored) beside the levelled one.
 //!
 //! Scoring: the scored dive is the last dive (or `scoring.dive`). The
 //! calibration in use when it starts was learnt only on earlier surface legs
@@ -71,6 +74,9 @@ pub struct RunResult {
     pub truth: Vec<TruthState>,
     pub uncalibrated: Vec<Fix>,
     pub calibrated: Vec<Fix>,
+    /// The calibrated navigator with attitude ignored (2-D eq. 5), on the
+    /// same samples; empty for a level truth vehicle.
+    pub calibrated_2d: Vec<Fix>,
     pub calibration_events: Vec<CalibrationRecord>,
     /// The calibrated navigator's calibration in use, after each change.
     pub calibration_in_use: Vec<(u64, CalibrationState)>,
@@ -152,6 +158,10 @@ pub struct SimReport {
     pub target_net_m: f64,
     pub uncalibrated: Score,
     pub calibrated: Score,
+    /// After calibration with attitude ignored (2-D), same samples; only
+    /// for a truth vehicle that pitches and rolls.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibrated_2d: Option<Score>,
     pub k_true: f64,
     pub k_est: f64,
     pub k_sigma: f64,
@@ -177,6 +187,21 @@ pub struct SimReport {
     pub smoothed: SmoothedReport,
 }
 
+/// The 2-D comparison navigator's configuration, when the truth vehicle
+/// is not level: the calibrated one with `attitude_source = "level"`.
+fn nav_config_2d(s: &Scenario) -> Option<NavConfig> {
+    use super::scenario::AttitudeModel;
+    if s.attitude.model == AttitudeModel::Level
+        || s.nav.attitude_source == crate::nav::AttitudeSource::Level
+    {
+        return None;
+    }
+    let mut c = s.nav.clone();
+    c.calibration.enabled = true;
+    c.attitude_source = crate::nav::AttitudeSource::Level;
+    Some(c)
+}
+
 fn nav_configs(s: &Scenario) -> (NavConfig, NavConfig) {
     let mut cal = s.nav.clone();
     cal.calibration.enabled = true;
@@ -193,6 +218,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let mut unc = Navigator::new(unc_cfg)?;
     let smoother_cfg = SmootherConfig::from_nav(&cal_cfg);
     let mut cal = Navigator::new(cal_cfg)?;
+    let mut cal_2d = nav_config_2d(scenario).map(Navigator::new).transpose()?;
     let mut collector = DiveCollector::new();
     let mut sim = Simulator::new(scenario, seed)?;
     sim.record_truth();
@@ -204,6 +230,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
         truth: Vec::new(),
         uncalibrated: Vec::new(),
         calibrated: Vec::new(),
+        calibrated_2d: Vec::new(),
         calibration_events: Vec::new(),
         calibration_in_use: vec![(0, cal.calibration())],
         origin_resets: 0,
@@ -233,6 +260,13 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                         NavEvent::Solution(s) => res.uncalibrated.push(fix(&s)),
                         NavEvent::Warning { .. } => res.counts.warnings += 1,
                         _ => {}
+                    }
+                }
+                if let Some(n2) = cal_2d.as_mut() {
+                    for ev in n2.push(&input) {
+                        if let NavEvent::Solution(s) = ev {
+                            res.calibrated_2d.push(fix(&s));
+                        }
                     }
                 }
                 let mut changed = false;
@@ -611,6 +645,19 @@ impl RunResult {
             .iter()
             .all(|f| f.k == in_use.k && f.beta_deg == in_use.beta_deg);
         let smoothed = smoothed_report(self, &calib, t0, t1, tt);
+        let calibrated_2d = if self.calibrated_2d.is_empty() {
+            None
+        } else {
+            Some(score_track(
+                "calibrated 2-D",
+                name,
+                &self.truth,
+                &self.calibrated_2d,
+                t0,
+                t1,
+                tt,
+            )?)
+        };
         Ok(SimReport {
             scenario: name.clone(),
             seed: self.seed,
@@ -619,6 +666,7 @@ impl RunResult {
             target_net_m: e.distance_m(d0.position(), tgt.position()),
             uncalibrated: unc,
             calibrated: calib,
+            calibrated_2d,
             k_true: self.scenario.dvl.k,
             k_est: in_use.k,
             k_sigma: in_use.k_sigma,
@@ -663,6 +711,15 @@ impl SimReport {
         ] {
             s.push_str(&format!(
                 "| {name} | {:.2} m | {:.2} % | {:.2} m | {:.2} % |\n",
+                sc.terminal_error_m,
+                100.0 * sc.relative_error,
+                sc.target_error_m,
+                100.0 * sc.target_relative_error
+            ));
+        }
+        if let Some(sc) = &self.calibrated_2d {
+            s.push_str(&format!(
+                "| after calibration, attitude ignored (2-D) | {:.2} m | {:.2} % | {:.2} m | {:.2} % |\n",
                 sc.terminal_error_m,
                 100.0 * sc.relative_error,
                 sc.target_error_m,
@@ -748,6 +805,10 @@ pub struct MonteCarloReport {
     pub failed: usize,
     pub uncalibrated: ErrorStats,
     pub calibrated: ErrorStats,
+    /// After calibration with attitude ignored (2-D), same runs; only for
+    /// a truth vehicle that pitches and rolls.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibrated_2d: Option<ErrorStats>,
     pub k_true: f64,
     pub k_mean: f64,
     pub k_std: f64,
@@ -899,6 +960,10 @@ pub fn monte_carlo(
             failed,
             uncalibrated: stats(&|r| &r.uncalibrated),
             calibrated: stats(&|r| &r.calibrated),
+            calibrated_2d: reports
+                .iter()
+                .all(|r| r.calibrated_2d.is_some())
+                .then(|| stats(&|r| r.calibrated_2d.as_ref().unwrap_or(&r.calibrated))),
             k_true,
             k_mean,
             k_std,
@@ -939,6 +1004,12 @@ impl MonteCarloReport {
         ] {
             s.push_str(&format!(
                 "| {n} | {:.3} % | {:.3} % | {:.3} % | {:.3} % | {:.3} % |\n",
+                e.cep50_pct, e.r95_pct, e.mean_pct, e.target_cep50_pct, e.target_r95_pct
+            ));
+        }
+        if let Some(e) = &self.calibrated_2d {
+            s.push_str(&format!(
+                "| after calibration, attitude ignored (2-D) | {:.3} % | {:.3} % | {:.3} % | {:.3} % | {:.3} % |\n",
                 e.cep50_pct, e.r95_pct, e.mean_pct, e.target_cep50_pct, e.target_r95_pct
             ));
         }
@@ -1033,6 +1104,7 @@ mod tests {
             truth: truth.clone(),
             uncalibrated: offset,
             calibrated: growing,
+            calibrated_2d: Vec::new(),
             calibration_events: Vec::new(),
             calibration_in_use: vec![(
                 0,

@@ -39,6 +39,8 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("lake-ideal", include_str!("scenarios/lake-ideal.toml")),
     ("straight", include_str!("scenarios/straight.toml")),
     ("lake-bursts", include_str!("scenarios/lake-bursts.toml")),
+    ("auv", include_str!("scenarios/auv.toml")),
+    ("auv-level", include_str!("scenarios/auv-level.toml")),
 ];
 
 /// The default scenario of `reckon sim`.
@@ -57,6 +59,9 @@ pub struct Scenario {
     pub start: StartConfig,
     #[serde(default)]
     pub vehicle: VehicleConfig,
+    /// Vehicle attitude (roll, pitch): level unless configured.
+    #[serde(default)]
+    pub attitude: AttitudeConfig,
     #[serde(default)]
     pub environment: EnvironmentConfig,
     #[serde(default)]
@@ -119,6 +124,57 @@ impl Default for VehicleConfig {
             vertical_rate_m_s: 0.3,
             acceleration_m_s2: 0.2,
             truth_step_ms: 100.0,
+        }
+    }
+}
+
+/// How the truth vehicle's roll and pitch behave (`[attitude]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AttitudeModel {
+    /// Always level (roll = pitch = 0): every scenario before issue 11.
+    Level,
+    /// A torpedo AUV: pitches to dive and climb, holds a trim under water,
+    /// rolls and pitches in the waves at the surface.
+    PitchToDive,
+}
+
+/// Truth attitude model. Pitch: θ* = atan(−w/u) while changing depth, the
+/// trim while holding depth under water, 0 at the surface; within
+/// ±`max_pitch_deg`, smoothed with `pitch_time_constant_s`; waves at the
+/// surface: roll/pitch amplitudes (deg) at `wave_period_s`, fading out
+/// with depth over `wave_depth_m`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AttitudeConfig {
+    pub model: AttitudeModel,
+    /// Pitch trim under water (deg, negative nose down).
+    pub trim_deg: f64,
+    /// The trim applies deeper than this (m).
+    pub trim_below_m: f64,
+    pub max_pitch_deg: f64,
+    pub pitch_time_constant_s: f64,
+    pub wave_roll_deg: f64,
+    pub wave_pitch_deg: f64,
+    pub wave_period_s: f64,
+    pub wave_depth_m: f64,
+    /// White noise on the roll/pitch the heading sensor reports (deg, 1σ).
+    pub sensor_sigma_deg: f64,
+}
+
+impl Default for AttitudeConfig {
+    fn default() -> Self {
+        AttitudeConfig {
+            model: AttitudeModel::Level,
+            trim_deg: 0.0,
+            trim_below_m: 1.0,
+            max_pitch_deg: 20.0,
+            pitch_time_constant_s: 3.0,
+            wave_roll_deg: 0.0,
+            wave_pitch_deg: 0.0,
+            wave_period_s: 7.0,
+            wave_depth_m: 2.0,
+            sensor_sigma_deg: 0.02,
         }
     }
 }
@@ -219,6 +275,8 @@ pub enum HeadingClass {
 pub enum HeadingFormat {
     Hdt,
     Ths,
+    /// `$PASHR` (heading, roll, pitch): an INS/AHRS that reports attitude.
+    Pashr,
 }
 
 /// Heading sensor. Reported heading = true heading + bias + random walk
@@ -555,6 +613,28 @@ impl Scenario {
         if v.truth_step_ms > 1000.0 {
             return Err(("vehicle.truth_step_ms".into(), "must be ≤ 1000".into()));
         }
+        let a = &self.attitude;
+        finite("attitude.trim_deg", a.trim_deg)?;
+        if a.trim_deg.abs() > 45.0 {
+            return Err(("attitude.trim_deg".into(), "must be within ±45°".into()));
+        }
+        nonneg("attitude.trim_below_m", a.trim_below_m)?;
+        pos("attitude.max_pitch_deg", a.max_pitch_deg)?;
+        if a.max_pitch_deg > 80.0 {
+            return Err(("attitude.max_pitch_deg".into(), "must be ≤ 80°".into()));
+        }
+        pos("attitude.pitch_time_constant_s", a.pitch_time_constant_s)?;
+        nonneg("attitude.wave_roll_deg", a.wave_roll_deg)?;
+        nonneg("attitude.wave_pitch_deg", a.wave_pitch_deg)?;
+        if a.wave_roll_deg > 45.0 || a.wave_pitch_deg > 30.0 {
+            return Err((
+                "attitude.wave_roll_deg".into(),
+                "waves of at most 45° roll and 30° pitch".into(),
+            ));
+        }
+        pos("attitude.wave_period_s", a.wave_period_s)?;
+        pos("attitude.wave_depth_m", a.wave_depth_m)?;
+        nonneg("attitude.sensor_sigma_deg", a.sensor_sigma_deg)?;
         let e = &self.environment;
         finite("environment.current_north_m_s", e.current_north_m_s)?;
         finite("environment.current_east_m_s", e.current_east_m_s)?;

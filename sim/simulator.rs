@@ -81,7 +81,8 @@ impl Step {
     /// The state for the simulated autopilot ([`super::autopilot`]) at this
     /// step. With `gps_errors`, the position is the simulated GPS fix while
     /// there is one (so the autopilot's GPS carries the modelled errors),
-    /// the truth otherwise. Roll and pitch are not modelled (0).
+    /// the truth otherwise. Roll and pitch are the truth's (`[attitude]`;
+    /// 0 for a level vehicle), carried by the autopilot's ATTITUDE.
     pub fn autopilot_truth(&self, gps_errors: bool) -> super::autopilot::TruthState {
         let (lat_deg, lon_deg) = match self.gps_fix.filter(|_| gps_errors) {
             Some(f) => (f.lat_deg, f.lon_deg),
@@ -92,8 +93,8 @@ impl Step {
             lon_deg,
             depth_m: self.truth.depth_m,
             heading_deg: self.truth.heading_deg,
-            roll_deg: 0.0,
-            pitch_deg: 0.0,
+            roll_deg: self.truth.roll_deg,
+            pitch_deg: self.truth.pitch_deg,
             unix_time_us: self.unix_time_us,
         }
     }
@@ -143,12 +144,18 @@ fn period_us(rate_hz: f64) -> u64 {
     (1e6 / rate_hz).round().max(1.0) as u64
 }
 
-/// Body FRD velocity over ground from the truth (heading, speed, current).
+/// Body FRD velocity over ground from the truth (heading, speed, current),
+/// rotated into the tilted body frame by the truth's roll and pitch
+/// (`nav::level::ned_to_frd`, C_nbᵀ·v_ned) when the vehicle is not level.
 fn true_velocity_frd(t: &TruthState, current_ne: [f64; 2]) -> [f64; 3] {
     let h = t.heading_deg.to_radians();
     let (s, c) = h.sin_cos();
     let vn = t.speed_through_water_m_s * c + current_ne[0];
     let ve = t.speed_through_water_m_s * s + current_ne[1];
+    if t.roll_deg != 0.0 || t.pitch_deg != 0.0 {
+        let att = crate::nav::level::Attitude::from_degrees(t.roll_deg, t.pitch_deg);
+        return crate::nav::level::ned_to_frd([vn, ve, t.velocity_ned_m_s[2]], att, h);
+    }
     [vn * c + ve * s, -vn * s + ve * c, t.velocity_ned_m_s[2]]
 }
 
@@ -589,8 +596,8 @@ impl Simulator {
                 wire::pd6(&wire::Pd6Report {
                     velocity_frd_m_s: valid.then_some(v),
                     heading_deg: wrap_360(s.heading_deg),
-                    pitch_deg: 0.0,
-                    roll_deg: 0.0,
+                    pitch_deg: s.pitch_deg,
+                    roll_deg: s.roll_deg,
                     depth_m: s.depth_m,
                     range_m: if valid { altitude } else { 0.0 },
                     seconds_since_good: since_good_s,
@@ -627,6 +634,13 @@ impl Simulator {
         let bytes = match c.format {
             HeadingFormat::Hdt => wire::hdt(&c.talker, h),
             HeadingFormat::Ths => wire::ths(&c.talker, h, 'A'),
+            HeadingFormat::Pashr => {
+                let sigma = self.scenario.attitude.sensor_sigma_deg;
+                let roll = s.roll_deg + sigma * gauss(&mut m.rng);
+                let pitch = s.pitch_deg + sigma * gauss(&mut m.rng);
+                let sod = ((self.unix_start_us + s.time_us) as f64 * 1e-6).rem_euclid(86_400.0);
+                wire::pashr(sod, h, roll, pitch)
+            }
         };
         if let Some(r) = self.heading_records.as_mut() {
             r.push(HeadingTruthRecord {
@@ -844,6 +858,8 @@ mod tests {
                 speed_through_water_m_s: 0.0,
                 velocity_ned_m_s: v_ned,
                 distance_m: 0.0,
+                roll_deg: 0.0,
+                pitch_deg: 0.0,
                 leg: 0,
                 finished: false,
             };
@@ -963,5 +979,75 @@ mod tests {
             })
             .count() as f64;
         assert!((dvl - s.dvl.rate_hz).abs() <= 1.0, "{dvl}");
+    }
+
+    #[test]
+    fn auv_pitches_to_dive_holds_trim_rolls_in_waves_and_the_dvl_sees_the_body_frame() {
+        use crate::nav::level::{frd_to_ned, Attitude};
+        let sc = Scenario::load("auv").unwrap();
+        let mut sim = Simulator::new(&sc, 3).unwrap();
+        sim.record_truth();
+        sim.record_sensor_truth();
+        let emissions = sim.run_to_end();
+        let truth = sim.truth_history();
+        let min_pitch = truth
+            .iter()
+            .map(|t| t.pitch_deg)
+            .fold(f64::INFINITY, f64::min);
+        let max_pitch = truth
+            .iter()
+            .map(|t| t.pitch_deg)
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!((min_pitch + 20.0).abs() < 0.5, "dives at −20°: {min_pitch}");
+        assert!(max_pitch > 15.0 && max_pitch <= 22.5, "climbs: {max_pitch}");
+        // Holding depth under water: the −4° trim.
+        let at_depth: Vec<_> = truth
+            .iter()
+            .filter(|t| t.depth_m > 14.9 && t.velocity_ned_m_s[2].abs() < 1e-9)
+            .collect();
+        assert!(at_depth.len() > 1000);
+        let settled = at_depth
+            .iter()
+            .filter(|t| (t.pitch_deg + 4.0).abs() < 0.05)
+            .count();
+        assert!(settled as f64 > 0.9 * at_depth.len() as f64, "{settled}");
+        assert!(at_depth.iter().all(|t| t.roll_deg.abs() < 1e-9));
+        // Waves at the surface: a few degrees of roll.
+        let surf_roll = truth
+            .iter()
+            .filter(|t| t.depth_m == 0.0)
+            .map(|t| t.roll_deg.abs())
+            .fold(0.0, f64::max);
+        assert!(surf_roll > 2.0 && surf_roll <= 4.0, "{surf_roll}");
+        // The DVL's error-free body velocity, rotated back with the truth
+        // attitude, is the truth's velocity over ground.
+        let mut checked = 0;
+        for r in sim.dvl_records().iter().step_by(50) {
+            let t = super::super::run::truth_at(truth, r.time_us);
+            let v = frd_to_ned(
+                r.true_velocity_frd_m_s,
+                Attitude::from_degrees(t.roll_deg, t.pitch_deg),
+                t.heading_deg.to_radians(),
+            );
+            let want_h = (t.speed_through_water_m_s * t.heading_deg.to_radians().cos()
+                + sc.environment.current_north_m_s)
+                .hypot(
+                    t.speed_through_water_m_s * t.heading_deg.to_radians().sin()
+                        + sc.environment.current_east_m_s,
+                );
+            assert!((v[0].hypot(v[1]) - want_h).abs() < 1e-9);
+            assert!((v[2] - t.velocity_ned_m_s[2]).abs() < 1e-9);
+            checked += 1;
+        }
+        assert!(checked > 100);
+        // The heading sensor's $PASHR carries the attitude.
+        let pashr = emissions.iter().find_map(|e| match &e.output {
+            Output::Serial {
+                port: Port::Heading,
+                bytes,
+            } => Some(String::from_utf8_lossy(bytes).to_string()),
+            _ => None,
+        });
+        assert!(pashr.unwrap().starts_with("$PASHR,"));
     }
 }

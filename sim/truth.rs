@@ -6,7 +6,7 @@
 //! step. The navigator's north/east increment code (`Ellipsoid::ne_to_dlatlon`)
 //! is never used here.
 
-use super::scenario::{Scenario, Segment, TurnDirection};
+use super::scenario::{AttitudeConfig, AttitudeModel, Scenario, Segment, TurnDirection};
 use crate::geo::{wrap_180, wrap_360, GeoPoint};
 use geographiclib_rs::{DirectGeodesic, Geodesic};
 use serde::{Deserialize, Serialize};
@@ -27,6 +27,13 @@ pub struct TruthState {
     pub velocity_ned_m_s: [f64; 3],
     /// Horizontal distance travelled over ground since the start (m).
     pub distance_m: f64,
+    /// Roll (deg, starboard down) and pitch (deg, nose up) of the vehicle,
+    /// conventions of `src/nav/level.rs`; 0 for a level vehicle (the
+    /// default `[attitude] model = "level"`).
+    #[serde(default)]
+    pub roll_deg: f64,
+    #[serde(default)]
+    pub pitch_deg: f64,
     /// Index of the mission leg being flown (after lawnmower expansion).
     pub leg: usize,
     /// True once every leg is done.
@@ -166,6 +173,9 @@ pub struct Truth {
     leg_started: bool,
     leg_distance_m: f64,
     surface_time_s: f64,
+    attitude: AttitudeConfig,
+    /// Smoothed pitch without the waves (deg).
+    pitch_smooth_deg: f64,
     state: TruthState,
 }
 
@@ -185,6 +195,8 @@ impl Truth {
                 0.0,
             ],
             distance_m: 0.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
             leg: 0,
             finished: legs.is_empty(),
         };
@@ -208,6 +220,8 @@ impl Truth {
             leg_started: false,
             leg_distance_m: 0.0,
             surface_time_s: 0.0,
+            attitude: s.attitude.clone(),
+            pitch_smooth_deg: 0.0,
             state,
         }
     }
@@ -287,6 +301,45 @@ impl Truth {
         }
     }
 
+    /// The attitude model (`[attitude]`), after the step's kinematics:
+    /// `pitch-to-dive` pitches to the vertical rate, θ* = atan(−w/u) while
+    /// diving or climbing, the trim while holding depth under water (0 at
+    /// the surface), within ±`max_pitch_deg`, smoothed
+    /// by a first-order lag `pitch_time_constant_s`; waves add roll and pitch
+    /// near the surface (two sinusoids each, fading out over
+    /// `wave_depth_m`). Truth velocity is over ground and unchanged: the
+    /// DVL sees it in the tilted body frame.
+    fn attitude_step(&mut self, dt_s: f64, speed_m_s: f64, w_down_m_s: f64) {
+        let a = &self.attitude;
+        if a.model == AttitudeModel::Level {
+            return;
+        }
+        let depth = self.state.depth_m;
+        let under = depth > a.trim_below_m;
+        let target = if speed_m_s > 0.1 && w_down_m_s.abs() > 1e-3 {
+            (-w_down_m_s).atan2(speed_m_s).to_degrees()
+        } else if under {
+            a.trim_deg
+        } else {
+            0.0
+        };
+        let target = target.clamp(-a.max_pitch_deg, a.max_pitch_deg);
+        let f = (dt_s / a.pitch_time_constant_s).min(1.0);
+        self.pitch_smooth_deg += f * (target - self.pitch_smooth_deg);
+        let t = self.state.time_us as f64 * 1e-6;
+        let tau = std::f64::consts::TAU;
+        let sea = (1.0 - depth / a.wave_depth_m).clamp(0.0, 1.0);
+        let p = a.wave_period_s;
+        let roll = a.wave_roll_deg
+            * sea
+            * (0.8 * (tau * t / p).sin() + 0.2 * (tau * t / (0.61 * p) + 1.0).sin());
+        let pitch = a.wave_pitch_deg
+            * sea
+            * (0.8 * (tau * t / (0.83 * p) + 0.5).sin() + 0.2 * (tau * t / (0.47 * p)).sin());
+        self.state.roll_deg = roll;
+        self.state.pitch_deg = (self.pitch_smooth_deg + pitch).clamp(-89.0, 89.0);
+    }
+
     /// Advance one truth step.
     pub fn step(&mut self) -> &TruthState {
         if !self.begin_leg() {
@@ -341,9 +394,12 @@ impl Truth {
             speed_through_water_m_s: v1,
             velocity_ned_m_s: [vn, ve, dz / dt],
             distance_m: s0.distance_m + step_m,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
             leg: s0.leg,
             finished: false,
         };
+        self.attitude_step(dt, v1, dz / dt);
         self.leg_distance_m += step_m;
         if matches!(self.legs[self.state.leg], Leg::Surface { .. }) && z1 <= 1e-9 {
             self.surface_time_s += dt;
@@ -377,6 +433,8 @@ pub fn interpolate(a: &TruthState, b: &TruthState, time_us: u64) -> TruthState {
         depth_m: l(a.depth_m, b.depth_m),
         heading_deg: wrap_360(a.heading_deg + f * wrap_180(b.heading_deg - a.heading_deg)),
         speed_through_water_m_s: l(a.speed_through_water_m_s, b.speed_through_water_m_s),
+        roll_deg: l(a.roll_deg, b.roll_deg),
+        pitch_deg: l(a.pitch_deg, b.pitch_deg),
         velocity_ned_m_s: b.velocity_ned_m_s,
         distance_m: l(a.distance_m, b.distance_m),
         leg: b.leg,

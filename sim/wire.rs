@@ -188,6 +188,27 @@ pub fn ths(talker: &str, heading_deg: f64, mode: char) -> Vec<u8> {
     nmea_line(&format!("{talker}THS,{h:.2},{mode}"))
 }
 
+/// `$PASHR,hhmmss.sss,heading,T,roll,pitch,heave,roll_sd,pitch_sd,heading_sd,gnss_quality,imu_status`
+/// (docs: /work/shared sensors.md; the form of the verified vector
+/// `$PASHR,085335.000,224.19,T,-01.26,+00.83,+00.00,0.101,0.113,0.267,1,0*06`).
+/// Roll and pitch rounded to 0.01°, signed and zero-padded like the vector.
+pub fn pashr(utc_s_of_day: f64, heading_deg: f64, roll_deg: f64, pitch_deg: f64) -> Vec<u8> {
+    let h = wrap_rounded(heading_deg, 100.0);
+    let sod = utc_s_of_day.rem_euclid(86_400.0);
+    let (hh, mm) = ((sod / 3600.0) as u32, ((sod % 3600.0) / 60.0) as u32);
+    let ss = sod % 60.0;
+    let signed = |v: f64| {
+        let r = (v * 100.0).round() / 100.0;
+        let sign = if r < 0.0 { '-' } else { '+' };
+        format!("{sign}{:05.2}", r.abs())
+    };
+    nmea_line(&format!(
+        "PASHR,{hh:02}{mm:02}{ss:06.3},{h:.2},T,{},{},+00.00,0.020,0.020,0.050,1,0",
+        signed(roll_deg),
+        signed(pitch_deg)
+    ))
+}
+
 /// One GGA fix.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GgaReport {
@@ -303,6 +324,36 @@ mod tests {
             let (body, cs) = line[1..].split_once('*').unwrap();
             assert_eq!(format!("{:02X}", nmea_checksum(body.as_bytes())), cs);
         }
+    }
+
+    #[test]
+    fn pashr_has_the_form_of_the_verified_vector_and_round_trips() {
+        let line = s(pashr(
+            8.0 * 3600.0 + 53.0 * 60.0 + 35.0,
+            224.19,
+            -1.26,
+            0.83,
+        ));
+        assert!(
+            line.starts_with("$PASHR,085335.000,224.19,T,-01.26,+00.83,+00.00,"),
+            "{line}"
+        );
+        let d = decode(Format::Nmea, line.as_bytes());
+        let [Decoded::Heading(h)] = d.as_slice() else {
+            panic!("{d:?}")
+        };
+        assert_eq!(
+            (h.heading_deg, h.roll_deg, h.pitch_deg),
+            (224.19, Some(-1.26), Some(0.83))
+        );
+        let d = decode(Format::Nmea, &pashr(0.0, 359.999, -45.678, 20.0));
+        let [Decoded::Heading(h)] = d.as_slice() else {
+            panic!("{d:?}")
+        };
+        assert_eq!(
+            (h.heading_deg, h.roll_deg, h.pitch_deg),
+            (0.0, Some(-45.68), Some(20.0))
+        );
     }
 
     #[test]

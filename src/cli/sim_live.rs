@@ -464,6 +464,10 @@ pub fn truth_from_sim_state(
             speed_through_water_m_s: v[0].hypot(v[1]),
             velocity_ned_m_s: v,
             distance_m: 0.0,
+            // The DVL model of an external truth is level (step_external);
+            // roll/pitch go to the autopilot stand-in separately.
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
             leg: 0,
             finished: false,
         },

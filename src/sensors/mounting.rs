@@ -1,4 +1,5 @@
-//! How the DVL sits on the vehicle: per-axis signs, then a yaw offset.
+//! How the DVL sits on the vehicle: per-axis signs, then a yaw offset and
+//! an optional fixed tilt (roll/pitch of the DVL relative to the vehicle).
 //!
 //! Applied after parsing, to DVL and water-track samples:
 //! 1. `axis_signs` map the device's axes to the DVL's own FRD axes (for
@@ -8,12 +9,20 @@
 //!    DVL forward) rotates DVL-frame vectors into the vehicle frame:
 //!    `v_vehicle = Rz(yaw) · v_dvl`. A DVL whose forward points to starboard
 //!    (yaw 90°) reporting (1, 0, 0) means the vehicle moves to starboard.
+//! 3. `roll_deg`, `pitch_deg` (default 0): a DVL mounted tilted on the hull,
+//!    with the conventions of the vehicle attitude (`src/nav/level.rs`:
+//!    roll about x starboard down, pitch about y nose up, ZYX):
+//!    `v_vehicle = Rz(yaw) · Ry(pitch) · Rx(roll) · S · v_device`. All three
+//!    axes are rotated; the navigator then levels the vehicle-frame vector
+//!    with the vehicle's own roll and pitch.
 //!
 //! In TOML:
 //! ```toml
 //! [dvl.mounting]
 //! yaw_deg = 45.0
 //! axis_signs = [1, -1, -1]
+//! pitch_deg = 0.0   # DVL tilted nose-up relative to the vehicle (deg)
+//! roll_deg = 0.0
 //! ```
 
 use crate::sample::DvlSample;
@@ -28,6 +37,12 @@ pub struct Mounting {
     pub yaw_deg: f64,
     /// Sign applied to the device's x, y, z before the rotation (each ±1).
     pub axis_signs: [i8; 3],
+    /// Fixed tilt of the DVL relative to the vehicle (deg): roll about x
+    /// (starboard down), pitch about y (nose up); applied before the yaw.
+    #[serde(default)]
+    pub roll_deg: f64,
+    #[serde(default)]
+    pub pitch_deg: f64,
 }
 
 #[derive(Deserialize)]
@@ -35,6 +50,8 @@ pub struct Mounting {
 struct MountingFields {
     yaw_deg: f64,
     axis_signs: [i8; 3],
+    roll_deg: f64,
+    pitch_deg: f64,
 }
 
 impl Default for MountingFields {
@@ -42,6 +59,8 @@ impl Default for MountingFields {
         Self {
             yaw_deg: 0.0,
             axis_signs: [1, 1, 1],
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
         }
     }
 }
@@ -49,7 +68,7 @@ impl Default for MountingFields {
 impl TryFrom<MountingFields> for Mounting {
     type Error = String;
     fn try_from(f: MountingFields) -> Result<Self, String> {
-        Mounting::new(f.yaw_deg, f.axis_signs)
+        Mounting::new(f.yaw_deg, f.axis_signs)?.with_tilt_deg(f.roll_deg, f.pitch_deg)
     }
 }
 
@@ -58,6 +77,8 @@ impl Default for Mounting {
         Self {
             yaw_deg: 0.0,
             axis_signs: [1, 1, 1],
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
         }
     }
 }
@@ -76,6 +97,22 @@ impl Mounting {
         Ok(Self {
             yaw_deg,
             axis_signs,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+        })
+    }
+
+    /// The same mounting with a fixed tilt (deg, each finite and within ±90°).
+    pub fn with_tilt_deg(self, roll_deg: f64, pitch_deg: f64) -> Result<Self, String> {
+        for (name, v) in [("roll_deg", roll_deg), ("pitch_deg", pitch_deg)] {
+            if !(v.is_finite() && v.abs() <= 90.0) {
+                return Err(format!("mounting {name} must be within ±90°, got {v}"));
+            }
+        }
+        Ok(Self {
+            roll_deg,
+            pitch_deg,
+            ..self
         })
     }
 
@@ -88,13 +125,23 @@ impl Mounting {
     }
 
     pub fn is_identity(&self) -> bool {
-        self.yaw_deg == 0.0 && self.axis_signs == [1, 1, 1]
+        self.yaw_deg == 0.0
+            && self.axis_signs == [1, 1, 1]
+            && self.roll_deg == 0.0
+            && self.pitch_deg == 0.0
     }
 
-    /// `r_vehicle_from_device`, row-major 3×3.
+    /// `r_vehicle_from_device` = Rz(yaw)·Ry(pitch)·Rx(roll)·diag(signs), row-major 3×3.
     pub fn matrix(&self) -> [[f64; 3]; 3] {
         let (s, c) = self.yaw_deg.to_radians().sin_cos();
-        let rz = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let (sp, cp) = self.pitch_deg.to_radians().sin_cos();
+        let (sr, cr) = self.roll_deg.to_radians().sin_cos();
+        // Rz(yaw)·Ry(pitch)·Rx(roll), written out (ZYX).
+        let rz = [
+            [c * cp, c * sp * sr - s * cr, c * sp * cr + s * sr],
+            [s * cp, s * sp * sr + c * cr, s * sp * cr - c * sr],
+            [-sp, cp * sr, cp * cr],
+        ];
         let mut m = [[0.0; 3]; 3];
         for (i, row) in m.iter_mut().enumerate() {
             for (j, v) in row.iter_mut().enumerate() {
@@ -181,5 +228,34 @@ mod tests {
         assert!(toml::from_str::<Mounting>("yaw = 1.0").is_err());
         assert!(toml::from_str::<Mounting>("axis_signs = [1, 2, 1]").is_err());
         assert!(Mounting::default().is_identity());
+        let m: Mounting = toml::from_str("pitch_deg = -5.0\nroll_deg = 1.5").unwrap();
+        assert_eq!((m.roll_deg, m.pitch_deg), (1.5, -5.0));
+        assert!(!m.is_identity());
+        assert!(toml::from_str::<Mounting>("pitch_deg = 120.0").is_err());
+    }
+
+    #[test]
+    fn tilt_is_the_zyx_rotation_of_the_attitude_convention() {
+        let m = Mounting::new(30.0, [1, 1, 1])
+            .unwrap()
+            .with_tilt_deg(-7.0, 12.0)
+            .unwrap();
+        let na = nalgebra::Rotation3::from_euler_angles(
+            (-7f64).to_radians(),
+            12f64.to_radians(),
+            30f64.to_radians(),
+        );
+        let v = nalgebra::Vector3::new(0.4, -1.2, 0.3);
+        let want = na * v;
+        assert!(close(
+            m.apply_vector([v.x, v.y, v.z]),
+            [want.x, want.y, want.z]
+        ));
+        // A DVL pitched 10° nose-down on a level vehicle moving forward
+        // reads a forward and a down component.
+        let m = Mounting::default().with_tilt_deg(0.0, -10.0).unwrap();
+        let (s, c) = 10f64.to_radians().sin_cos();
+        // device sees (c, 0, -s)·1 m/s; the vehicle frame gets (1, 0, 0).
+        assert!(close(m.apply_vector([c, 0.0, -s]), [1.0, 0.0, 0.0]));
     }
 }
