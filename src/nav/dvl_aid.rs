@@ -106,24 +106,12 @@ impl Navigator {
     /// fresh attitude (never bridged: the heading's age rules). `auto`
     /// takes the heading sensor's, else the autopilot's, else level.
     fn attitude_at(&self, t: u64) -> Option<(Attitude, AttitudeUsed)> {
-        let sensor = || {
-            self.att_sensor
-                .at(t)
-                .map(|a| (a, AttitudeUsed::HeadingSensor))
-        };
-        let autopilot = || {
-            self.att_autopilot
-                .at(t)
-                .map(|a| (a, AttitudeUsed::Autopilot))
-        };
-        match self.cfg.attitude_source {
-            AttitudeSource::Level => Some((Attitude::LEVEL, AttitudeUsed::Level)),
-            AttitudeSource::HeadingSensor => sensor(),
-            AttitudeSource::Autopilot => autopilot(),
-            AttitudeSource::Auto => sensor()
-                .or_else(autopilot)
-                .or(Some((Attitude::LEVEL, AttitudeUsed::Level))),
-        }
+        crate::nav::level::select(
+            self.cfg.attitude_source,
+            &self.att_sensor,
+            &self.att_autopilot,
+            t,
+        )
     }
 
     /// Is the sample's velocity usable (valid, plausible, with heading and

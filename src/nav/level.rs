@@ -48,6 +48,7 @@
 //! sensor's ψ is no longer the azimuth of the forward axis. Samples with
 //! |θ| > [`MAX_PITCH_DEG`] (or a non-finite angle) are refused and counted.
 
+use crate::nav::config::AttitudeSource;
 use crate::nav::dr::HeadingBuffer;
 use serde::{Deserialize, Serialize};
 
@@ -177,6 +178,29 @@ impl AttitudeBuffer {
             roll_rad: self.roll.at(time_us)?.heading_rad,
             pitch_rad: self.pitch.at(time_us)?.heading_rad,
         })
+    }
+}
+
+/// Roll and pitch at time of validity `t` by `[nav] attitude_source`, from
+/// the heading sensor's and the autopilot's buffers, and which source gave
+/// them; `None` when the configured source has no fresh attitude (never
+/// bridged). `auto` takes the heading sensor's, else the autopilot's, else
+/// level. One rule for the navigator and the smoother.
+pub fn select(
+    source: AttitudeSource,
+    sensor: &AttitudeBuffer,
+    autopilot: &AttitudeBuffer,
+    t: u64,
+) -> Option<(Attitude, AttitudeUsed)> {
+    let from_sensor = || sensor.at(t).map(|a| (a, AttitudeUsed::HeadingSensor));
+    let from_autopilot = || autopilot.at(t).map(|a| (a, AttitudeUsed::Autopilot));
+    match source {
+        AttitudeSource::Level => Some((Attitude::LEVEL, AttitudeUsed::Level)),
+        AttitudeSource::HeadingSensor => from_sensor(),
+        AttitudeSource::Autopilot => from_autopilot(),
+        AttitudeSource::Auto => from_sensor()
+            .or_else(from_autopilot)
+            .or(Some((Attitude::LEVEL, AttitudeUsed::Level))),
     }
 }
 

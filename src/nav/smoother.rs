@@ -57,10 +57,12 @@
 
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
+use crate::nav::config::AttitudeSource;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuffer};
+use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
 use crate::nav::{CalibrationState, NavConfig, NavEvent};
-use crate::sample::{DvlSample, HeadingSample, Input};
+use crate::sample::{AttitudeSample, DvlSample, HeadingSample, Input};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -95,6 +97,9 @@ pub struct DiveRecord {
     pub dvl: Vec<DvlSample>,
     /// The heading samples over the same span.
     pub heading: Vec<HeadingSample>,
+    /// The autopilot's roll/pitch samples over the same span.
+    #[serde(default)]
+    pub attitude: Vec<AttitudeSample>,
     /// The calibration in use during the dive.
     pub calibration_before: CalibrationState,
     /// The baselines known before the dive (re-identified with the dive's own).
@@ -119,6 +124,9 @@ pub struct SmootherConfig {
     pub huber_threshold: f64,
     /// Refuse when the closure's χ² (2 dof) under the error model exceeds this.
     pub closure_gate_chi2: f64,
+    /// `[nav] attitude_source`: the DVL velocity is levelled as live.
+    #[serde(default)]
+    pub attitude_source: AttitudeSource,
 }
 
 impl SmootherConfig {
@@ -140,6 +148,7 @@ impl SmootherConfig {
             min_baseline_m: n.calibration.min_baseline_m,
             huber_threshold: n.calibration.huber_threshold,
             closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
+            attitude_source: n.attitude_source,
         }
     }
 }
@@ -280,6 +289,18 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
             headings.push(h.time_us, h.heading_deg.to_radians());
         }
     }
+    let mut att_sensor = AttitudeBuffer::new(rec.heading.len() + 2, max_age_us);
+    for h in &rec.heading {
+        if let (true, true, Some(r), Some(p)) =
+            (h.valid, h.heading_deg.is_finite(), h.roll_deg, h.pitch_deg)
+        {
+            att_sensor.push(h.time_us, r, p);
+        }
+    }
+    let mut att_autopilot = AttitudeBuffer::new(rec.attitude.len() + 2, max_age_us);
+    for a in &rec.attitude {
+        att_autopilot.push(a.time_us, a.roll_deg, a.pitch_deg);
+    }
     let latency_us = (cfg.dvl_latency_ms.max(0.0) * 1000.0) as u64;
     let t0 = rec.start_fix.time_us;
     let mut steps = Vec::new();
@@ -300,7 +321,14 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
         let Some(h) = headings.at(t).filter(|_| d.valid && plausible) else {
             continue;
         };
-        let (u1, u2) = regressors_u(v, h.heading_rad);
+        // Levelled as the live navigator did (same source rule, same refusals).
+        let Some((att, _)) =
+            crate::nav::level::select(cfg.attitude_source, &att_sensor, &att_autopilot, t)
+                .filter(|(a, _)| a.is_usable())
+        else {
+            continue;
+        };
+        let (u1, u2) = regressors_u(level_frd(v, att), h.heading_rad);
         let (ln, le) = frd_to_ne(
             lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
             h.heading_rad,
@@ -596,6 +624,7 @@ pub struct DiveCollector {
     open: Option<(DiveFix, CalibrationState, Vec<Baseline>)>,
     dvl: Vec<DvlSample>,
     heading: Vec<HeadingSample>,
+    attitude: Vec<AttitudeSample>,
     state: Option<SurfaceState>,
 }
 
@@ -617,14 +646,16 @@ impl DiveCollector {
         match input {
             Input::Dvl(d) => self.dvl.push(*d),
             Input::Heading(h) => self.heading.push(*h),
+            Input::Attitude(a) => self.attitude.push(*a),
             _ => return,
         }
         // Nothing to keep a long history for before the first good fix.
         if self.open.is_none() && self.candidate.is_none() {
             let keep_from = input.time_us().saturating_sub(KEEP_BEFORE_START_US);
-            if self.dvl.len() + self.heading.len() > 1024 {
+            if self.dvl.len() + self.heading.len() + self.attitude.len() > 1024 {
                 self.dvl.retain(|d| d.time_us >= keep_from);
                 self.heading.retain(|h| h.time_us >= keep_from);
+                self.attitude.retain(|a| a.time_us >= keep_from);
             }
         }
     }
@@ -659,6 +690,7 @@ impl DiveCollector {
                     end_fix: Some(fix),
                     dvl: std::mem::take(&mut self.dvl),
                     heading: std::mem::take(&mut self.heading),
+                    attitude: std::mem::take(&mut self.attitude),
                     calibration_before: cal,
                     earlier_baselines: base,
                 });
@@ -666,6 +698,7 @@ impl DiveCollector {
                 let keep_from = fix.time_us.saturating_sub(KEEP_BEFORE_START_US);
                 self.dvl.retain(|d| d.time_us >= keep_from);
                 self.heading.retain(|h| h.time_us >= keep_from);
+                self.attitude.retain(|a| a.time_us >= keep_from);
                 out
             }
             _ => None,
@@ -679,6 +712,7 @@ impl DiveCollector {
             end_fix: None,
             dvl: self.dvl,
             heading: self.heading,
+            attitude: self.attitude,
             calibration_before: cal,
             earlier_baselines: base,
         })
@@ -803,6 +837,7 @@ mod tests {
                 end_fix: Some(end_fix),
                 dvl,
                 heading,
+                attitude: Vec::new(),
                 calibration_before: cal_before,
                 earlier_baselines: Vec::new(),
             },
