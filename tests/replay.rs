@@ -83,6 +83,54 @@ fn replay_reproduces_the_live_run_exactly() {
 }
 
 #[test]
+fn a_run_with_autopilot_attitude_replays_to_the_same_levelled_solution() {
+    let d = tempfile::tempdir().unwrap();
+    let mission = Mission {
+        attitude_frames: true,
+        ..Mission::default()
+    };
+    let (live, path) = record_mission(d.path(), &mission);
+    // Live: levelled with the autopilot's ATTITUDE (the heading sensor has
+    // no roll/pitch), the dive's −4° trim in the solutions.
+    assert!(live.iter().any(|e| matches!(
+        e,
+        NavEvent::Warning {
+            warning: reckon::nav::NavWarning::AttitudeSource {
+                source: reckon::nav::level::AttitudeUsed::Autopilot
+            },
+            ..
+        }
+    )));
+    let trimmed = live
+        .iter()
+        .filter(|e| matches!(e, NavEvent::Solution(s) if s.pitch_deg.is_some_and(|p| (p + 4.0).abs() < 1e-3)))
+        .count();
+    assert!(trimmed > 500, "{trimmed} solutions at the trim");
+    let (replayed, report) = replay_collect(&path, &ReplayOptions::default());
+    assert!(
+        replayed == live,
+        "replayed events differ from the live ones"
+    );
+    assert!(report.determinism.identical(), "{:?}", report.determinism);
+    assert!(report.inputs.attitude > 1000, "{:?}", report.inputs);
+    // The CLI's check agrees: zero mismatches.
+    let out = Command::new(env!("CARGO_BIN_EXE_reckon"))
+        .args(["replay", path.to_str().unwrap(), "--check"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // Attitude matters: the same log replayed level differs.
+    let mut opts = ReplayOptions::default();
+    opts.nav.attitude_source = reckon::nav::AttitudeSource::Level;
+    let (_ev, level) = replay_collect(&path, &opts);
+    assert!(!level.determinism.identical());
+}
+
+#[test]
 fn another_configuration_changes_the_outcome_and_is_reported() {
     let d = tempfile::tempdir().unwrap();
     let (_live, path) = record_mission(d.path(), &Mission::default());

@@ -46,6 +46,10 @@ pub struct Mission {
     pub time_base: TimeBase,
     /// Unrelated traffic from other systems (GCS heartbeat, another vehicle).
     pub foreign_traffic: bool,
+    /// The vehicle pitches and rolls ([`Mission::attitude_deg`]): the
+    /// autopilot sends ATTITUDE with it, the heading sensor reports no
+    /// roll/pitch, and the DVL measures in the tilted body frame.
+    pub attitude_frames: bool,
 }
 
 impl Default for Mission {
@@ -68,6 +72,7 @@ impl Default for Mission {
                 unix_offset_us: 1_797_113_734_000_000,
             },
             foreign_traffic: true,
+            attitude_frames: false,
         }
     }
 }
@@ -96,6 +101,31 @@ impl Mission {
             // 20 s down to 10 m, 20 s up.
             (d / 2.0).min(10.0).min((self.dive_s - d) / 2.0).max(0.0)
         }
+    }
+
+    /// Roll and pitch (deg) at mission time `t_s` with `attitude_frames`:
+    /// −15° nose down while descending, +15° climbing, a −4° trim at depth,
+    /// a wave roll of ±3° at the surface.
+    pub fn attitude_deg(&self, t_s: f64) -> (f64, f64) {
+        let d0 = self.depth_at(t_s - 0.5);
+        let d1 = self.depth_at(t_s + 0.5);
+        let w = d1 - d0;
+        let depth = self.depth_at(t_s);
+        let pitch = if w > 0.01 {
+            -15.0
+        } else if w < -0.01 {
+            15.0
+        } else if depth > 1.0 {
+            -4.0
+        } else {
+            0.0
+        };
+        let roll = if depth < 0.05 {
+            3.0 * (t_s / 7.0 * std::f64::consts::TAU).sin()
+        } else {
+            0.0
+        };
+        (roll, pitch)
     }
 
     /// All happenings in time order, `(host time µs, happening)`.
@@ -203,6 +233,17 @@ impl Mission {
                 ..apm::GPS_RAW_INT_DATA::DEFAULT
             });
             out.push((tu, 5, Happening::Frame(ap(&gps, 1, 1))));
+            if self.attitude_frames {
+                let (roll, pitch) = self.attitude_deg(t);
+                let att = apm::MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                    time_boot_ms: boot_ms,
+                    roll: roll.to_radians() as f32,
+                    pitch: pitch.to_radians() as f32,
+                    yaw: self.course_deg.to_radians() as f32,
+                    ..apm::ATTITUDE_DATA::DEFAULT
+                });
+                out.push((tu, 5, Happening::Frame(ap(&att, 1, 1))));
+            }
         }
         // Heading sensor.
         let n_h = (dur * self.heading_hz) as u64;
@@ -214,8 +255,8 @@ impl Mission {
                 Happening::Heading(HeadingSample {
                     time_us: us(t),
                     heading_deg: self.course_deg,
-                    roll_deg: Some(0.5),
-                    pitch_deg: Some(-1.0),
+                    roll_deg: (!self.attitude_frames).then_some(0.5),
+                    pitch_deg: (!self.attitude_frames).then_some(-1.0),
                     valid: true,
                 }),
             ));
@@ -226,12 +267,20 @@ impl Mission {
         for i in 0..n_d {
             let t = i as f64 / self.dvl_hz + 0.037;
             let v = self.speed_m_s / self.k_true;
+            let mut v_frd = [v * b.cos(), -v * b.sin(), 0.0];
+            if self.attitude_frames {
+                let (roll, pitch) = self.attitude_deg(t);
+                v_frd = reckon::nav::level::unlevel_to_frd(
+                    v_frd,
+                    reckon::nav::level::Attitude::from_degrees(roll, pitch),
+                );
+            }
             out.push((
                 us(t),
                 7,
                 Happening::Dvl(DvlSample {
                     time_us: us(t),
-                    velocity_frd_m_s: [v * b.cos(), -v * b.sin(), 0.0],
+                    velocity_frd_m_s: v_frd,
                     valid: true,
                     fom_m_s: Some(0.003),
                     covariance_frd: None,
