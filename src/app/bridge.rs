@@ -1019,6 +1019,42 @@ enabled = true
         }
     }
 
+    #[test]
+    fn attitude_roll_pitch_reach_the_navigator_whatever_the_heading_rule() {
+        use crate::link::dialect::apm;
+        for mode in [
+            AttitudeHeading::Off,
+            AttitudeHeading::Always,
+            AttitudeHeading::Fallback,
+        ] {
+            let mut cfg = bridge_cfg(CFG);
+            cfg.mavlink.attitude_heading = mode;
+            let mut b = Bridge::new(&cfg, None).unwrap();
+            let mut out = Vec::new();
+            b.on_link(
+                LinkEvent::Frame {
+                    time_us: 1_000_000,
+                    header: mavlink::MavHeader {
+                        system_id: 1,
+                        component_id: 1,
+                        sequence: 0,
+                    },
+                    msg: AnyMessage::Apm(apm::MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                        roll: 0.05,
+                        pitch: -0.2,
+                        yaw: 1.0,
+                        ..Default::default()
+                    })),
+                    raw: Vec::new(),
+                },
+                &mut out,
+            );
+            assert_eq!(b.stats.inputs.attitude, 1, "{mode:?}");
+            let used = u64::from(mode != AttitudeHeading::Off);
+            assert_eq!(b.stats.inputs.heading, used, "{mode:?}");
+        }
+    }
+
     fn texts(out: &[Action]) -> Vec<String> {
         out.iter()
             .filter_map(|a| match a {
