@@ -932,3 +932,29 @@ fn coasting_through_lock_loss_beats_holding() {
     );
     assert!(coast.sigma_coverage_95 >= 0.95, "{coast:?}");
 }
+
+/// Issue 11, short version of the `auv` Monte Carlo (docs/sim.md has the
+/// 200-run figures): the pitching AUV, levelled, is about as good as the
+/// same vehicle flown level, and far better than with attitude ignored.
+#[test]
+fn auv_levelled_is_close_to_level_flight_and_beats_attitude_ignored() {
+    use reckon::sim::run::monte_carlo;
+    let auv = Scenario::load("auv").unwrap();
+    let level = Scenario::load("auv-level").unwrap();
+    let (a, _) = monte_carlo(&auv, 1, 3, |_| {}).unwrap();
+    let (l, _) = monte_carlo(&level, 1, 3, |_| {}).unwrap();
+    assert_eq!(a.failed + l.failed, 0);
+    let a2 = a
+        .calibrated_2d
+        .expect("2-D comparison for a pitching truth");
+    assert!(l.calibrated_2d.is_none(), "no 2-D run for a level truth");
+    let (a3, l3) = (a.calibrated.cep50_pct, l.calibrated.cep50_pct);
+    assert!(a3 < 1.5 * l3, "3-D {a3} % vs level {l3} %");
+    assert!(
+        a2.cep50_pct > 2.0 * a3,
+        "2-D {} % vs 3-D {a3} %",
+        a2.cep50_pct
+    );
+    // k identified on the pitched vehicle is unbiased.
+    assert!((a.k_mean - auv.dvl.k).abs() < 0.004, "k {}", a.k_mean);
+}
