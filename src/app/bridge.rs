@@ -68,6 +68,9 @@ pub struct InputCounts {
     pub gps: u64,
     pub depth: u64,
     pub utc: u64,
+    /// Autopilot roll/pitch (ATTITUDE), for levelling the DVL velocity.
+    #[serde(default)]
+    pub attitude: u64,
 }
 
 impl InputCounts {
@@ -78,11 +81,12 @@ impl InputCounts {
             Input::Gps(_) => self.gps += 1,
             Input::Depth(_) => self.depth += 1,
             Input::Utc(_) => self.utc += 1,
+            Input::Attitude(_) => self.attitude += 1,
         }
     }
 
     pub fn total(&self) -> u64 {
-        self.dvl + self.heading + self.gps + self.depth + self.utc
+        self.dvl + self.heading + self.gps + self.depth + self.utc + self.attitude
     }
 }
 
@@ -588,6 +592,17 @@ impl Bridge {
                     self.push(&i, out);
                 }
                 AutopilotSample::AttitudeHeading(h) => {
+                    // Roll/pitch always reach the navigator (its
+                    // `attitude_source` decides); the yaw only by the
+                    // `attitude_heading` rule.
+                    if let (Some(roll_deg), Some(pitch_deg)) = (h.roll_deg, h.pitch_deg) {
+                        let a = crate::sample::AttitudeSample {
+                            time_us: h.time_us,
+                            roll_deg,
+                            pitch_deg,
+                        };
+                        self.push(&Input::Attitude(a), out);
+                    }
                     let use_it = match self.mavlink.attitude_heading {
                         AttitudeHeading::Off => false,
                         AttitudeHeading::Always => true,
@@ -896,6 +911,42 @@ enabled = true
                 b.on_link(att(2_600_000), &mut out);
                 assert_eq!(b.stats.attitude_headings, 1);
             }
+        }
+    }
+
+    #[test]
+    fn attitude_roll_pitch_reach_the_navigator_whatever_the_heading_rule() {
+        use crate::link::dialect::apm;
+        for mode in [
+            AttitudeHeading::Off,
+            AttitudeHeading::Always,
+            AttitudeHeading::Fallback,
+        ] {
+            let mut cfg = bridge_cfg(CFG);
+            cfg.mavlink.attitude_heading = mode;
+            let mut b = Bridge::new(&cfg, None).unwrap();
+            let mut out = Vec::new();
+            b.on_link(
+                LinkEvent::Frame {
+                    time_us: 1_000_000,
+                    header: mavlink::MavHeader {
+                        system_id: 1,
+                        component_id: 1,
+                        sequence: 0,
+                    },
+                    msg: AnyMessage::Apm(apm::MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                        roll: 0.05,
+                        pitch: -0.2,
+                        yaw: 1.0,
+                        ..Default::default()
+                    })),
+                    raw: Vec::new(),
+                },
+                &mut out,
+            );
+            assert_eq!(b.stats.inputs.attitude, 1, "{mode:?}");
+            let used = u64::from(mode != AttitudeHeading::Off);
+            assert_eq!(b.stats.inputs.heading, used, "{mode:?}");
         }
     }
 

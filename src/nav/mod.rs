@@ -18,6 +18,7 @@ pub mod dr;
 mod dvl_aid;
 mod gps_aid;
 pub mod gps_filter;
+pub mod level;
 pub mod metrics;
 pub mod navigator;
 pub mod rls;
@@ -30,8 +31,8 @@ pub mod warning;
 
 pub use baselines::CalibrationState;
 pub use config::{
-    CalibrationConfig, CalibrationMethod, HeadingModel, LostLockPolicy, NavConfig, NavConfigError,
-    SurfacingConfig,
+    AttitudeSource, CalibrationConfig, CalibrationMethod, HeadingModel, LostLockPolicy, NavConfig,
+    NavConfigError, SurfacingConfig,
 };
 pub use navigator::{NavEvent, Navigator};
 pub use solution::NavSolution;
