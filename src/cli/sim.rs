@@ -87,6 +87,24 @@ fn emit_json(target: &str, value: &serde_json::Value) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--list`: the built-in scenarios, one line each.
+fn list_scenarios() -> anyhow::Result<()> {
+    for (name, text) in sim::scenario::BUILT_IN {
+        let s = Scenario::from_toml(text, name)?;
+        println!("{name:12} {}", s.description);
+    }
+    Ok(())
+}
+
+/// `--print-scenario`: a built-in's TOML, or the file's.
+fn print_scenario(name: &str) -> anyhow::Result<()> {
+    match sim::scenario::BUILT_IN.iter().find(|(n, _)| *n == name) {
+        Some((_, text)) => print!("{text}"),
+        None => print!("{}", std::fs::read_to_string(name)?),
+    }
+    Ok(())
+}
+
 /// `--monte-carlo N --lost-lock`: the lost-lock variants on the same seeds.
 fn lost_lock(
     scenario: &Scenario,
@@ -118,21 +136,12 @@ fn lost_lock(
 
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     if args.list {
-        for (name, text) in sim::scenario::BUILT_IN {
-            let s = Scenario::from_toml(text, name)?;
-            println!("{name:12} {}", s.description);
-        }
+        list_scenarios()?;
         return Ok(ExitCode::SUCCESS);
     }
     let scenario = Scenario::load(&args.scenario)?;
     if args.print_scenario {
-        match sim::scenario::BUILT_IN
-            .iter()
-            .find(|(n, _)| *n == args.scenario)
-        {
-            Some((_, text)) => print!("{text}"),
-            None => print!("{}", std::fs::read_to_string(&args.scenario)?),
-        }
+        print_scenario(&args.scenario)?;
         return Ok(ExitCode::SUCCESS);
     }
     let seed = args.seed.unwrap_or(scenario.seed);

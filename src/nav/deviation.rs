@@ -245,28 +245,27 @@ fn dot(a: &[f64], x: &DVector<f64>) -> f64 {
     a.iter().zip(x.iter()).map(|(a, x)| a * x).sum()
 }
 
-/// One weighted robust solve with `harmonics` harmonics.
-fn solve(
+/// Rows of one baseline: (regressors, observation) for north and east.
+type Rows = [(Vec<f64>, f64); 2];
+
+/// Parameters, their covariance and the final IRLS weights.
+type Solved = (DVector<f64>, DMatrix<f64>, Vec<f64>);
+
+/// The Huber-IRLS weighted solve: the parameters, their covariance and the
+/// final weights; refuses a rank-deficient system.
+fn irls(
     usable: &[&Baseline],
-    harmonics: u8,
+    all_rows: &[Rows],
+    n: usize,
     opts: &DeviationOptions,
-) -> Result<DeviationModel, DeviationRefusal> {
-    let n = 1 + 2 * harmonics as usize;
-    if usable.len() < n {
-        return Err(DeviationRefusal::TooFewBaselines {
-            usable: usable.len(),
-            needed: n,
-            harmonics,
-        });
-    }
-    let all_rows: Vec<[(Vec<f64>, f64); 2]> = usable.iter().map(|b| rows(b, n)).collect();
+) -> Result<Solved, DeviationRefusal> {
     let mut weights = vec![1.0; usable.len()];
     let mut x = DVector::<f64>::zeros(2 * n);
     let mut cov = DMatrix::<f64>::zeros(2 * n, 2 * n);
     for _ in 0..opts.max_iterations.max(1) {
         let mut nm = DMatrix::<f64>::zeros(2 * n, 2 * n);
         let mut rhs = DVector::<f64>::zeros(2 * n);
-        for ((b, w), rr) in usable.iter().zip(&weights).zip(&all_rows) {
+        for ((b, w), rr) in usable.iter().zip(&weights).zip(all_rows) {
             let wi = w / (b.sigma_m * b.sigma_m);
             for (phi, y) in rr {
                 let p = DVector::from_column_slice(phi);
@@ -301,7 +300,7 @@ fn solve(
         let converged = (&x_new - &x).norm() < 1e-12;
         x = x_new;
         let mut changed = false;
-        for ((b, w), rr) in usable.iter().zip(weights.iter_mut()).zip(&all_rows) {
+        for ((b, w), rr) in usable.iter().zip(weights.iter_mut()).zip(all_rows) {
             let r = rr
                 .iter()
                 .map(|(phi, y)| (y - dot(phi, &x)).powi(2))
@@ -320,24 +319,55 @@ fn solve(
             break;
         }
     }
-    // A-posteriori variance factor when the data scatter more than stated.
+    Ok((x, cov, weights))
+}
+
+/// A-posteriori variance factor: inflate `cov` when the data scatter more
+/// than their stated σ.
+fn inflate_by_variance_factor(
+    usable: &[&Baseline],
+    weights: &[f64],
+    all_rows: &[Rows],
+    x: &DVector<f64>,
+    cov: &mut DMatrix<f64>,
+    n: usize,
+) {
     let dof = 2 * usable.len() as i64 - 2 * n as i64;
     if dof > 0 {
         let chi2: f64 = usable
             .iter()
-            .zip(&weights)
-            .zip(&all_rows)
+            .zip(weights)
+            .zip(all_rows)
             .map(|((b, w), rr)| {
                 rr.iter()
-                    .map(|(phi, y)| w * (y - dot(phi, &x)).powi(2) / (b.sigma_m * b.sigma_m))
+                    .map(|(phi, y)| w * (y - dot(phi, x)).powi(2) / (b.sigma_m * b.sigma_m))
                     .sum::<f64>()
             })
             .sum();
         let s2 = chi2 / dof as f64;
         if s2 > 1.0 {
-            cov *= s2;
+            *cov *= s2;
         }
     }
+}
+
+/// One weighted robust solve with `harmonics` harmonics.
+fn solve(
+    usable: &[&Baseline],
+    harmonics: u8,
+    opts: &DeviationOptions,
+) -> Result<DeviationModel, DeviationRefusal> {
+    let n = 1 + 2 * harmonics as usize;
+    if usable.len() < n {
+        return Err(DeviationRefusal::TooFewBaselines {
+            usable: usable.len(),
+            needed: n,
+            harmonics,
+        });
+    }
+    let all_rows: Vec<Rows> = usable.iter().map(|b| rows(b, n)).collect();
+    let (x, mut cov, weights) = irls(usable, &all_rows, n, opts)?;
+    inflate_by_variance_factor(usable, &weights, &all_rows, &x, &mut cov, n);
     let mut c = [[0.0; 2]; 5];
     let mut sigma = [0.0; 5];
     for j in 0..n {

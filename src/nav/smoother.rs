@@ -62,7 +62,7 @@ use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuf
 use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
 use crate::nav::{CalibrationState, NavConfig, NavEvent};
-use crate::sample::{AttitudeSample, DvlSample, HeadingSample, Input};
+use crate::sample::{AttitudeSample, DepthSample, DvlSample, HeadingSample, Input};
 use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
@@ -74,6 +74,9 @@ pub struct DiveFix {
     pub lon_deg: f64,
     /// 1σ per axis (m).
     pub sigma_m: f64,
+    /// The navigator's `reset_counter` at this fix (the dive's DR origin).
+    #[serde(default)]
+    pub reset_counter: u8,
 }
 
 impl DiveFix {
@@ -100,6 +103,9 @@ pub struct DiveRecord {
     /// The autopilot's roll/pitch samples over the same span.
     #[serde(default)]
     pub attitude: Vec<AttitudeSample>,
+    /// The depth samples over the same span (for the track's depth column).
+    #[serde(default)]
+    pub depth: Vec<DepthSample>,
     /// The calibration in use during the dive.
     pub calibration_before: CalibrationState,
     /// The baselines known before the dive (re-identified with the dive's own).
@@ -197,6 +203,25 @@ pub struct SmoothedPoint {
     pub sigma_m: f64,
     /// Distance from the real-time dead reckoning (calibration before the dive) (m).
     pub correction_m: f64,
+    /// 1σ per axis of the re-integrated dead reckoning before the closing
+    /// fix (the forward pass) (m): what the dive knew without its end.
+    #[serde(default)]
+    pub forward_sigma_m: f64,
+    /// Velocity of the smoothed track over the step ending here, (north, east) (m/s).
+    #[serde(default)]
+    pub velocity_ne_m_s: [f64; 2],
+    /// The heading sensor's latest heading at this time (deg).
+    #[serde(default)]
+    pub heading_deg: f64,
+    /// The latest depth at this time (m), when recorded.
+    #[serde(default)]
+    pub depth_m: Option<f64>,
+    /// The step ending here was integrated (false: a gap too long to bridge, held).
+    #[serde(default)]
+    pub bottom_lock: bool,
+    /// Distance along the smoothed track from the start fix (m).
+    #[serde(default)]
+    pub distance_m: f64,
 }
 
 /// Which fixes closed the dive.
@@ -229,31 +254,60 @@ pub struct SmoothedDive {
     pub closed_by: ClosedBy,
 }
 
-/// Header of [`SmoothedDive::to_csv_rows`].
-pub const SMOOTHED_CSV_HEADER: &str =
-    "time_us,lat_deg,lon_deg,north_m,east_m,smoothed_sigma_m,correction_m,k,beta_deg";
+/// Header of [`SmoothedDive::to_csv_rows`]: the `--track` columns
+/// (`replay::output::CSV_HEADER`, for the smoothed track) plus the smoothed
+/// σ and the correction from the real-time track.
+pub const SMOOTHED_CSV_HEADER: &str = "time_us,lat_deg,lon_deg,depth_m,north_m,east_m,velocity_north_m_s,velocity_east_m_s,heading_deg,horizontal_sigma_m,bottom_lock,surface_state,reset_counter,distance_since_reset_m,k,beta_deg,smoothed_sigma_m,correction_m";
 
 impl SmoothedDive {
-    /// CSV rows (no header; see [`SMOOTHED_CSV_HEADER`]), one per point.
+    /// CSV rows (no header; see [`SMOOTHED_CSV_HEADER`]), one per point, in
+    /// the `--track` columns: north/east from the dive's start fix (its DR
+    /// origin), `horizontal_sigma_m` the re-integrated dead reckoning's σ
+    /// without the closing fix, `surface_state` `surfaced_good_fix` at the
+    /// two fixes and `submerged` between, `reset_counter` the start fix's,
+    /// `k`/`beta_deg` the smoothed calibration; then `smoothed_sigma_m` and
+    /// `correction_m`.
     pub fn to_csv_rows(&self) -> Vec<String> {
+        let last = self.points.len().saturating_sub(1);
         self.points
             .iter()
-            .map(|p| {
+            .enumerate()
+            .map(|(i, p)| {
+                let surface = if i == 0 || i == last {
+                    "surfaced_good_fix"
+                } else {
+                    "submerged"
+                };
                 format!(
-                    "{},{:.9},{:.9},{:.4},{:.4},{:.3},{:.3},{:.6},{:.4}",
+                    "{},{:.9},{:.9},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{},{:.3},{:.6},{:.4},{:.3},{:.3}",
                     p.time_us,
                     p.lat_deg,
                     p.lon_deg,
+                    p.depth_m.map(|d| format!("{d:.3}")).unwrap_or_default(),
                     p.north_m,
                     p.east_m,
+                    p.velocity_ne_m_s[0],
+                    p.velocity_ne_m_s[1],
+                    p.heading_deg,
+                    p.forward_sigma_m,
+                    p.bottom_lock as u8,
+                    surface,
+                    self.closed_by.start.reset_counter,
+                    p.distance_m,
+                    self.k,
+                    self.beta_deg,
                     p.sigma_m,
                     p.correction_m,
-                    self.k,
-                    self.beta_deg
                 )
             })
             .collect()
     }
+}
+
+/// The latest sample at or before `t` of a time-sorted series.
+fn latest_at<T: Copy>(v: &[T], t: u64, time: impl Fn(&T) -> u64) -> Option<T> {
+    let i = v.partition_point(|x| time(x) <= t);
+    i.checked_sub(1).map(|i| v[i])
 }
 
 /// One integrated step of the dive (between consecutive valid DVL samples).
@@ -281,8 +335,9 @@ struct ValidDvl {
 }
 
 /// Re-integrate the dive's samples: steps ending in (t_start, t_end].
-fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step> {
-    let max_age_us = (cfg.heading_max_age_ms.max(0.0) * 1000.0) as u64;
+/// The dive's headings and roll/pitch (heading sensor's, autopilot's)
+/// as the navigator buffers them, with its staleness limit.
+fn buffers(rec: &DiveRecord, max_age_us: u64) -> (HeadingBuffer, AttitudeBuffer, AttitudeBuffer) {
     let mut headings = HeadingBuffer::new(rec.heading.len() + 2, max_age_us);
     for h in &rec.heading {
         if h.valid && h.heading_deg.is_finite() {
@@ -301,6 +356,12 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
     for a in &rec.attitude {
         att_autopilot.push(a.time_us, a.roll_deg, a.pitch_deg);
     }
+    (headings, att_sensor, att_autopilot)
+}
+
+fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step> {
+    let max_age_us = (cfg.heading_max_age_ms.max(0.0) * 1000.0) as u64;
+    let (headings, att_sensor, att_autopilot) = buffers(rec, max_age_us);
     let latency_us = (cfg.dvl_latency_ms.max(0.0) * 1000.0) as u64;
     let t0 = rec.start_fix.time_us;
     let mut steps = Vec::new();
@@ -611,13 +672,14 @@ fn smoothed_points(
     steps: &[Step],
     xs: &[Vector4<f64>],
     ps: &[Matrix4<f64>],
+    p_pred: &[Matrix4<f64>],
     a_new: &Vector2<f64>,
     a_before: &Vector2<f64>,
     origin: GeoPoint,
     ell: Ellipsoid,
 ) -> Result<(Vec<SmoothedPoint>, f64), SmoothRefusal> {
     let n = xs.len();
-    let mut points = Vec::with_capacity(n);
+    let mut points: Vec<SmoothedPoint> = Vec::with_capacity(n);
     let mut max_correction_m: f64 = 0.0;
     for i in 0..n {
         let (t, u, l) = if i == 0 {
@@ -638,6 +700,17 @@ fn smoothed_points(
             return Err(SmoothRefusal::Numerical("smoothed track not finite".into()));
         }
         max_correction_m = max_correction_m.max(correction_m);
+        let forward_sigma_m = (0.5 * (p_pred[i][(0, 0)] + p_pred[i][(1, 1)]))
+            .max(0.0)
+            .sqrt();
+        let (velocity_ne_m_s, step_m) = match points.last() {
+            Some(prev) if t > prev.time_us => {
+                let (dn, de) = (sm[0] - prev.north_m, sm[1] - prev.east_m);
+                let dt_s = (t - prev.time_us) as f64 * 1e-6;
+                ([dn / dt_s, de / dt_s], dn.hypot(de))
+            }
+            _ => ([0.0; 2], 0.0),
+        };
         points.push(SmoothedPoint {
             time_us: t,
             lat_deg: geo.lat_deg(),
@@ -646,7 +719,18 @@ fn smoothed_points(
             east_m: sm[1],
             sigma_m,
             correction_m,
+            forward_sigma_m,
+            velocity_ne_m_s,
+            heading_deg: latest_at(&rec.heading, t, |h| h.time_us)
+                .map(|h| h.heading_deg)
+                .unwrap_or(f64::NAN),
+            depth_m: latest_at(&rec.depth, t, |d| d.time_us).map(|d| d.depth_m),
+            bottom_lock: i == 0 || !steps[i - 1].held,
+            distance_m: points.last().map_or(0.0, |p| p.distance_m) + step_m,
         });
+    }
+    if let [first, second, ..] = points.as_mut_slice() {
+        first.velocity_ne_m_s = second.velocity_ne_m_s;
     }
     Ok((points, max_correction_m))
 }
@@ -700,8 +784,9 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
     let closure_m = (zn - p_rt_end[0]).hypot(ze - p_rt_end[1]);
     let closure = close(&fw, z, sigma_end, closure_m, cfg)?;
     let (xs, ps) = rts_backward(&fw, &closure)?;
-    let (points, max_correction_m) =
-        smoothed_points(rec, &steps, &xs, &ps, &a_new, &a_before, origin, ell)?;
+    let (points, max_correction_m) = smoothed_points(
+        rec, &steps, &xs, &ps, &fw.p_pred, &a_new, &a_before, origin, ell,
+    )?;
 
     let a_s = Vector2::new(a_new[0] + xs[0][2], a_new[1] + xs[0][3]);
     let cov_s = ps[0].fixed_view::<2, 2>(2, 2).into_owned();
@@ -745,6 +830,7 @@ pub struct DiveCollector {
     dvl: Vec<DvlSample>,
     heading: Vec<HeadingSample>,
     attitude: Vec<AttitudeSample>,
+    depth: Vec<DepthSample>,
     state: Option<SurfaceState>,
 }
 
@@ -767,15 +853,17 @@ impl DiveCollector {
             Input::Dvl(d) => self.dvl.push(*d),
             Input::Heading(h) => self.heading.push(*h),
             Input::Attitude(a) => self.attitude.push(*a),
+            Input::Depth(d) => self.depth.push(*d),
             _ => return,
         }
         // Nothing to keep a long history for before the first good fix.
         if self.open.is_none() && self.candidate.is_none() {
             let keep_from = input.time_us().saturating_sub(KEEP_BEFORE_START_US);
-            if self.dvl.len() + self.heading.len() + self.attitude.len() > 1024 {
+            if self.dvl.len() + self.heading.len() + self.attitude.len() + self.depth.len() > 1024 {
                 self.dvl.retain(|d| d.time_us >= keep_from);
                 self.heading.retain(|h| h.time_us >= keep_from);
                 self.attitude.retain(|a| a.time_us >= keep_from);
+                self.depth.retain(|d| d.time_us >= keep_from);
             }
         }
     }
@@ -804,6 +892,7 @@ impl DiveCollector {
                     lat_deg: s.lat_deg,
                     lon_deg: s.lon_deg,
                     sigma_m: s.horizontal_sigma_m,
+                    reset_counter: s.reset_counter,
                 };
                 let out = self.open.take().map(|(start, cal, base)| DiveRecord {
                     start_fix: start,
@@ -811,6 +900,7 @@ impl DiveCollector {
                     dvl: std::mem::take(&mut self.dvl),
                     heading: std::mem::take(&mut self.heading),
                     attitude: std::mem::take(&mut self.attitude),
+                    depth: std::mem::take(&mut self.depth),
                     calibration_before: cal,
                     earlier_baselines: base,
                 });
@@ -819,6 +909,7 @@ impl DiveCollector {
                 self.dvl.retain(|d| d.time_us >= keep_from);
                 self.heading.retain(|h| h.time_us >= keep_from);
                 self.attitude.retain(|a| a.time_us >= keep_from);
+                self.depth.retain(|d| d.time_us >= keep_from);
                 out
             }
             _ => None,
@@ -833,6 +924,7 @@ impl DiveCollector {
             dvl: self.dvl,
             heading: self.heading,
             attitude: self.attitude,
+            depth: self.depth,
             calibration_before: cal,
             earlier_baselines: base,
         })
@@ -880,6 +972,7 @@ mod tests {
             lat_deg: origin.lat_deg(),
             lon_deg: origin.lon_deg(),
             sigma_m: GPS_SIGMA_M,
+            reset_counter: 1,
         };
         let legs = [(30.0f64, 700.0), (100.0, 500.0), (60.0, 600.0)];
         let mut heading_deg: f64 = legs[0].0;
@@ -953,6 +1046,7 @@ mod tests {
             lat_deg: end_geo.lat_deg(),
             lon_deg: end_geo.lon_deg(),
             sigma_m: GPS_SIGMA_M,
+            reset_counter: 2,
         };
         Generated {
             rec: DiveRecord {
@@ -961,6 +1055,7 @@ mod tests {
                 dvl,
                 heading,
                 attitude: Vec::new(),
+                depth: Vec::new(),
                 calibration_before: cal_before,
                 earlier_baselines: Vec::new(),
             },
@@ -1213,13 +1308,36 @@ mod tests {
         assert_eq!(a, b);
         let rows = a.to_csv_rows();
         assert_eq!(rows.len(), a.points.len());
-        let cols = SMOOTHED_CSV_HEADER.split(',').count();
-        for (row, p) in rows.iter().zip(&a.points) {
+        let header: Vec<&str> = SMOOTHED_CSV_HEADER.split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let num = |f: &[&str], name: &str| f[col(name)].parse::<f64>().unwrap();
+        let mut last_distance_m = 0.0;
+        for (i, (row, p)) in rows.iter().zip(&a.points).enumerate() {
             let f: Vec<&str> = row.split(',').collect();
-            assert_eq!(f.len(), cols);
+            assert_eq!(f.len(), header.len());
             assert_eq!(f[0].parse::<u64>().unwrap(), p.time_us);
-            assert!((f[5].parse::<f64>().unwrap() - p.sigma_m).abs() < 1e-3);
+            assert!((num(&f, "smoothed_sigma_m") - p.sigma_m).abs() < 1e-3);
+            assert!((num(&f, "north_m") - p.north_m).abs() < 1e-3);
+            // The track columns hold the smoothed track's own values.
+            let d = num(&f, "distance_since_reset_m");
+            assert!(d >= last_distance_m - 1e-3, "distance runs forward");
+            last_distance_m = d;
+            let speed = num(&f, "velocity_north_m_s").hypot(num(&f, "velocity_east_m_s"));
+            assert!(speed > 0.5 && speed < 3.0, "row {i}: speed {speed}");
+            assert!(num(&f, "heading_deg").is_finite());
+            assert_eq!(f[col("bottom_lock")], "1");
+            let surface = f[col("surface_state")];
+            let at_a_fix = i == 0 || i + 1 == rows.len();
+            assert_eq!(
+                surface == "surfaced_good_fix",
+                at_a_fix,
+                "row {i}: {surface}"
+            );
+            assert_eq!(f[col("reset_counter")], "1");
+            // Without its closing fix the forward σ grows; smoothing only shrinks it.
+            assert!(num(&f, "horizontal_sigma_m") >= p.sigma_m - 1e-3, "row {i}");
         }
+        assert!((last_distance_m - a.distance_m).abs() < 0.02 * a.distance_m);
         // Without earlier baselines, identification still includes the dive.
         let mut r = g.rec.clone();
         r.earlier_baselines.clear();

@@ -117,6 +117,7 @@ pub(crate) fn baseline_kind_text(kind: BaselineKind) -> &'static str {
 }
 
 impl fmt::Display for NavWarning {
+    /// Long by design: one arm per warning, each its log and STATUSTEXT wording.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             NavWarning::PositionJump {

@@ -395,3 +395,18 @@ pub fn write_plots(dir: &Path, report: &ReplayReport) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `--smoothed-track` CSV: the `--track` columns, then the smoothed σ
+    /// and the correction (issue 13's contract).
+    #[test]
+    fn smoothed_track_columns_are_the_track_columns_plus_the_smoothed_sigma() {
+        let rest = SMOOTHED_CSV_HEADER
+            .strip_prefix(CSV_HEADER)
+            .expect("starts with the --track columns");
+        assert_eq!(rest, ",smoothed_sigma_m,correction_m");
+    }
+}
