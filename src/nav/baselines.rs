@@ -7,6 +7,7 @@
 use crate::geo::GeoPoint;
 use crate::nav::calib::{identify, Baseline, BaselineKind, CalibError, Estimate, SolveOptions};
 use crate::nav::chain::ChainFix;
+use crate::nav::config::BaselineWeighting;
 use crate::nav::config::HeadingModel;
 use crate::nav::deviation::{identify_deviation, DeviationOptions};
 use crate::nav::navigator::{NavEvent, Navigator};
@@ -174,7 +175,10 @@ impl Navigator {
             time_us: s.time_us,
             sigma_m: s.sigma_m,
         };
-        let b = self.chain.whiten(&b, chain_fix(ends.0), chain_fix(ends.1));
+        let b = match self.cfg.calibration.baseline_weighting {
+            BaselineWeighting::Joint => self.chain.whiten(&b, chain_fix(ends.0), chain_fix(ends.1)),
+            BaselineWeighting::Independent => b,
+        };
         if self.baselines.len() == MAX_BASELINES {
             self.baselines.remove(0);
         }

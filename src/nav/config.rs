@@ -135,6 +135,11 @@ pub struct CalibrationConfig {
     /// exp(−Δt/τ). 0: fixes independent (only a shared fix correlates).
     /// Default 60 s: standalone GNSS errors wander over minutes (docs/sim.md).
     pub gps_error_correlation_s: f64,
+    /// `joint` (baselines sharing fixes decorrelated, `nav::chain`) or
+    /// `independent` (each weighted as its own two-fix baseline, the rule
+    /// before issue 16.5's follow-up; kept so logs recorded under it replay
+    /// bit for bit).
+    pub baseline_weighting: BaselineWeighting,
     /// Huber threshold in units of the baseline's σ (IRLS).
     pub huber_threshold: f64,
     /// `batch` (re-solve over all baselines, robust) or `recursive` (RLS
@@ -168,6 +173,14 @@ pub enum HeadingModel {
     Constant,
     /// g(H) = c0 + c1 cos H + s1 sin H (+ c2 cos 2H + s2 sin 2H): magnetic headings.
     Deviation,
+}
+
+/// `[nav.calibration] baseline_weighting`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaselineWeighting {
+    Joint,
+    Independent,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -234,6 +247,7 @@ impl Default for CalibrationConfig {
             min_baseline_m: 50.0,
             surface_segment_m: 100.0,
             gps_error_correlation_s: 60.0,
+            baseline_weighting: BaselineWeighting::Joint,
             huber_threshold: 2.5,
             method: CalibrationMethod::Batch,
             forgetting_factor: 0.9,

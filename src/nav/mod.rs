@@ -31,8 +31,8 @@ pub mod warning;
 
 pub use baselines::CalibrationState;
 pub use config::{
-    AttitudeSource, CalibrationConfig, CalibrationMethod, HeadingModel, LostLockPolicy, NavConfig,
-    NavConfigError, SurfacingConfig,
+    AttitudeSource, BaselineWeighting, CalibrationConfig, CalibrationMethod, HeadingModel,
+    LostLockPolicy, NavConfig, NavConfigError, SurfacingConfig,
 };
 pub use navigator::{NavEvent, Navigator};
 pub use solution::NavSolution;
