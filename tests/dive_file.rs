@@ -143,14 +143,17 @@ dir = "{logs}"
         lines.next(),
         Some(reckon::nav::smoother::SMOOTHED_CSV_HEADER)
     );
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect())
+    let header: Vec<&str> = reckon::nav::smoother::SMOOTHED_CSV_HEADER
+        .split(',')
         .collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
     // ~10 s dive plus the dwell at each end, at 5 Hz.
     assert!(rows.len() > 40 && rows.len() < 200, "{} rows", rows.len());
     let last = rows.last().unwrap();
+    let num = |name: &str| last[col(name)].parse::<f64>().unwrap();
     // The dive went ~20–30 m along the heading from its start fix.
-    let (n, e) = (last[3], last[4]);
+    let (n, e) = (num("north_m"), num("east_m"));
     let along = n * HEADING_DEG.to_radians().cos() + e * HEADING_DEG.to_radians().sin();
     assert!(along > 15.0 && along < 40.0, "along {along} ({n}, {e})");
 
@@ -193,7 +196,7 @@ dir = "{logs}"
     let t_end = d["end_time_us"].as_u64().unwrap();
     assert!(t_end > t_start, "{d}");
     assert!(
-        rows[0][0] as u64 >= t_start && last[0] as u64 <= t_end,
+        rows[0][0].parse::<u64>().unwrap() >= t_start && last[0].parse::<u64>().unwrap() <= t_end,
         "{d}"
     );
     assert!(

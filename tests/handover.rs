@@ -79,7 +79,7 @@ fn fly(handover: GpsHandover) -> (Mission, Flight) {
         heartbeat_period_us: 1_000_000,
         stream_interval_us: 200_000,
     });
-    let ms = |t_us: u64| (t_us - mission.t0_us) / 1000;
+    let ms = |t_us: u64| t_us.saturating_sub(mission.t0_us) / 1000;
     let mut f = Flight::default();
     let mut actions = Vec::new();
     for (t, h) in mission.happenings() {
