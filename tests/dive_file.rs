@@ -37,6 +37,8 @@ const MISSION: Straight = Straight {
     dive_until_s: DIVE_UNTIL_S,
     unix0_us: UNIX0_US,
     end_s: END_S,
+    dvl_hz: 5.0,
+    heading_hz: 10.0,
 };
 
 fn dive_files(dir: &Path) -> Vec<PathBuf> {

@@ -300,6 +300,8 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
         dive_until_s: 35.0,
         unix0_us: 1_767_225_600_000_000,
         end_s: 90.0,
+        dvl_hz: 5.0,
+        heading_hz: 10.0,
     };
     let sim = SimAutopilot::start(
         SimAutopilotConfig {

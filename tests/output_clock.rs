@@ -14,7 +14,7 @@
 
 mod common;
 
-use common::{frames::typed, process::*, pty::*, wire::*};
+use common::{frames::typed, mission::Straight, process::*, pty::*};
 use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::app::config::Config;
 use reckon::geo::{EllipsoidName, GeoPoint};
@@ -22,7 +22,7 @@ use reckon::link::dialect::apm::MavMessage;
 use reckon::link::dialect::AnyMessage;
 use reckon::sample::{DepthSample, DvlSample, GpsSample, HeadingSample, Input, UtcSample};
 use reckon::sensors::Decoded;
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
+use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -89,12 +89,25 @@ rate_hz = {}
     .unwrap()
 }
 
+/// Surfaced throughout; for the process-level check the DVL at 8 Hz and
+/// the heading at 20 Hz.
+const MISSION: Straight = Straight {
+    lat0_deg: LAT0,
+    lon0_deg: LON0,
+    heading_deg: HEADING_DEG,
+    speed_m_s: SPEED_M_S,
+    k_true: 1.0,
+    dive_from_s: f64::INFINITY,
+    dive_until_s: f64::INFINITY,
+    unix0_us: UNIX0_US,
+    end_s: f64::INFINITY,
+    dvl_hz: 8.0,
+    heading_hz: 20.0,
+};
+
 fn truth_at(t_s: f64) -> GeoPoint {
-    EllipsoidName::Wgs84.ellipsoid().direct(
-        GeoPoint::from_degrees(LAT0, LON0),
-        HEADING_DEG,
-        SPEED_M_S * t_s,
-    )
+    let s = MISSION.truth(t_s);
+    GeoPoint::from_degrees(s.lat_deg, s.lon_deg)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -264,19 +277,7 @@ async fn reckon_run_sends_at_the_configured_rates_with_an_8_hz_dvl() {
             default_interval_s: 0.1,
             ..Default::default()
         },
-        move |_t: f64| {
-            let t = t0.elapsed().as_secs_f64();
-            let p = truth_at(t);
-            TruthState {
-                lat_deg: p.lat_deg(),
-                lon_deg: p.lon_deg(),
-                depth_m: 0.0,
-                heading_deg: HEADING_DEG,
-                roll_deg: 0.0,
-                pitch_deg: 0.0,
-                unix_time_us: UNIX0_US + (t * 1e6) as u64,
-            }
-        },
+        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
     )
     .await
     .unwrap();
@@ -317,33 +318,7 @@ enabled = false
     .unwrap();
     let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
     let stop = Arc::new(AtomicBool::new(false));
-    let s2 = stop.clone();
-    // DVL at 8 Hz, heading at 20 Hz, paced by the clock.
-    let writer = std::thread::spawn(move || {
-        let mut i = 0u64;
-        while !s2.load(Ordering::Relaxed) {
-            let t = i as f64 * 0.025;
-            if let Some(wait) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
-                std::thread::sleep(wait); // pacing the simulated sensors, not synchronisation
-            }
-            if i.is_multiple_of(2) {
-                hdg.send(hehdt(HEADING_DEG).as_bytes());
-            }
-            if i.is_multiple_of(5) {
-                dvl.send(
-                    wrz(
-                        [SPEED_M_S, 0.0, 0.0],
-                        true,
-                        10.0,
-                        UNIX0_US + (t * 1e6) as u64,
-                    )
-                    .as_bytes(),
-                );
-            }
-            i += 1;
-        }
-        (dvl, hdg)
-    });
+    let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
     // 20 s of outputs after the first GPS_INPUT.
     let first = sim
         .wait_for(Duration::from_secs(40), |rx| {

@@ -328,6 +328,8 @@ const MISSION: Straight = Straight {
     dive_until_s: UP_S,
     unix0_us: UNIX0_US,
     end_s: 120.0,
+    dvl_hz: 5.0,
+    heading_hz: 10.0,
 };
 
 fn wait_until<T>(limit: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {

@@ -1,7 +1,7 @@
 //! A straight-line mission for the process-level tests that fly the real
 //! `reckon run`: the truth the simulated autopilot serves (surfaced, then a
 //! dive to 3 m, then surfaced again) and the sensors on pseudo-terminals
-//! (Water Linked `wrz` at 5 Hz reading speed / k, `$HEHDT` at 10 Hz).
+//! (Water Linked `wrz` reading speed / k and `$HEHDT`, each at its rate).
 
 use super::pty::PtyDevice;
 use super::wire::{hehdt, wrz};
@@ -26,6 +26,9 @@ pub struct Straight {
     pub unix0_us: u64,
     /// The sensors stop after this (s).
     pub end_s: f64,
+    /// Sample rates of the DVL and the heading sensor (Hz).
+    pub dvl_hz: f64,
+    pub heading_hz: f64,
 }
 
 impl Straight {
@@ -51,8 +54,9 @@ impl Straight {
         }
     }
 
-    /// DVL at 5 Hz, heading at 10 Hz, paced by the mission clock from `t0`,
-    /// until `stop` or `end_s`; the thread hands the devices back.
+    /// The DVL and the heading at their rates, paced by the mission clock
+    /// from `t0`, until `stop` or `end_s` (a heading first when both are
+    /// due at once); the thread hands the devices back.
     pub fn spawn_sensors(
         self,
         t0: Instant,
@@ -61,21 +65,25 @@ impl Straight {
         stop: Arc<AtomicBool>,
     ) -> std::thread::JoinHandle<(PtyDevice, PtyDevice)> {
         std::thread::spawn(move || {
-            let mut i = 0u64;
+            let (mut n_dvl, mut n_hdg) = (0u64, 0u64);
             while !stop.load(Ordering::Relaxed) {
-                let t = i as f64 * 0.1;
+                let t_dvl = n_dvl as f64 / self.dvl_hz;
+                let t_hdg = n_hdg as f64 / self.heading_hz;
+                let t = t_dvl.min(t_hdg);
                 if t > self.end_s {
                     break;
                 }
                 if let Some(wait) = Duration::from_secs_f64(t).checked_sub(t0.elapsed()) {
                     std::thread::sleep(wait); // pacing the simulated sensors, not synchronisation
                 }
-                hdg.send(hehdt(self.heading_deg).as_bytes());
-                if i.is_multiple_of(2) {
+                if t_hdg <= t_dvl {
+                    hdg.send(hehdt(self.heading_deg).as_bytes());
+                    n_hdg += 1;
+                } else {
                     let v = [self.speed_m_s / self.k_true, 0.0, 0.0];
                     dvl.send(wrz(v, true, 10.0, self.unix0_us + (t * 1e6) as u64).as_bytes());
+                    n_dvl += 1;
                 }
-                i += 1;
             }
             (dvl, hdg)
         })
