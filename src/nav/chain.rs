@@ -279,7 +279,7 @@ mod tests {
         (a[0], a[1])
     }
 
-    fn chain_of(tau_s: f64) -> (Vec<ChainFix>, Vec<Baseline>) {
+    fn chain_of() -> (Vec<ChainFix>, Vec<Baseline>) {
         // A box swing and a dive: directions change, σ differs per fix.
         let fixes = [
             fix(0.0, 2.0),
@@ -313,14 +313,13 @@ mod tests {
                 baseline(fixes[i], fixes[i + 1], u[i], g)
             })
             .collect();
-        let _ = tau_s;
         (fixes.to_vec(), bl)
     }
 
     #[test]
     fn whitened_batch_solve_equals_dense_generalised_least_squares() {
         for tau_s in [0.0, 60.0, 180.0] {
-            let (fixes, bl) = chain_of(tau_s);
+            let (fixes, bl) = chain_of();
             let mut chain = BaselineChain::new(tau_s);
             let whitened: Vec<Baseline> = bl
                 .iter()
@@ -348,7 +347,7 @@ mod tests {
 
     #[test]
     fn first_member_is_the_raw_baseline_and_net_length_is_kept() {
-        let (fixes, bl) = chain_of(0.0);
+        let (fixes, bl) = chain_of();
         let mut chain = BaselineChain::new(0.0);
         let w0 = chain.whiten(&bl[0], fixes[0], fixes[1]);
         for i in 0..2 {
@@ -366,7 +365,7 @@ mod tests {
 
     #[test]
     fn a_baseline_that_does_not_follow_the_chain_restarts_it() {
-        let (fixes, bl) = chain_of(0.0);
+        let (fixes, bl) = chain_of();
         let mut chain = BaselineChain::new(0.0);
         chain.whiten(&bl[0], fixes[0], fixes[1]);
         chain.whiten(&bl[1], fixes[1], fixes[2]);
