@@ -26,7 +26,7 @@ use super::truth::{interpolate, TruthState};
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::deviation::DeviationModel;
 use crate::nav::smoother::{
-    smooth_dive, DiveCollector, SmoothRefusal, SmoothedDive, SmootherConfig,
+    smooth_dive, ClosedBy, DiveCollector, DiveFix, SmoothRefusal, SmoothedDive, SmootherConfig,
 };
 use crate::nav::{
     CalibrationState, HeadingModel, NavConfig, NavConfigError, NavEvent, NavWarning, Navigator,
@@ -158,6 +158,12 @@ pub struct SmoothedReport {
     pub terminal_error_ratio: Option<f64>,
     pub max_error_ratio: Option<f64>,
     pub median_error_ratio: Option<f64>,
+    /// The two-fix floor of this dive (m): |e_start + e_end| / 2, the
+    /// fixes' errors against truth. A smoother whose dead reckoning were
+    /// perfect, closed by these two fixes weighted equally, would be off
+    /// by this much everywhere on the dive.
+    #[serde(default)]
+    pub two_fix_floor_m: Option<f64>,
 }
 
 /// The Table-1 report of one run (also the `--json` output).
@@ -584,6 +590,7 @@ fn smoothed_report(r: &RunResult, realtime: &Score, t0: u64, t1: u64, tt: u64) -
         terminal_error_ratio: None,
         max_error_ratio: None,
         median_error_ratio: None,
+        two_fix_floor_m: None,
     };
     let s = match smoothed_for(r, t0, t1) {
         None => return refused("no dive record spans the scored dive".into()),
@@ -629,8 +636,21 @@ fn smoothed_report(r: &RunResult, realtime: &Score, t0: u64, t1: u64, tt: u64) -
         terminal_error_ratio: Some(score.terminal_error_m / realtime.terminal_error_m),
         max_error_ratio: Some(score.max_error_m / realtime.max_error_m),
         median_error_ratio: Some(score.median_error_m / realtime.median_error_m),
+        two_fix_floor_m: two_fix_floor_m(r, &s.closed_by),
         score: Some(score),
     }
+}
+
+/// |e_start + e_end| / 2 of the fixes that closed a dive (see
+/// [`SmoothedReport::two_fix_floor_m`]).
+fn two_fix_floor_m(r: &RunResult, by: &ClosedBy) -> Option<f64> {
+    let e = Ellipsoid::WGS84;
+    let err = |f: &DiveFix| {
+        let fix = GeoPoint::from_degrees(f.lat_deg, f.lon_deg);
+        e.local_ne_m(truth_at(&r.truth, f.time_us).position(), fix).ok()
+    };
+    let (a, b) = (err(&by.start)?, err(&by.end)?);
+    Some(0.5 * (a.0 + b.0).hypot(a.1 + b.1))
 }
 
 /// The scored dive: (start time, resurfacing time, target-point time, index, count).
@@ -991,6 +1011,15 @@ pub struct SmoothingStats {
     pub median_error_ratio_median: f64,
     /// Mean fraction of smoothed points within 2.45 σ (95 % circle).
     pub sigma_coverage_95_mean: f64,
+    /// Mean two-fix floor (m, [`SmoothedReport::two_fix_floor_m`]) and its
+    /// ratio to the real-time largest and median error means: the best
+    /// ratios a smoother closed by the two fixes alone could reach.
+    #[serde(default)]
+    pub two_fix_floor_mean_m: f64,
+    #[serde(default)]
+    pub two_fix_floor_max_ratio: f64,
+    #[serde(default)]
+    pub two_fix_floor_median_ratio: f64,
 }
 
 fn smoothing_stats(reports: &[SimReport]) -> SmoothingStats {
@@ -1016,6 +1045,7 @@ fn smoothing_stats(reports: &[SimReport]) -> SmoothingStats {
     let sm_max = mean(&|x| x.1.max_error_m);
     let rt_med = mean(&|x| x.0.median_error_m);
     let sm_med = mean(&|x| x.1.median_error_m);
+    let floor = mean(&|x| x.2.two_fix_floor_m.unwrap_or(f64::NAN));
     let per_run = |f: &dyn Fn(&SmoothedReport) -> Option<f64>| {
         percentile(&ok.iter().filter_map(|x| f(x.2)).collect::<Vec<_>>(), 50.0)
     };
@@ -1034,6 +1064,9 @@ fn smoothing_stats(reports: &[SimReport]) -> SmoothingStats {
         max_error_ratio_median: per_run(&|s| s.max_error_ratio),
         median_error_ratio_median: per_run(&|s| s.median_error_ratio),
         sigma_coverage_95_mean: mean(&|x| x.2.sigma_coverage_95.unwrap_or(f64::NAN)),
+        two_fix_floor_mean_m: floor,
+        two_fix_floor_max_ratio: floor / rt_max,
+        two_fix_floor_median_ratio: floor / rt_med,
     }
 }
 
@@ -1213,6 +1246,10 @@ impl MonteCarloReport {
             m.max_error_ratio_median,
             m.median_error_ratio_median,
             100.0 * m.sigma_coverage_95_mean
+        ));
+        s.push_str(&format!(
+            "two-fix floor |e_start + e_end| / 2 (a perfect dead reckoning closed by the same two fixes): {:.2} m, i.e. {:.2} of the real-time largest and {:.2} of its median error\n",
+            m.two_fix_floor_mean_m, m.two_fix_floor_max_ratio, m.two_fix_floor_median_ratio
         ));
         s
     }

@@ -4,6 +4,7 @@
 
 use crate::geo::EllipsoidName;
 use crate::nav::deviation::DeviationModel;
+use crate::nav::bridge::BridgeModel;
 use serde::{Deserialize, Serialize};
 
 /// Navigator configuration (the `[nav]` table of the TOML configuration).
@@ -48,6 +49,11 @@ pub struct NavConfig {
     pub bridge_max_s: f64,
     /// 1σ velocity error assumed across a bridged gap (m/s).
     pub bridge_sigma_m_s: f64,
+    /// How a gap is bridged (`nav::bridge`): `heading` (the body-frame
+    /// velocity interpolated in time and rotated by the heading measured
+    /// through the gap, so a bridge across a turn turns) or `trapezoid`
+    /// (the mean of the north–east velocities either side: the chord).
+    pub bridge_model: BridgeModel,
     /// What the live position does while bottom lock is lost: `hold`
     /// (coast on the last valid velocity for `coast_max_s`, then hold) or
     /// `coast` (coast on it up to `bridge_max_s`, then hold). σ grows at
@@ -228,6 +234,7 @@ impl Default for NavConfig {
             coast_max_s: 10.0,
             bridge_max_s: 60.0,
             bridge_sigma_m_s: 0.1,
+            bridge_model: BridgeModel::Heading,
             lost_lock_policy: LostLockPolicy::Coast,
             bridge_blend_s: 10.0,
             resume_max_age_s: 120.0,

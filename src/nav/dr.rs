@@ -121,6 +121,15 @@ impl HeadingBuffer {
         self.samples.clear();
     }
 
+    /// The times of the samples strictly between `after_us` and `before_us`.
+    pub fn times_between(&self, after_us: u64, before_us: u64) -> impl Iterator<Item = u64> + '_ {
+        let from = self.samples.partition_point(|&(t, _)| t <= after_us);
+        self.samples
+            .range(from..)
+            .map(|&(t, _)| t)
+            .take_while(move |&t| t < before_us)
+    }
+
     /// Heading at `time_us`: interpolated between the two samples that
     /// bracket it; the nearest sample when `time_us` is outside the history
     /// but within `max_age`; `None` otherwise.

@@ -9,11 +9,13 @@
 //! with σ growing at `lost_lock_speed_m_s`. When it returns within
 //! `bridge_max_s` the coasting is undone and the gap is bridged by
 //! interpolating between the velocities either side (position and
-//! calibration integrals); the published position then moves to the
+//! calibration integrals; by default along the heading measured through
+//! the gap, `nav::bridge`); the published position then moves to the
 //! bridged one over `bridge_blend_s` ([`Blend`]) instead of jumping. A
 //! longer gap breaks the baselines across it.
 
 use crate::geo::GeoPoint;
+use crate::nav::bridge::bridge_nodes;
 use crate::nav::config::AttitudeSource;
 use crate::nav::deviation::harmonic_basis;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
@@ -35,8 +37,8 @@ pub(super) struct PrevDvl {
     /// cos H, sin H, cos 2H, sin 2H of the measured heading at the time of
     /// validity: the deviation model's gain and regressors' weights.
     pub(super) basis: [f64; 4],
-    /// Measured velocity levelled by roll and pitch, down component (m/s).
-    pub(super) down_m_s: f64,
+    /// Measured velocity levelled by roll and pitch (FRD, m/s).
+    pub(super) v_level_frd_m_s: [f64; 3],
 }
 
 impl Navigator {
@@ -186,7 +188,12 @@ impl Navigator {
     /// The measured velocity levelled by roll and pitch and rotated by the
     /// gyro heading, and the lever-arm part, at time of validity `t`.
     fn measured_step(&self, t: u64, v_frd_m_s: [f64; 3], h: HeadingAt, att: Attitude) -> PrevDvl {
-        let v_lev = level_frd(v_frd_m_s, att);
+        self.levelled_step(t, level_frd(v_frd_m_s, att), h)
+    }
+
+    /// [`Self::measured_step`] from an already levelled velocity (also a
+    /// bridge node's).
+    fn levelled_step(&self, t: u64, v_lev: [f64; 3], h: HeadingAt) -> PrevDvl {
         let (u1, u2) = regressors_u(v_lev, h.heading_rad);
         let lever_frd = lever_arm_velocity_frd(self.cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s);
         let (ln, le) = frd_to_ne(lever_frd, h.heading_rad);
@@ -195,7 +202,7 @@ impl Navigator {
             u_ne: (u2, u1),
             lever_ne: (-ln, -le),
             basis: harmonic_basis(h.heading_rad),
-            down_m_s: v_lev[2],
+            v_level_frd_m_s: v_lev,
         }
     }
 
@@ -232,6 +239,32 @@ impl Navigator {
         }
     }
 
+    /// One trapezoid from `p` to `q`, `dt` apart, into the calibration
+    /// integrals; returns its mean calibrated velocity (north, east).
+    fn trapezoid_segment(&mut self, p: &PrevDvl, q: &PrevDvl, dt: f64) -> (f64, f64) {
+        let u = (0.5 * (p.u_ne.0 + q.u_ne.0), 0.5 * (p.u_ne.1 + q.u_ne.1));
+        let l = (
+            0.5 * (p.lever_ne.0 + q.lever_ne.0),
+            0.5 * (p.lever_ne.1 + q.lever_ne.1),
+        );
+        self.u_total_ne_m[0] += u.0 * dt;
+        self.u_total_ne_m[1] += u.1 * dt;
+        self.lever_total_ne_m[0] += l.0 * dt;
+        self.lever_total_ne_m[1] += l.1 * dt;
+        self.accumulate_basis(p, q, dt);
+        match self.deviation {
+            // The gain at each end's heading, then the trapezoid.
+            Some(m) => {
+                let (a, b) = (
+                    m.apply_basis(p.u_ne, p.basis),
+                    m.apply_basis(q.u_ne, q.basis),
+                );
+                (0.5 * (a.0 + b.0) + l.0, 0.5 * (a.1 + b.1) + l.1)
+            }
+            None => self.calibrated_ne(u, l),
+        }
+    }
+
     /// A valid velocity after a valid one: one normal step, the bridge across
     /// a gap, or — past `bridge_max_s` — a break of the baselines. Returns
     /// the displacement (north, east, m) and its duration (s) when a step
@@ -263,7 +296,8 @@ impl Navigator {
         step
     }
 
-    /// Trapezoid between the two valid velocities `p` and `c`, `gap_s` apart,
+    /// Trapezoid between the two valid velocities `p` and `c`, `gap_s` apart
+    /// — across a gap through the bridge's nodes (`[nav] bridge_model`) —
     /// into the calibration integrals and the dead reckoner (undoing any
     /// coasting first). A bridged (not `normal`) step also grows σ at
     /// `bridge_sigma_m_s`.
@@ -277,27 +311,37 @@ impl Navigator {
         ev: &mut Vec<NavEvent>,
     ) -> Option<((f64, f64), f64)> {
         let t = c.time_us;
-        let u = (0.5 * (p.u_ne.0 + c.u_ne.0), 0.5 * (p.u_ne.1 + c.u_ne.1));
-        let l = (
-            0.5 * (p.lever_ne.0 + c.lever_ne.0),
-            0.5 * (p.lever_ne.1 + c.lever_ne.1),
-        );
-        self.u_total_ne_m[0] += u.0 * gap_s;
-        self.u_total_ne_m[1] += u.1 * gap_s;
-        self.lever_total_ne_m[0] += l.0 * gap_s;
-        self.lever_total_ne_m[1] += l.1 * gap_s;
-        self.accumulate_basis(&p, &c, gap_s);
-        let (vn, ve) = match self.deviation {
-            // The gain at each end's heading, then the trapezoid.
-            Some(m) => {
-                let (a, b) = (
-                    m.apply_basis(p.u_ne, p.basis),
-                    m.apply_basis(c.u_ne, c.basis),
-                );
-                (0.5 * (a.0 + b.0) + l.0, 0.5 * (a.1 + b.1) + l.1)
-            }
-            None => self.calibrated_ne(u, l),
+        // A gap longer than `dvl_max_gap_ms` is bridged node to node
+        // (`nav::bridge`, the same test as the smoother's); anything else is
+        // one trapezoid. The mean calibrated velocity over the whole step.
+        let nodes = if gap_s * 1000.0 <= self.cfg.dvl_max_gap_ms {
+            Vec::new()
+        } else {
+            bridge_nodes(
+                self.cfg.bridge_model,
+                &self.headings,
+                p.time_us,
+                p.v_level_frd_m_s,
+                c.time_us,
+                c.v_level_frd_m_s,
+            )
         };
+        let mut path = Vec::with_capacity(nodes.len() + 2);
+        path.push(p);
+        path.extend(
+            nodes
+                .iter()
+                .map(|n| self.levelled_step(n.time_us, n.v_level_frd_m_s, n.heading)),
+        );
+        path.push(c);
+        let (mut dn, mut de) = (0.0, 0.0);
+        for w in path.windows(2) {
+            let dt = (w[1].time_us - w[0].time_us) as f64 * 1e-6;
+            let (vn, ve) = self.trapezoid_segment(&w[0], &w[1], dt);
+            dn += vn * dt;
+            de += ve * dt;
+        }
+        let (vn, ve) = (dn / gap_s, de / gap_s);
         // Undo the coasting and apply the bridged displacement,
         // from the last valid sample or the last reset if later.
         let since_s = if p.time_us >= self.last_reset_us {
@@ -471,6 +515,58 @@ mod tests {
             .unwrap();
         assert!((de - 14.0).abs() < 1e-6, "bridged {de}");
         assert!(back.velocity_valid && back.horizontal_sigma_m < lost.horizontal_sigma_m);
+    }
+
+    #[test]
+    fn a_gap_across_a_u_turn_is_bridged_along_the_heading_measured_in_it() {
+        // Given: 1 m/s north, bottom lock lost for the 40 s of a steady 180°
+        // turn to starboard (headings at 5 Hz throughout), then 1 m/s south.
+        let run = |model: crate::nav::BridgeModel| {
+            let mut nav = Navigator::new(NavConfig {
+                bridge_model: model,
+                bridge_blend_s: 0.0,
+                ..NavConfig::default()
+            })
+            .unwrap();
+            nav.set_origin(0, 10.0, 10.0, 1.0);
+            for i in 0..=300u64 {
+                let t = i * 200_000;
+                let heading_deg = (4.5 * (i.clamp(50, 250) - 50) as f64 / 5.0).min(180.0);
+                let valid = !(51..250).contains(&i);
+                nav.push(&Input::Heading(HeadingSample {
+                    time_us: t,
+                    heading_deg,
+                    roll_deg: None,
+                    pitch_deg: None,
+                    valid: true,
+                }));
+                nav.push(&Input::Dvl(DvlSample {
+                    time_us: t,
+                    velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
+                    valid,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: None,
+                    device_time_of_validity_us: None,
+                }));
+            }
+            let s = *nav.solution().unwrap();
+            Ellipsoid::WGS84
+                .local_ne_m(
+                    GeoPoint::from_degrees(10.0, 10.0),
+                    GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+                )
+                .unwrap()
+        };
+        // When: bridged along the heading, and by the chord.
+        let (n_h, e_h) = run(crate::nav::BridgeModel::Heading);
+        let (n_t, e_t) = run(crate::nav::BridgeModel::Trapezoid);
+        // Then: 10 m north, a semicircle of 40 m (2r = 80/π m east, back to
+        // 10 m north), 10 m south: (0, 25.46). The chord bridges the turn
+        // as north + south at half speed: no east at all.
+        let two_r = 80.0 / std::f64::consts::PI;
+        assert!(n_h.abs() < 0.05 && (e_h - two_r).abs() < 0.05, "{n_h} {e_h}");
+        assert!(n_t.abs() < 0.05 && e_t.abs() < 0.05, "{n_t} {e_t}");
     }
 
     #[test]

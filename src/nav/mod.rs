@@ -7,9 +7,12 @@
 //! `gps_aid` (surface fixes and origin resets), `baselines` (calibration
 //! baselines and adoption), `solution` (σ model and [`NavSolution`]) and
 //! `warning` ([`NavWarning`]); `deviation` is the heading-deviation model
-//! for magnetic headings (`[nav.calibration] heading_model`).
+//! for magnetic headings (`[nav.calibration] heading_model`); `bridge` is
+//! how a DVL gap is bridged (`[nav] bridge_model`), for the navigator and
+//! the dive smoother alike.
 
 pub mod baselines;
+pub mod bridge;
 pub mod calib;
 pub mod chain;
 pub mod config;
@@ -30,6 +33,7 @@ mod test_world;
 pub mod warning;
 
 pub use baselines::CalibrationState;
+pub use bridge::BridgeModel;
 pub use config::{
     AttitudeSource, BaselineWeighting, CalibrationConfig, CalibrationMethod, HeadingModel,
     LostLockPolicy, NavConfig, NavConfigError, SurfacingConfig,

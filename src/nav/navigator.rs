@@ -63,6 +63,22 @@ pub enum NavEvent {
 /// Heading samples kept for interpolation.
 const HEADING_BUFFER: usize = 256;
 
+/// Heading rate (Hz) up to which the heading history covers a whole
+/// bridgeable gap (`bridge_max_s`) for the heading-aided bridge.
+const BRIDGE_HEADING_RATE_HZ: f64 = 200.0;
+
+/// The heading history: enough for interpolation and, with the heading
+/// bridge, for every sample of a gap up to `bridge_max_s` at
+/// [`BRIDGE_HEADING_RATE_HZ`] (at 60 s: 12 256 samples, 196 kB).
+fn heading_history(cfg: &NavConfig) -> usize {
+    match cfg.bridge_model {
+        crate::nav::BridgeModel::Trapezoid => HEADING_BUFFER,
+        crate::nav::BridgeModel::Heading => {
+            HEADING_BUFFER + (cfg.bridge_max_s.max(0.0) * BRIDGE_HEADING_RATE_HZ).ceil() as usize
+        }
+    }
+}
+
 /// The pure navigator. Feed it every sample in time order with [`Navigator::push`].
 ///
 /// Fields are `pub(super)` so the aiding steps in the sibling files of
@@ -152,7 +168,7 @@ impl Navigator {
         Ok(Navigator {
             ell,
             surf: SurfacingMachine::new(cfg.surfacing.clone()),
-            headings: HeadingBuffer::new(HEADING_BUFFER, (cfg.heading_max_age_ms * 1000.0) as u64),
+            headings: HeadingBuffer::new(heading_history(&cfg), (cfg.heading_max_age_ms * 1000.0) as u64),
             roll_pitch_deg: (None, None),
             att_sensor: AttitudeBuffer::new(
                 HEADING_BUFFER,

@@ -11,7 +11,7 @@
 //! The dive's DVL/heading samples are re-integrated with the new (a1, a2)
 //! exactly as the navigator integrates them (heading interpolated to the DVL
 //! time of validity, trapezoid between valid velocities, lever arm, gaps up
-//! to `bridge_max_s` bridged, longer ones held).
+//! to `bridge_max_s` bridged by `nav::bridge`, longer ones held).
 //!
 //! **(b) Rauch–Tung–Striebel smoothing** of the dead-reckoning error state
 //! distributes the closure that remains. With `U_i` the integral of the
@@ -58,7 +58,8 @@
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
 use crate::nav::config::AttitudeSource;
-use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuffer};
+use crate::nav::bridge::{bridge_nodes, BridgeModel};
+use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, HeadingBuffer};
 use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
 use crate::nav::{CalibrationState, NavConfig, NavEvent};
@@ -133,6 +134,9 @@ pub struct SmootherConfig {
     /// `[nav] attitude_source`: the DVL velocity is levelled as live.
     #[serde(default)]
     pub attitude_source: AttitudeSource,
+    /// `[nav] bridge_model`: gaps are bridged as live.
+    #[serde(default)]
+    pub bridge_model: BridgeModel,
 }
 
 impl SmootherConfig {
@@ -155,6 +159,7 @@ impl SmootherConfig {
             huber_threshold: n.calibration.huber_threshold,
             closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
             attitude_source: n.attitude_source,
+            bridge_model: n.bridge_model,
         }
     }
 }
@@ -216,7 +221,8 @@ pub struct SmoothedPoint {
     /// The latest depth at this time (m), when recorded.
     #[serde(default)]
     pub depth_m: Option<f64>,
-    /// The step ending here was integrated (false: a gap too long to bridge, held).
+    /// The DVL measured here (false: a node inside a bridged gap, or the
+    /// end of a gap too long to bridge, held).
     #[serde(default)]
     pub bottom_lock: bool,
     /// Distance along the smoothed track from the start fix (m).
@@ -324,6 +330,8 @@ struct Step {
     q_fixed_m2: f64,
     /// Break: a gap too long to bridge (no displacement integrated).
     held: bool,
+    /// Ends at a bridge node (inside a gap, no DVL measurement here).
+    bridged: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -332,6 +340,26 @@ struct ValidDvl {
     u_ne: [f64; 2],
     lever_ne: [f64; 2],
     sigma_v: f64,
+    v_level_frd_m_s: [f64; 3],
+}
+
+impl ValidDvl {
+    /// A levelled velocity at time `t` with the heading there: the
+    /// regressors and lever-arm part, as the navigator forms them.
+    fn at(t: u64, v_lev: [f64; 3], h: HeadingAt, sigma_v: f64, cfg: &SmootherConfig) -> Self {
+        let (u1, u2) = regressors_u(v_lev, h.heading_rad);
+        let (ln, le) = frd_to_ne(
+            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
+            h.heading_rad,
+        );
+        ValidDvl {
+            time_us: t,
+            u_ne: [u2, u1],
+            lever_ne: [-ln, -le],
+            sigma_v,
+            v_level_frd_m_s: v_lev,
+        }
+    }
 }
 
 /// Re-integrate the dive's samples: steps ending in (t_start, t_end].
@@ -367,7 +395,6 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
     let mut steps = Vec::new();
     let mut prev: Option<ValidDvl> = None;
     let mut last_us: Option<u64> = None;
-    let (mut u, mut l) = ([0.0; 2], [0.0; 2]);
     for d in &rec.dvl {
         let t = d.time_us.saturating_sub(latency_us);
         if last_us.is_some_and(|x| t <= x) {
@@ -389,55 +416,88 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
         else {
             continue;
         };
-        let (u1, u2) = regressors_u(level_frd(v, att), h.heading_rad);
-        let (ln, le) = frd_to_ne(
-            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
-            h.heading_rad,
-        );
         let sigma_v = d
             .fom_m_s
             .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
             .unwrap_or(cfg.dvl_velocity_sigma_m_s);
-        let c = ValidDvl {
-            time_us: t,
-            u_ne: [u2, u1],
-            lever_ne: [-ln, -le],
-            sigma_v,
-        };
-        if let Some(p) = prev {
-            if t > t0 {
-                let dt = (t - p.time_us) as f64 * 1e-6;
-                let sv = 0.5 * (p.sigma_v + c.sigma_v);
-                let (du, held, q) = if dt <= cfg.bridge_max_s {
-                    let du = [
-                        0.5 * (p.u_ne[0] + c.u_ne[0]) * dt,
-                        0.5 * (p.u_ne[1] + c.u_ne[1]) * dt,
-                    ];
-                    l[0] += 0.5 * (p.lever_ne[0] + c.lever_ne[0]) * dt;
-                    l[1] += 0.5 * (p.lever_ne[1] + c.lever_ne[1]) * dt;
-                    let mut q = (sv * dt).powi(2);
-                    if dt * 1000.0 > cfg.dvl_max_gap_ms {
-                        q += (cfg.bridge_sigma_m_s * dt).powi(2);
-                    }
-                    (du, false, q)
-                } else {
-                    ([0.0; 2], true, (cfg.lost_lock_speed_m_s * dt).powi(2))
-                };
-                u[0] += du[0];
-                u[1] += du[1];
-                steps.push(Step {
-                    time_us: t,
-                    u_ne: u,
-                    du_ne: du,
-                    lever_ne: l,
-                    q_fixed_m2: q,
-                    held,
-                });
-            }
+        let c = ValidDvl::at(t, level_frd(v, att), h, sigma_v, cfg);
+        if let Some(p) = prev.filter(|_| t > t0) {
+            push_steps(&mut steps, &headings, p, c, cfg);
         }
         prev = Some(c);
     }
     steps
+}
+
+/// The steps from valid sample `p` to valid `c`: one trapezoid; across a
+/// gap longer than `dvl_max_gap_ms`, the trapezoids through the bridge's
+/// nodes (`nav::bridge`, the navigator's rule), the gap's variance shared
+/// among them by duration; past `bridge_max_s`, one held step.
+fn push_steps(
+    steps: &mut Vec<Step>,
+    headings: &HeadingBuffer,
+    p: ValidDvl,
+    c: ValidDvl,
+    cfg: &SmootherConfig,
+) {
+    let (u0, l0) = steps
+        .last()
+        .map_or(([0.0; 2], [0.0; 2]), |s| (s.u_ne, s.lever_ne));
+    let dt = (c.time_us - p.time_us) as f64 * 1e-6;
+    if dt > cfg.bridge_max_s {
+        steps.push(Step {
+            time_us: c.time_us,
+            u_ne: u0,
+            du_ne: [0.0; 2],
+            lever_ne: l0,
+            q_fixed_m2: (cfg.lost_lock_speed_m_s * dt).powi(2),
+            held: true,
+            bridged: false,
+        });
+        return;
+    }
+    let gap = dt * 1000.0 > cfg.dvl_max_gap_ms;
+    let sv = 0.5 * (p.sigma_v + c.sigma_v);
+    let mut q_gap = (sv * dt).powi(2);
+    let nodes = if gap {
+        q_gap += (cfg.bridge_sigma_m_s * dt).powi(2);
+        bridge_nodes(
+            cfg.bridge_model,
+            headings,
+            p.time_us,
+            p.v_level_frd_m_s,
+            c.time_us,
+            c.v_level_frd_m_s,
+        )
+    } else {
+        Vec::new()
+    };
+    let n_nodes = nodes.len();
+    let path = nodes
+        .into_iter()
+        .map(|n| ValidDvl::at(n.time_us, n.v_level_frd_m_s, n.heading, sv, cfg))
+        .chain(std::iter::once(c));
+    let (mut a, mut u, mut l) = (p, u0, l0);
+    for (i, b) in path.enumerate() {
+        let dts = (b.time_us - a.time_us) as f64 * 1e-6;
+        let du = [
+            0.5 * (a.u_ne[0] + b.u_ne[0]) * dts,
+            0.5 * (a.u_ne[1] + b.u_ne[1]) * dts,
+        ];
+        u = [u[0] + du[0], u[1] + du[1]];
+        l[0] += 0.5 * (a.lever_ne[0] + b.lever_ne[0]) * dts;
+        l[1] += 0.5 * (a.lever_ne[1] + b.lever_ne[1]) * dts;
+        steps.push(Step {
+            time_us: b.time_us,
+            u_ne: u,
+            du_ne: du,
+            lever_ne: l,
+            q_fixed_m2: q_gap * dts / dt,
+            held: false,
+            bridged: i < n_nodes,
+        });
+        a = b;
+    }
 }
 
 fn a_of(k: f64, beta_rad: f64) -> Vector2<f64> {
@@ -725,7 +785,7 @@ fn smoothed_points(
                 .map(|h| h.heading_deg)
                 .unwrap_or(f64::NAN),
             depth_m: latest_at(&rec.depth, t, |d| d.time_us).map(|d| d.depth_m),
-            bottom_lock: i == 0 || !steps[i - 1].held,
+            bottom_lock: i == 0 || !(steps[i - 1].held || steps[i - 1].bridged),
             distance_m: points.last().map_or(0.0, |p| p.distance_m) + step_m,
         });
     }

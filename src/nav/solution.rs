@@ -342,7 +342,7 @@ impl Navigator {
                 let (vn, ve) = self.calibrated_ne(c.u_ne, c.lever_ne);
                 let (vf, vs) = ne_to_frd(vn, ve, heading_rad);
                 // The levelled down velocity (roll/pitch applied), scaled by k.
-                let vd = self.cal.k * c.down_m_s;
+                let vd = self.cal.k * c.v_level_frd_m_s[2];
                 ([vn, ve, vd], [vf, vs, vd])
             }
             None => ([f64::NAN; 3], [f64::NAN; 3]),
