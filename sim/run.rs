@@ -647,7 +647,8 @@ fn two_fix_floor_m(r: &RunResult, by: &ClosedBy) -> Option<f64> {
     let e = Ellipsoid::WGS84;
     let err = |f: &DiveFix| {
         let fix = GeoPoint::from_degrees(f.lat_deg, f.lon_deg);
-        e.local_ne_m(truth_at(&r.truth, f.time_us).position(), fix).ok()
+        e.local_ne_m(truth_at(&r.truth, f.time_us).position(), fix)
+            .ok()
     };
     let (a, b) = (err(&by.start)?, err(&by.end)?);
     Some(0.5 * (a.0 + b.0).hypot(a.1 + b.1))

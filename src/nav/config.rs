@@ -3,8 +3,8 @@
 //! defaults, and the validation that refuses impossible values by key.
 
 use crate::geo::EllipsoidName;
-use crate::nav::deviation::DeviationModel;
 use crate::nav::bridge::BridgeModel;
+use crate::nav::deviation::DeviationModel;
 use serde::{Deserialize, Serialize};
 
 /// Navigator configuration (the `[nav]` table of the TOML configuration).

@@ -565,7 +565,10 @@ mod tests {
         // 10 m north), 10 m south: (0, 25.46). The chord bridges the turn
         // as north + south at half speed: no east at all.
         let two_r = 80.0 / std::f64::consts::PI;
-        assert!(n_h.abs() < 0.05 && (e_h - two_r).abs() < 0.05, "{n_h} {e_h}");
+        assert!(
+            n_h.abs() < 0.05 && (e_h - two_r).abs() < 0.05,
+            "{n_h} {e_h}"
+        );
         assert!(n_t.abs() < 0.05 && e_t.abs() < 0.05, "{n_t} {e_t}");
     }
 

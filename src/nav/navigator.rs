@@ -168,7 +168,10 @@ impl Navigator {
         Ok(Navigator {
             ell,
             surf: SurfacingMachine::new(cfg.surfacing.clone()),
-            headings: HeadingBuffer::new(heading_history(&cfg), (cfg.heading_max_age_ms * 1000.0) as u64),
+            headings: HeadingBuffer::new(
+                heading_history(&cfg),
+                (cfg.heading_max_age_ms * 1000.0) as u64,
+            ),
             roll_pitch_deg: (None, None),
             att_sensor: AttitudeBuffer::new(
                 HEADING_BUFFER,

@@ -56,9 +56,9 @@
 //! simulator all smooth from the same record. Deterministic, no I/O, no clock.
 
 use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::bridge::{bridge_nodes, BridgeModel};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
 use crate::nav::config::AttitudeSource;
-use crate::nav::bridge::{bridge_nodes, BridgeModel};
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, HeadingBuffer};
 use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
@@ -1226,6 +1226,52 @@ mod tests {
         assert_eq!(s.closed_by.start, g.rec.start_fix);
         assert_eq!(Some(s.closed_by.end), g.rec.end_fix);
         assert!((s.distance_m - 1800.0).abs() < 20.0, "{}", s.distance_m);
+    }
+
+    #[test]
+    fn a_gap_across_a_turn_is_bridged_along_the_heading_as_live() {
+        // Given: an honestly calibrated dive, and the same dive with the DVL
+        // losing lock for the 50 s around its first turn (30° → 100° at
+        // 3°/s, at ~700 s).
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (cal, bs) = earlier_calibration(&mut rng);
+        let mut g = generate(11, cal);
+        g.rec.earlier_baselines = bs;
+        let full = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        let t0 = g.rec.start_fix.time_us;
+        let gap = (t0 + 690_000_000)..(t0 + 740_000_000);
+        for d in g.rec.dvl.iter_mut().filter(|d| gap.contains(&d.time_us)) {
+            d.valid = false;
+        }
+        // When: the gapped dive is smoothed with the heading bridge (the
+        // default) and with the chord (`trapezoid`).
+        let smooth = |bridge_model| {
+            let cfg = SmootherConfig {
+                bridge_model,
+                ..SmootherConfig::default()
+            };
+            smooth_dive(&g.rec, &cfg).unwrap()
+        };
+        let heading = smooth(BridgeModel::Heading);
+        let chord = smooth(BridgeModel::Trapezoid);
+        // Then: the heading bridge follows the turn, so the re-integrated
+        // dive closes as it does without the gap (50 m of track, 70° of turn);
+        // the chord cuts the turn and leaves metres more closure.
+        let closure_shift_m = |s: &SmoothedDive| (s.closure_m - full.closure_m).abs();
+        assert!(
+            closure_shift_m(&heading) < 0.5,
+            "{}",
+            closure_shift_m(&heading)
+        );
+        assert!(closure_shift_m(&chord) > 2.0, "{}", closure_shift_m(&chord));
+        // And the bridged points say so.
+        let in_gap: Vec<&SmoothedPoint> = heading
+            .points
+            .iter()
+            .filter(|p| gap.contains(&p.time_us))
+            .collect();
+        assert!(in_gap.len() > 400, "{} nodes", in_gap.len());
+        assert!(in_gap.iter().all(|p| !p.bottom_lock));
     }
 
     #[test]
