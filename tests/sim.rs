@@ -837,6 +837,35 @@ fn monte_carlo_reports_smoothing_ratios() {
     assert!(mc.table().contains("smoothed vs real-time"));
 }
 
+/// The two-fix floor measures the fixes that closed the dive: about the
+/// GPS error with the scenario's receiver, next to nothing with error-free
+/// fixes.
+#[test]
+fn the_two_fix_floor_is_the_error_of_the_closing_fixes() {
+    let noisy = Scenario::load("straight").unwrap();
+    let mut exact = noisy.clone();
+    exact.gps.sigma_m = 0.0;
+    exact.gps.white_sigma_m = 0.0;
+    let (mc, _) = reckon::sim::monte_carlo(&noisy, 1, 4, |_| {}).unwrap();
+    let m = mc.smoothing;
+    assert!(
+        m.two_fix_floor_mean_m > 0.5 && m.two_fix_floor_mean_m < 2.0 * noisy.gps.sigma_m,
+        "{m:?}"
+    );
+    assert!(
+        (m.two_fix_floor_median_ratio - m.two_fix_floor_mean_m / m.realtime_median_error_mean_m)
+            .abs()
+            < 1e-12
+    );
+    assert!(mc.table().contains("two-fix floor"));
+    let (mc0, _) = reckon::sim::monte_carlo(&exact, 1, 2, |_| {}).unwrap();
+    assert!(
+        mc0.smoothing.two_fix_floor_mean_m < 0.1,
+        "{:?}",
+        mc0.smoothing
+    );
+}
+
 /// Every dive of a lake run is smoothed; the smoothed σ covers the error.
 #[test]
 fn every_closed_dive_of_a_lake_run_is_smoothed() {
