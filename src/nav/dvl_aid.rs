@@ -4,7 +4,8 @@
 //! lock, plausibility, heading, attitude), levelled (`nav::level`), then
 //! integrated by the
 //! trapezoid from the previous valid velocity. While the velocity is
-//! unusable the position coasts on the last valid velocity (for
+//! unusable the position coasts on the last valid velocity — by default
+//! along the heading measured meanwhile, `nav::bridge` — (for
 //! `coast_max_s` or `bridge_max_s`, by `lost_lock_policy`), then holds,
 //! with σ growing at `lost_lock_speed_m_s`. When it returns within
 //! `bridge_max_s` the coasting is undone and the gap is bridged by
@@ -15,7 +16,7 @@
 //! longer gap breaks the baselines across it.
 
 use crate::geo::GeoPoint;
-use crate::nav::bridge::bridge_nodes;
+use crate::nav::bridge::{bridge_nodes, BridgeModel};
 use crate::nav::config::AttitudeSource;
 use crate::nav::deviation::harmonic_basis;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
@@ -400,6 +401,18 @@ impl Navigator {
         });
     }
 
+    /// The velocity to coast on at `t`: the last valid body-frame velocity
+    /// along the heading measured now (`bridge_model = "heading"`, as the
+    /// bridge will integrate it), else — the chord model, or no fresh
+    /// heading — the last valid north–east velocity.
+    fn coast_velocity(&self, p: &PrevDvl, t: u64) -> (f64, f64) {
+        let along_heading = (self.cfg.bridge_model == BridgeModel::Heading)
+            .then(|| self.headings.at(t))
+            .flatten()
+            .map(|h| self.levelled_step(t, p.v_level_frd_m_s, h));
+        self.calibrated_at(along_heading.as_ref().unwrap_or(p))
+    }
+
     /// Velocity unusable after valid `p`: save the dead reckoner at the gap
     /// (for a later bridge), coast on `p` for at most `coast_max_s`
     /// (`lost_lock_policy = "hold"`) or `bridge_max_s` (`"coast"`), then
@@ -411,7 +424,7 @@ impl Navigator {
             self.dr_at_gap = self.dr.clone();
         }
         let since_valid_s = (t - p.time_us) as f64 * 1e-6;
-        let (vn, ve) = self.calibrated_at(&p);
+        let (vn, ve) = self.coast_velocity(&p, t);
         let coast_limit_s = self.cfg.lost_lock_policy.coast_limit_s(&self.cfg);
         let mut step_ne = (0.0, 0.0);
         if let Some(dr) = self.dr.as_mut() {
