@@ -334,8 +334,12 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                 let mut changed = false;
                 collector.push_input(&input);
                 for ev in cal.push(&input) {
-                    if let Some(rec) = collector.push_event(&ev, cal.calibration(), cal.baselines())
-                    {
+                    if let Some(rec) = collector.push_event(
+                        &ev,
+                        cal.calibration(),
+                        cal.baselines(),
+                        cal.deviation(),
+                    ) {
                         res.smoothed_dives.push(smooth_dive(&rec, &smoother_cfg));
                     }
                     match ev {

@@ -297,7 +297,12 @@ impl Bridge {
         let events = self.nav.push(input);
         if let Some(c) = self.dive_collector.as_mut() {
             for ev in &events {
-                if let Some(d) = c.push_event(ev, self.nav.calibration(), self.nav.baselines()) {
+                if let Some(d) = c.push_event(
+                    ev,
+                    self.nav.calibration(),
+                    self.nav.baselines(),
+                    self.nav.deviation(),
+                ) {
                     self.dives.push(d);
                 }
             }

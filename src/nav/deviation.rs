@@ -124,6 +124,35 @@ impl DeviationModel {
         (gr * u_ne.0 - gi * u_ne.1, gr * u_ne.1 + gi * u_ne.0)
     }
 
+    /// The calibrated displacement (north, east) Σ_j c_j·U_j of integrated
+    /// regressors: `u_ne` the DVL integral U_0 and `u_basis_ne` the
+    /// basis-weighted ones (cos H, sin H, cos 2H, sin 2H), as in
+    /// [`Baseline`]. The trapezoid of g(H)·u over a step is this of its
+    /// regressors' increments (the gain is linear in the coefficients).
+    pub fn displacement(&self, u_ne: [f64; 2], u_basis_ne: &[[f64; 2]; 4]) -> [f64; 2] {
+        let c = self.coefficients();
+        let mut d = [0.0; 2];
+        for (cj, uj) in c.iter().zip(std::iter::once(&u_ne).chain(u_basis_ne)) {
+            d[0] += cj[0] * uj[0] - cj[1] * uj[1];
+            d[1] += cj[0] * uj[1] + cj[1] * uj[0];
+        }
+        d
+    }
+
+    /// The model with every coefficient multiplied by the complex factor
+    /// `f` = (re, im): a common scale and rotation of g(H).
+    pub fn scaled(&self, f: [f64; 2]) -> DeviationModel {
+        let mul = |c: [f64; 2]| [f[0] * c[0] - f[1] * c[1], f[0] * c[1] + f[1] * c[0]];
+        DeviationModel {
+            c0: mul(self.c0),
+            c1: mul(self.c1),
+            s1: mul(self.s1),
+            c2: mul(self.c2),
+            s2: mul(self.s2),
+            ..*self
+        }
+    }
+
     /// Refuse a model that is not finite or whose scale leaves 0.5–1.5 at
     /// some heading (checked every degree).
     pub fn validate(&self) -> Result<(), String> {

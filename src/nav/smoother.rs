@@ -58,6 +58,7 @@
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
 use crate::nav::config::AttitudeSource;
+use crate::nav::deviation::{harmonic_basis, identify_deviation, DeviationModel, DeviationOptions};
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuffer};
 use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
@@ -110,6 +111,11 @@ pub struct DiveRecord {
     pub calibration_before: CalibrationState,
     /// The baselines known before the dive (re-identified with the dive's own).
     pub earlier_baselines: Vec<Baseline>,
+    /// The heading-deviation model in use during the dive (`heading_model =
+    /// "deviation"` with a model identified or configured), `None` when the
+    /// dive ran on the constant k, β.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation_before: Option<DeviationModel>,
 }
 
 /// Smoother settings; [`SmootherConfig::from_nav`] takes them from `[nav]`.
@@ -133,6 +139,20 @@ pub struct SmootherConfig {
     /// `[nav] attitude_source`: the DVL velocity is levelled as live.
     #[serde(default)]
     pub attitude_source: AttitudeSource,
+    /// `[nav.calibration] deviation_harmonics`: re-identifying a deviation dive.
+    #[serde(default = "default_deviation_harmonics")]
+    pub deviation_harmonics: u8,
+    /// `[nav.calibration] deviation_max_sigma_deg`: re-identifying a deviation dive.
+    #[serde(default = "default_deviation_max_sigma_deg")]
+    pub deviation_max_sigma_deg: f64,
+}
+
+fn default_deviation_harmonics() -> u8 {
+    DeviationOptions::default().harmonics
+}
+
+fn default_deviation_max_sigma_deg() -> f64 {
+    DeviationOptions::default().max_sigma_deg
 }
 
 impl SmootherConfig {
@@ -155,6 +175,8 @@ impl SmootherConfig {
             huber_threshold: n.calibration.huber_threshold,
             closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
             attitude_source: n.attitude_source,
+            deviation_harmonics: n.calibration.deviation_harmonics,
+            deviation_max_sigma_deg: n.calibration.deviation_max_sigma_deg,
         }
     }
 }
@@ -252,6 +274,12 @@ pub struct SmoothedDive {
     /// Distance travelled over the dive (m).
     pub distance_m: f64,
     pub closed_by: ClosedBy,
+    /// A dive that ran on a heading-deviation model: the model the dive was
+    /// re-integrated with (re-identified, or the one in use), scaled and
+    /// rotated by the smoother's common correction; `k`, `beta_deg` are
+    /// then its constant term's. `None` for a constant-model dive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation: Option<DeviationModel>,
 }
 
 /// Header of [`SmoothedDive::to_csv_rows`]: the `--track` columns
@@ -318,6 +346,11 @@ struct Step {
     u_ne: [f64; 2],
     /// This step's increment of `u_ne`.
     du_ne: [f64; 2],
+    /// Σ of the deviation model's regressors since the start: the DVL
+    /// displacement weighted by cos H, sin H, cos 2H, sin 2H (N, E).
+    u_basis_ne: [[f64; 2]; 4],
+    /// This step's increment of `u_basis_ne`.
+    du_basis_ne: [[f64; 2]; 4],
     /// Σ lever-arm displacement since the start (N, E).
     lever_ne: [f64; 2],
     /// Process variance per axis of this step, without the distance term (m²).
@@ -332,6 +365,8 @@ struct ValidDvl {
     u_ne: [f64; 2],
     lever_ne: [f64; 2],
     sigma_v: f64,
+    /// cos H, sin H, cos 2H, sin 2H of the heading at the time of validity.
+    basis: [f64; 4],
 }
 
 /// Re-integrate the dive's samples: steps ending in (t_start, t_end].
@@ -368,6 +403,7 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
     let mut prev: Option<ValidDvl> = None;
     let mut last_us: Option<u64> = None;
     let (mut u, mut l) = ([0.0; 2], [0.0; 2]);
+    let mut ub = [[0.0; 2]; 4];
     for d in &rec.dvl {
         let t = d.time_us.saturating_sub(latency_us);
         if last_us.is_some_and(|x| t <= x) {
@@ -403,12 +439,15 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
             u_ne: [u2, u1],
             lever_ne: [-ln, -le],
             sigma_v,
+            basis: harmonic_basis(h.heading_rad),
         };
         if let Some(p) = prev {
             if t > t0 {
                 let dt = (t - p.time_us) as f64 * 1e-6;
                 let sv = 0.5 * (p.sigma_v + c.sigma_v);
+                let mut dub = [[0.0; 2]; 4];
                 let (du, held, q) = if dt <= cfg.bridge_max_s {
+                    dub = basis_trapezoid(&p, &c, dt);
                     let du = [
                         0.5 * (p.u_ne[0] + c.u_ne[0]) * dt,
                         0.5 * (p.u_ne[1] + c.u_ne[1]) * dt,
@@ -425,10 +464,16 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
                 };
                 u[0] += du[0];
                 u[1] += du[1];
+                for (acc, d) in ub.iter_mut().zip(&dub) {
+                    acc[0] += d[0];
+                    acc[1] += d[1];
+                }
                 steps.push(Step {
                     time_us: t,
                     u_ne: u,
                     du_ne: du,
+                    u_basis_ne: ub,
+                    du_basis_ne: dub,
                     lever_ne: l,
                     q_fixed_m2: q,
                     held,
@@ -438,6 +483,18 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
         prev = Some(c);
     }
     steps
+}
+
+/// The deviation model's regressors of one step, as the navigator
+/// accumulates them: the trapezoid of f_j(H)·u between `p` and `c`.
+fn basis_trapezoid(p: &ValidDvl, c: &ValidDvl, dt: f64) -> [[f64; 2]; 4] {
+    let mut d = [[0.0; 2]; 4];
+    for (j, dj) in d.iter_mut().enumerate() {
+        for (x, dx) in dj.iter_mut().enumerate() {
+            *dx = 0.5 * (p.basis[j] * p.u_ne[x] + c.basis[j] * c.u_ne[x]) * dt;
+        }
+    }
+    d
 }
 
 fn a_of(k: f64, beta_rad: f64) -> Vector2<f64> {
@@ -557,9 +614,12 @@ struct Forward {
 }
 
 /// Predict through every step; the random walk adds `q_d` per metre of
-/// `step_len` on top of each step's fixed variance.
+/// `step_len` on top of each step's fixed variance. `incr_ne` is each
+/// step's displacement the calibration error acts on (G_i): the measured
+/// ΔU for the constant model, the g(H)-corrected one for a deviation model.
 fn forward_pass(
     steps: &[Step],
+    incr_ne: &[[f64; 2]],
     step_len: &[f64],
     q_d: f64,
     x0: Vector4<f64>,
@@ -574,9 +634,9 @@ fn forward_pass(
     let (mut x, mut p) = (x0, p0);
     fw.x_pred.push(x);
     fw.p_pred.push(p);
-    for (s, len) in steps.iter().zip(step_len) {
+    for ((s, du), len) in steps.iter().zip(incr_ne).zip(step_len) {
         let mut f = Matrix4::identity();
-        f.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(s.du_ne));
+        f.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(*du));
         let q = s.q_fixed_m2 + q_d * len;
         x = f * x;
         p = f * p * f.transpose();
@@ -662,10 +722,18 @@ fn rts_backward(fw: &Forward, c: &Closure) -> Result<SmoothedStates, SmoothRefus
     Ok((xs, ps))
 }
 
-/// The smoothed track: each point's dead reckoning about `a_new` corrected
-/// by the smoothed error, on the ellipsoid from `origin`, with its
-/// correction from the real-time track (about `a_before`); and the largest
-/// correction.
+/// The dead reckoning at every point (the start fix, then each step's
+/// end), (N, E) from the start fix, with the calibration `at(step)` gives.
+fn track(steps: &[Step], at: impl Fn(&Step) -> Vector2<f64>) -> Vec<Vector2<f64>> {
+    std::iter::once(Vector2::zeros())
+        .chain(steps.iter().map(at))
+        .collect()
+}
+
+/// The smoothed track: each point's re-integrated dead reckoning `dr`
+/// corrected by the smoothed error, on the ellipsoid from `origin`, with
+/// its correction from the real-time track `rt` (the calibration in use
+/// during the dive); and the largest correction.
 #[allow(clippy::too_many_arguments)] // the pieces of one dive, named
 fn smoothed_points(
     rec: &DiveRecord,
@@ -673,8 +741,8 @@ fn smoothed_points(
     xs: &[Vector4<f64>],
     ps: &[Matrix4<f64>],
     p_pred: &[Matrix4<f64>],
-    a_new: &Vector2<f64>,
-    a_before: &Vector2<f64>,
+    dr: &[Vector2<f64>],
+    rt: &[Vector2<f64>],
     origin: GeoPoint,
     ell: Ellipsoid,
 ) -> Result<(Vec<SmoothedPoint>, f64), SmoothRefusal> {
@@ -682,16 +750,13 @@ fn smoothed_points(
     let mut points: Vec<SmoothedPoint> = Vec::with_capacity(n);
     let mut max_correction_m: f64 = 0.0;
     for i in 0..n {
-        let (t, u, l) = if i == 0 {
-            (rec.start_fix.time_us, [0.0; 2], [0.0; 2])
+        let t = if i == 0 {
+            rec.start_fix.time_us
         } else {
-            let s = &steps[i - 1];
-            (s.time_us, s.u_ne, s.lever_ne)
+            steps[i - 1].time_us
         };
-        let dr = position(a_new, u, l);
-        let sm = Vector2::new(dr[0] + xs[i][0], dr[1] + xs[i][1]);
-        let rt = position(a_before, u, l);
-        let correction_m = (sm - rt).norm();
+        let sm = Vector2::new(dr[i][0] + xs[i][0], dr[i][1] + xs[i][1]);
+        let correction_m = (sm - rt[i]).norm();
         let sigma_m = (0.5 * (ps[i][(0, 0)] + ps[i][(1, 1)])).max(0.0).sqrt();
         let geo = ell
             .offset(origin, sm[0], sm[1])
@@ -735,81 +800,298 @@ fn smoothed_points(
     Ok((points, max_correction_m))
 }
 
+/// One dive ready to smooth: its checked fixes, the calibration in use
+/// and the re-integrated steps, in the tangent plane at the start fix.
+struct Dive<'a> {
+    rec: &'a DiveRecord,
+    end: DiveFix,
+    cal: CalibrationState,
+    steps: Vec<Step>,
+    origin: GeoPoint,
+    /// The end fix (N, E) from the start fix (m).
+    z_ne: [f64; 2],
+    sigma_start: f64,
+    sigma_end: f64,
+}
+
+/// The forward pass closed by the end fix and smoothed backwards.
+struct Pass {
+    closure: Closure,
+    xs: Vec<Vector4<f64>>,
+    ps: Vec<Matrix4<f64>>,
+    points: Vec<SmoothedPoint>,
+    max_correction_m: f64,
+    distance_m: f64,
+}
+
+/// (b) for either heading model: the random walk from each step's length
+/// (`step_len`; `incr_ne` the displacement the calibration error acts
+/// on), the forward pass from the prior, the closure against the
+/// re-integrated track `dr`, the RTS pass and the smoothed points (`rt`
+/// the real-time track).
+fn smooth_pass(
+    d: &Dive,
+    cfg: &SmootherConfig,
+    (incr_ne, step_len): (&[[f64; 2]], &[f64]),
+    (x0, p0): (Vector4<f64>, Matrix4<f64>),
+    (dr, rt): (&[Vector2<f64>], &[Vector2<f64>]),
+) -> Result<Pass, SmoothRefusal> {
+    // The random-walk density q_d = f²·D.
+    let distance_m: f64 = step_len.iter().sum();
+    let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
+    let fw = forward_pass(&d.steps, incr_ne, step_len, q_d, x0, p0);
+    let (dr_end, rt_end) = (dr[dr.len() - 1], rt[rt.len() - 1]);
+    let [zn, ze] = d.z_ne;
+    let z = Vector2::new(zn - dr_end[0], ze - dr_end[1]);
+    let closure_m = (zn - rt_end[0]).hypot(ze - rt_end[1]);
+    let closure = close(&fw, z, d.sigma_end, closure_m, cfg)?;
+    let (xs, ps) = rts_backward(&fw, &closure)?;
+    let (points, max_correction_m) = smoothed_points(
+        d.rec,
+        &d.steps,
+        &xs,
+        &ps,
+        &fw.p_pred,
+        dr,
+        rt,
+        d.origin,
+        cfg.ellipsoid,
+    )?;
+    Ok(Pass {
+        closure,
+        xs,
+        ps,
+        points,
+        max_correction_m,
+        distance_m,
+    })
+}
+
+/// The result from a pass and the smoothed calibration `a_s` (the
+/// constant term for a deviation model) with its covariance.
+fn smoothed_dive(
+    d: &Dive,
+    pass: Pass,
+    a_s: Vector2<f64>,
+    cov_s: Matrix2<f64>,
+    recalibrated: bool,
+    deviation: Option<DeviationModel>,
+) -> Result<SmoothedDive, SmoothRefusal> {
+    let (k, beta_rad, k_sigma, beta_sigma_rad) =
+        crate::nav::calib::to_k_beta(a_s, cov_s, crate::nav::calib::Interpretation::Exact)
+            .ok_or_else(|| SmoothRefusal::Numerical("smoothed calibration not finite".into()))?;
+    Ok(SmoothedDive {
+        points: pass.points,
+        closure_m: pass.closure.closure_m,
+        residual_closure_m: pass.closure.residual_closure_m,
+        closure_chi2: pass.closure.chi2,
+        max_correction_m: pass.max_correction_m,
+        k,
+        beta_deg: beta_rad.to_degrees(),
+        k_sigma,
+        beta_sigma_deg: beta_sigma_rad.to_degrees(),
+        recalibrated,
+        distance_m: pass.distance_m,
+        closed_by: ClosedBy {
+            start: d.rec.start_fix,
+            end: d.end,
+        },
+        deviation,
+    })
+}
+
 /// Smooth one dive. See the module documentation for the model: check the
 /// dive, re-integrate it, (a) re-identify the calibration with its own
 /// baseline, (b) run the forward pass, close it with the end fix and smooth
-/// backwards, and express the smoothed track and calibration.
+/// backwards, and express the smoothed track and calibration. A dive that
+/// ran on a heading-deviation model (`deviation_before`) is re-integrated
+/// and smoothed with g(H) ([`smooth_deviation`]).
 pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
     let (end, cal) = check_dive(rec)?;
     let steps = integrate(rec, &end, cfg);
     if steps.is_empty() {
         return Err(SmoothRefusal::NoDvlSteps);
     }
-    let ell = cfg.ellipsoid;
     let origin = GeoPoint::from_degrees(rec.start_fix.lat_deg, rec.start_fix.lon_deg);
     let end_p = GeoPoint::from_degrees(end.lat_deg, end.lon_deg);
-    let (zn, ze) = ell
+    let (zn, ze) = cfg
+        .ellipsoid
         .local_ne_m(origin, end_p)
         .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
-    let last = *steps.last().expect("not empty");
-
-    let a_before = a_of(cal.k, cal.beta_deg.to_radians());
-    let sigma_start = rec.start_fix.sigma_m.max(0.01);
-    let sigma_end = end.sigma_m.max(0.01);
-    let (a_new, recalibrated) = recalibrate(
+    let d = Dive {
         rec,
-        &end,
-        &steps,
-        [zn, ze],
-        sigma_start.hypot(sigma_end),
+        end,
+        cal,
+        steps,
+        origin,
+        z_ne: [zn, ze],
+        sigma_start: rec.start_fix.sigma_m.max(0.01),
+        sigma_end: end.sigma_m.max(0.01),
+    };
+    match rec.deviation_before {
+        Some(model) => {
+            model.validate().map_err(|reason| {
+                SmoothRefusal::Numerical(format!(
+                    "the deviation model before the dive is not usable: {reason}"
+                ))
+            })?;
+            smooth_deviation(&d, cfg, &model)
+        }
+        None => smooth_constant(&d, cfg),
+    }
+}
+
+/// The paper's constant heading model: re-identify k, β and smooth about
+/// the constant rotation A.
+fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    let a_before = a_of(d.cal.k, d.cal.beta_deg.to_radians());
+    let (a_new, recalibrated) = recalibrate(
+        d.rec,
+        &d.end,
+        &d.steps,
+        d.z_ne,
+        d.sigma_start.hypot(d.sigma_end),
         a_before,
         cfg,
     );
-
-    // Distance of each step, and the random-walk density q_d = f²·D.
-    let step_len: Vec<f64> = steps
+    let incr: Vec<[f64; 2]> = d.steps.iter().map(|s| s.du_ne).collect();
+    // Distance of each step.
+    let step_len: Vec<f64> = d
+        .steps
         .iter()
         .map(|s| {
             let p = position(&a_new, s.du_ne, [0.0; 2]);
             p[0].hypot(p[1])
         })
         .collect();
-    let distance_m: f64 = step_len.iter().sum();
-    let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
-    let (x0, p0) = prior(&cal, a_before, a_new, sigma_start);
-    let fw = forward_pass(&steps, &step_len, q_d, x0, p0);
-    let p_dr_end = position(&a_new, last.u_ne, last.lever_ne);
-    let z = Vector2::new(zn - p_dr_end[0], ze - p_dr_end[1]);
-    let p_rt_end = position(&a_before, last.u_ne, last.lever_ne);
-    let closure_m = (zn - p_rt_end[0]).hypot(ze - p_rt_end[1]);
-    let closure = close(&fw, z, sigma_end, closure_m, cfg)?;
-    let (xs, ps) = rts_backward(&fw, &closure)?;
-    let (points, max_correction_m) = smoothed_points(
-        rec, &steps, &xs, &ps, &fw.p_pred, &a_new, &a_before, origin, ell,
-    )?;
+    let dr = track(&d.steps, |s| position(&a_new, s.u_ne, s.lever_ne));
+    let rt = track(&d.steps, |s| position(&a_before, s.u_ne, s.lever_ne));
+    let prior0 = prior(&d.cal, a_before, a_new, d.sigma_start);
+    let pass = smooth_pass(d, cfg, (&incr, &step_len), prior0, (&dr, &rt))?;
+    let a_s = Vector2::new(a_new[0] + pass.xs[0][2], a_new[1] + pass.xs[0][3]);
+    let cov_s = pass.ps[0].fixed_view::<2, 2>(2, 2).into_owned();
+    smoothed_dive(d, pass, a_s, cov_s, recalibrated, None)
+}
 
-    let a_s = Vector2::new(a_new[0] + xs[0][2], a_new[1] + xs[0][3]);
-    let cov_s = ps[0].fixed_view::<2, 2>(2, 2).into_owned();
-    let (k, beta_rad, k_sigma, beta_sigma_rad) =
-        crate::nav::calib::to_k_beta(a_s, cov_s, crate::nav::calib::Interpretation::Exact)
-            .ok_or_else(|| SmoothRefusal::Numerical("smoothed calibration not finite".into()))?;
-    Ok(SmoothedDive {
-        points,
-        closure_m: closure.closure_m,
-        residual_closure_m: closure.residual_closure_m,
-        closure_chi2: closure.chi2,
-        max_correction_m,
-        k,
-        beta_deg: beta_rad.to_degrees(),
-        k_sigma,
-        beta_sigma_deg: beta_sigma_rad.to_degrees(),
-        recalibrated,
-        distance_m,
-        closed_by: ClosedBy {
-            start: rec.start_fix,
-            end,
-        },
-    })
+/// A dive that ran on a heading-deviation model: re-integrate it with
+/// g(H) as the navigator did live, re-identify the model with the dive's
+/// baseline where the coverage allows (else keep the model in use), and
+/// smooth the remaining closure with δ a common complex (scale, rotation)
+/// error on top of g(H): G_i is built from the g(H)-corrected increments.
+fn smooth_deviation(
+    d: &Dive,
+    cfg: &SmootherConfig,
+    before: &DeviationModel,
+) -> Result<SmoothedDive, SmoothRefusal> {
+    let (new, recalibrated) = recalibrate_deviation(d, cfg, before);
+    let incr: Vec<[f64; 2]> = d
+        .steps
+        .iter()
+        .map(|s| new.displacement(s.du_ne, &s.du_basis_ne))
+        .collect();
+    let step_len: Vec<f64> = incr.iter().map(|p| p[0].hypot(p[1])).collect();
+    let at = |m: DeviationModel| {
+        move |s: &Step| {
+            let w = m.displacement(s.u_ne, &s.u_basis_ne);
+            Vector2::new(w[0] + s.lever_ne[0], w[1] + s.lever_ne[1])
+        }
+    };
+    let dr = track(&d.steps, at(new));
+    let rt = track(&d.steps, at(*before));
+    let prior0 = deviation_prior(d, before, &incr);
+    let pass = smooth_pass(d, cfg, (&incr, &step_len), prior0, (&dr, &rt))?;
+    let smoothed = new.scaled([1.0 + pass.xs[0][2], pass.xs[0][3]]);
+    // c0_s = (1 + δ)·c0: its covariance through the complex product.
+    let m = Matrix2::new(new.c0[0], -new.c0[1], new.c0[1], new.c0[0]);
+    let cov_s = m * pass.ps[0].fixed_view::<2, 2>(2, 2) * m.transpose();
+    let a_s = Vector2::new(smoothed.c0[0], smoothed.c0[1]);
+    smoothed_dive(d, pass, a_s, cov_s, recalibrated, Some(smoothed))
+}
+
+/// (a) for a deviation dive: the model re-identified over the earlier
+/// baselines and the dive's own (with its basis-weighted regressors), when
+/// the dive's baseline is long enough, has no break (no held step) and the
+/// heading coverage separates the terms; otherwise the model in use, and
+/// `false`.
+fn recalibrate_deviation(
+    d: &Dive,
+    cfg: &SmootherConfig,
+    before: &DeviationModel,
+) -> (DeviationModel, bool) {
+    if d.steps.iter().any(|s| s.held) {
+        return (*before, false);
+    }
+    let last = d.steps.last().expect("not empty");
+    let dive_baseline = Baseline {
+        kind: BaselineKind::Dive,
+        start_time_us: d.rec.start_fix.time_us,
+        end_time_us: d.end.time_us,
+        u_ne_m: last.u_ne,
+        u_basis_ne_m: last.u_basis_ne,
+        lever_ne_m: last.lever_ne,
+        gps_ne_m: d.z_ne,
+        sigma_m: d.sigma_start.hypot(d.sigma_end),
+    };
+    if dive_baseline.net_m() < cfg.min_baseline_m {
+        return (*before, false);
+    }
+    let mut baselines = d.rec.earlier_baselines.clone();
+    baselines.push(dive_baseline);
+    let opts = DeviationOptions {
+        min_baseline_m: cfg.min_baseline_m,
+        huber_threshold: cfg.huber_threshold,
+        max_iterations: 20,
+        harmonics: cfg.deviation_harmonics,
+        max_sigma_deg: cfg.deviation_max_sigma_deg,
+    };
+    match identify_deviation(&baselines, opts) {
+        Ok(m) => (m, true),
+        Err(_) => (*before, false),
+    }
+}
+
+/// The state at the start fix of a deviation dive: position error ~ the
+/// fix's σ, and δ (relative to the model re-integrated with, whose
+/// increments are `incr_new`) with the prior of the model in use: its
+/// mean the common factor that best maps the re-integrated increments onto
+/// the real-time ones (exactly 0 when the model was kept), its per-axis
+/// variance Σ_j σ_j² / (2·|c0|²) from the model's coefficient σ (each basis
+/// function bounded by 1), or, for a model configured without σ, the
+/// constant calibration's (σ_k/k)² and σ_β².
+fn deviation_prior(
+    d: &Dive,
+    before: &DeviationModel,
+    incr_new: &[[f64; 2]],
+) -> (Vector4<f64>, Matrix4<f64>) {
+    let (mut num, mut den) = ([0.0; 2], 0.0);
+    for (s, w) in d.steps.iter().zip(incr_new) {
+        let b = before.displacement(s.du_ne, &s.du_basis_ne);
+        let (dn, de) = (b[0] - w[0], b[1] - w[1]);
+        // conj(w)·(b − w)
+        num[0] += w[0] * dn + w[1] * de;
+        num[1] += w[0] * de - w[1] * dn;
+        den += w[0] * w[0] + w[1] * w[1];
+    }
+    let delta0 = if den > 0.0 {
+        [num[0] / den, num[1] / den]
+    } else {
+        [0.0; 2]
+    };
+    let (var_re, var_im) = match before.sigma {
+        Some(sig) => {
+            let k2 = before.c0[0].powi(2) + before.c0[1].powi(2);
+            let v = sig.iter().map(|x| x * x).sum::<f64>() / (2.0 * k2);
+            (v, v)
+        }
+        None => (
+            (d.cal.k_sigma.max(1e-6) / d.cal.k).powi(2),
+            d.cal.beta_sigma_deg.to_radians().max(1e-6).powi(2),
+        ),
+    };
+    let x0 = Vector4::new(0.0, 0.0, delta0[0], delta0[1]);
+    let ss = d.sigma_start * d.sigma_start;
+    let p0 = Matrix4::from_diagonal(&Vector4::new(ss, ss, var_re.max(1e-12), var_im.max(1e-12)));
+    (x0, p0)
 }
 
 /// Cuts the navigator's input stream and events into [`DiveRecord`]s.
@@ -825,8 +1107,13 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
 pub struct DiveCollector {
     /// The latest good-fix solution while surfaced.
     candidate: Option<DiveFix>,
-    /// Calibration and baselines when the dive opened.
-    open: Option<(DiveFix, CalibrationState, Vec<Baseline>)>,
+    /// Calibration, baselines and deviation model when the dive opened.
+    open: Option<(
+        DiveFix,
+        CalibrationState,
+        Vec<Baseline>,
+        Option<DeviationModel>,
+    )>,
     dvl: Vec<DvlSample>,
     heading: Vec<HeadingSample>,
     attitude: Vec<AttitudeSample>,
@@ -868,12 +1155,14 @@ impl DiveCollector {
         }
     }
 
-    /// Returns the record of a dive that just closed.
+    /// Returns the record of a dive that just closed. `deviation` is the
+    /// navigator's heading-deviation model in use (`Navigator::deviation`).
     pub fn push_event(
         &mut self,
         ev: &NavEvent,
         calibration: CalibrationState,
         baselines: &[Baseline],
+        deviation: Option<&DeviationModel>,
     ) -> Option<DiveRecord> {
         match ev {
             NavEvent::SurfaceState { state, .. } => {
@@ -881,7 +1170,8 @@ impl DiveCollector {
                 self.state = Some(*state);
                 if *state == SurfaceState::Submerged && was_surfaced && self.open.is_none() {
                     if let Some(start) = self.candidate.take() {
-                        self.open = Some((start, calibration, baselines.to_vec()));
+                        self.open =
+                            Some((start, calibration, baselines.to_vec(), deviation.copied()));
                     }
                 }
                 None
@@ -894,7 +1184,7 @@ impl DiveCollector {
                     sigma_m: s.horizontal_sigma_m,
                     reset_counter: s.reset_counter,
                 };
-                let out = self.open.take().map(|(start, cal, base)| DiveRecord {
+                let out = self.open.take().map(|(start, cal, base, dev)| DiveRecord {
                     start_fix: start,
                     end_fix: Some(fix),
                     dvl: std::mem::take(&mut self.dvl),
@@ -903,6 +1193,7 @@ impl DiveCollector {
                     depth: std::mem::take(&mut self.depth),
                     calibration_before: cal,
                     earlier_baselines: base,
+                    deviation_before: dev,
                 });
                 self.candidate = Some(fix);
                 let keep_from = fix.time_us.saturating_sub(KEEP_BEFORE_START_US);
@@ -918,7 +1209,7 @@ impl DiveCollector {
 
     /// The dive still open at the end of the log (never closed), if any.
     pub fn finish(self) -> Option<DiveRecord> {
-        self.open.map(|(start, cal, base)| DiveRecord {
+        self.open.map(|(start, cal, base, dev)| DiveRecord {
             start_fix: start,
             end_fix: None,
             dvl: self.dvl,
@@ -927,6 +1218,7 @@ impl DiveCollector {
             depth: self.depth,
             calibration_before: cal,
             earlier_baselines: base,
+            deviation_before: dev,
         })
     }
 }
@@ -1058,6 +1350,7 @@ mod tests {
                 depth: Vec::new(),
                 calibration_before: cal_before,
                 earlier_baselines: Vec::new(),
+                deviation_before: None,
             },
             truth,
         }
@@ -1402,41 +1695,41 @@ mod tests {
             state: s,
         };
         assert!(c
-            .push_event(&st(SurfaceState::Surfaced), cal, &[])
+            .push_event(&st(SurfaceState::Surfaced), cal, &[], None)
             .is_none());
         assert!(c
-            .push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[])
+            .push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[], None)
             .is_none());
         let mut t = 0;
         for _ in 0..100 {
             t += 200_000;
             c.push_input(&dvl(t));
             assert!(c
-                .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[])
+                .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[], None)
                 .is_none());
         }
         let start_t = t;
         assert!(!c.dive_open());
-        c.push_event(&st(SurfaceState::Submerged), cal, &[]);
+        c.push_event(&st(SurfaceState::Submerged), cal, &[], None);
         assert!(c.dive_open());
         for _ in 0..1000 {
             t += 200_000;
             c.push_input(&dvl(t));
             assert!(c
-                .push_event(&sol(t, SurfaceState::Submerged), cal, &[])
+                .push_event(&sol(t, SurfaceState::Submerged), cal, &[], None)
                 .is_none());
         }
-        c.push_event(&st(SurfaceState::Surfaced), cal, &[]);
+        c.push_event(&st(SurfaceState::Surfaced), cal, &[], None);
         t += 200_000;
         c.push_input(&dvl(t));
         assert!(c
-            .push_event(&sol(t, SurfaceState::Surfaced), cal, &[])
+            .push_event(&sol(t, SurfaceState::Surfaced), cal, &[], None)
             .is_none());
-        c.push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[]);
+        c.push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[], None);
         t += 200_000;
         c.push_input(&dvl(t));
         let rec = c
-            .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[])
+            .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[], None)
             .expect("the dive closes at the first good fix");
         assert_eq!(rec.start_fix.time_us, start_t);
         assert_eq!(rec.end_fix.unwrap().time_us, t);
@@ -1446,7 +1739,7 @@ mod tests {
         assert_eq!(rec.dvl.last().unwrap().time_us, t);
         assert!(!c.dive_open());
         // A dive still open at the end of the log has no end fix.
-        c.push_event(&st(SurfaceState::Submerged), cal, &[]);
+        c.push_event(&st(SurfaceState::Submerged), cal, &[], None);
         t += 200_000;
         c.push_input(&dvl(t));
         let open = c.finish().unwrap();
