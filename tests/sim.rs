@@ -993,6 +993,54 @@ fn the_deviation_model_beats_the_constant_model_on_the_magnetic_scenario() {
     }
 }
 
+/// A compass user gets a smoothed track: every dive of the `magnetic`
+/// scenario ran on the deviation model and is smoothed with it (g(H)), so
+/// its closure is the real-time track's, not the constant model's.
+#[test]
+fn every_dive_of_the_magnetic_scenario_is_smoothed_with_the_deviation_model() {
+    let s = Scenario::load("magnetic").unwrap();
+    let run = reckon::sim::run(&s, 1).unwrap();
+    assert_eq!(run.smoothed_dives.len(), 6, "{:?}", run.smoothed_dives);
+    for (i, d) in run.smoothed_dives.iter().enumerate() {
+        let d = d.as_ref().expect("smoothed, not refused");
+        eprintln!(
+            "dive {i}: deviation {}, recalibrated {}, closure {:.2} m, χ² {:.2}",
+            d.deviation.is_some(),
+            d.recalibrated,
+            d.closure_m,
+            d.closure_chi2
+        );
+        // The first survey dive runs on the constant k, β (the surface swing
+        // alone does not separate the deviation terms); every later one on
+        // the deviation model.
+        assert_eq!(d.deviation.is_some(), i > 0, "dive {i}");
+        assert!(d.closure_chi2 < reckon::nav::smoother::DEFAULT_CLOSURE_GATE_CHI2);
+    }
+    let r = run.report().unwrap();
+    eprintln!("{}", r.table());
+    let sm = &r.smoothed;
+    assert!(sm.smoothed, "{:?}", sm.reason);
+    let sc = sm.score.unwrap();
+    let constant = r
+        .constant_model
+        .expect("constant model on the same samples");
+    // The closure is what the real-time (deviation) track missed at
+    // resurfacing, within the fixes' noise; far from the constant model's.
+    let closure = sm.closure_m.unwrap();
+    assert!(
+        (closure - r.calibrated.terminal_error_m).abs() < 6.0,
+        "closure {closure} vs real-time end error {}",
+        r.calibrated.terminal_error_m
+    );
+    assert!(closure < 0.5 * constant.terminal_error_m, "{closure}");
+    assert!(sc.max_error_m < r.calibrated.max_error_m, "{sm:?}");
+    assert!(
+        sc.terminal_error_m < r.calibrated.terminal_error_m,
+        "{sm:?}"
+    );
+    assert!(sm.sigma_coverage_95.unwrap() >= 0.9, "{sm:?}");
+}
+
 #[test]
 fn the_ahrs_scenario_refuses_the_deviation_model_and_says_why() {
     // Learnt at one heading (45°), scored at 100°/140°: no coverage.

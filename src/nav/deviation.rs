@@ -139,20 +139,6 @@ impl DeviationModel {
         d
     }
 
-    /// The model with every coefficient multiplied by the complex factor
-    /// `f` = (re, im): a common scale and rotation of g(H).
-    pub fn scaled(&self, f: [f64; 2]) -> DeviationModel {
-        let mul = |c: [f64; 2]| [f[0] * c[0] - f[1] * c[1], f[0] * c[1] + f[1] * c[0]];
-        DeviationModel {
-            c0: mul(self.c0),
-            c1: mul(self.c1),
-            s1: mul(self.s1),
-            c2: mul(self.c2),
-            s2: mul(self.s2),
-            ..*self
-        }
-    }
-
     /// Refuse a model that is not finite or whose scale leaves 0.5–1.5 at
     /// some heading (checked every degree).
     pub fn validate(&self) -> Result<(), String> {

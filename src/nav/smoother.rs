@@ -64,7 +64,7 @@ use crate::nav::level::{level_frd, AttitudeBuffer};
 use crate::nav::SurfaceState;
 use crate::nav::{CalibrationState, NavConfig, NavEvent};
 use crate::sample::{AttitudeSample, DepthSample, DvlSample, HeadingSample, Input};
-use nalgebra::{Matrix2, Matrix4, Vector2, Vector4};
+use nalgebra::{Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
 use serde::{Deserialize, Serialize};
 
 /// A position fix that opens or closes a dive.
@@ -607,24 +607,25 @@ fn prior(
 
 /// (b) The forward pass's predictions: point 0 is the start fix (`x0`,
 /// `p0`), point i ≥ 1 ends step i−1; with each step's transition F.
-struct Forward {
-    x_pred: Vec<Vector4<f64>>,
-    p_pred: Vec<Matrix4<f64>>,
-    fs: Vec<Matrix4<f64>>,
+/// `N` is the state's size: 2 position errors and the calibration errors.
+struct Forward<const N: usize> {
+    x_pred: Vec<SVector<f64, N>>,
+    p_pred: Vec<SMatrix<f64, N, N>>,
+    fs: Vec<SMatrix<f64, N, N>>,
 }
 
 /// Predict through every step; the random walk adds `q_d` per metre of
-/// `step_len` on top of each step's fixed variance. `incr_ne` is each
-/// step's displacement the calibration error acts on (G_i): the measured
-/// ΔU for the constant model, the g(H)-corrected one for a deviation model.
-fn forward_pass(
+/// `step_len` on top of each step's fixed variance. `g_rows` are each
+/// step's first two rows of F − I: how the calibration errors move the
+/// position error (G_i in the columns after the position's).
+fn forward_pass<const N: usize>(
     steps: &[Step],
-    incr_ne: &[[f64; 2]],
+    g_rows: &[SMatrix<f64, 2, N>],
     step_len: &[f64],
     q_d: f64,
-    x0: Vector4<f64>,
-    p0: Matrix4<f64>,
-) -> Forward {
+    x0: SVector<f64, N>,
+    p0: SMatrix<f64, N, N>,
+) -> Forward<N> {
     let n = steps.len() + 1;
     let mut fw = Forward {
         x_pred: Vec::with_capacity(n),
@@ -634,9 +635,10 @@ fn forward_pass(
     let (mut x, mut p) = (x0, p0);
     fw.x_pred.push(x);
     fw.p_pred.push(p);
-    for ((s, du), len) in steps.iter().zip(incr_ne).zip(step_len) {
-        let mut f = Matrix4::identity();
-        f.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(*du));
+    for ((s, g), len) in steps.iter().zip(g_rows).zip(step_len) {
+        let mut f = SMatrix::<f64, N, N>::identity();
+        let mut top = f.fixed_view_mut::<2, N>(0, 0);
+        top += g;
         let q = s.q_fixed_m2 + q_d * len;
         x = f * x;
         p = f * p * f.transpose();
@@ -650,9 +652,9 @@ fn forward_pass(
 }
 
 /// The end fix as a measurement of the last point's position error.
-struct Closure {
-    x_upd: Vector4<f64>,
-    p_upd: Matrix4<f64>,
+struct Closure<const N: usize> {
+    x_upd: SVector<f64, N>,
+    p_upd: SMatrix<f64, N, N>,
     chi2: f64,
     residual_closure_m: f64,
     closure_m: f64,
@@ -661,13 +663,13 @@ struct Closure {
 /// Update the last prediction with the end fix: z = e_N + v, `z` the fix
 /// minus the dead reckoning about `a_new`; gated by χ² (`closure_m`, the
 /// real-time track's closure, is reported with a refusal).
-fn close(
-    fw: &Forward,
+fn close<const N: usize>(
+    fw: &Forward<N>,
     z: Vector2<f64>,
     sigma_end: f64,
     closure_m: f64,
     cfg: &SmootherConfig,
-) -> Result<Closure, SmoothRefusal> {
+) -> Result<Closure<N>, SmoothRefusal> {
     let n = fw.x_pred.len();
     let p_end = fw.p_pred[n - 1];
     let s_mat =
@@ -688,7 +690,7 @@ fn close(
             gate: cfg.closure_gate_chi2,
         });
     }
-    let h_t = p_end.fixed_view::<4, 2>(0, 0).into_owned(); // P·Hᵀ
+    let h_t = p_end.fixed_view::<N, 2>(0, 0).into_owned(); // P·Hᵀ
     let gain = h_t * s_inv;
     Ok(Closure {
         x_upd: fw.x_pred[n - 1] + gain * nu,
@@ -700,14 +702,17 @@ fn close(
 }
 
 /// The smoothed states and covariances, one per point.
-type SmoothedStates = (Vec<Vector4<f64>>, Vec<Matrix4<f64>>);
+type SmoothedStates<const N: usize> = (Vec<SVector<f64, N>>, Vec<SMatrix<f64, N, N>>);
 
 /// Backward (RTS) pass from the updated last point. Filtered = predicted
 /// before the end.
-fn rts_backward(fw: &Forward, c: &Closure) -> Result<SmoothedStates, SmoothRefusal> {
+fn rts_backward<const N: usize>(
+    fw: &Forward<N>,
+    c: &Closure<N>,
+) -> Result<SmoothedStates<N>, SmoothRefusal> {
     let n = fw.x_pred.len();
-    let mut xs = vec![Vector4::zeros(); n];
-    let mut ps = vec![Matrix4::zeros(); n];
+    let mut xs = vec![SVector::<f64, N>::zeros(); n];
+    let mut ps = vec![SMatrix::<f64, N, N>::zeros(); n];
     xs[n - 1] = c.x_upd;
     ps[n - 1] = c.p_upd;
     for i in (0..n - 1).rev() {
@@ -735,12 +740,12 @@ fn track(steps: &[Step], at: impl Fn(&Step) -> Vector2<f64>) -> Vec<Vector2<f64>
 /// its correction from the real-time track `rt` (the calibration in use
 /// during the dive); and the largest correction.
 #[allow(clippy::too_many_arguments)] // the pieces of one dive, named
-fn smoothed_points(
+fn smoothed_points<const N: usize>(
     rec: &DiveRecord,
     steps: &[Step],
-    xs: &[Vector4<f64>],
-    ps: &[Matrix4<f64>],
-    p_pred: &[Matrix4<f64>],
+    xs: &[SVector<f64, N>],
+    ps: &[SMatrix<f64, N, N>],
+    p_pred: &[SMatrix<f64, N, N>],
     dr: &[Vector2<f64>],
     rt: &[Vector2<f64>],
     origin: GeoPoint,
@@ -815,31 +820,31 @@ struct Dive<'a> {
 }
 
 /// The forward pass closed by the end fix and smoothed backwards.
-struct Pass {
-    closure: Closure,
-    xs: Vec<Vector4<f64>>,
-    ps: Vec<Matrix4<f64>>,
+struct Pass<const N: usize> {
+    closure: Closure<N>,
+    xs: Vec<SVector<f64, N>>,
+    ps: Vec<SMatrix<f64, N, N>>,
     points: Vec<SmoothedPoint>,
     max_correction_m: f64,
     distance_m: f64,
 }
 
 /// (b) for either heading model: the random walk from each step's length
-/// (`step_len`; `incr_ne` the displacement the calibration error acts
-/// on), the forward pass from the prior, the closure against the
-/// re-integrated track `dr`, the RTS pass and the smoothed points (`rt`
-/// the real-time track).
-fn smooth_pass(
+/// (`step_len`; `g_rows` how the calibration errors act on the step), the
+/// forward pass from the prior, the closure against the re-integrated
+/// track `dr`, the RTS pass and the smoothed points (`rt` the real-time
+/// track).
+fn smooth_pass<const N: usize>(
     d: &Dive,
     cfg: &SmootherConfig,
-    (incr_ne, step_len): (&[[f64; 2]], &[f64]),
-    (x0, p0): (Vector4<f64>, Matrix4<f64>),
+    (g_rows, step_len): (&[SMatrix<f64, 2, N>], &[f64]),
+    (x0, p0): (SVector<f64, N>, SMatrix<f64, N, N>),
     (dr, rt): (&[Vector2<f64>], &[Vector2<f64>]),
-) -> Result<Pass, SmoothRefusal> {
+) -> Result<Pass<N>, SmoothRefusal> {
     // The random-walk density q_d = f²·D.
     let distance_m: f64 = step_len.iter().sum();
     let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
-    let fw = forward_pass(&d.steps, incr_ne, step_len, q_d, x0, p0);
+    let fw = forward_pass(&d.steps, g_rows, step_len, q_d, x0, p0);
     let (dr_end, rt_end) = (dr[dr.len() - 1], rt[rt.len() - 1]);
     let [zn, ze] = d.z_ne;
     let z = Vector2::new(zn - dr_end[0], ze - dr_end[1]);
@@ -869,9 +874,9 @@ fn smooth_pass(
 
 /// The result from a pass and the smoothed calibration `a_s` (the
 /// constant term for a deviation model) with its covariance.
-fn smoothed_dive(
+fn smoothed_dive<const N: usize>(
     d: &Dive,
-    pass: Pass,
+    pass: Pass<N>,
     a_s: Vector2<f64>,
     cov_s: Matrix2<f64>,
     recalibrated: bool,
@@ -954,7 +959,15 @@ fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, Smoot
         a_before,
         cfg,
     );
-    let incr: Vec<[f64; 2]> = d.steps.iter().map(|s| s.du_ne).collect();
+    let g_rows: Vec<SMatrix<f64, 2, 4>> = d
+        .steps
+        .iter()
+        .map(|s| {
+            let mut r = SMatrix::<f64, 2, 4>::zeros();
+            r.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(s.du_ne));
+            r
+        })
+        .collect();
     // Distance of each step.
     let step_len: Vec<f64> = d
         .steps
@@ -967,7 +980,7 @@ fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, Smoot
     let dr = track(&d.steps, |s| position(&a_new, s.u_ne, s.lever_ne));
     let rt = track(&d.steps, |s| position(&a_before, s.u_ne, s.lever_ne));
     let prior0 = prior(&d.cal, a_before, a_new, d.sigma_start);
-    let pass = smooth_pass(d, cfg, (&incr, &step_len), prior0, (&dr, &rt))?;
+    let pass = smooth_pass(d, cfg, (&g_rows, &step_len), prior0, (&dr, &rt))?;
     let a_s = Vector2::new(a_new[0] + pass.xs[0][2], a_new[1] + pass.xs[0][3]);
     let cov_s = pass.ps[0].fixed_view::<2, 2>(2, 2).into_owned();
     smoothed_dive(d, pass, a_s, cov_s, recalibrated, None)
@@ -976,20 +989,56 @@ fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, Smoot
 /// A dive that ran on a heading-deviation model: re-integrate it with
 /// g(H) as the navigator did live, re-identify the model with the dive's
 /// baseline where the coverage allows (else keep the model in use), and
-/// smooth the remaining closure with δ a common complex (scale, rotation)
-/// error on top of g(H): G_i is built from the g(H)-corrected increments.
+/// smooth the remaining closure with the errors of the model's complex
+/// coefficients as the calibration state: 8 states for one harmonic, 12
+/// for two.
 fn smooth_deviation(
     d: &Dive,
     cfg: &SmootherConfig,
     before: &DeviationModel,
 ) -> Result<SmoothedDive, SmoothRefusal> {
     let (new, recalibrated) = recalibrate_deviation(d, cfg, before);
-    let incr: Vec<[f64; 2]> = d
+    if before.harmonics().max(new.harmonics()) == 2 {
+        smooth_deviation_n::<12>(d, cfg, before, new, recalibrated)
+    } else {
+        smooth_deviation_n::<8>(d, cfg, before, new, recalibrated)
+    }
+}
+
+/// [`smooth_deviation`] with `(N − 2) / 2` complex coefficients in the
+/// state: x = [e_N, e_E, δc0, δc1, δs1(, δc2, δs2)], each δc_j acting on
+/// the step's basis-weighted increment ΔU_j (G_i = [G(ΔU_0) … G(ΔU_j)]),
+/// so g(H)'s error is the model's own linear form; `new` is the model the
+/// dive is re-integrated about.
+fn smooth_deviation_n<const N: usize>(
+    d: &Dive,
+    cfg: &SmootherConfig,
+    before: &DeviationModel,
+    new: DeviationModel,
+    recalibrated: bool,
+) -> Result<SmoothedDive, SmoothRefusal> {
+    let terms = (N - 2) / 2;
+    let g_rows: Vec<SMatrix<f64, 2, N>> = d
         .steps
         .iter()
-        .map(|s| new.displacement(s.du_ne, &s.du_basis_ne))
+        .map(|s| {
+            let mut r = SMatrix::<f64, 2, N>::zeros();
+            let du = std::iter::once(&s.du_ne).chain(&s.du_basis_ne);
+            for (j, du) in du.take(terms).enumerate() {
+                r.fixed_view_mut::<2, 2>(0, 2 + 2 * j)
+                    .copy_from(&g_matrix(*du));
+            }
+            r
+        })
         .collect();
-    let step_len: Vec<f64> = incr.iter().map(|p| p[0].hypot(p[1])).collect();
+    let step_len: Vec<f64> = d
+        .steps
+        .iter()
+        .map(|s| {
+            let w = new.displacement(s.du_ne, &s.du_basis_ne);
+            w[0].hypot(w[1])
+        })
+        .collect();
     let at = |m: DeviationModel| {
         move |s: &Step| {
             let w = m.displacement(s.u_ne, &s.u_basis_ne);
@@ -998,13 +1047,29 @@ fn smooth_deviation(
     };
     let dr = track(&d.steps, at(new));
     let rt = track(&d.steps, at(*before));
-    let prior0 = deviation_prior(d, before, &incr);
-    let pass = smooth_pass(d, cfg, (&incr, &step_len), prior0, (&dr, &rt))?;
-    let smoothed = new.scaled([1.0 + pass.xs[0][2], pass.xs[0][3]]);
-    // c0_s = (1 + δ)·c0: its covariance through the complex product.
-    let m = Matrix2::new(new.c0[0], -new.c0[1], new.c0[1], new.c0[0]);
-    let cov_s = m * pass.ps[0].fixed_view::<2, 2>(2, 2) * m.transpose();
-    let a_s = Vector2::new(smoothed.c0[0], smoothed.c0[1]);
+    let prior0 = deviation_prior::<N>(d, before, &new);
+    let pass = smooth_pass(d, cfg, (&g_rows, &step_len), prior0, (&dr, &rt))?;
+    let (x, p) = (&pass.xs[0], &pass.ps[0]);
+    let mut c = new.coefficients();
+    let mut sigma = [0.0; 5];
+    for j in 0..terms {
+        c[j][0] += x[2 + 2 * j];
+        c[j][1] += x[3 + 2 * j];
+        sigma[j] = (p[(2 + 2 * j, 2 + 2 * j)] + p[(3 + 2 * j, 3 + 2 * j)])
+            .max(0.0)
+            .sqrt();
+    }
+    let smoothed = DeviationModel {
+        c0: c[0],
+        c1: c[1],
+        s1: c[2],
+        c2: c[3],
+        s2: c[4],
+        sigma: Some(sigma),
+        baselines: new.baselines,
+    };
+    let cov_s = p.fixed_view::<2, 2>(2, 2).into_owned();
+    let a_s = Vector2::new(c[0][0], c[0][1]);
     smoothed_dive(d, pass, a_s, cov_s, recalibrated, Some(smoothed))
 }
 
@@ -1051,46 +1116,55 @@ fn recalibrate_deviation(
 }
 
 /// The state at the start fix of a deviation dive: position error ~ the
-/// fix's σ, and δ (relative to the model re-integrated with, whose
-/// increments are `incr_new`) with the prior of the model in use: its
-/// mean the common factor that best maps the re-integrated increments onto
-/// the real-time ones (exactly 0 when the model was kept), its per-axis
-/// variance Σ_j σ_j² / (2·|c0|²) from the model's coefficient σ (each basis
-/// function bounded by 1), or, for a model configured without σ, the
-/// constant calibration's (σ_k/k)² and σ_β².
-fn deviation_prior(
+/// fix's σ, and the coefficients' errors relative to `new` (the model
+/// re-integrated about) with the prior of the model in use, `before`: mean
+/// c_before − c_new (zero when the model was kept), per-axis variance
+/// σ_j² / 2 from its coefficients' σ (complex magnitudes; their
+/// correlations are not kept, so the prior is diagonal). A term `before`
+/// does not carry takes `new`'s σ; a model configured without σ takes the
+/// constant calibration's σ_k, σ_β for c0 and the same per-axis variance
+/// for each harmonic term.
+fn deviation_prior<const N: usize>(
     d: &Dive,
     before: &DeviationModel,
-    incr_new: &[[f64; 2]],
-) -> (Vector4<f64>, Matrix4<f64>) {
-    let (mut num, mut den) = ([0.0; 2], 0.0);
-    for (s, w) in d.steps.iter().zip(incr_new) {
-        let b = before.displacement(s.du_ne, &s.du_basis_ne);
-        let (dn, de) = (b[0] - w[0], b[1] - w[1]);
-        // conj(w)·(b − w)
-        num[0] += w[0] * dn + w[1] * de;
-        num[1] += w[0] * de - w[1] * dn;
-        den += w[0] * w[0] + w[1] * w[1];
-    }
-    let delta0 = if den > 0.0 {
-        [num[0] / den, num[1] / den]
-    } else {
-        [0.0; 2]
-    };
-    let (var_re, var_im) = match before.sigma {
-        Some(sig) => {
-            let k2 = before.c0[0].powi(2) + before.c0[1].powi(2);
-            let v = sig.iter().map(|x| x * x).sum::<f64>() / (2.0 * k2);
-            (v, v)
-        }
-        None => (
-            (d.cal.k_sigma.max(1e-6) / d.cal.k).powi(2),
-            d.cal.beta_sigma_deg.to_radians().max(1e-6).powi(2),
-        ),
-    };
-    let x0 = Vector4::new(0.0, 0.0, delta0[0], delta0[1]);
+    new: &DeviationModel,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    let terms = (N - 2) / 2;
+    let (cb, cn) = (before.coefficients(), new.coefficients());
+    let mut x0 = SVector::<f64, N>::zeros();
+    let mut p0 = SMatrix::<f64, N, N>::zeros();
     let ss = d.sigma_start * d.sigma_start;
-    let p0 = Matrix4::from_diagonal(&Vector4::new(ss, ss, var_re.max(1e-12), var_im.max(1e-12)));
+    (p0[(0, 0)], p0[(1, 1)]) = (ss, ss);
+    // The constant calibration's covariance of (a1, a2), as for the
+    // constant model.
+    let cal = &d.cal;
+    let (sb, cbeta) = cal.beta_deg.to_radians().sin_cos();
+    let jac = Matrix2::new(cbeta, -cal.k * sb, sb, cal.k * cbeta);
+    let k_sig = cal.k_sigma.max(1e-6);
+    let b_sig = cal.beta_sigma_deg.to_radians().max(1e-6);
+    let cov_cal = jac * Matrix2::new(k_sig * k_sig, 0.0, 0.0, b_sig * b_sig) * jac.transpose();
+    for j in 0..terms {
+        let (r, i) = (2 + 2 * j, 3 + 2 * j);
+        x0[r] = cb[j][0] - cn[j][0];
+        x0[i] = cb[j][1] - cn[j][1];
+        let carried = j == 0 || usize::from(before.harmonics()) * 2 >= j;
+        let sigma = match (before.sigma, new.sigma) {
+            (Some(s), _) if carried => Some(s[j]),
+            (_, Some(s)) if !carried => Some(s[j]),
+            _ => None,
+        };
+        match sigma {
+            Some(s) => {
+                let v = (0.5 * s * s).max(1e-12);
+                (p0[(r, r)], p0[(i, i)]) = (v, v);
+            }
+            None if j == 0 => p0.fixed_view_mut::<2, 2>(2, 2).copy_from(&cov_cal),
+            None => {
+                let v = (0.5 * cov_cal.trace()).max(1e-12);
+                (p0[(r, r)], p0[(i, i)]) = (v, v);
+            }
+        }
+    }
     (x0, p0)
 }
 
@@ -1635,6 +1709,308 @@ mod tests {
         let mut r = g.rec.clone();
         r.earlier_baselines.clear();
         assert!(smooth_dive(&r, &cfg).unwrap().recalibrated);
+    }
+
+    /// The magnetic deviation of `nav::deviation`'s tests: k = 0.97,
+    /// β = 1.8°, 3° first and 1° second harmonic, as a complex gain.
+    fn deviation_truth() -> DeviationModel {
+        let b = BETA_TRUE_DEG.to_radians();
+        let g0 = [K_TRUE * b.cos(), K_TRUE * b.sin()];
+        let i_times = |a_deg: f64| {
+            let a = a_deg.to_radians();
+            [-g0[1] * a, g0[0] * a]
+        };
+        DeviationModel {
+            c0: g0,
+            c1: i_times(2.0),
+            s1: i_times(-2.2),
+            c2: i_times(0.7),
+            s2: i_times(0.6),
+            sigma: None,
+            baselines: 0,
+        }
+    }
+
+    /// Surface legs with GPS (σ 2 m per fix) as the navigator forms them: a
+    /// compass swing (twelve 100 m legs around the compass) and a survey at
+    /// five headings (600 m legs), with the regressors of the true gain.
+    fn swing_baselines(truth: &DeviationModel, rng: &mut ChaCha8Rng) -> Vec<Baseline> {
+        let legs = (0..12)
+            .map(|i| (30.0 * i as f64, 100.0))
+            .chain([10.0, 80.0, 150.0, 220.0, 290.0].map(|h| (h, 600.0)));
+        legs.map(|(heading_deg, length_m): (f64, f64)| {
+            let (dt, speed) = (0.25, 1.5);
+            let (mut u, mut ub) = ([0.0; 2], [[0.0; 2]; 4]);
+            for i in 0..(length_m / speed / dt) as usize {
+                let h = (heading_deg + 3.0 * (i as f64 * 0.02).sin()).to_radians();
+                let un = [speed * h.cos() * dt, speed * h.sin() * dt];
+                u = [u[0] + un[0], u[1] + un[1]];
+                for (acc, f) in ub.iter_mut().zip(harmonic_basis(h)) {
+                    acc[0] += f * un[0];
+                    acc[1] += f * un[1];
+                }
+            }
+            let d = truth.displacement(u, &ub);
+            let s = GPS_SIGMA_M * std::f64::consts::SQRT_2;
+            Baseline {
+                kind: BaselineKind::SurfaceLeg,
+                start_time_us: 0,
+                end_time_us: 1,
+                u_ne_m: u,
+                u_basis_ne_m: ub,
+                lever_ne_m: [0.0; 2],
+                gps_ne_m: [d[0] + gauss(rng, s), d[1] + gauss(rng, s)],
+                sigma_m: s,
+            }
+        })
+        .collect()
+    }
+
+    /// A 2000 s dive at 1 m/s on five legs 90° and 45° apart (20°, 110°,
+    /// 200°, 290°, 65°), heading 10 Hz, DVL 5 Hz (σ 1 cm/s), unmodelled
+    /// random-walk drift, GPS fixes σ 2 m at both ends. The truth moves by
+    /// g(H)·R(H)·v_measured (the deviation model is the truth); the
+    /// deviation model in use is identified from a compass swing and a
+    /// survey (the earlier baselines), the constant calibration from the
+    /// same baselines.
+    ///
+    /// Long by design: one mission written out in time order, like
+    /// `generate`.
+    fn generate_deviation(seed: u64) -> Generated {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let truth_model = deviation_truth();
+        let earlier = swing_baselines(&truth_model, &mut rng);
+        let before = identify_deviation(&earlier, DeviationOptions::default()).unwrap();
+        let e = identify(&earlier, SolveOptions::default()).unwrap();
+        let cal = CalibrationState {
+            k: e.k,
+            beta_deg: e.beta_rad.to_degrees(),
+            k_sigma: e.k_sigma,
+            beta_sigma_deg: e.beta_sigma_rad.to_degrees(),
+            baselines: earlier.len() as u32,
+        };
+        let t0_us = 1_000_000_000u64;
+        let origin = GeoPoint::from_degrees(45.0, 10.0);
+        let mut p = [gauss(&mut rng, GPS_SIGMA_M), gauss(&mut rng, GPS_SIGMA_M)];
+        let legs = [20.0f64, 110.0, 200.0, 290.0, 65.0];
+        let (mut heading_deg, mut dvl, mut heading) = (legs[0], Vec::new(), Vec::new());
+        let mut truth = vec![(t0_us, p)];
+        let dt_us = 100_000u64;
+        let end_us = t0_us + 2_000_000_000;
+        let v_frd = [1.0, 0.05, 0.0];
+        let mut t = t0_us - 2 * dt_us;
+        while t <= end_us {
+            let leg = (t.saturating_sub(t0_us) / 400_000_000).min(4) as usize;
+            let diff = crate::geo::wrap_180(legs[leg] - heading_deg);
+            heading_deg += diff.clamp(-0.3, 0.3);
+            let h = heading_deg.to_radians();
+            if t > t0_us {
+                let (un, ue) = frd_to_ne(v_frd, h);
+                let (vn, ve) = truth_model.apply((un, ue), h);
+                let rw = (0.003f64.powi(2) * 2000.0 * 0.1).sqrt();
+                p[0] += vn * 0.1 + gauss(&mut rng, rw);
+                p[1] += ve * 0.1 + gauss(&mut rng, rw);
+                truth.push((t, p));
+            }
+            heading.push(HeadingSample {
+                time_us: t,
+                heading_deg: crate::geo::wrap_360(heading_deg),
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            });
+            if (t / dt_us).is_multiple_of(2) {
+                dvl.push(DvlSample {
+                    time_us: t,
+                    velocity_frd_m_s: [
+                        v_frd[0] + gauss(&mut rng, 0.01),
+                        v_frd[1] + gauss(&mut rng, 0.01),
+                        0.0,
+                    ],
+                    valid: true,
+                    fom_m_s: None,
+                    covariance_frd: None,
+                    altitude_m: Some(10.0),
+                    device_time_of_validity_us: None,
+                });
+            }
+            t += dt_us;
+        }
+        let (end_t, end_true) = *truth.last().unwrap();
+        let end_geo = Ellipsoid::WGS84
+            .offset(
+                origin,
+                end_true[0] + gauss(&mut rng, GPS_SIGMA_M),
+                end_true[1] + gauss(&mut rng, GPS_SIGMA_M),
+            )
+            .unwrap();
+        let fix = |time_us, lat_deg, lon_deg, reset_counter| DiveFix {
+            time_us,
+            lat_deg,
+            lon_deg,
+            sigma_m: GPS_SIGMA_M,
+            reset_counter,
+        };
+        Generated {
+            rec: DiveRecord {
+                start_fix: fix(t0_us, origin.lat_deg(), origin.lon_deg(), 1),
+                end_fix: Some(fix(end_t, end_geo.lat_deg(), end_geo.lon_deg(), 2)),
+                dvl,
+                heading,
+                attitude: Vec::new(),
+                depth: Vec::new(),
+                calibration_before: cal,
+                earlier_baselines: earlier,
+                deviation_before: Some(before),
+            },
+            truth,
+        }
+    }
+
+    #[test]
+    fn a_deviation_dive_is_smoothed_with_g_of_h_to_within_the_noise() {
+        // Given a dive at five headings flown with a known 3°/1° deviation,
+        // and the deviation model (identified from a compass swing) in use.
+        let g = generate_deviation(21);
+        let before = g.rec.deviation_before.unwrap();
+        assert_eq!(before.harmonics(), 2);
+        // When it is smoothed.
+        let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        // Then it was re-integrated with g(H): the real-time closure is the
+        // model's few metres, not the constant model's tens.
+        eprintln!(
+            "closure {:.2} m, χ² {:.2}, max correction {:.2} m",
+            s.closure_m, s.closure_chi2, s.max_correction_m
+        );
+        assert!(s.closure_m < 15.0, "closure {}", s.closure_m);
+        assert!(s.closure_chi2 < DEFAULT_CLOSURE_GATE_CHI2);
+        // Re-identified with the dive's baseline, and the model says so.
+        assert!(s.recalibrated);
+        let m = s.deviation.expect("smoothed with the deviation model");
+        assert_eq!(m.harmonics(), 2);
+        let (k0, b0) = (m.c0[0].hypot(m.c0[1]), m.c0[1].atan2(m.c0[0]));
+        assert!((s.k - k0).abs() < 1e-12 && (s.beta_deg.to_radians() - b0).abs() < 1e-12);
+        assert!(
+            (s.k - K_TRUE).abs() < 3.0 * s.k_sigma,
+            "k {} ± {}",
+            s.k,
+            s.k_sigma
+        );
+        // The smoothed curve is the truth's within a few tenths of a degree.
+        for d in (0..360).step_by(30) {
+            let h = f64::from(d).to_radians();
+            let (b, bt) = (m.k_beta(h).1, deviation_truth().k_beta(h).1);
+            assert!((b - bt).to_degrees().abs() < 0.6, "β at {d}°");
+        }
+        // Within the noise everywhere (GPS fixes 2 m per axis).
+        let e = errors(&g, &s);
+        let max = e.iter().map(|x| x.0).fold(0.0, f64::max);
+        let rms = (e.iter().map(|x| x.0 * x.0).sum::<f64>() / e.len() as f64).sqrt();
+        eprintln!("smoothed: largest {max:.2} m, rms {rms:.2} m");
+        assert!(max < 8.0, "largest smoothed error {max} m");
+        assert!(rms < 4.0, "rms smoothed error {rms} m");
+        // 2000 s at |g(H)·u| ≈ 0.97 m/s.
+        let expected_m = K_TRUE * 1.0f64.hypot(0.05) * 2000.0;
+        assert!((s.distance_m - expected_m).abs() < 20.0, "{}", s.distance_m);
+    }
+
+    #[test]
+    fn deviation_dive_sigma_covers_the_actual_error_on_at_least_90_percent_of_points() {
+        let (mut inside95, mut inside1, mut total) = (0usize, 0usize, 0usize);
+        for seed in 0..16 {
+            let g = generate_deviation(300 + seed);
+            let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            assert!(s.deviation.is_some());
+            for (r, sig, en) in errors(&g, &s).into_iter().step_by(25) {
+                total += 1;
+                inside95 += usize::from(r <= 2.45 * sig);
+                inside1 += usize::from(en <= sig);
+            }
+        }
+        let f95 = inside95 as f64 / total as f64;
+        let f1 = inside1 as f64 / total as f64;
+        eprintln!("deviation coverage: 2.45σ circle {f95:.3}, per-axis 1σ {f1:.3}");
+        assert!(f95 >= 0.90, "2.45σ circle covers {f95:.3}");
+        assert!((0.55..=0.95).contains(&f1), "per-axis 1σ covers {f1:.3}");
+    }
+
+    #[test]
+    fn the_same_dive_smoothed_as_a_constant_model_dive_is_refused() {
+        // Given the deviation dive, but recorded as if it had run on the
+        // constant k, β (identified from the same earlier baselines): the
+        // constant β cannot absorb the deviation at five headings.
+        for seed in 0..6 {
+            let g = generate_deviation(400 + seed);
+            let dev = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            let mut r = g.rec.clone();
+            r.deviation_before = None;
+            // When it is smoothed as a constant-model dive, then the closure
+            // (the constant model's real-time track) is inconsistent with
+            // its σ and the dive is refused (measured: 6 of 6 seeds).
+            match smooth_dive(&r, &SmootherConfig::default()) {
+                Err(SmoothRefusal::InconsistentClosure {
+                    closure_m, chi2, ..
+                }) => {
+                    eprintln!(
+                        "seed {seed}: constant refused, closure {closure_m:.1} m, χ² {chi2:.0} (deviation {:.1} m, χ² {:.1})",
+                        dev.closure_m, dev.closure_chi2
+                    );
+                    assert!(closure_m > dev.closure_m);
+                    assert!(dev.closure_chi2 < DEFAULT_CLOSURE_GATE_CHI2);
+                }
+                other => panic!("seed {seed}: expected a refusal, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_deviation_dive_that_cannot_be_reidentified_keeps_the_model_in_use() {
+        // Given a deviation dive with no earlier baselines kept (one baseline
+        // cannot separate the harmonic terms).
+        let g = generate_deviation(22);
+        let full = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        let mut r = g.rec.clone();
+        r.earlier_baselines.clear();
+        let before = r.deviation_before.unwrap();
+        // When it is smoothed.
+        let s = smooth_dive(&r, &SmootherConfig::default()).unwrap();
+        // Then it says it was not recalibrated and smooths about the model
+        // in use; the model is linear, so the smoothed track is the one
+        // smoothed about the re-identified model (the prior is the model in
+        // use either way).
+        assert!(full.recalibrated && !s.recalibrated);
+        let m = s.deviation.unwrap();
+        assert_eq!(m.harmonics(), before.harmonics());
+        let far = s
+            .points
+            .iter()
+            .zip(&full.points)
+            .map(|(a, b)| (a.north_m - b.north_m).hypot(a.east_m - b.east_m))
+            .fold(0.0, f64::max);
+        let dsig = s
+            .points
+            .iter()
+            .zip(&full.points)
+            .map(|(a, b)| (a.sigma_m - b.sigma_m).abs())
+            .fold(0.0, f64::max);
+        eprintln!("kept vs re-identified: {far:.3} m apart, σ within {dsig:.3} m");
+        assert!(far < 0.5 && dsig < 0.2, "{far} m, σ {dsig} m");
+        // The closure is the same real-time track's either way.
+        assert!((s.closure_m - full.closure_m).abs() < 1e-9);
+        // A held step (a gap too long to bridge) also keeps the model.
+        let mut r = g.rec.clone();
+        r.dvl
+            .retain(|d| !(1_500_000_000..1_590_000_000).contains(&d.time_us));
+        let s = smooth_dive(&r, &SmootherConfig::default()).unwrap();
+        assert!(!s.recalibrated && s.points.iter().any(|p| !p.bottom_lock));
+        assert!(s.deviation.is_some());
+        // An implausible model is refused, not used.
+        let mut r = g.rec.clone();
+        r.deviation_before.as_mut().unwrap().c1 = [0.8, 0.0];
+        assert!(matches!(
+            smooth_dive(&r, &SmootherConfig::default()),
+            Err(SmoothRefusal::Numerical(why)) if why.contains("deviation model")
+        ));
     }
 
     /// Long by design: one scripted stream (surface with a fix, dive,
