@@ -59,8 +59,8 @@ use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
 use crate::nav::config::AttitudeSource;
 use crate::nav::deviation::{harmonic_basis, identify_deviation, DeviationModel, DeviationOptions};
-use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingBuffer};
-use crate::nav::level::{level_frd, AttitudeBuffer};
+use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, HeadingBuffer};
+use crate::nav::level::{level_frd, Attitude, AttitudeBuffer};
 use crate::nav::SurfaceState;
 use crate::nav::{CalibrationState, NavConfig, NavEvent};
 use crate::sample::{AttitudeSample, DepthSample, DvlSample, HeadingSample, Input};
@@ -394,6 +394,28 @@ fn buffers(rec: &DiveRecord, max_age_us: u64) -> (HeadingBuffer, AttitudeBuffer,
     (headings, att_sensor, att_autopilot)
 }
 
+/// A usable DVL sample at its time of validity `t`, with the heading and
+/// attitude there: levelled, rotated, with its lever-arm part and σ, as the
+/// navigator's measured step.
+fn valid_dvl(d: &DvlSample, t: u64, h: HeadingAt, att: Attitude, cfg: &SmootherConfig) -> ValidDvl {
+    let (u1, u2) = regressors_u(level_frd(d.velocity_frd_m_s, att), h.heading_rad);
+    let (ln, le) = frd_to_ne(
+        lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
+        h.heading_rad,
+    );
+    let sigma_v = d
+        .fom_m_s
+        .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
+        .unwrap_or(cfg.dvl_velocity_sigma_m_s);
+    ValidDvl {
+        time_us: t,
+        u_ne: [u2, u1],
+        lever_ne: [-ln, -le],
+        sigma_v,
+        basis: harmonic_basis(h.heading_rad),
+    }
+}
+
 fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step> {
     let max_age_us = (cfg.heading_max_age_ms.max(0.0) * 1000.0) as u64;
     let (headings, att_sensor, att_autopilot) = buffers(rec, max_age_us);
@@ -425,22 +447,7 @@ fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step>
         else {
             continue;
         };
-        let (u1, u2) = regressors_u(level_frd(v, att), h.heading_rad);
-        let (ln, le) = frd_to_ne(
-            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
-            h.heading_rad,
-        );
-        let sigma_v = d
-            .fom_m_s
-            .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
-            .unwrap_or(cfg.dvl_velocity_sigma_m_s);
-        let c = ValidDvl {
-            time_us: t,
-            u_ne: [u2, u1],
-            lever_ne: [-ln, -le],
-            sigma_v,
-            basis: harmonic_basis(h.heading_rad),
-        };
+        let c = valid_dvl(d, t, h, att, cfg);
         if let Some(p) = prev {
             if t > t0 {
                 let dt = (t - p.time_us) as f64 * 1e-6;
