@@ -45,6 +45,39 @@
 //! the smoothed error and covariance at every DVL step; the reported σ is
 //! the per-axis RMS `√(tr P_pp / 2)`: small at both ends, largest in between.
 //!
+//! **Heading-deviation dives.** A dive that ran on a heading-deviation
+//! model (`heading_model = "deviation"`, [`DiveRecord::deviation_before`])
+//! had its velocity multiplied live by the heading-dependent complex gain
+//! g(H) = Σ_j c_j·f_j(H) (`nav::deviation`), so a constant A would not
+//! reproduce its real-time track. The trapezoid of g(H)·u over a step is
+//! Σ_j c_j·ΔU_j, with ΔU_j the step's DVL increment weighted by f_j(H) ∈
+//! {1, cos H, sin H, cos 2H, sin 2H} (the regressors
+//! [`Baseline::u_basis_ne_m`] the navigator accumulates), so the
+//! re-integration with the model in use is the real-time track.
+//! (a) The model is re-identified (`identify_deviation`, the configured
+//! `deviation_harmonics` / `deviation_max_sigma_deg`) over the earlier
+//! baselines and the dive's own, with its basis regressors, when the dive's
+//! baseline is at least `min_baseline_m`, has no break, and the headings
+//! covered separate the terms; otherwise the model in use is kept and
+//! `recalibrated` is false. (b) The calibration part of the state is the
+//! error of every complex coefficient:
+//!
+//! ```text
+//! x = [e_N, e_E, δc0, δc1, δs1 (, δc2, δs2)]   (8 states, or 12 for two harmonics)
+//! G_i = [G(ΔU_0), G(ΔU_1), …],  G(ΔU) = [[ΔU_N, −ΔU_E], [ΔU_E, ΔU_N]]
+//! ```
+//!
+//! with the prior `δc ~ N(c_before − c_new, diag(σ_j²/2))` from the model
+//! in use (each coefficient's σ, a complex magnitude; the model keeps no
+//! correlations, so the prior is diagonal; a model configured without σ
+//! takes the constant calibration's σ_k, σ_β). Random walk, end-fix
+//! update, χ² gate and RTS pass are the constant model's. The reported k, β
+//! are the smoothed constant term c0's; [`SmoothedDive::deviation`] holds
+//! the smoothed model. One closure cannot tell which heading's gain was
+//! wrong: the correction is shared between the legs by their prior
+//! variance. A constant-model dive is smoothed exactly as before (same
+//! numbers, bit for bit).
+//!
 //! **Refusals** ([`SmoothRefusal`]): no end fix, a bad fix, no usable DVL
 //! step, or a closure inconsistent with its predicted covariance (the
 //! innovation's χ² with 2 degrees of freedom above `closure_gate_chi2`, by
@@ -917,7 +950,7 @@ fn smoothed_dive<const N: usize>(
 /// baseline, (b) run the forward pass, close it with the end fix and smooth
 /// backwards, and express the smoothed track and calibration. A dive that
 /// ran on a heading-deviation model (`deviation_before`) is re-integrated
-/// and smoothed with g(H) ([`smooth_deviation`]).
+/// and smoothed with g(H) (see the module documentation).
 pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
     let (end, cal) = check_dive(rec)?;
     let steps = integrate(rec, &end, cfg);
