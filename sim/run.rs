@@ -1235,6 +1235,13 @@ impl MonteCarloReport {
             ));
         }
         let m = &self.smoothing;
+        if m.smoothed_runs == 0 {
+            s.push_str(&format!(
+                "\nsmoothed: none of the {} scored dives was smoothed (a single run's table says why)\n",
+                m.refused_runs
+            ));
+            return s;
+        }
         s.push_str(&format!(
             "\nsmoothed vs real-time (after calibration) on the scored dive, {} runs smoothed, {} refused (means):\n\n| track | end error | largest error | median error |\n|---|---|---|---|\n| real-time | {:.2} m | {:.2} m | {:.2} m |\n| smoothed | {:.2} m | {:.2} m | {:.2} m |\n| ratio | {:.2} | {:.2} | {:.2} |\n\nper-run ratios (median over runs): largest {:.2}, median {:.2}; smoothed σ covers {:.1} % of points (2.45 σ)\n",
             m.smoothed_runs,

@@ -1030,7 +1030,15 @@ fn every_dive_of_the_magnetic_scenario_is_smoothed_with_the_deviation_model() {
     let s = Scenario::load("magnetic").unwrap();
     let run = reckon::sim::run(&s, 1).unwrap();
     assert_eq!(run.smoothed_dives.len(), 6, "{:?}", run.smoothed_dives);
-    for (i, d) in run.smoothed_dives.iter().enumerate() {
+    // The first survey dive runs on the constant k, β (the surface swing
+    // alone does not separate the deviation terms): with a magnetic heading
+    // that dive is refused and says why; every later one ran on the
+    // deviation model and is smoothed with it.
+    assert_eq!(
+        run.smoothed_dives[0].as_ref().unwrap_err(),
+        &reckon::nav::smoother::SmoothRefusal::NoDeviationModel
+    );
+    for (i, d) in run.smoothed_dives.iter().enumerate().skip(1) {
         let d = d.as_ref().expect("smoothed, not refused");
         eprintln!(
             "dive {i}: deviation {}, recalibrated {}, closure {:.2} m, χ² {:.2}",
@@ -1039,10 +1047,7 @@ fn every_dive_of_the_magnetic_scenario_is_smoothed_with_the_deviation_model() {
             d.closure_m,
             d.closure_chi2
         );
-        // The first survey dive runs on the constant k, β (the surface swing
-        // alone does not separate the deviation terms); every later one on
-        // the deviation model.
-        assert_eq!(d.deviation.is_some(), i > 0, "dive {i}");
+        assert!(d.deviation.is_some(), "dive {i}");
         assert!(d.closure_chi2 < reckon::nav::smoother::DEFAULT_CLOSURE_GATE_CHI2);
     }
     let r = run.report().unwrap();
@@ -1076,6 +1081,17 @@ fn the_ahrs_scenario_refuses_the_deviation_model_and_says_why() {
     let s = Scenario::load("ahrs").unwrap();
     let r = reckon::sim::run(&s, 1).unwrap().report().unwrap();
     assert!(r.deviation.is_none());
+    // Nor is the scored dive smoothed by a constant k, β: it says why.
+    assert!(!r.smoothed.smoothed);
+    assert!(
+        r.smoothed
+            .reason
+            .as_deref()
+            .unwrap()
+            .contains("compass swing"),
+        "{:?}",
+        r.smoothed.reason
+    );
     let m = r.deviation_message.expect("a refusal message");
     assert!(
         m.starts_with("deviation refused: do a compass swing")

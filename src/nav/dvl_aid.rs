@@ -531,7 +531,7 @@ mod tests {
     }
 
     #[test]
-    fn a_gap_across_a_u_turn_is_bridged_along_the_heading_measured_in_it() {
+    fn a_gap_across_a_u_turn_is_coasted_and_bridged_along_the_heading() {
         // Given: 1 m/s north, bottom lock lost for the 40 s of a steady 180°
         // turn to starboard (headings at 5 Hz throughout), then 1 m/s south.
         let run = |model: crate::nav::BridgeModel| {
@@ -542,6 +542,7 @@ mod tests {
             })
             .unwrap();
             nav.set_origin(0, 10.0, 10.0, 1.0);
+            let mut mid = None;
             for i in 0..=300u64 {
                 let t = i * 200_000;
                 let heading_deg = (4.5 * (i.clamp(50, 250) - 50) as f64 / 5.0).min(180.0);
@@ -562,18 +563,34 @@ mod tests {
                     altitude_m: None,
                     device_time_of_validity_us: None,
                 }));
+                if i == 150 {
+                    mid = nav.solution().copied();
+                }
             }
-            let s = *nav.solution().unwrap();
-            Ellipsoid::WGS84
-                .local_ne_m(
-                    GeoPoint::from_degrees(10.0, 10.0),
-                    GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
-                )
-                .unwrap()
+            let ne = |s: &crate::nav::NavSolution| {
+                Ellipsoid::WGS84
+                    .local_ne_m(
+                        GeoPoint::from_degrees(10.0, 10.0),
+                        GeoPoint::from_degrees(s.lat_deg, s.lon_deg),
+                    )
+                    .unwrap()
+            };
+            (ne(&mid.unwrap()), ne(nav.solution().unwrap()))
         };
-        // When: bridged along the heading, and by the chord.
-        let (n_h, e_h) = run(crate::nav::BridgeModel::Heading);
-        let (n_t, e_t) = run(crate::nav::BridgeModel::Trapezoid);
+        // When: coasted and bridged along the heading, and by the chord.
+        let (mid_h, (n_h, e_h)) = run(crate::nav::BridgeModel::Heading);
+        let (mid_t, (n_t, e_t)) = run(crate::nav::BridgeModel::Trapezoid);
+        // Then, half way through the turn (90°, 20 s in): coasting along the
+        // heading is on the arc (10 + r north, r east); straight on, north.
+        let r = 40.0 / std::f64::consts::PI;
+        assert!(
+            (mid_h.0 - (10.0 + r)).abs() < 0.2 && (mid_h.1 - r).abs() < 0.2,
+            "{mid_h:?}"
+        );
+        assert!(
+            (mid_t.0 - 30.0).abs() < 0.2 && mid_t.1.abs() < 0.01,
+            "{mid_t:?}"
+        );
         // Then: 10 m north, a semicircle of 40 m (2r = 80/π m east, back to
         // 10 m north), 10 m south: (0, 25.46). The chord bridges the turn
         // as north + south at half speed: no east at all.
@@ -753,8 +770,12 @@ mod tests {
     #[test]
     fn a_bridged_correction_is_blended_in_without_a_jump() {
         let run = |blend_s: f64| {
+            // The chord bridge, coasting straight on: the coasted and the
+            // bridged track part by tens of metres (the heading bridge
+            // would coast along the turn and leave nothing to blend).
             let mut nav = Navigator::new(NavConfig {
                 bridge_blend_s: blend_s,
+                bridge_model: crate::nav::BridgeModel::Trapezoid,
                 ..NavConfig::default()
             })
             .unwrap();

@@ -91,7 +91,7 @@
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::bridge::{bridge_nodes, BridgeModel};
 use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
-use crate::nav::config::AttitudeSource;
+use crate::nav::config::{AttitudeSource, HeadingModel};
 use crate::nav::deviation::{harmonic_basis, identify_deviation, DeviationModel, DeviationOptions};
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, HeadingBuffer};
 use crate::nav::level::{level_frd, Attitude, AttitudeBuffer};
@@ -176,12 +176,20 @@ pub struct SmootherConfig {
     /// `[nav] bridge_model`: gaps are bridged as live.
     #[serde(default)]
     pub bridge_model: BridgeModel,
+    /// `[nav.calibration] heading_model` as resolved: with `deviation`, a
+    /// dive that ran without a deviation model is refused.
+    #[serde(default = "constant_heading_model")]
+    pub heading_model: HeadingModel,
     /// `[nav.calibration] deviation_harmonics`: re-identifying a deviation dive.
     #[serde(default = "default_deviation_harmonics")]
     pub deviation_harmonics: u8,
     /// `[nav.calibration] deviation_max_sigma_deg`: re-identifying a deviation dive.
     #[serde(default = "default_deviation_max_sigma_deg")]
     pub deviation_max_sigma_deg: f64,
+}
+
+fn constant_heading_model() -> HeadingModel {
+    HeadingModel::Constant
 }
 
 fn default_deviation_harmonics() -> u8 {
@@ -213,6 +221,7 @@ impl SmootherConfig {
             closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
             attitude_source: n.attitude_source,
             bridge_model: n.bridge_model,
+            heading_model: n.calibration.resolved_heading_model(),
             deviation_harmonics: n.calibration.deviation_harmonics,
             deviation_max_sigma_deg: n.calibration.deviation_max_sigma_deg,
         }
@@ -246,6 +255,8 @@ pub enum SmoothRefusal {
         chi2: f64,
         gate: f64,
     },
+    #[error("the heading is magnetic (heading_model = \"deviation\") but no deviation model was in use during the dive: a constant k, β cannot tell where its heading-dependent error arose (do a compass swing)")]
+    NoDeviationModel,
     #[error("smoother numerics failed: {0}")]
     Numerical(String),
 }
@@ -1044,6 +1055,9 @@ pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDiv
                 ))
             })?;
             smooth_deviation(&d, cfg, &model)
+        }
+        None if cfg.heading_model == HeadingModel::Deviation => {
+            Err(SmoothRefusal::NoDeviationModel)
         }
         None => smooth_constant(&d, cfg),
     }
