@@ -39,31 +39,17 @@ fn core(c: &mut Criterion) {
         })
     });
 
-    c.bench_function("navigator/dvl_push", |b| {
-        let mut nav = Navigator::new(NavConfig::default()).unwrap();
-        nav.set_origin(0, 30.0, 120.0, 1.0);
-        let mut t = 0u64;
-        b.iter(|| {
-            t += 200_000;
-            nav.push(&Input::Heading(HeadingSample {
-                time_us: t,
-                heading_deg: 45.0,
-                roll_deg: None,
-                pitch_deg: None,
-                valid: true,
-            }));
-            let ev = nav.push(&Input::Dvl(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: [1.5, 0.05, 0.0],
-                valid: true,
-                fom_m_s: Some(0.005),
-                covariance_frd: None,
-                altitude_m: Some(8.0),
-                device_time_of_validity_us: None,
-            }));
-            black_box(ev.len())
-        })
-    });
+    // The default (heading bridge: a heading history covering
+    // `bridge_max_s`) against the chord bridge's 256-sample history.
+    dvl_push(c, "navigator/dvl_push", NavConfig::default());
+    dvl_push(
+        c,
+        "navigator/dvl_push_chord_bridge",
+        NavConfig {
+            bridge_model: reckon::nav::BridgeModel::Trapezoid,
+            ..NavConfig::default()
+        },
+    );
 
     let baselines: Vec<Baseline> = (0..8)
         .map(|i| {
@@ -90,3 +76,32 @@ fn core(c: &mut Criterion) {
 
 criterion_group!(benches, core);
 criterion_main!(benches);
+
+/// One heading and one DVL sample through the navigator (5 Hz, steady).
+fn dvl_push(c: &mut Criterion, name: &str, cfg: NavConfig) {
+    c.bench_function(name, |b| {
+        let mut nav = Navigator::new(cfg.clone()).unwrap();
+        nav.set_origin(0, 30.0, 120.0, 1.0);
+        let mut t = 0u64;
+        b.iter(|| {
+            t += 200_000;
+            nav.push(&Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 45.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            }));
+            let ev = nav.push(&Input::Dvl(DvlSample {
+                time_us: t,
+                velocity_frd_m_s: [1.5, 0.05, 0.0],
+                valid: true,
+                fom_m_s: Some(0.005),
+                covariance_frd: None,
+                altitude_m: Some(8.0),
+                device_time_of_validity_us: None,
+            }));
+            black_box(ev.len())
+        })
+    });
+}

@@ -830,8 +830,10 @@ fn monte_carlo_reports_smoothing_ratios() {
         (m.max_error_ratio - m.smoothed_max_error_mean_m / m.realtime_max_error_mean_m).abs()
             < 1e-12
     );
+    // The targets, on the scenario where the real-time error
+    // dominates the fixes' (largest ≤ 1/3, median ≤ 1/4).
     assert!(
-        m.max_error_ratio < 0.6 && m.median_error_ratio < 0.7,
+        m.max_error_ratio <= 1.0 / 3.0 && m.median_error_ratio <= 0.25,
         "{m:?}"
     );
     assert!(mc.table().contains("smoothed vs real-time"));
