@@ -29,6 +29,7 @@ pub mod autopilot;
 pub mod decode;
 pub mod gps_primary;
 pub mod lost_lock;
+pub mod monte_carlo;
 pub mod plot;
 pub mod px4_ev;
 pub mod run;
@@ -37,7 +38,8 @@ pub mod simulator;
 pub mod truth;
 pub mod wire;
 
-pub use run::{monte_carlo, run, MonteCarloReport, RunError, RunResult, SimReport};
+pub use monte_carlo::{monte_carlo, MonteCarloReport};
+pub use run::{run, RunError, RunResult, SimReport};
 pub use scenario::{Scenario, ScenarioError};
 pub use simulator::{Emission, Output, Port, Simulator, Step};
 pub use truth::TruthState;

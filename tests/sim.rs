@@ -1116,7 +1116,7 @@ fn the_ahrs_scenario_refuses_the_deviation_model_and_says_why() {
 /// same vehicle flown level, and better than with attitude ignored.
 #[test]
 fn auv_levelled_is_close_to_level_flight_and_beats_attitude_ignored() {
-    use reckon::sim::run::monte_carlo;
+    use reckon::sim::monte_carlo;
     let auv = Scenario::load("auv").unwrap();
     let level = Scenario::load("auv-level").unwrap();
     let (a, _) = monte_carlo(&auv, 1, 3, |_| {}).unwrap();
