@@ -96,9 +96,13 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         tokio::join!(devices, autopilot)
     });
     let mut ok = true;
+    let model = crate::app::config::resolve_heading_model(&cfg.nav, &cfg.mavlink);
     for d in &devices {
         println!("  {}", d.line());
         ok &= d.samples > 0;
+        if let Some(advice) = magnetic_heading_advice(d, model) {
+            println!("  {advice}");
+        }
     }
     if let Some(report) = &autopilot {
         ok &= print_autopilot(report, args.probe_s, &cfg);
@@ -331,6 +335,8 @@ pub struct DeviceReport {
     pub detected: Option<Format>,
     pub state: String,
     pub last_error: Option<String>,
+    /// NMEA magnetic-heading sentences (`HDG`, `HDM`) seen in the first bytes.
+    pub magnetic_sentences: Vec<&'static str>,
 }
 
 impl DeviceReport {
@@ -370,6 +376,39 @@ impl DeviceReport {
         }
         s
     }
+}
+
+/// The NMEA magnetic-heading sentence types (`HDG`, `HDM`, any talker) in
+/// `bytes`, in that order, each once.
+pub fn magnetic_sentences(bytes: &[u8]) -> Vec<&'static str> {
+    ["HDG", "HDM"]
+        .into_iter()
+        .filter(|kind| {
+            bytes.windows(7).any(|w| {
+                w[0] == b'$'
+                    && w[1..3].iter().all(u8::is_ascii_alphabetic)
+                    && &w[3..6] == kind.as_bytes()
+                    && w[6] == b','
+            })
+        })
+        .collect()
+}
+
+/// A magnetic heading sensor under the constant heading model: say what to
+/// set (a compass's deviation depends on heading; one β cannot absorb it).
+pub fn magnetic_heading_advice(
+    d: &DeviceReport,
+    model: crate::nav::HeadingModel,
+) -> Option<String> {
+    (d.name == "heading"
+        && !d.magnetic_sentences.is_empty()
+        && model == crate::nav::HeadingModel::Constant)
+        .then(|| {
+            format!(
+                "WARNING: the heading sensor sends magnetic headings ({}) but the heading model is constant: set [nav.calibration] heading_model = \"deviation\" (and do a compass swing), or a deviation of a few degrees stays in the dead reckoning",
+                d.magnetic_sentences.join(", ")
+            )
+        })
 }
 
 /// A sensor port being probed: name, address, configured format, its task,
@@ -445,6 +484,7 @@ async fn probe_devices(cfg: &Config, window: Duration, clock: Clock) -> Vec<Devi
                 detected: crate::sensors::detect::detect_format(&head),
                 state: format!("{:?}", health.state).to_lowercase(),
                 last_error: health.last_error,
+                magnetic_sentences: magnetic_sentences(&head),
             }
         },
     );
@@ -754,6 +794,36 @@ async fn probe_autopilot(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn magnetic_sentences_under_the_constant_model_get_advice() {
+        // Given: a compass sending HDG and HDM among a FOG's HDT.
+        let bytes = b"$HEHDT,12.0,T*2A\r\n$HCHDG,98.3,0.0,E,12.6,W*57\r\n$IIHDM,100.0,M*3A\r\n";
+        assert_eq!(magnetic_sentences(bytes), vec!["HDG", "HDM"]);
+        assert!(magnetic_sentences(b"$HEHDT,12.0,T*2A\r\n$GPGGA,1,2\r\n").is_empty());
+        assert!(magnetic_sentences(b"HDG,HDM,").is_empty(), "not a sentence");
+        let report = |name, magnetic_sentences| DeviceReport {
+            name,
+            address: "/dev/ttyUSB1".into(),
+            configured: Format::Nmea,
+            samples: 10,
+            other_items: 0,
+            rejects: Default::default(),
+            bytes: 100,
+            detected: None,
+            state: "running".into(),
+            last_error: None,
+            magnetic_sentences,
+        };
+        // When / then: advice on the heading port under the constant model
+        // only.
+        use crate::nav::HeadingModel::{Constant, Deviation};
+        let advice = magnetic_heading_advice(&report("heading", vec!["HDG"]), Constant).unwrap();
+        assert!(advice.contains("heading_model = \"deviation\"") && advice.contains("HDG"));
+        assert!(magnetic_heading_advice(&report("heading", vec!["HDG"]), Deviation).is_none());
+        assert!(magnetic_heading_advice(&report("heading", vec![]), Constant).is_none());
+        assert!(magnetic_heading_advice(&report("dvl", vec!["HDM"]), Constant).is_none());
+    }
 
     #[test]
     fn heading_model_line_tells_what_to_do() {
