@@ -1,0 +1,785 @@
+//! Closure-error smoothing of one dive (issue 13), in the pure core.
+//!
+//! Between a dive's start fix and its resurfacing fix the real-time dead
+//! reckoning used the calibration known *before* the dive. Once the vehicle
+//! is back at the surface with a good fix, [`smooth_dive`] does two things,
+//! from nothing but what the recorder holds ([`DiveRecord`]):
+//!
+//! **(a) Re-identification.** The dive's own baseline (start fix → end fix
+//! against ∫R(H)·v dt of the dive) is added to the earlier baselines and k, β
+//! are identified again ([`calib::identify`]: exact, weighted, Huber-robust).
+//! The dive's DVL/heading samples are re-integrated with the new (a1, a2)
+//! exactly as the navigator integrates them (heading interpolated to the DVL
+//! time of validity, trapezoid between valid velocities, lever arm, gaps up
+//! to `bridge_max_s` bridged by `nav::bridge`, longer ones held).
+//!
+//! **(b) Rauch–Tung–Striebel smoothing** of the dead-reckoning error state
+//! distributes the closure that remains. With `U_i` the integral of the
+//! measured, heading-rotated DVL velocity from the start (north, east) and
+//! `p_i = A·U_i + L_i` the re-integrated position in the tangent plane at
+//! the start fix (`A = [[a1, −a2], [a2, a1]]` acting on (N, E)), the true
+//! position is `p_i + e_i`. The state is
+//!
+//! ```text
+//! x = [e_N, e_E, δa1, δa2]            (position error, calibration error)
+//! x_i = F_i·x_{i−1} + w_i,   F_i = [[I, G_i], [0, I]],
+//! G_i = [[ΔU_N, −ΔU_E], [ΔU_E, ΔU_N]]  (δA·ΔU = G_i·δa: a k error scales
+//!                                       the displacement, a β error rotates it)
+//! Q_i = diag(q_i, q_i, 0, 0),  q_i = (σ_v·Δt)² + q_d·Δd_i (+ gap terms)
+//! ```
+//!
+//! so the position error is a random walk **in distance travelled** (`Δd_i`
+//! the step's length) plus the calibration error acting on the displacement
+//! actually made, not a straight line in time. `q_d = f²·D` (`f` =
+//! `unmodelled_error_fraction`, `D` the dive's length) gives the same
+//! end-of-dive budget `(f·D)²` as the navigator's σ; `σ_v` is the DVL figure
+//! of merit (or `dvl_velocity_sigma_m_s`); a bridged gap adds
+//! `(bridge_sigma_m_s·Δt)²`, an unbridged one `(lost_lock_speed_m_s·Δt)²`.
+//! The prior is `e_0 ~ N(0, σ_start²·I)` (the dive starts on the start fix)
+//! and `δa ~ N(a_before − a_new, Σ_before)`: the calibration in use during
+//! the dive with its σ — the information the earlier baselines carry. (The
+//! model is linear, so the posterior does not depend on the linearisation
+//! point `a_new`; re-integrating with it keeps the correction small.)
+//! The end fix is the one measurement: `z = p_fix − p_N = e_N + v`,
+//! `v ~ N(0, σ_end²·I)`. A forward Kalman pass and the RTS backward pass give
+//! the smoothed error and covariance at every DVL step; the reported σ is
+//! the per-axis RMS `√(tr P_pp / 2)`: small at both ends, largest in between.
+//!
+//! **Heading-deviation dives.** A dive that ran on a heading-deviation
+//! model (`heading_model = "deviation"`, [`DiveRecord::deviation_before`])
+//! had its velocity multiplied live by the heading-dependent complex gain
+//! g(H) = Σ_j c_j·f_j(H) (`nav::deviation`), so a constant A would not
+//! reproduce its real-time track. The trapezoid of g(H)·u over a step is
+//! Σ_j c_j·ΔU_j, with ΔU_j the step's DVL increment weighted by f_j(H) ∈
+//! {1, cos H, sin H, cos 2H, sin 2H} (the regressors
+//! [`Baseline::u_basis_ne_m`] the navigator accumulates), so the
+//! re-integration with the model in use is the real-time track.
+//! (a) The model is re-identified (`identify_deviation`, the configured
+//! `deviation_harmonics` / `deviation_max_sigma_deg`) over the earlier
+//! baselines and the dive's own, with its basis regressors, when the dive's
+//! baseline is at least `min_baseline_m`, has no break, and the headings
+//! covered separate the terms; otherwise the model in use is kept and
+//! `recalibrated` is false. (b) The calibration part of the state is the
+//! error of every complex coefficient:
+//!
+//! ```text
+//! x = [e_N, e_E, δc0, δc1, δs1 (, δc2, δs2)]   (8 states, or 12 for two harmonics)
+//! G_i = [G(ΔU_0), G(ΔU_1), …],  G(ΔU) = [[ΔU_N, −ΔU_E], [ΔU_E, ΔU_N]]
+//! ```
+//!
+//! with the prior `δc ~ N(c_before − c_new, diag(σ_j²/2))` from the model
+//! in use (each coefficient's σ, a complex magnitude; the model keeps no
+//! correlations, so the prior is diagonal; a model configured without σ
+//! takes the constant calibration's σ_k, σ_β). Random walk, end-fix
+//! update, χ² gate and RTS pass are the constant model's. The reported k, β
+//! are the smoothed constant term c0's; [`SmoothedDive::deviation`] holds
+//! the smoothed model. One closure cannot tell which heading's gain was
+//! wrong: the correction is shared between the legs by their prior
+//! variance. A constant-model dive is smoothed exactly as before (same
+//! numbers, bit for bit).
+//!
+//! **Refusals** ([`SmoothRefusal`]): no end fix, a bad fix, no usable DVL
+//! step, or a closure inconsistent with its predicted covariance (the
+//! innovation's χ² with 2 degrees of freedom above `closure_gate_chi2`, by
+//! default 13.82, p = 0.001: e.g. a GPS glitch at resurfacing). A refused
+//! dive stays unsmoothed and the refusal says why.
+//!
+//! [`DiveCollector`] cuts the stream the navigator is fed (inputs and its
+//! events) into [`DiveRecord`]s, so the live run, the replay and the
+//! simulator all smooth from the same record. Deterministic, no I/O, no clock.
+
+use crate::geo::{Ellipsoid, GeoPoint};
+use crate::nav::bridge::BridgeModel;
+use crate::nav::calib::{identify, Baseline, BaselineKind, SolveOptions};
+use crate::nav::config::{AttitudeSource, HeadingModel};
+use crate::nav::deviation::{DeviationModel, DeviationOptions};
+use crate::nav::{CalibrationState, NavConfig};
+use crate::sample::{AttitudeSample, DepthSample, DvlSample, HeadingSample};
+use nalgebra::{Matrix2, Matrix4, SMatrix, Vector2, Vector4};
+use serde::{Deserialize, Serialize};
+
+mod collector;
+mod deviation;
+mod integrate;
+mod rts;
+#[cfg(test)]
+mod test_dives;
+
+pub use collector::DiveCollector;
+use deviation::smooth_deviation;
+use integrate::{integrate, Step};
+use rts::{smooth_pass, smoothed_dive, track};
+
+/// A position fix that opens or closes a dive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DiveFix {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// 1σ per axis (m).
+    pub sigma_m: f64,
+    /// The navigator's `reset_counter` at this fix (the dive's DR origin).
+    #[serde(default)]
+    pub reset_counter: u8,
+}
+
+impl DiveFix {
+    fn is_valid(&self) -> bool {
+        self.lat_deg.is_finite()
+            && self.lon_deg.is_finite()
+            && self.lat_deg.abs() <= 90.0
+            && self.sigma_m.is_finite()
+            && self.sigma_m >= 0.0
+    }
+}
+
+/// Everything the smoother needs about one dive — only what the recorder holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiveRecord {
+    /// The last good fix before the dive (where the dead reckoning started).
+    pub start_fix: DiveFix,
+    /// The first good fix after resurfacing; `None` if the dive never closed.
+    pub end_fix: Option<DiveFix>,
+    /// The DVL samples from the start fix to the end fix (as fed to the navigator).
+    pub dvl: Vec<DvlSample>,
+    /// The heading samples over the same span.
+    pub heading: Vec<HeadingSample>,
+    /// The autopilot's roll/pitch samples over the same span.
+    #[serde(default)]
+    pub attitude: Vec<AttitudeSample>,
+    /// The depth samples over the same span (for the track's depth column).
+    #[serde(default)]
+    pub depth: Vec<DepthSample>,
+    /// The calibration in use during the dive.
+    pub calibration_before: CalibrationState,
+    /// The baselines known before the dive (re-identified with the dive's own).
+    pub earlier_baselines: Vec<Baseline>,
+    /// The heading-deviation model in use during the dive (`heading_model =
+    /// "deviation"` with a model identified or configured), `None` when the
+    /// dive ran on the constant k, β.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation_before: Option<DeviationModel>,
+}
+
+/// Smoother settings; [`SmootherConfig::from_nav`] takes them from `[nav]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmootherConfig {
+    pub ellipsoid: Ellipsoid,
+    pub dvl_latency_ms: f64,
+    pub dvl_lever_arm_frd_m: [f64; 3],
+    pub heading_max_age_ms: f64,
+    pub dvl_max_gap_ms: f64,
+    pub dvl_velocity_sigma_m_s: f64,
+    pub max_speed_m_s: f64,
+    pub bridge_max_s: f64,
+    pub bridge_sigma_m_s: f64,
+    pub lost_lock_speed_m_s: f64,
+    pub unmodelled_error_fraction: f64,
+    pub min_baseline_m: f64,
+    pub huber_threshold: f64,
+    /// Refuse when the closure's χ² (2 dof) under the error model exceeds this.
+    pub closure_gate_chi2: f64,
+    /// `[nav] attitude_source`: the DVL velocity is levelled as live.
+    #[serde(default)]
+    pub attitude_source: AttitudeSource,
+    /// `[nav] bridge_model`: gaps are bridged as live.
+    #[serde(default)]
+    pub bridge_model: BridgeModel,
+    /// `[nav.calibration] heading_model` as resolved: with `deviation`, a
+    /// dive that ran without a deviation model is refused.
+    #[serde(default = "constant_heading_model")]
+    pub heading_model: HeadingModel,
+    /// `[nav.calibration] deviation_harmonics`: re-identifying a deviation dive.
+    #[serde(default = "default_deviation_harmonics")]
+    pub deviation_harmonics: u8,
+    /// `[nav.calibration] deviation_max_sigma_deg`: re-identifying a deviation dive.
+    #[serde(default = "default_deviation_max_sigma_deg")]
+    pub deviation_max_sigma_deg: f64,
+}
+
+fn constant_heading_model() -> HeadingModel {
+    HeadingModel::Constant
+}
+
+fn default_deviation_harmonics() -> u8 {
+    DeviationOptions::default().harmonics
+}
+
+fn default_deviation_max_sigma_deg() -> f64 {
+    DeviationOptions::default().max_sigma_deg
+}
+
+impl SmootherConfig {
+    /// The navigator's settings (so the re-integration matches the live one),
+    /// with the default closure gate.
+    pub fn from_nav(n: &NavConfig) -> Self {
+        SmootherConfig {
+            ellipsoid: n.ellipsoid.ellipsoid(),
+            dvl_latency_ms: n.dvl_latency_ms,
+            dvl_lever_arm_frd_m: n.dvl_lever_arm_frd_m,
+            heading_max_age_ms: n.heading_max_age_ms,
+            dvl_max_gap_ms: n.dvl_max_gap_ms,
+            dvl_velocity_sigma_m_s: n.dvl_velocity_sigma_m_s,
+            max_speed_m_s: n.max_speed_m_s,
+            bridge_max_s: n.bridge_max_s,
+            bridge_sigma_m_s: n.bridge_sigma_m_s,
+            lost_lock_speed_m_s: n.lost_lock_speed_m_s,
+            unmodelled_error_fraction: n.unmodelled_error_fraction,
+            min_baseline_m: n.calibration.min_baseline_m,
+            huber_threshold: n.calibration.huber_threshold,
+            closure_gate_chi2: DEFAULT_CLOSURE_GATE_CHI2,
+            attitude_source: n.attitude_source,
+            bridge_model: n.bridge_model,
+            heading_model: n.calibration.resolved_heading_model(),
+            deviation_harmonics: n.calibration.deviation_harmonics,
+            deviation_max_sigma_deg: n.calibration.deviation_max_sigma_deg,
+        }
+    }
+}
+
+impl Default for SmootherConfig {
+    fn default() -> Self {
+        SmootherConfig::from_nav(&NavConfig::default())
+    }
+}
+
+/// χ²(2 dof) at p = 0.001.
+pub const DEFAULT_CLOSURE_GATE_CHI2: f64 = 13.82;
+
+/// Why a dive was left unsmoothed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SmoothRefusal {
+    #[error("the dive ended without a good fix: nothing closes it")]
+    NoEndFix,
+    #[error("the {which} fix is not usable (non-finite position or σ)")]
+    BadFix { which: &'static str },
+    #[error("the end fix is not after the start fix")]
+    EndBeforeStart,
+    #[error("no usable DVL step (valid velocity with heading) between the fixes")]
+    NoDvlSteps,
+    #[error("closure {closure_m:.1} m is inconsistent with its predicted σ {sigma_m:.1} m (χ² {chi2:.1} > {gate:.1}): a GPS glitch at resurfacing or an unmodelled fault")]
+    InconsistentClosure {
+        closure_m: f64,
+        sigma_m: f64,
+        chi2: f64,
+        gate: f64,
+    },
+    #[error("the heading is magnetic (heading_model = \"deviation\") but no deviation model was in use during the dive: a constant k, β cannot tell where its heading-dependent error arose (do a compass swing)")]
+    NoDeviationModel,
+    #[error("smoother numerics failed: {0}")]
+    Numerical(String),
+}
+
+/// One point of the smoothed track (at a DVL sample's time of validity).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SmoothedPoint {
+    pub time_us: u64,
+    pub lat_deg: f64,
+    pub lon_deg: f64,
+    /// Position relative to the start fix, local tangent plane (m).
+    pub north_m: f64,
+    pub east_m: f64,
+    /// Smoothed 1σ per axis (m).
+    pub sigma_m: f64,
+    /// Distance from the real-time dead reckoning (calibration before the dive) (m).
+    pub correction_m: f64,
+    /// 1σ per axis of the re-integrated dead reckoning before the closing
+    /// fix (the forward pass) (m): what the dive knew without its end.
+    #[serde(default)]
+    pub forward_sigma_m: f64,
+    /// Velocity of the smoothed track over the step ending here, (north, east) (m/s).
+    #[serde(default)]
+    pub velocity_ne_m_s: [f64; 2],
+    /// The heading sensor's latest heading at this time (deg).
+    #[serde(default)]
+    pub heading_deg: f64,
+    /// The latest depth at this time (m), when recorded.
+    #[serde(default)]
+    pub depth_m: Option<f64>,
+    /// The DVL measured here (false: a node inside a bridged gap, or the
+    /// end of a gap too long to bridge, held).
+    #[serde(default)]
+    pub bottom_lock: bool,
+    /// Distance along the smoothed track from the start fix (m).
+    #[serde(default)]
+    pub distance_m: f64,
+}
+
+/// Which fixes closed the dive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClosedBy {
+    pub start: DiveFix,
+    pub end: DiveFix,
+}
+
+/// The smoothed track of one dive.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmoothedDive {
+    pub points: Vec<SmoothedPoint>,
+    /// Distance between the real-time dead reckoning's end and the end fix (m).
+    pub closure_m: f64,
+    /// The same after re-identification, before the RTS correction (m).
+    pub residual_closure_m: f64,
+    /// χ² (2 dof) of the closure under the error model.
+    pub closure_chi2: f64,
+    pub max_correction_m: f64,
+    /// Smoothed calibration (re-identified, then refined by the smoother) with its σ.
+    pub k: f64,
+    pub beta_deg: f64,
+    pub k_sigma: f64,
+    pub beta_sigma_deg: f64,
+    /// True when the dive's own baseline entered the re-identification.
+    pub recalibrated: bool,
+    /// Distance travelled over the dive (m).
+    pub distance_m: f64,
+    pub closed_by: ClosedBy,
+    /// A dive that ran on a heading-deviation model: the model the dive was
+    /// re-integrated with (re-identified, or the one in use), scaled and
+    /// rotated by the smoother's common correction; `k`, `beta_deg` are
+    /// then its constant term's. `None` for a constant-model dive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deviation: Option<DeviationModel>,
+}
+
+/// Header of [`SmoothedDive::to_csv_rows`]: the `--track` columns
+/// (`replay::output::CSV_HEADER`, for the smoothed track) plus the smoothed
+/// σ and the correction from the real-time track.
+pub const SMOOTHED_CSV_HEADER: &str = "time_us,lat_deg,lon_deg,depth_m,north_m,east_m,velocity_north_m_s,velocity_east_m_s,heading_deg,horizontal_sigma_m,bottom_lock,surface_state,reset_counter,distance_since_reset_m,k,beta_deg,smoothed_sigma_m,correction_m";
+
+impl SmoothedDive {
+    /// CSV rows (no header; see [`SMOOTHED_CSV_HEADER`]), one per point, in
+    /// the `--track` columns: north/east from the dive's start fix (its DR
+    /// origin), `horizontal_sigma_m` the re-integrated dead reckoning's σ
+    /// without the closing fix, `surface_state` `surfaced_good_fix` at the
+    /// two fixes and `submerged` between, `reset_counter` the start fix's,
+    /// `k`/`beta_deg` the smoothed calibration; then `smoothed_sigma_m` and
+    /// `correction_m`.
+    pub fn to_csv_rows(&self) -> Vec<String> {
+        let last = self.points.len().saturating_sub(1);
+        self.points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let surface = if i == 0 || i == last {
+                    "surfaced_good_fix"
+                } else {
+                    "submerged"
+                };
+                format!(
+                    "{},{:.9},{:.9},{},{:.4},{:.4},{:.4},{:.4},{:.3},{:.3},{},{},{},{:.3},{:.6},{:.4},{:.3},{:.3}",
+                    p.time_us,
+                    p.lat_deg,
+                    p.lon_deg,
+                    p.depth_m.map(|d| format!("{d:.3}")).unwrap_or_default(),
+                    p.north_m,
+                    p.east_m,
+                    p.velocity_ne_m_s[0],
+                    p.velocity_ne_m_s[1],
+                    p.heading_deg,
+                    p.forward_sigma_m,
+                    p.bottom_lock as u8,
+                    surface,
+                    self.closed_by.start.reset_counter,
+                    p.distance_m,
+                    self.k,
+                    self.beta_deg,
+                    p.sigma_m,
+                    p.correction_m,
+                )
+            })
+            .collect()
+    }
+}
+
+fn a_of(k: f64, beta_rad: f64) -> Vector2<f64> {
+    Vector2::new(k * beta_rad.cos(), k * beta_rad.sin())
+}
+
+/// Position (N, E) from the rotated DVL integral: A·U + L.
+fn position(a: &Vector2<f64>, u: [f64; 2], l: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(
+        a[0] * u[0] - a[1] * u[1] + l[0],
+        a[0] * u[1] + a[1] * u[0] + l[1],
+    )
+}
+
+fn g_matrix(du: [f64; 2]) -> Matrix2<f64> {
+    Matrix2::new(du[0], -du[1], du[1], du[0])
+}
+
+/// The dive's end fix and the calibration before it, if both fixes and the
+/// calibration can be used.
+fn check_dive(rec: &DiveRecord) -> Result<(DiveFix, CalibrationState), SmoothRefusal> {
+    let end = rec.end_fix.ok_or(SmoothRefusal::NoEndFix)?;
+    if !rec.start_fix.is_valid() {
+        return Err(SmoothRefusal::BadFix { which: "start" });
+    }
+    if !end.is_valid() {
+        return Err(SmoothRefusal::BadFix { which: "end" });
+    }
+    if end.time_us <= rec.start_fix.time_us {
+        return Err(SmoothRefusal::EndBeforeStart);
+    }
+    let cal = rec.calibration_before;
+    if !(cal.k.is_finite()
+        && cal.k > 0.0
+        && cal.beta_deg.is_finite()
+        && cal.k_sigma.is_finite()
+        && cal.beta_sigma_deg.is_finite())
+    {
+        return Err(SmoothRefusal::Numerical(
+            "the calibration before the dive is not finite".into(),
+        ));
+    }
+    Ok((end, cal))
+}
+
+/// (a) Re-identify with the dive's own baseline (from the start fix to the
+/// end fix `gps_ne_m`, σ `sigma_m`): the rotation A to smooth about, and
+/// whether the dive's baseline was long enough to recalibrate. A dive with
+/// a break (a held step) keeps `a_before`.
+fn recalibrate(
+    rec: &DiveRecord,
+    end: &DiveFix,
+    steps: &[Step],
+    gps_ne_m: [f64; 2],
+    sigma_m: f64,
+    a_before: Vector2<f64>,
+    cfg: &SmootherConfig,
+) -> (Vector2<f64>, bool) {
+    if steps.iter().any(|s| s.held) {
+        return (a_before, false);
+    }
+    let last = steps.last().expect("not empty");
+    let dive_baseline = Baseline {
+        kind: BaselineKind::Dive,
+        start_time_us: rec.start_fix.time_us,
+        end_time_us: end.time_us,
+        u_ne_m: last.u_ne,
+        u_basis_ne_m: [[0.0; 2]; 4],
+        lever_ne_m: last.lever_ne,
+        gps_ne_m,
+        sigma_m,
+    };
+    let mut baselines = rec.earlier_baselines.clone();
+    baselines.push(dive_baseline);
+    let opts = SolveOptions {
+        min_baseline_m: cfg.min_baseline_m,
+        huber_threshold: cfg.huber_threshold,
+        max_iterations: 20,
+    };
+    match identify(&baselines, opts) {
+        Ok(e) => (
+            a_of(e.k, e.beta_rad),
+            dive_baseline.net_m() >= cfg.min_baseline_m,
+        ),
+        Err(_) => (a_before, false),
+    }
+}
+
+/// The state at the start fix: position error ~ the fix's σ, and the
+/// calibration error relative to `a_new` with the prior of the calibration
+/// in use during the dive, `cal` (Jacobian of (k, β) → (a1, a2)).
+fn prior(
+    cal: &CalibrationState,
+    a_before: Vector2<f64>,
+    a_new: Vector2<f64>,
+    sigma_start: f64,
+) -> (Vector4<f64>, Matrix4<f64>) {
+    let (sb, cb) = cal.beta_deg.to_radians().sin_cos();
+    let j = Matrix2::new(cb, -cal.k * sb, sb, cal.k * cb);
+    let k_sig = cal.k_sigma.max(1e-6);
+    let b_sig = cal.beta_sigma_deg.to_radians().max(1e-6);
+    let cov_a = j * Matrix2::new(k_sig * k_sig, 0.0, 0.0, b_sig * b_sig) * j.transpose();
+    let x0 = Vector4::new(0.0, 0.0, a_before[0] - a_new[0], a_before[1] - a_new[1]);
+    let mut p0 = Matrix4::zeros();
+    p0[(0, 0)] = sigma_start * sigma_start;
+    p0[(1, 1)] = sigma_start * sigma_start;
+    p0.fixed_view_mut::<2, 2>(2, 2).copy_from(&cov_a);
+    (x0, p0)
+}
+
+/// One dive ready to smooth: its checked fixes, the calibration in use
+/// and the re-integrated steps, in the tangent plane at the start fix.
+struct Dive<'a> {
+    rec: &'a DiveRecord,
+    end: DiveFix,
+    cal: CalibrationState,
+    steps: Vec<Step>,
+    origin: GeoPoint,
+    /// The end fix (N, E) from the start fix (m).
+    z_ne: [f64; 2],
+    sigma_start: f64,
+    sigma_end: f64,
+}
+
+/// Smooth one dive. See the module documentation for the model: check the
+/// dive, re-integrate it, (a) re-identify the calibration with its own
+/// baseline, (b) run the forward pass, close it with the end fix and smooth
+/// backwards, and express the smoothed track and calibration. A dive that
+/// ran on a heading-deviation model (`deviation_before`) is re-integrated
+/// and smoothed with g(H) (see the module documentation).
+pub fn smooth_dive(rec: &DiveRecord, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    let (end, cal) = check_dive(rec)?;
+    let steps = integrate(rec, &end, cfg);
+    if steps.is_empty() {
+        return Err(SmoothRefusal::NoDvlSteps);
+    }
+    let origin = GeoPoint::from_degrees(rec.start_fix.lat_deg, rec.start_fix.lon_deg);
+    let end_p = GeoPoint::from_degrees(end.lat_deg, end.lon_deg);
+    let (zn, ze) = cfg
+        .ellipsoid
+        .local_ne_m(origin, end_p)
+        .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
+    let d = Dive {
+        rec,
+        end,
+        cal,
+        steps,
+        origin,
+        z_ne: [zn, ze],
+        sigma_start: rec.start_fix.sigma_m.max(0.01),
+        sigma_end: end.sigma_m.max(0.01),
+    };
+    match rec.deviation_before {
+        Some(model) => {
+            model.validate().map_err(|reason| {
+                SmoothRefusal::Numerical(format!(
+                    "the deviation model before the dive is not usable: {reason}"
+                ))
+            })?;
+            smooth_deviation(&d, cfg, &model)
+        }
+        None if cfg.heading_model == HeadingModel::Deviation => {
+            Err(SmoothRefusal::NoDeviationModel)
+        }
+        None => smooth_constant(&d, cfg),
+    }
+}
+
+/// The paper's constant heading model: re-identify k, β and smooth about
+/// the constant rotation A.
+fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    let a_before = a_of(d.cal.k, d.cal.beta_deg.to_radians());
+    let (a_new, recalibrated) = recalibrate(
+        d.rec,
+        &d.end,
+        &d.steps,
+        d.z_ne,
+        d.sigma_start.hypot(d.sigma_end),
+        a_before,
+        cfg,
+    );
+    let g_rows: Vec<SMatrix<f64, 2, 4>> = d
+        .steps
+        .iter()
+        .map(|s| {
+            let mut r = SMatrix::<f64, 2, 4>::zeros();
+            r.fixed_view_mut::<2, 2>(0, 2).copy_from(&g_matrix(s.du_ne));
+            r
+        })
+        .collect();
+    // Distance of each step.
+    let step_len: Vec<f64> = d
+        .steps
+        .iter()
+        .map(|s| {
+            let p = position(&a_new, s.du_ne, [0.0; 2]);
+            p[0].hypot(p[1])
+        })
+        .collect();
+    let dr = track(&d.steps, |s| position(&a_new, s.u_ne, s.lever_ne));
+    let rt = track(&d.steps, |s| position(&a_before, s.u_ne, s.lever_ne));
+    let prior0 = prior(&d.cal, a_before, a_new, d.sigma_start);
+    let pass = smooth_pass(d, cfg, (&g_rows, &step_len), prior0, (&dr, &rt))?;
+    let a_s = Vector2::new(a_new[0] + pass.xs[0][2], a_new[1] + pass.xs[0][3]);
+    let cov_s = pass.ps[0].fixed_view::<2, 2>(2, 2).into_owned();
+    smoothed_dive(d, pass, a_s, cov_s, recalibrated, None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_dives::*;
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn known_calibration_error_is_removed_to_within_the_noise() {
+        // The calibration in use during the dive is 1 % off in k and 1° off in
+        // β (and says so through its σ): the real-time track ends ~30 m off.
+        let cal = CalibrationState {
+            k: K_TRUE * 1.01,
+            beta_deg: BETA_TRUE_DEG + 1.0,
+            k_sigma: 0.01,
+            beta_sigma_deg: 1.0,
+            baselines: 1,
+        };
+        let g = generate(3, cal);
+        let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        assert!(s.closure_m > 20.0, "closure {}", s.closure_m);
+        assert!(s.recalibrated);
+        // Re-identified to within its (now much smaller) σ.
+        assert!(s.k_sigma < 0.5 * 0.01, "σ_k {}", s.k_sigma);
+        assert!(
+            (s.k - K_TRUE).abs() < 3.0 * s.k_sigma,
+            "k {} ± {}",
+            s.k,
+            s.k_sigma
+        );
+        assert!(s.beta_sigma_deg < 0.5, "σ_β {}", s.beta_sigma_deg);
+        assert!(
+            (s.beta_deg - BETA_TRUE_DEG).abs() < 3.0 * s.beta_sigma_deg,
+            "β {} ± {}",
+            s.beta_deg,
+            s.beta_sigma_deg
+        );
+        let e = errors(&g, &s);
+        let max = e.iter().map(|x| x.0).fold(0.0, f64::max);
+        // Within the noise: the GPS fixes are 2 m per axis.
+        assert!(max < 8.0, "largest smoothed error {max} m");
+        let rms = (e.iter().map(|x| x.0 * x.0).sum::<f64>() / e.len() as f64).sqrt();
+        assert!(rms < 4.0, "rms smoothed error {rms} m");
+        assert!(s.max_correction_m > 20.0, "{}", s.max_correction_m);
+        // σ small at both ends, largest in between.
+        let sig: Vec<f64> = s.points.iter().map(|p| p.sigma_m).collect();
+        let mid = sig.iter().cloned().fold(0.0, f64::max);
+        assert!((sig[0] - GPS_SIGMA_M).abs() < 0.3, "start σ {}", sig[0]);
+        assert!(
+            *sig.last().unwrap() < GPS_SIGMA_M,
+            "end σ {}",
+            sig.last().unwrap()
+        );
+        assert!(
+            mid > 1.2 * sig[0] && mid > 1.2 * sig.last().unwrap(),
+            "mid σ {mid}"
+        );
+        let imax = sig.iter().position(|&x| x == mid).unwrap();
+        assert!(imax > sig.len() / 10 && imax < sig.len() * 9 / 10);
+        // Which fixes closed it.
+        assert_eq!(s.closed_by.start, g.rec.start_fix);
+        assert_eq!(Some(s.closed_by.end), g.rec.end_fix);
+        assert!((s.distance_m - 1800.0).abs() < 20.0, "{}", s.distance_m);
+    }
+
+    #[test]
+    fn a_dive_without_a_closing_fix_is_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (cal, _) = earlier_calibration(&mut rng);
+        let mut g = generate(7, cal);
+        g.rec.end_fix = None;
+        let e = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap_err();
+        assert_eq!(e, SmoothRefusal::NoEndFix);
+        assert!(e.to_string().contains("without a good fix"), "{e}");
+    }
+
+    #[test]
+    fn bad_input_is_refused_or_skipped_never_a_panic() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (cal, _) = earlier_calibration(&mut rng);
+        let g = generate(10, cal);
+        let cfg = SmootherConfig::default();
+        // No samples at all.
+        let mut r = g.rec.clone();
+        r.dvl.clear();
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+        let mut r = g.rec.clone();
+        r.heading.clear();
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+        // Non-finite fixes.
+        let mut r = g.rec.clone();
+        r.start_fix.lat_deg = f64::NAN;
+        assert_eq!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::BadFix { which: "start" })
+        );
+        let mut r = g.rec.clone();
+        r.end_fix.as_mut().unwrap().sigma_m = f64::INFINITY;
+        assert_eq!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::BadFix { which: "end" })
+        );
+        let mut r = g.rec.clone();
+        r.end_fix.as_mut().unwrap().time_us = r.start_fix.time_us;
+        assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::EndBeforeStart));
+        // NaN and absurd samples are skipped; the result stays finite and
+        // matches the clean record closely.
+        let clean = smooth_dive(&g.rec, &cfg).unwrap();
+        let mut r = g.rec.clone();
+        for (i, d) in r.dvl.iter_mut().enumerate() {
+            if i % 97 == 5 {
+                d.velocity_frd_m_s[0] = f64::NAN;
+            } else if i % 97 == 50 {
+                d.velocity_frd_m_s[1] = 1e6;
+            }
+        }
+        for (i, h) in r.heading.iter_mut().enumerate() {
+            if i % 89 == 3 {
+                h.heading_deg = f64::NAN;
+            }
+        }
+        let dirty = smooth_dive(&r, &cfg).unwrap();
+        assert!(dirty
+            .points
+            .iter()
+            .all(|p| p.north_m.is_finite() && p.lat_deg.is_finite() && p.sigma_m.is_finite()));
+        let a = clean.points.last().unwrap();
+        let b = dirty.points.last().unwrap();
+        assert!((a.north_m - b.north_m).hypot(a.east_m - b.east_m) < 1.0);
+        // A non-finite calibration is refused, not used.
+        let mut r = g.rec.clone();
+        r.calibration_before.k = f64::NAN;
+        assert!(matches!(
+            smooth_dive(&r, &cfg),
+            Err(SmoothRefusal::Numerical(_))
+        ));
+    }
+
+    #[test]
+    fn deterministic_and_csv_rows_match_the_points() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (cal, bs) = earlier_calibration(&mut rng);
+        let mut g = generate(12, cal);
+        g.rec.earlier_baselines = bs;
+        let cfg = SmootherConfig::default();
+        let a = smooth_dive(&g.rec, &cfg).unwrap();
+        let b = smooth_dive(&g.rec, &cfg).unwrap();
+        assert_eq!(a, b);
+        let rows = a.to_csv_rows();
+        assert_eq!(rows.len(), a.points.len());
+        let header: Vec<&str> = SMOOTHED_CSV_HEADER.split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let num = |f: &[&str], name: &str| f[col(name)].parse::<f64>().unwrap();
+        let mut last_distance_m = 0.0;
+        for (i, (row, p)) in rows.iter().zip(&a.points).enumerate() {
+            let f: Vec<&str> = row.split(',').collect();
+            assert_eq!(f.len(), header.len());
+            assert_eq!(f[0].parse::<u64>().unwrap(), p.time_us);
+            assert!((num(&f, "smoothed_sigma_m") - p.sigma_m).abs() < 1e-3);
+            assert!((num(&f, "north_m") - p.north_m).abs() < 1e-3);
+            // The track columns hold the smoothed track's own values.
+            let d = num(&f, "distance_since_reset_m");
+            assert!(d >= last_distance_m - 1e-3, "distance runs forward");
+            last_distance_m = d;
+            let speed = num(&f, "velocity_north_m_s").hypot(num(&f, "velocity_east_m_s"));
+            assert!(speed > 0.5 && speed < 3.0, "row {i}: speed {speed}");
+            assert!(num(&f, "heading_deg").is_finite());
+            assert_eq!(f[col("bottom_lock")], "1");
+            let surface = f[col("surface_state")];
+            let at_a_fix = i == 0 || i + 1 == rows.len();
+            assert_eq!(
+                surface == "surfaced_good_fix",
+                at_a_fix,
+                "row {i}: {surface}"
+            );
+            assert_eq!(f[col("reset_counter")], "1");
+            // Without its closing fix the forward σ grows; smoothing only shrinks it.
+            assert!(num(&f, "horizontal_sigma_m") >= p.sigma_m - 1e-3, "row {i}");
+        }
+        assert!((last_distance_m - a.distance_m).abs() < 0.02 * a.distance_m);
+        // Without earlier baselines, identification still includes the dive.
+        let mut r = g.rec.clone();
+        r.earlier_baselines.clear();
+        assert!(smooth_dive(&r, &cfg).unwrap().recalibrated);
+    }
+}
