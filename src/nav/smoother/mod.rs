@@ -87,6 +87,11 @@
 //! [`DiveCollector`] cuts the stream the navigator is fed (inputs and its
 //! events) into [`DiveRecord`]s, so the live run, the replay and the
 //! simulator all smooth from the same record. Deterministic, no I/O, no clock.
+//!
+//! The code: the types, [`smooth_dive`] and the constant model are here;
+//! `integrate` re-integrates the recorded samples, `rts` holds the forward
+//! pass, the closure and the RTS pass (generic in the state's size),
+//! `deviation` the heading-deviation dives, `collector` [`DiveCollector`].
 
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::bridge::BridgeModel;
