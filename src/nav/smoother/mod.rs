@@ -81,8 +81,11 @@
 //! **Refusals** ([`SmoothRefusal`]): no end fix, a bad fix, no usable DVL
 //! step, or a closure inconsistent with its predicted covariance (the
 //! innovation's χ² with 2 degrees of freedom above `closure_gate_chi2`, by
-//! default 13.82, p = 0.001: e.g. a GPS glitch at resurfacing). A refused
-//! dive stays unsmoothed and the refusal says why.
+//! default 13.82, p = 0.001: e.g. a GPS glitch at resurfacing), or a
+//! magnetic heading (`heading_model = "deviation"`) on a dive that ran
+//! without a deviation model (a constant k, β cannot tell on which heading
+//! its error arose). A refused dive stays unsmoothed and the refusal says
+//! why.
 //!
 //! [`DiveCollector`] cuts the stream the navigator is fed (inputs and its
 //! events) into [`DiveRecord`]s, so the live run, the replay and the
