@@ -444,6 +444,32 @@ mod tests {
     use crate::nav::{NavConfig, NavEvent, Navigator};
     use crate::sample::{DvlSample, HeadingSample, Input};
 
+    /// One heading sample and one DVL sample at `t`: `v_frd` with bottom
+    /// lock, `None` without (zero velocity, invalid). The DVL's events.
+    fn push_heading_dvl(
+        nav: &mut Navigator,
+        t: u64,
+        heading_deg: f64,
+        v_frd: Option<[f64; 3]>,
+    ) -> Vec<NavEvent> {
+        nav.push(&Input::Heading(HeadingSample {
+            time_us: t,
+            heading_deg,
+            roll_deg: None,
+            pitch_deg: None,
+            valid: true,
+        }));
+        nav.push(&Input::Dvl(DvlSample {
+            time_us: t,
+            velocity_frd_m_s: v_frd.unwrap_or([0.0; 3]),
+            valid: v_frd.is_some(),
+            fom_m_s: None,
+            covariance_frd: None,
+            altitude_m: None,
+            device_time_of_validity_us: None,
+        }))
+    }
+
     /// Long by design: one scripted lock loss walked through in order
     /// (lost, coasted, held, bridged), each step asserted where it happens.
     #[test]
@@ -457,40 +483,17 @@ mod tests {
         })
         .unwrap();
         nav.set_origin(0, 10.0, 10.0, 1.0);
-        let head = |t| {
-            Input::Heading(HeadingSample {
-                time_us: t,
-                heading_deg: 90.0,
-                roll_deg: None,
-                pitch_deg: None,
-                valid: true,
-            })
-        };
-        let dvl = |t, valid| {
-            Input::Dvl(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
-                valid,
-                fom_m_s: None,
-                covariance_frd: None,
-                altitude_m: None,
-                device_time_of_validity_us: None,
-            })
-        };
+        let east = Some([1.0, 0.0, 0.0]);
         let mut last_good = None;
         for i in 0..20u64 {
-            let t = i * 200_000;
-            nav.push(&head(t));
-            nav.push(&dvl(t, true));
+            push_heading_dvl(&mut nav, i * 200_000, 90.0, east);
             last_good = nav.solution().copied();
         }
         let good = last_good.unwrap();
         assert!(good.velocity_valid && (good.velocity_ned_m_s[1] - 1.0).abs() < 1e-9);
         let mut warned = false;
         for i in 20..80u64 {
-            let t = i * 200_000;
-            nav.push(&head(t));
-            for e in nav.push(&dvl(t, false)) {
+            for e in push_heading_dvl(&mut nav, i * 200_000, 90.0, None) {
                 if let NavEvent::Warning { warning, .. } = e {
                     warned |= warning.to_string().contains("bottom lock lost");
                 }
@@ -515,9 +518,7 @@ mod tests {
         assert!(lost.horizontal_sigma_m > good.horizontal_sigma_m + 10.0);
         // Lock returns after 12 s at the same velocity: the gap is bridged.
         for i in 80..90u64 {
-            let t = i * 200_000;
-            nav.push(&head(t));
-            nav.push(&dvl(t, true));
+            push_heading_dvl(&mut nav, i * 200_000, 90.0, east);
         }
         let back = *nav.solution().unwrap();
         let (_, de) = ell
@@ -547,22 +548,7 @@ mod tests {
                 let t = i * 200_000;
                 let heading_deg = (4.5 * (i.clamp(50, 250) - 50) as f64 / 5.0).min(180.0);
                 let valid = !(51..250).contains(&i);
-                nav.push(&Input::Heading(HeadingSample {
-                    time_us: t,
-                    heading_deg,
-                    roll_deg: None,
-                    pitch_deg: None,
-                    valid: true,
-                }));
-                nav.push(&Input::Dvl(DvlSample {
-                    time_us: t,
-                    velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
-                    valid,
-                    fom_m_s: None,
-                    covariance_frd: None,
-                    altitude_m: None,
-                    device_time_of_validity_us: None,
-                }));
+                push_heading_dvl(&mut nav, t, heading_deg, valid.then_some([1.0, 0.0, 0.0]));
                 if i == 150 {
                     mid = nav.solution().copied();
                 }
@@ -615,22 +601,7 @@ mod tests {
         );
         nav.set_origin(0, 10.0, 10.0, 1.0);
         let push = |nav: &mut Navigator, t: u64, valid: bool| {
-            nav.push(&Input::Heading(HeadingSample {
-                time_us: t,
-                heading_deg: 90.0,
-                roll_deg: None,
-                pitch_deg: None,
-                valid: true,
-            }));
-            nav.push(&Input::Dvl(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: if valid { [1.0, 0.0, 0.0] } else { [0.0; 3] },
-                valid,
-                fom_m_s: None,
-                covariance_frd: None,
-                altitude_m: None,
-                device_time_of_validity_us: None,
-            }))
+            push_heading_dvl(nav, t, 90.0, valid.then_some([1.0, 0.0, 0.0]))
         };
         for i in 0..20u64 {
             push(&mut nav, i * 200_000, true);
@@ -739,23 +710,7 @@ mod tests {
         let mut nav = Navigator::new(NavConfig::default()).unwrap();
         nav.set_origin(0, 10.0, 10.0, 1.0);
         for (i, v) in [[f64::NAN, 0.0, 0.0], [300.0, 0.0, 0.0]].iter().enumerate() {
-            let t = (i as u64 + 1) * 100_000;
-            nav.push(&Input::Heading(HeadingSample {
-                time_us: t,
-                heading_deg: 0.0,
-                roll_deg: None,
-                pitch_deg: None,
-                valid: true,
-            }));
-            nav.push(&Input::Dvl(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: *v,
-                valid: true,
-                fom_m_s: None,
-                covariance_frd: None,
-                altitude_m: None,
-                device_time_of_validity_us: None,
-            }));
+            push_heading_dvl(&mut nav, (i as u64 + 1) * 100_000, 0.0, Some(*v));
             let s = nav.solution().unwrap();
             assert!(!s.velocity_valid);
             assert!((s.lat_deg - 10.0).abs() < 1e-12);
@@ -787,22 +742,8 @@ mod tests {
                 // East, then (while lock is lost, 20–45 s) turning to north.
                 let heading_deg = if i < 100 { 90.0 } else { 0.0 };
                 let valid = !(100..225).contains(&i);
-                nav.push(&Input::Heading(HeadingSample {
-                    time_us: t,
-                    heading_deg,
-                    roll_deg: None,
-                    pitch_deg: None,
-                    valid: true,
-                }));
-                let ev = nav.push(&Input::Dvl(DvlSample {
-                    time_us: t,
-                    velocity_frd_m_s: if valid { [1.5, 0.0, 0.0] } else { [0.0; 3] },
-                    valid,
-                    fom_m_s: None,
-                    covariance_frd: None,
-                    altitude_m: None,
-                    device_time_of_validity_us: None,
-                }));
+                let ev =
+                    push_heading_dvl(&mut nav, t, heading_deg, valid.then_some([1.5, 0.0, 0.0]));
                 jumps += ev
                     .iter()
                     .filter(|e| {
