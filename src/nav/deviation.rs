@@ -628,17 +628,21 @@ mod tests {
     fn a_single_heading_track_is_refused_and_says_why() {
         let truth = truth_model();
         let mut rng = Lcg(3);
+        let refused_for_coverage = |bs: &[Baseline]| {
+            let e = identify_deviation(bs, DeviationOptions::default()).unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
+                ),
+                "not refused for coverage: {e:?}"
+            );
+            e
+        };
         let bs: Vec<Baseline> = (0..10)
             .map(|_| leg(&truth, 45.0, 10.0, 500.0, 2.0, &mut rng))
             .collect();
-        let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
-            ),
-            "not refused for coverage: {e:?}"
-        );
+        let e = refused_for_coverage(&bs);
         let text = e.to_string();
         assert!(text.contains("heading coverage"), "{text}");
         assert!(e.advice().contains("compass swing"));
@@ -647,26 +651,12 @@ mod tests {
         let bs: Vec<Baseline> = (0..10)
             .map(|i| leg(&truth, 45.0, 10.0, 300.0 + 40.0 * i as f64, 2.0, &mut rng))
             .collect();
-        let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
-            ),
-            "{e:?}"
-        );
+        refused_for_coverage(&bs);
         // Exactly one heading: the system is rank-deficient, refused too.
         let bs: Vec<Baseline> = (0..10)
             .map(|_| leg(&truth, 45.0, 0.0, 500.0, 2.0, &mut rng))
             .collect();
-        let e = identify_deviation(&bs, DeviationOptions::default()).unwrap_err();
-        assert!(
-            matches!(
-                e,
-                DeviationRefusal::Coverage { .. } | DeviationRefusal::Degenerate { .. }
-            ),
-            "{e:?}"
-        );
+        let e = refused_for_coverage(&bs);
         assert!(e.to_string().contains("heading coverage"), "{e}");
         // Too few baselines for even the first harmonic.
         let few = [leg(&truth, 0.0, 0.0, 500.0, 2.0, &mut rng)];
