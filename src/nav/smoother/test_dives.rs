@@ -22,6 +22,33 @@ pub(super) fn gauss(rng: &mut ChaCha8Rng, s: f64) -> f64 {
     Normal::new(0.0, s).unwrap().sample(rng)
 }
 
+/// A valid heading sample (deg, wrapped to [0, 360)).
+fn heading_sample(time_us: u64, heading_deg: f64) -> HeadingSample {
+    HeadingSample {
+        time_us,
+        heading_deg: crate::geo::wrap_360(heading_deg),
+        roll_deg: None,
+        pitch_deg: None,
+        valid: true,
+    }
+}
+
+/// A valid DVL sample of horizontal FRD velocity `v`, with 0.01 m/s white
+/// noise on each axis (forward drawn first).
+fn noisy_dvl(rng: &mut ChaCha8Rng, time_us: u64, v: [f64; 2]) -> DvlSample {
+    let forward = v[0] + gauss(rng, 0.01);
+    let starboard = v[1] + gauss(rng, 0.01);
+    DvlSample {
+        time_us,
+        velocity_frd_m_s: [forward, starboard, 0.0],
+        valid: true,
+        fom_m_s: None,
+        covariance_frd: None,
+        altitude_m: Some(10.0),
+        device_time_of_validity_us: None,
+    }
+}
+
 /// Three legs with turns, 1 m/s, DVL 5 Hz (σ 1 cm/s), heading 10 Hz with a
 /// slow random-walk bias, unmodelled random-walk drift, GPS fixes with σ 2 m at both ends. The
 /// calibration before the dive is `cal_before`.
@@ -75,29 +102,11 @@ pub(super) fn generate(seed: u64, cal_before: CalibrationState) -> Generated {
                 leg_t = 0.0;
             }
         }
-        heading.push(HeadingSample {
-            time_us: t,
-            heading_deg: crate::geo::wrap_360((h + bias_rad).to_degrees()),
-            roll_deg: None,
-            pitch_deg: None,
-            valid: true,
-        });
+        heading.push(heading_sample(t, (h + bias_rad).to_degrees()));
         if (t / dt_us).is_multiple_of(2) {
             // The DVL measures R(−β)·v/k (eq. 5 inverted), plus noise.
             let m = calibrated_frd_m_s(v_frd, 1.0 / K_TRUE, -BETA_TRUE_DEG.to_radians());
-            dvl.push(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: [
-                    m[0] + gauss(&mut rng, 0.01),
-                    m[1] + gauss(&mut rng, 0.01),
-                    0.0,
-                ],
-                valid: true,
-                fom_m_s: None,
-                covariance_frd: None,
-                altitude_m: Some(10.0),
-                device_time_of_validity_us: None,
-            });
+            dvl.push(noisy_dvl(&mut rng, t, [m[0], m[1]]));
         }
         t += dt_us;
     }
@@ -280,27 +289,9 @@ pub(super) fn generate_deviation(seed: u64) -> Generated {
             p[1] += ve * 0.1 + gauss(&mut rng, rw);
             truth.push((t, p));
         }
-        heading.push(HeadingSample {
-            time_us: t,
-            heading_deg: crate::geo::wrap_360(heading_deg),
-            roll_deg: None,
-            pitch_deg: None,
-            valid: true,
-        });
+        heading.push(heading_sample(t, heading_deg));
         if (t / dt_us).is_multiple_of(2) {
-            dvl.push(DvlSample {
-                time_us: t,
-                velocity_frd_m_s: [
-                    v_frd[0] + gauss(&mut rng, 0.01),
-                    v_frd[1] + gauss(&mut rng, 0.01),
-                    0.0,
-                ],
-                valid: true,
-                fom_m_s: None,
-                covariance_frd: None,
-                altitude_m: Some(10.0),
-                device_time_of_validity_us: None,
-            });
+            dvl.push(noisy_dvl(&mut rng, t, [v_frd[0], v_frd[1]]));
         }
         t += dt_us;
     }
