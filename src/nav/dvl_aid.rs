@@ -16,7 +16,7 @@
 //! longer gap breaks the baselines across it.
 
 use crate::geo::GeoPoint;
-use crate::nav::bridge::{bridge_nodes, BridgeModel};
+use crate::nav::bridge::{bridge_nodes, BridgeModel, BridgeNode};
 use crate::nav::config::AttitudeSource;
 use crate::nav::deviation::harmonic_basis;
 use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, StepNoise};
@@ -240,6 +240,34 @@ impl Navigator {
         }
     }
 
+    /// A bridge from `p` to `c` through its `nodes`: one trapezoid per
+    /// segment into the calibration integrals; the mean calibrated velocity
+    /// over the `gap_s` (north, east).
+    fn through_nodes(
+        &mut self,
+        p: PrevDvl,
+        nodes: &[BridgeNode],
+        c: PrevDvl,
+        gap_s: f64,
+    ) -> (f64, f64) {
+        let mut path = Vec::with_capacity(nodes.len() + 2);
+        path.push(p);
+        path.extend(
+            nodes
+                .iter()
+                .map(|n| self.levelled_step(n.time_us, n.v_level_frd_m_s, n.heading)),
+        );
+        path.push(c);
+        let (mut dn, mut de) = (0.0, 0.0);
+        for w in path.windows(2) {
+            let dt = (w[1].time_us - w[0].time_us) as f64 * 1e-6;
+            let (vn, ve) = self.trapezoid_segment(&w[0], &w[1], dt);
+            dn += vn * dt;
+            de += ve * dt;
+        }
+        (dn / gap_s, de / gap_s)
+    }
+
     /// One trapezoid from `p` to `q`, `dt` apart, into the calibration
     /// integrals; returns its mean calibrated velocity (north, east).
     fn trapezoid_segment(&mut self, p: &PrevDvl, q: &PrevDvl, dt: f64) -> (f64, f64) {
@@ -314,7 +342,8 @@ impl Navigator {
         let t = c.time_us;
         // A gap longer than `dvl_max_gap_ms` is bridged node to node
         // (`nav::bridge`, the same test as the smoother's); anything else is
-        // one trapezoid. The mean calibrated velocity over the whole step.
+        // one trapezoid (no allocation on the normal path). The mean
+        // calibrated velocity over the whole step.
         let nodes = if gap_s * 1000.0 <= self.cfg.dvl_max_gap_ms {
             Vec::new()
         } else {
@@ -327,22 +356,11 @@ impl Navigator {
                 c.v_level_frd_m_s,
             )
         };
-        let mut path = Vec::with_capacity(nodes.len() + 2);
-        path.push(p);
-        path.extend(
-            nodes
-                .iter()
-                .map(|n| self.levelled_step(n.time_us, n.v_level_frd_m_s, n.heading)),
-        );
-        path.push(c);
-        let (mut dn, mut de) = (0.0, 0.0);
-        for w in path.windows(2) {
-            let dt = (w[1].time_us - w[0].time_us) as f64 * 1e-6;
-            let (vn, ve) = self.trapezoid_segment(&w[0], &w[1], dt);
-            dn += vn * dt;
-            de += ve * dt;
-        }
-        let (vn, ve) = (dn / gap_s, de / gap_s);
+        let (vn, ve) = if nodes.is_empty() {
+            self.trapezoid_segment(&p, &c, gap_s)
+        } else {
+            self.through_nodes(p, &nodes, c, gap_s)
+        };
         // Undo the coasting and apply the bridged displacement,
         // from the last valid sample or the last reset if later.
         let since_s = if p.time_us >= self.last_reset_us {
