@@ -17,19 +17,25 @@
 //! which the navigator uses it — which is what makes a replay exact.
 //!
 //! [`link_task`] returns the channels and the task's future; the caller
-//! (the application) spawns it.
+//! (the application) spawns it. Here: the public types, the supervisor
+//! (reconnect with back-off) and the sans-IO rule for a received frame;
+//! one connection's loop is in `task/session.rs`, the transports (connect,
+//! read, send per URL kind) in `task/transport.rs`.
 
-use crate::link::dialect::{encode_v2, AnyMessage};
-use crate::link::framing::{FrameBuffer, ReceivedFrame};
+use crate::link::dialect::AnyMessage;
+use crate::link::framing::ReceivedFrame;
 use crate::link::protocol::{LinkProtocol, ProtocolConfig, ProtocolEvent};
 use crate::link::url::LinkUrl;
 use mavlink::MavHeader;
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
+
+mod session;
+mod transport;
+
+use session::{session, SessionIo};
+use transport::{connect, Listener};
 
 /// Injected clock: host monotonic time in µs.
 pub type Clock = Arc<dyn Fn() -> u64 + Send + Sync>;
@@ -83,144 +89,7 @@ pub struct LinkHandle {
 }
 
 const CHANNEL_DEPTH: usize = 256;
-const TICK: Duration = Duration::from_millis(20);
 const BACKOFF_START: Duration = Duration::from_millis(200);
-
-type BoxRead = Box<dyn AsyncRead + Unpin + Send>;
-type BoxWrite = Box<dyn AsyncWrite + Unpin + Send>;
-
-enum Transport {
-    Udp {
-        sock: UdpSocket,
-        peer: Option<SocketAddr>,
-        learn_peer: bool,
-    },
-    Stream {
-        read: BoxRead,
-        write: BoxWrite,
-        frames: FrameBuffer,
-    },
-}
-
-impl Transport {
-    /// Send one frame; `Ok(false)` when there is nobody to send it to yet
-    /// (udpin before the first frame arrived, an ICMP-unreachable UDP peer).
-    async fn send(&mut self, bytes: &[u8]) -> std::io::Result<bool> {
-        match self {
-            Transport::Udp { sock, peer, .. } => {
-                let Some(p) = peer else { return Ok(false) };
-                match sock.send_to(bytes, *p).await {
-                    Ok(_) => Ok(true),
-                    // A UDP peer that is not there yet (ICMP unreachable) is not fatal.
-                    Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => Ok(false),
-                    Err(e) => Err(e),
-                }
-            }
-            Transport::Stream { write, .. } => {
-                write.write_all(bytes).await?;
-                write.flush().await?;
-                Ok(true)
-            }
-        }
-    }
-}
-
-/// Whether an I/O error ends the session (else it is retried in place).
-fn is_transient(e: &std::io::Error) -> bool {
-    use std::io::ErrorKind::*;
-    matches!(
-        e.kind(),
-        TimedOut | Interrupted | WouldBlock | ConnectionRefused
-    )
-}
-
-struct Listener {
-    tcp: Option<TcpListener>,
-}
-
-/// Long by design: one arm per URL kind (udpin, udpout, tcpout, tcpin, serial).
-async fn connect(
-    url: &LinkUrl,
-    listener: &mut Listener,
-    signing: &Option<Arc<mavlink::SigningData>>,
-) -> std::io::Result<(Transport, String)> {
-    match url {
-        LinkUrl::UdpIn(addr) => {
-            let sock = UdpSocket::bind(addr).await?;
-            let local = sock.local_addr()?;
-            Ok((
-                Transport::Udp {
-                    sock,
-                    peer: None,
-                    learn_peer: true,
-                },
-                format!("udpin {local}"),
-            ))
-        }
-        LinkUrl::UdpOut(addr) => {
-            let bind: SocketAddr = if addr.is_ipv4() {
-                "0.0.0.0:0".parse().expect("addr")
-            } else {
-                "[::]:0".parse().expect("addr")
-            };
-            let sock = UdpSocket::bind(bind).await?;
-            Ok((
-                Transport::Udp {
-                    sock,
-                    peer: Some(*addr),
-                    learn_peer: false,
-                },
-                format!("udpout {addr}"),
-            ))
-        }
-        LinkUrl::TcpOut { host, port } => {
-            let s = TcpStream::connect((host.as_str(), *port)).await?;
-            s.set_nodelay(true)?;
-            let peer = s.peer_addr()?.to_string();
-            let (r, w) = s.into_split();
-            Ok((
-                Transport::Stream {
-                    read: Box::new(r),
-                    write: Box::new(w),
-                    frames: FrameBuffer::with_signing(signing.clone()),
-                },
-                format!("tcpout {peer}"),
-            ))
-        }
-        LinkUrl::TcpIn(addr) => {
-            if listener.tcp.is_none() {
-                listener.tcp = Some(TcpListener::bind(addr).await?);
-            }
-            let l = listener.tcp.as_ref().expect("listener just bound");
-            let (s, peer) = l.accept().await?;
-            s.set_nodelay(true)?;
-            let (r, w) = s.into_split();
-            Ok((
-                Transport::Stream {
-                    read: Box::new(r),
-                    write: Box::new(w),
-                    frames: FrameBuffer::with_signing(signing.clone()),
-                },
-                format!("tcpin client {peer}"),
-            ))
-        }
-        LinkUrl::Serial { path, baud } => {
-            use tokio_serial::SerialPortBuilderExt;
-            let port = tokio_serial::new(path, *baud)
-                .open_native_async()
-                .map_err(|e| std::io::Error::other(format!("{path}: {e}")))?;
-            let (r, w) = tokio::io::split(port);
-            Ok((
-                Transport::Stream {
-                    read: Box::new(r),
-                    write: Box::new(w),
-                    frames: FrameBuffer::with_signing(signing.clone()),
-                },
-                format!("serial {path}@{baud}"),
-            ))
-        }
-    }
-}
 
 /// The link task: its channels, and the future to spawn.
 pub fn link_task(
@@ -306,114 +175,6 @@ async fn supervise(
     }
 }
 
-/// Send one frame and publish it to the tap once it was handed to the
-/// transport. `Some(reason)` when the link must be dropped.
-async fn send_frame(
-    t: &mut Transport,
-    tap: &Option<Arc<dyn FrameTap>>,
-    clock: &Clock,
-    bytes: &[u8],
-) -> Option<String> {
-    match t.send(bytes).await {
-        Ok(true) => {
-            if let Some(tap) = tap {
-                tap.sent(clock(), bytes);
-            }
-            None
-        }
-        Ok(false) => None,
-        Err(e) if is_transient(&e) => None,
-        Err(e) => Some(format!("send: {e}")),
-    }
-}
-
-/// What one session borrows from the supervisor.
-struct SessionIo<'a> {
-    protocol: &'a mut LinkProtocol,
-    clock: &'a Clock,
-    events: &'a mpsc::Sender<LinkEvent>,
-    outgoing: &'a mut mpsc::Receiver<AnyMessage>,
-    shutdown: &'a mut watch::Receiver<bool>,
-    signing: &'a Option<Arc<mavlink::SigningData>>,
-    tap: &'a Option<Arc<dyn FrameTap>>,
-}
-
-/// Why a session step ended the session: `None` inside means shut down.
-type End = Option<String>;
-
-/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
-async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
-    io.protocol.on_connected((io.clock)());
-    let mut tick = tokio::time::interval(TICK);
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-    let mut buf = vec![0u8; 4096];
-    loop {
-        let frames = tokio::select! {
-            _ = io.shutdown.changed() => return None,
-            _ = tick.tick() => {
-                let now = (io.clock)();
-                let (msgs, evs) = io.protocol.poll(now);
-                for event in evs {
-                    if io.events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
-                        return None;
-                    }
-                }
-                for m in msgs {
-                    let bytes = encode(io.signing, io.protocol.next_header(), &m);
-                    if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
-                        return Some(reason);
-                    }
-                }
-                continue;
-            }
-            m = io.outgoing.recv() => {
-                let m = m?;
-                let bytes = encode(io.signing, io.protocol.next_header(), &m);
-                tracing::trace!(msg = m_name(&m), "mavlink send");
-                if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
-                    return Some(reason);
-                }
-                continue;
-            }
-            r = read(&mut t, &mut buf, io.signing) => match r {
-                Ok(frames) => frames,
-                Err(e) if is_transient(&e) => continue,
-                Err(e) => return Some(format!("receive: {e}")),
-            },
-        };
-        let now = (io.clock)();
-        for f in frames {
-            if let Some(end) = on_frame(&mut t, &mut io, now, f).await {
-                return end;
-            }
-        }
-    }
-}
-
-/// One received frame: run through the protocol (replies sent), forwarded
-/// to the application with its raw bytes when it is the vehicle's.
-/// `Some(end)` ends the session.
-async fn on_frame(
-    t: &mut Transport,
-    io: &mut SessionIo<'_>,
-    now: u64,
-    f: ReceivedFrame,
-) -> Option<End> {
-    let evs = link_events_for(io.protocol, now, f);
-    for m in io.protocol.take_replies() {
-        let bytes = encode(io.signing, io.protocol.next_header(), &m);
-        if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
-            return Some(Some(reason));
-        }
-    }
-    for ev in evs {
-        if io.events.send(ev).await.is_err() {
-            return Some(None);
-        }
-    }
-    None
-}
-
 /// The link task's rule for one received frame, sans-IO: the protocol's
 /// events (vehicle found, lost, rebooted) first, then the frame itself if
 /// it is the vehicle's. The replay applies the same rule to recorded frames
@@ -456,60 +217,13 @@ pub fn accept_frame(
     accepted
 }
 
-fn encode(
-    signing: &Option<Arc<mavlink::SigningData>>,
-    header: MavHeader,
-    m: &AnyMessage,
-) -> Vec<u8> {
-    match signing {
-        Some(s) => crate::link::dialect::encode_v2_signed(header, m, s),
-        None => encode_v2(header, m),
-    }
-}
-
-fn m_name(m: &AnyMessage) -> &'static str {
-    use mavlink::Message;
-    m.message_name()
-}
-
-/// Read once from the transport (cancel-safe: no bytes are lost if dropped).
-async fn read(
-    t: &mut Transport,
-    buf: &mut [u8],
-    signing: &Option<Arc<mavlink::SigningData>>,
-) -> std::io::Result<Vec<ReceivedFrame>> {
-    match t {
-        Transport::Udp {
-            sock,
-            peer,
-            learn_peer,
-        } => {
-            let (n, from) = sock.recv_from(buf).await?;
-            if !*learn_peer && Some(from) != *peer {
-                return Ok(Vec::new());
-            }
-            let frames = crate::link::framing::frames_in(&buf[..n], signing.as_deref());
-            // udpin: the peer is whoever last sent a frame that decoded (and,
-            // with signing, verified): a stray or forged datagram cannot
-            // redirect the outputs.
-            if *learn_peer && !frames.is_empty() {
-                *peer = Some(from);
-            }
-            Ok(frames)
-        }
-        Transport::Stream { read, frames, .. } => {
-            let n = read.read(buf).await?;
-            if n == 0 {
-                return Err(std::io::ErrorKind::UnexpectedEof.into());
-            }
-            Ok(frames.push(&buf[..n]))
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::link::dialect::encode_v2;
+    use crate::link::framing::FrameBuffer;
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    use tokio::net::TcpListener;
 
     struct TestLink {
         events: mpsc::Receiver<LinkEvent>,

@@ -1,0 +1,141 @@
+//! One connection of the link task: the session loop (protocol ticks,
+//! queued messages out, frames in), each received frame run through the
+//! protocol and handed on, and every frame sent published to the
+//! [`FrameTap`]. Split from `task.rs`; the transports and the reconnecting
+//! supervisor are elsewhere.
+
+use super::transport::{is_transient, read, Transport};
+use super::{link_events_for, Clock, FrameTap, LinkEvent};
+use crate::link::dialect::{encode_v2, AnyMessage};
+use crate::link::framing::ReceivedFrame;
+use crate::link::protocol::LinkProtocol;
+use mavlink::MavHeader;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, watch};
+
+const TICK: Duration = Duration::from_millis(20);
+
+/// Send one frame and publish it to the tap once it was handed to the
+/// transport. `Some(reason)` when the link must be dropped.
+async fn send_frame(
+    t: &mut Transport,
+    tap: &Option<Arc<dyn FrameTap>>,
+    clock: &Clock,
+    bytes: &[u8],
+) -> Option<String> {
+    match t.send(bytes).await {
+        Ok(true) => {
+            if let Some(tap) = tap {
+                tap.sent(clock(), bytes);
+            }
+            None
+        }
+        Ok(false) => None,
+        Err(e) if is_transient(&e) => None,
+        Err(e) => Some(format!("send: {e}")),
+    }
+}
+
+/// What one session borrows from the supervisor.
+pub(super) struct SessionIo<'a> {
+    pub(super) protocol: &'a mut LinkProtocol,
+    pub(super) clock: &'a Clock,
+    pub(super) events: &'a mpsc::Sender<LinkEvent>,
+    pub(super) outgoing: &'a mut mpsc::Receiver<AnyMessage>,
+    pub(super) shutdown: &'a mut watch::Receiver<bool>,
+    pub(super) signing: &'a Option<Arc<mavlink::SigningData>>,
+    pub(super) tap: &'a Option<Arc<dyn FrameTap>>,
+}
+
+/// Why a session step ended the session: `None` inside means shut down.
+pub(super) type End = Option<String>;
+
+/// Run one connection. `None`: shut down; `Some(reason)`: the link dropped.
+pub(super) async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
+    io.protocol.on_connected((io.clock)());
+    let mut tick = tokio::time::interval(TICK);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut buf = vec![0u8; 4096];
+    loop {
+        let frames = tokio::select! {
+            _ = io.shutdown.changed() => return None,
+            _ = tick.tick() => {
+                let now = (io.clock)();
+                let (msgs, evs) = io.protocol.poll(now);
+                for event in evs {
+                    if io.events.send(LinkEvent::Protocol { time_us: now, event }).await.is_err() {
+                        return None;
+                    }
+                }
+                for m in msgs {
+                    let bytes = encode(io.signing, io.protocol.next_header(), &m);
+                    if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
+                        return Some(reason);
+                    }
+                }
+                continue;
+            }
+            m = io.outgoing.recv() => {
+                let m = m?;
+                let bytes = encode(io.signing, io.protocol.next_header(), &m);
+                tracing::trace!(msg = m_name(&m), "mavlink send");
+                if let Some(reason) = send_frame(&mut t, io.tap, io.clock, &bytes).await {
+                    return Some(reason);
+                }
+                continue;
+            }
+            r = read(&mut t, &mut buf, io.signing) => match r {
+                Ok(frames) => frames,
+                Err(e) if is_transient(&e) => continue,
+                Err(e) => return Some(format!("receive: {e}")),
+            },
+        };
+        let now = (io.clock)();
+        for f in frames {
+            if let Some(end) = on_frame(&mut t, &mut io, now, f).await {
+                return end;
+            }
+        }
+    }
+}
+
+/// One received frame: run through the protocol (replies sent), forwarded
+/// to the application with its raw bytes when it is the vehicle's.
+/// `Some(end)` ends the session.
+async fn on_frame(
+    t: &mut Transport,
+    io: &mut SessionIo<'_>,
+    now: u64,
+    f: ReceivedFrame,
+) -> Option<End> {
+    let evs = link_events_for(io.protocol, now, f);
+    for m in io.protocol.take_replies() {
+        let bytes = encode(io.signing, io.protocol.next_header(), &m);
+        if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
+            return Some(Some(reason));
+        }
+    }
+    for ev in evs {
+        if io.events.send(ev).await.is_err() {
+            return Some(None);
+        }
+    }
+    None
+}
+
+fn encode(
+    signing: &Option<Arc<mavlink::SigningData>>,
+    header: MavHeader,
+    m: &AnyMessage,
+) -> Vec<u8> {
+    match signing {
+        Some(s) => crate::link::dialect::encode_v2_signed(header, m, s),
+        None => encode_v2(header, m),
+    }
+}
+
+fn m_name(m: &AnyMessage) -> &'static str {
+    use mavlink::Message;
+    m.message_name()
+}
