@@ -140,47 +140,78 @@ pub fn compare_variants(
         .collect()
 }
 
+/// What one run contributes to a variant's statistics.
+struct RunTally {
+    worst_m: f64,
+    terminal_pct: Option<f64>,
+    points: usize,
+    in95: usize,
+    in50: usize,
+    jumps: usize,
+    largest_step_m: f64,
+}
+
+/// One seed's tally, `None` when the run cannot be scored.
+fn tally(sc: &Scenario, seed: u64) -> Result<Option<RunTally>, RunError> {
+    let ell = Ellipsoid::WGS84;
+    let r = run(sc, seed)?;
+    let (t0, t1, ..) = match scored_dive(&r) {
+        Ok(d) => d,
+        Err(RunError::NotScorable { .. }) => return Ok(None),
+        Err(e) => return Err(e),
+    };
+    let series = error_series(&r.truth, &r.calibrated, t0, t1);
+    let a = r.calibrated.partition_point(|f| f.time_us < t0);
+    let fixes = &r.calibrated[a..a + series.len()];
+    let mut t = RunTally {
+        worst_m: 0.0,
+        terminal_pct: series.last().map(|(_, d, e)| 100.0 * e / d.max(1e-9)),
+        points: 0,
+        in95: 0,
+        in50: 0,
+        jumps: 0,
+        largest_step_m: 0.0,
+    };
+    let mut prev_err: Option<(f64, f64)> = None;
+    for ((_, _, e), f) in series.iter().zip(fixes) {
+        t.worst_m = t.worst_m.max(*e);
+        t.points += 1;
+        t.in95 += (*e <= R95_SIGMAS * f.sigma_m) as usize;
+        t.in50 += (*e <= 1.1774 * f.sigma_m) as usize;
+        let truth = truth_at(&r.truth, f.time_us).position();
+        if let Ok(err) = ell.local_ne_m(truth, f.position()) {
+            if let Some(p) = prev_err {
+                let change_m = (err.0 - p.0).hypot(err.1 - p.1);
+                t.largest_step_m = t.largest_step_m.max(change_m);
+                t.jumps += (change_m > f.sigma_m.max(JUMP_FLOOR_M)) as usize;
+            }
+            prev_err = Some(err);
+        }
+    }
+    Ok(Some(t))
+}
+
+/// The seeds run in parallel (see [`super::monte_carlo::in_parallel`]) and
+/// are summed in seed order: the same figures however many threads.
 fn stats(
     sc: &Scenario,
     v: &Variant,
     first_seed: u64,
     runs: usize,
 ) -> Result<PolicyStats, RunError> {
-    let ell = Ellipsoid::WGS84;
+    let tallies = super::monte_carlo::in_parallel(first_seed, runs, &|_| {}, |seed| tally(sc, seed));
     let (mut max_err, mut term) = (Vec::new(), Vec::new());
     let (mut n, mut in95, mut in50, mut jumps) = (0usize, 0usize, 0usize, 0usize);
     let mut largest_step: f64 = 0.0;
-    for i in 0..runs {
-        let r = run(sc, first_seed + i as u64)?;
-        let (t0, t1, ..) = match scored_dive(&r) {
-            Ok(d) => d,
-            Err(RunError::NotScorable { .. }) => continue,
-            Err(e) => return Err(e),
-        };
-        let series = error_series(&r.truth, &r.calibrated, t0, t1);
-        let a = r.calibrated.partition_point(|f| f.time_us < t0);
-        let fixes = &r.calibrated[a..a + series.len()];
-        let mut worst: f64 = 0.0;
-        let mut prev_err: Option<(f64, f64)> = None;
-        for ((_, _, e), f) in series.iter().zip(fixes) {
-            worst = worst.max(*e);
-            n += 1;
-            in95 += (*e <= R95_SIGMAS * f.sigma_m) as usize;
-            in50 += (*e <= 1.1774 * f.sigma_m) as usize;
-            let truth = truth_at(&r.truth, f.time_us).position();
-            if let Ok(err) = ell.local_ne_m(truth, f.position()) {
-                if let Some(p) = prev_err {
-                    let change_m = (err.0 - p.0).hypot(err.1 - p.1);
-                    largest_step = largest_step.max(change_m);
-                    jumps += (change_m > f.sigma_m.max(JUMP_FLOOR_M)) as usize;
-                }
-                prev_err = Some(err);
-            }
-        }
-        max_err.push(worst);
-        if let Some((_, d, e)) = series.last() {
-            term.push(100.0 * e / d.max(1e-9));
-        }
+    for t in tallies {
+        let Some(t) = t? else { continue };
+        max_err.push(t.worst_m);
+        term.extend(t.terminal_pct);
+        n += t.points;
+        in95 += t.in95;
+        in50 += t.in50;
+        jumps += t.jumps;
+        largest_step = largest_step.max(t.largest_step_m);
     }
     let worst = max_err.iter().copied().fold(0.0, f64::max);
     Ok(PolicyStats {

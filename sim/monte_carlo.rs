@@ -7,6 +7,27 @@ use super::run::{percentile, run, RunError, Score, SimReport, SmoothedReport};
 use super::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 
+/// `per_seed` for each of the `runs` seeds from `first_seed`, in parallel on
+/// the current rayon pool, returned in seed order; `progress` gets the count
+/// of seeds done after each one.
+pub(crate) fn in_parallel<T: Send>(
+    first_seed: u64,
+    runs: usize,
+    progress: &(impl Fn(usize) + Sync),
+    per_seed: impl Fn(u64) -> T + Sync,
+) -> Vec<T> {
+    use rayon::prelude::*;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    (0..runs as u64)
+        .into_par_iter()
+        .map(|i| {
+            let out = per_seed(first_seed + i);
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+            out
+        })
+        .collect()
+}
+
 fn mean_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -150,21 +171,30 @@ fn smoothing_stats(reports: &[SimReport]) -> SmoothingStats {
 }
 
 /// Run `runs` seeds starting at `first_seed` and summarise.
+///
+/// The seeds run in parallel on the current rayon pool (every core, or the
+/// pool a caller [`rayon::ThreadPool::install`]s, as `--jobs` does); each run
+/// depends on its seed alone and the results are gathered in seed order, so
+/// the report is the same, bit for bit, however many threads ran it.
+/// `progress` is called with the number of runs done so far, from whichever
+/// thread finished one.
 pub fn monte_carlo(
     scenario: &Scenario,
     first_seed: u64,
     runs: usize,
-    mut progress: impl FnMut(usize),
+    progress: impl Fn(usize) + Sync,
 ) -> Result<(MonteCarloReport, Vec<SimReport>), RunError> {
+    let outcomes = in_parallel(first_seed, runs, &progress, |seed| {
+        run(scenario, seed).and_then(|r| r.report())
+    });
     let mut reports = Vec::new();
     let mut failed = 0;
-    for i in 0..runs {
-        match run(scenario, first_seed + i as u64).and_then(|r| r.report()) {
+    for outcome in outcomes {
+        match outcome {
             Ok(r) => reports.push(r),
             Err(RunError::NotScorable { .. }) => failed += 1,
             Err(e) => return Err(e),
         }
-        progress(i + 1);
     }
     if reports.is_empty() {
         return Err(RunError::NotScorable {
@@ -338,5 +368,58 @@ impl MonteCarloReport {
             m.two_fix_floor_mean_m, m.two_fix_floor_max_ratio, m.two_fix_floor_median_ratio
         ));
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    }
+
+    #[test]
+    fn parallel_runs_match_a_single_threaded_run_bit_for_bit() {
+        let lake = Scenario::load("lake").unwrap();
+        let one = on_threads(1, || monte_carlo(&lake, 3, 4, |_| {}).unwrap());
+        let two = on_threads(2, || monte_carlo(&lake, 3, 4, |_| {}).unwrap());
+        // The JSON carries every figure of the summary and of each run.
+        let json = |r: &(MonteCarloReport, Vec<SimReport>)| {
+            (
+                serde_json::to_string(&r.0).unwrap(),
+                serde_json::to_string(&r.1).unwrap(),
+            )
+        };
+        assert_eq!(json(&one), json(&two));
+        // Seed order is kept: the second report is seed 4's own run.
+        let alone = run(&lake, 4).unwrap().report().unwrap();
+        assert_eq!(
+            serde_json::to_string(&two.1[1]).unwrap(),
+            serde_json::to_string(&alone).unwrap()
+        );
+        let policies = [crate::nav::LostLockPolicy::Hold];
+        let a = on_threads(1, || super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap());
+        let b = on_threads(2, || super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap());
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
+    }
+
+    #[test]
+    fn seeds_come_back_in_order_and_progress_counts_each_once() {
+        let calls = std::sync::Mutex::new(Vec::new());
+        let out = on_threads(2, || {
+            in_parallel(1, 5, &|i| calls.lock().unwrap().push(i), |s| s * 2)
+        });
+        assert_eq!(out, [2, 4, 6, 8, 10]);
+        let mut seen = calls.into_inner().unwrap();
+        seen.sort_unstable();
+        assert_eq!(seen, [1, 2, 3, 4, 5]);
     }
 }

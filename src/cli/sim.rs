@@ -29,6 +29,10 @@ pub struct Args {
     /// bridge published at once; coast with it blended over `bridge_blend_s`) on the same seeds.
     #[arg(long, requires = "monte_carlo")]
     pub lost_lock: bool,
+    /// With --monte-carlo: how many seeds run at once (default: one per core). The
+    /// results are the same, bit for bit, whatever the number.
+    #[arg(long, value_name = "N", requires = "monte_carlo", value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
     /// List the built-in scenarios and exit.
     #[arg(long)]
     pub list: bool,
@@ -134,6 +138,50 @@ fn lost_lock(
     Ok(())
 }
 
+/// `--monte-carlo N` (or `--lost-lock`) on the current rayon pool, with a
+/// progress bar when stderr is a terminal.
+fn monte_carlo(
+    scenario: &Scenario,
+    seed: u64,
+    n: usize,
+    args: &Args,
+    print_table: impl Fn(String),
+) -> anyhow::Result<()> {
+    if args.lost_lock {
+        return lost_lock(scenario, seed, n, args.json.as_deref(), print_table);
+    }
+    tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
+    let bar = progress_bar(n);
+    let (mc, reports) = sim::monte_carlo(scenario, seed, n, |i| {
+        bar.set_position(i as u64);
+        if bar.is_hidden() && i % (n / 10).max(1) == 0 {
+            tracing::info!(done = i, of = n, "monte carlo progress");
+        }
+    })?;
+    bar.finish_and_clear();
+    print_table(mc.table());
+    if let Some(target) = &args.json {
+        let mut v = serde_json::to_value(&mc)?;
+        v["reports"] = serde_json::to_value(&reports)?;
+        emit_json(target, &v)?;
+    }
+    Ok(())
+}
+
+/// A bar of `n` runs on a terminal's stderr, hidden otherwise.
+fn progress_bar(n: usize) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
+}
+
 pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     if args.list {
         list_scenarios()?;
@@ -174,22 +222,13 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
     };
     if let Some(n) = args.monte_carlo {
         anyhow::ensure!(n >= 2, "--monte-carlo needs at least 2 runs");
-        if args.lost_lock {
-            lost_lock(&scenario, seed, n, args.json.as_deref(), print_table)?;
-            return Ok(ExitCode::SUCCESS);
+        let mut pool = rayon::ThreadPoolBuilder::new();
+        if let Some(j) = args.jobs {
+            pool = pool.num_threads(usize::from(j));
         }
-        tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
-        let (mc, reports) = sim::monte_carlo(&scenario, seed, n, |i| {
-            if i % 10 == 0 {
-                tracing::info!(done = i, of = n, "monte carlo progress");
-            }
-        })?;
-        print_table(mc.table());
-        if let Some(target) = &args.json {
-            let mut v = serde_json::to_value(&mc)?;
-            v["reports"] = serde_json::to_value(&reports)?;
-            emit_json(target, &v)?;
-        }
+        let pool = pool.build().context("--jobs: starting the worker threads")?;
+        tracing::info!(jobs = pool.current_num_threads(), "monte carlo workers");
+        pool.install(|| monte_carlo(&scenario, seed, n, &args, print_table))?;
         return Ok(ExitCode::SUCCESS);
     }
     tracing::info!(scenario = %scenario.name, seed, "simulating");
