@@ -10,18 +10,21 @@
 //! set wrong, a device that delivered no sample), 2 a bad configuration.
 
 use crate::app::config::Config;
-use crate::link::config::{GpsHandover, GpsInputConfig, OdometryFlavour, OutputsConfig};
-use crate::link::dialect::apm::{self, MavMessage};
-use crate::link::dialect::AnyMessage;
-use crate::link::protocol::{ProtocolConfig, ProtocolEvent, Vehicle};
-use crate::link::task::{link_task, Clock, LinkEvent, LinkTaskConfig};
+use crate::link::config::{GpsHandover, GpsInputConfig};
+use crate::link::protocol::ProtocolConfig;
+use crate::link::task::{link_task, Clock, LinkTaskConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod autopilot;
 mod devices;
+mod params;
+use autopilot::probe_autopilot;
+pub use autopilot::AutopilotReport;
 use devices::{magnetic_heading_advice, probe_devices};
+pub use params::{wanted_params, ParamWant, Verdict, Want};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -321,301 +324,10 @@ pub fn handover_advice(
     (verdict, format!("{what}{p_note}"))
 }
 
-// ---- autopilot parameters ----
-
-/// What a parameter must be for the configured outputs.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Want {
-    /// One of these values.
-    OneOf(Vec<i64>),
-    /// These bits set.
-    Bits(u32),
-}
-
-/// One parameter to read, what it must be and for which output.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ParamWant {
-    /// Names to try in order (renamed parameters: the current name first).
-    pub names: Vec<String>,
-    pub want: Want,
-    pub why: String,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Verdict {
-    Ok,
-    Wrong,
-    /// No PARAM_VALUE: unknown on this firmware (or the link lost it).
-    NoAnswer,
-}
-
-impl ParamWant {
-    fn new(names: &[&str], want: Want, why: &str) -> ParamWant {
-        ParamWant {
-            names: names.iter().map(|s| s.to_string()).collect(),
-            want,
-            why: why.to_string(),
-        }
-    }
-
-    pub fn judge(&self, value: Option<(String, f32)>) -> Verdict {
-        let Some((_, v)) = value else {
-            return Verdict::NoAnswer;
-        };
-        let good = match &self.want {
-            Want::OneOf(vals) => vals.iter().any(|w| (*w as f32 - v).abs() < 0.5),
-            Want::Bits(mask) => v >= 0.0 && (v.round() as u32) & mask == *mask,
-        };
-        if good {
-            Verdict::Ok
-        } else {
-            Verdict::Wrong
-        }
-    }
-
-    fn wanted(&self) -> String {
-        match &self.want {
-            Want::OneOf(v) => v
-                .iter()
-                .map(|x| x.to_string())
-                .collect::<Vec<_>>()
-                .join(" or "),
-            Want::Bits(m) => format!("bits {m:#b} set"),
-        }
-    }
-
-    pub fn line(&self, value: Option<(String, f32)>, verdict: Verdict) -> String {
-        match (value, verdict) {
-            (Some((name, v)), Verdict::Ok) => format!("{name} = {v}: ok ({})", self.why),
-            (Some((name, v)), _) => {
-                format!("{name} = {v}: WRONG, {} needs {}", self.why, self.wanted())
-            }
-            (None, _) => format!(
-                "{}: no answer (not on this firmware?), {} needs {}",
-                self.names.join(" / "),
-                self.why,
-                self.wanted()
-            ),
-        }
-    }
-}
-
-/// Merge the wants of several outputs on one parameter: any of their values.
-fn add(v: &mut Vec<ParamWant>, w: ParamWant) {
-    if let Some(e) = v.iter_mut().find(|e| e.names == w.names) {
-        if let (Want::OneOf(a), Want::OneOf(b)) = (&mut e.want, &w.want) {
-            for x in b {
-                if !a.contains(x) {
-                    a.push(*x);
-                }
-            }
-        } else if let (Want::Bits(a), Want::Bits(b)) = (&mut e.want, &w.want) {
-            *a |= b;
-        }
-        if !e.why.contains(&w.why) {
-            e.why = format!("{}, {}", e.why, w.why);
-        }
-    } else {
-        v.push(w);
-    }
-}
-
-/// The parameters to read for these outputs on this kind of autopilot.
-/// Long by design: one entry per parameter, each with its reason, read as
-/// the table the user's `reckon check` prints.
-pub fn wanted_params(o: &OutputsConfig, px4: bool) -> Vec<ParamWant> {
-    let mut v = Vec::new();
-    if px4 {
-        let mut bits = 0u32;
-        if o.odometry.enabled && o.odometry.flavour == OdometryFlavour::Px4 {
-            bits |= 0b101; // horizontal position + velocity
-        }
-        if o.vision_position_estimate.enabled {
-            bits |= 0b1;
-        }
-        if bits != 0 {
-            add(
-                &mut v,
-                ParamWant::new(&["EKF2_EV_CTRL"], Want::Bits(bits), "external vision"),
-            );
-        }
-        return v;
-    }
-    if o.gps_input.enabled {
-        let (new, old) = if o.gps_input.gps_id == 0 {
-            ("GPS1_TYPE", "GPS_TYPE")
-        } else {
-            ("GPS2_TYPE", "GPS_TYPE2")
-        };
-        add(
-            &mut v,
-            ParamWant::new(&[new, old], Want::OneOf(vec![14]), "gps_input"),
-        );
-        add(
-            &mut v,
-            ParamWant::new(&["EK3_SRC1_POSXY"], Want::OneOf(vec![3]), "gps_input"),
-        );
-        add(
-            &mut v,
-            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![3]), "gps_input"),
-        );
-        // Read for the handover line (what the vehicle will do): any valid value.
-        add(
-            &mut v,
-            ParamWant::new(
-                &["GPS_AUTO_SWITCH"],
-                Want::OneOf(vec![0, 1, 2, 4]),
-                "the surface handover",
-            ),
-        );
-        add(
-            &mut v,
-            ParamWant::new(
-                &["GPS_PRIMARY"],
-                Want::OneOf(vec![0, 1]),
-                "the surface handover",
-            ),
-        );
-    }
-    let vel = o.vision_position_delta.enabled || o.vision_speed_estimate.enabled;
-    let pos = o.vision_position_estimate.enabled || o.global_vision_position_estimate.enabled;
-    let odo = o.odometry.enabled && o.odometry.flavour == OdometryFlavour::Ardupilot;
-    if vel || pos || odo {
-        let why = if odo {
-            "odometry"
-        } else if pos {
-            "vision_position_estimate"
-        } else {
-            "vision velocity"
-        };
-        add(
-            &mut v,
-            ParamWant::new(&["VISO_TYPE"], Want::OneOf(vec![1]), why),
-        );
-    }
-    if vel {
-        add(
-            &mut v,
-            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![6]), "vision velocity"),
-        );
-    }
-    if pos || odo {
-        let why = if odo {
-            "odometry"
-        } else {
-            "vision_position_estimate"
-        };
-        add(
-            &mut v,
-            ParamWant::new(&["EK3_SRC1_POSXY"], Want::OneOf(vec![6]), why),
-        );
-    }
-    if odo {
-        add(
-            &mut v,
-            ParamWant::new(&["EK3_SRC1_VELXY"], Want::OneOf(vec![6]), "odometry"),
-        );
-    }
-    v
-}
-
-fn param_id(name: &str) -> String {
-    name.chars().take(16).collect()
-}
-
-/// What the autopilot probe found.
-pub struct AutopilotReport {
-    pub vehicle: Option<Vehicle>,
-    /// Each wanted parameter with the (name, value) that answered.
-    pub params: Vec<(ParamWant, Option<(String, f32)>)>,
-}
-
-/// Long by design: one select loop over the probe window (heartbeat, parameter requests and replies, deadline).
-async fn probe_autopilot(
-    mut link: crate::link::task::LinkHandle,
-    outputs: &OutputsConfig,
-    window: Duration,
-) -> AutopilotReport {
-    let deadline = tokio::time::Instant::now() + window;
-    let vehicle = loop {
-        match tokio::time::timeout_at(deadline, link.events.recv()).await {
-            Ok(Some(LinkEvent::Protocol {
-                event: ProtocolEvent::VehicleFound(v),
-                ..
-            })) => break Some(v),
-            Ok(Some(_)) => {}
-            Ok(None) | Err(_) => break None,
-        }
-    };
-    let Some(v) = vehicle else {
-        return AutopilotReport {
-            vehicle: None,
-            params: Vec::new(),
-        };
-    };
-    let px4 = v.autopilot == apm::MavAutopilot::MAV_AUTOPILOT_PX4;
-    let wants = wanted_params(outputs, px4);
-    let mut values: std::collections::HashMap<String, f32> = std::collections::HashMap::new();
-    let names: Vec<String> = wants.iter().flat_map(|w| w.names.clone()).collect();
-    // Ask for each (again every second until answered, up to the window, at
-    // least 3 s after the heartbeat).
-    let param_deadline = deadline.max(tokio::time::Instant::now() + Duration::from_secs(3));
-    let mut ask = tokio::time::interval(Duration::from_secs(1));
-    'outer: loop {
-        let done = |values: &std::collections::HashMap<String, f32>| {
-            wants
-                .iter()
-                .all(|w| w.names.iter().any(|n| values.contains_key(n)))
-        };
-        if done(&values) {
-            break;
-        }
-        tokio::select! {
-            _ = tokio::time::sleep_until(param_deadline) => break 'outer,
-            _ = ask.tick() => {
-                for n in names.iter().filter(|n| !values.contains_key(*n)) {
-                    let m = AnyMessage::Apm(MavMessage::PARAM_REQUEST_READ(apm::PARAM_REQUEST_READ_DATA {
-                        param_index: -1,
-                        target_system: v.system_id,
-                        target_component: v.component_id,
-                        param_id: param_id(n).as_str().into(),
-                    }));
-                    let _ = link.outgoing.try_send(m);
-                }
-            }
-            ev = link.events.recv() => match ev {
-                Some(LinkEvent::Frame { msg: AnyMessage::Apm(MavMessage::PARAM_VALUE(p)), .. }) => {
-                    if let Ok(id) = p.param_id.to_str() {
-                        let id = id.trim_end_matches('\0').to_string();
-                        if names.contains(&id) {
-                            values.insert(id, p.param_value);
-                        }
-                    }
-                }
-                Some(_) => {}
-                None => break 'outer,
-            },
-        }
-    }
-    let params = wants
-        .into_iter()
-        .map(|w| {
-            let got = w
-                .names
-                .iter()
-                .find_map(|n| values.get(n).map(|v| (n.clone(), *v)));
-            (w, got)
-        })
-        .collect();
-    AutopilotReport {
-        vehicle: Some(v),
-        params,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::link::config::OutputsConfig;
 
     #[test]
     fn heading_model_line_tells_what_to_do() {
