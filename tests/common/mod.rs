@@ -1,5 +1,7 @@
-//! The one harness for reckon's process-level tests. A test crate includes
-//! it with `mod common;` and imports the modules it uses, e.g.
+//! The one harness for reckon's process-level tests. Both test binaries
+//! (`tests/offline/main.rs`, `tests/process/main.rs`) include it with
+//! `#[path = "../common/mod.rs"] mod common;`; a test module imports it with
+//! `use crate::common;` and the parts it uses, e.g.
 //! `use common::{process::*, pty::*, wire::*};`:
 //!
 //! * [`pty`]: `PtyDevice`, a fake serial device — the master side of a raw
@@ -31,8 +33,8 @@
 //!   with bindings pymavlink's mavgen makes from `dialects/reckon.xml`.
 //!
 //! No sleep synchronises anything: every wait is on a condition, with a deadline;
-//! the only sleeps pace simulated sensors. Every test crate compiles this
-//! module on its own and uses part of it, hence the `dead_code` allowance.
+//! the only sleeps pace simulated sensors. Each test binary compiles this
+//! module and uses part of it, hence the `dead_code` allowance.
 
 #![allow(dead_code)]
 

@@ -2,10 +2,9 @@
 //! replay), another configuration, a crash (kill -9) while recording,
 //! damaged files, the CLI outputs.
 
+use crate::synth;
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::{NavConfig, NavEvent};
-#[path = "support/synth.rs"]
-mod synth;
 use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
 use reckon::replay::{replay_file, EventHook, ReplayOptions};
 use std::cell::RefCell;
@@ -378,7 +377,12 @@ fn crash_child() {
 fn kill_9_while_recording_loses_at_most_the_last_second_and_reads_cleanly() {
     let d = tempfile::tempdir().unwrap();
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["--exact", "crash_child", "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            "replay::crash_child",
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .env("RECKON_CRASH_CHILD_DIR", d.path())
         .spawn()
         .unwrap();

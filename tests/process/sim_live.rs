@@ -4,7 +4,7 @@
 //! GPS_INPUT reckon injected (read back from reckon's own flight recorder)
 //! lies within its stated accuracy of the simulated truth (`--truth-csv`).
 
-mod common;
+use crate::common;
 
 use common::process::{reckon, Reckon};
 use common::tlog::find_tlog;

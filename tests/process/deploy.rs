@@ -3,7 +3,7 @@
 //! configurations starting nothing, no shell-outs in the code, and bounded
 //! property tests of the configuration loader and the tlog reader.
 
-mod common;
+use crate::common;
 
 use common::{process::*, pty::*, wire::*};
 use proptest::prelude::*;

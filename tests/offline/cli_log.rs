@@ -2,7 +2,7 @@
 //! stderr is a terminal and `NO_COLOR` is unset or empty (no-color.org).
 //! `reckon sim` is the fast command that logs: its first line is INFO.
 
-mod common;
+use crate::common;
 
 use common::process::{reckon, stderr_on_terminal};
 use std::process::{Command, Stdio};

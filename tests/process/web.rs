@@ -3,7 +3,7 @@
 //! downloads byte for byte, hostile requests refused with clear HTTP
 //! errors, and the page itself rendered by a real headless Chromium.
 
-mod common;
+use crate::common;
 
 use common::{mission::Straight, process::Reckon, pty::PtyDevice};
 use reckon::nav::{CalibrationState, NavEvent};

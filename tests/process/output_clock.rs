@@ -12,7 +12,7 @@
 //!   receive times at the autopilot over 20 s (GPS_INPUT at 5 Hz,
 //!   ODOMETRY at 10 Hz).
 
-mod common;
+use crate::common;
 
 use common::{frames::typed, mission::Straight, process::*, pty::*};
 use reckon::app::bridge::{Action, Bridge, BridgeConfig};

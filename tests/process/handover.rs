@@ -12,10 +12,9 @@
 //! * `reckon check` reads GPS_AUTO_SWITCH / GPS_PRIMARY and says what the
 //!   vehicle will do.
 
-#[path = "support/synth.rs"]
-mod synth;
+use crate::synth;
 
-mod common;
+use crate::common;
 
 use common::frames::{typed, wait_frames};
 use common::mission::Straight;

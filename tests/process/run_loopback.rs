@@ -8,7 +8,7 @@
 //! under-reads speed by 3 % (k = 1.03), a dive, and (ArduSub case) a bottom
 //! lock loss at the end.
 
-mod common;
+use crate::common;
 
 use common::{frames::*, process::*, pty::*, python::*, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};

@@ -5,7 +5,7 @@
 //! numerically from short geodesics, distances from `Geodesic.Inverse`, and
 //! end points from `Geodesic.Direct`. None of it shares code with reckon.
 
-mod common;
+use crate::common;
 
 use proptest::prelude::*;
 use reckon::geo::{Ellipsoid, GeoError, GeoPoint};

@@ -4,7 +4,7 @@
 //! re-enumerates on a new pty and the symlink is repointed.
 #![cfg(unix)]
 
-mod common;
+use crate::common;
 
 use common::pty::AsyncPtyDevice;
 use reckon::sensors::serial::{serial_task, PortState, SensorHandle, SerialConfig};

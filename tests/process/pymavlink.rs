@@ -8,12 +8,11 @@
 //! These tests FAIL (never skip) when pymavlink is missing: see
 //! `tests/python/requirements.txt` and `$RECKON_PYTHON`.
 
-mod common;
+use crate::common;
+use crate::synth;
 use common::{process::*, pty::PtyDevice, python::*, tlog::*, wire::*};
 use reckon::link::config::MavlinkConfig;
 use reckon::nav::NavConfig;
-#[path = "support/synth.rs"]
-mod synth;
 use reckon::record::{RecorderConfig, TlogReader, TlogWriter};
 use reckon::replay::{replay_file, ReplayOptions};
 use std::path::Path;

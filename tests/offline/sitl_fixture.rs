@@ -4,7 +4,7 @@
 //! of reckon's GPS_INPUT (its GPS2_RAW, its EKF output) is what a real
 //! ArduSub accepted. A change that breaks either side is caught here.
 
-mod common;
+use crate::common;
 
 use common::process::reckon;
 use reckon::geo::{EllipsoidName, GeoPoint};

@@ -7,7 +7,7 @@
 //! 3 %) and an NMEA heading on pseudo-terminals; a surface leg, a short
 //! dive, a resurfacing with a good fix; then SIGTERM.
 
-mod common;
+use crate::common;
 
 use common::{mission::Straight, process::*, pty::*};
 use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};

@@ -9,9 +9,8 @@
 //! * the navigation is the same with the recorder on and off, and the
 //!   replay of the recorded run reproduces it.
 
-mod common;
-#[path = "support/synth.rs"]
-mod synth;
+use crate::common;
+use crate::synth;
 
 use common::{process::*, pty::*, python::*, tlog::*};
 use std::collections::BTreeSet;

@@ -8,7 +8,7 @@
 //! ([`assert_honest`]), and the flight recorder's tlog still reads and grew
 //! across the fault. See docs/faults.md.
 
-mod common;
+use crate::common;
 
 use common::{frames::*, process::*, pty::*, tlog::*, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};
