@@ -26,6 +26,12 @@
 //!   reckon's log — and `typed` / `statustext` to pick messages out.
 //! * [`mission`]: `Straight`, a straight-line mission (truth for the
 //!   simulated autopilot, paced pty sensors) for tests that fly `reckon run`.
+//! * [`rig`]: `Rig::builder()` — the set-up of a test that runs reckon
+//!   against the simulated autopilot: the autopilot serving a truth, a
+//!   temporary directory, the sensors' ptys (optionally behind symlinks),
+//!   autopilot parameters and reckon's configuration from a template
+//!   (`{url}`, `{dvl}`, `{hdg}`, `{dir}`, and `var`s); `rig.reckon()`
+//!   starts `reckon run` with it.
 //! * [`tlog`]: the tlogs and raw captures reckon recorded (`find_tlog`,
 //!   `tlog_records`, `tlog_counts`, `raw_capture_text`).
 //! * [`python`]: the interpreter with pymavlink (`$RECKON_PYTHON`, else
@@ -43,5 +49,6 @@ pub mod mission;
 pub mod process;
 pub mod pty;
 pub mod python;
+pub mod rig;
 pub mod tlog;
 pub mod wire;

@@ -5,10 +5,10 @@
 
 use crate::common;
 
-use common::{process::*, pty::*, wire::*};
+use common::{process::*, pty::*, rig::Rig, wire::*};
 use proptest::prelude::*;
 use reckon::app::config::{Config, ConfigError};
-use reckon::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
+use reckon::sim::autopilot::{SimAutopilotConfig, TruthState};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Output, Stdio};
@@ -64,6 +64,18 @@ fn all_files(dir: &Path) -> Vec<PathBuf> {
         }
     }
     out
+}
+
+/// [`config_text`] as a [`Rig`] template: the rig's autopilot and
+/// devices, the recorder in `rec` of the rig's directory.
+fn config_text_template(signing: &str) -> String {
+    config_text(
+        "{url}",
+        Path::new("{dvl}"),
+        Path::new("{hdg}"),
+        signing,
+        Path::new("{dir}/rec"),
+    )
 }
 
 fn config_text(url: &str, dvl: &Path, hdg: &Path, signing: &str, rec: &Path) -> String {
@@ -192,34 +204,29 @@ fn check(config: &Path, probe_s: &str) -> Output {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn signing_key_is_enforced_and_never_printed_or_recorded() {
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             system_id: 3,
             ..Default::default()
-        },
-        truth,
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
+        })
+        .truth(truth)
+        .dvl_pty()
+        .heading_pty()
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, dir) = (&rig.sim, &rig.dir);
     let (key, hex) = test_key();
     // Referred to by a relative path: resolved against the config file.
     write_key(dir.path(), &hex, 0o600);
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
     let rec = dir.path().join("rec");
     let cfg = |allow: bool| {
-        config_text(
-            &sim.url(),
-            &dvl.slave_path,
-            &hdg.slave_path,
-            &format!("[mavlink.signing]\nkey_file = \"mavlink.key\"\nallow_unsigned = {allow}\n"),
-            &rec,
-        )
+        config_text_template(&format!(
+            "[mavlink.signing]\nkey_file = \"mavlink.key\"\nallow_unsigned = {allow}\n"
+        ))
     };
-    let strict = dir.path().join("strict.toml");
-    let lenient = dir.path().join("lenient.toml");
-    std::fs::write(&strict, cfg(false)).unwrap();
-    std::fs::write(&lenient, cfg(true)).unwrap();
+    let strict = rig.write_config("strict.toml", &cfg(false));
+    let lenient = rig.write_config("lenient.toml", &cfg(true));
 
     // The simulated autopilot does not sign: with allow_unsigned = false its
     // heartbeats are dropped, with true it is found.
@@ -502,33 +509,25 @@ fn systemd_unit_is_hardened_and_its_command_lines_parse() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn check_reads_parameters_and_reports_devices() {
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             system_id: 5,
             ..Default::default()
-        },
-        truth,
-    )
-    .await
-    .unwrap();
-    sim.set_param("GPS2_TYPE", 14.0);
-    sim.set_param("EK3_SRC1_POSXY", 3.0);
-    sim.set_param("EK3_SRC1_VELXY", 0.0); // wrong for GPS_INPUT
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let path = dir.path().join("check.toml");
-    std::fs::write(
-        &path,
-        config_text(
-            &sim.url(),
-            &dvl.slave_path,
-            &hdg.slave_path,
-            "",
-            &dir.path().join("rec"),
+        })
+        .truth(truth)
+        .param("GPS2_TYPE", 14.0)
+        .param("EK3_SRC1_POSXY", 3.0)
+        .param("EK3_SRC1_VELXY", 0.0) // wrong for GPS_INPUT
+        .dvl_pty()
+        .heading_pty()
+        .config_file(
+            "check.toml",
+            &config_text_template("").replace("protocol = \"wl-serial\"", "protocol = \"auto\""),
         )
-        .replace("protocol = \"wl-serial\"", "protocol = \"auto\""),
-    )
-    .unwrap();
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, dir, path) = (&rig.sim, &rig.dir, rig.config.clone());
     let run = |path: PathBuf, dvl: PtyDevice, hdg: PtyDevice, heading_talks: bool| {
         std::thread::spawn(move || {
             let mut child = reckon()
@@ -622,36 +621,27 @@ async fn check_reads_parameters_and_reports_devices() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn check_reads_px4_parameters_for_px4() {
     use reckon::sim::autopilot::{Flavour, SimTransport};
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::Px4,
             transport: SimTransport::Tcp,
             ..Default::default()
-        },
-        truth,
-    )
-    .await
-    .unwrap();
-    sim.set_param("EKF2_EV_CTRL", 4.0); // velocity only: position bit missing
-    sim.set_param("GPS2_TYPE", 0.0); // an ArduPilot name: must not be asked for
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let path = dir.path().join("px4.toml");
-    std::fs::write(
-        &path,
-        config_text(
-            &sim.url(),
-            &dvl.slave_path,
-            &hdg.slave_path,
-            "",
-            &dir.path().join("rec"),
+        })
+        .truth(truth)
+        .param("EKF2_EV_CTRL", 4.0) // velocity only: position bit missing
+        .param("GPS2_TYPE", 0.0) // an ArduPilot name: must not be asked for
+        .dvl_pty()
+        .heading_pty()
+        .config_file(
+            "px4.toml",
+            &config_text_template("").replace(
+                "[outputs.gps_input]\nenabled = true\n",
+                "[outputs.odometry]\nenabled = true\nflavour = \"px4\"\n",
+            ),
         )
-        .replace(
-            "[outputs.gps_input]\nenabled = true\n",
-            "[outputs.odometry]\nenabled = true\nflavour = \"px4\"\n",
-        ),
-    )
-    .unwrap();
+        .start()
+        .await;
+    let path = rig.config.clone();
     let out = tokio::task::spawn_blocking(move || {
         reckon()
             .args(["check", "--probe-s", "3", "--config"])
@@ -670,7 +660,7 @@ async fn check_reads_px4_parameters_for_px4() {
         "{why}"
     );
     assert_eq!(stdout.matches("param ").count(), 1, "{why}");
-    drop((dvl, hdg));
+    drop(rig);
 }
 
 #[test]

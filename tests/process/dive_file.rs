@@ -9,8 +9,8 @@
 
 use crate::common;
 
-use common::{mission::Straight, process::*, pty::*};
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
+use common::{mission::Straight, process::*, rig::Rig};
+use reckon::sim::autopilot::{Flavour, SimAutopilotConfig, SimTransport};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -59,25 +59,17 @@ fn dive_files(dir: &Path) -> Vec<PathBuf> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn run_dive_file_equals_replay_smoothed_track() {
-    let t0 = Instant::now();
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::ArduSub,
             transport: SimTransport::Udp,
             default_interval_s: 0.1,
             ..Default::default()
-        },
-        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let logs = dir.path().join("logs");
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let config = dir.path().join("reckon.toml");
-    std::fs::write(
-        &config,
-        format!(
+        })
+        .truth(|t| MISSION.truth(t))
+        .dvl_pty()
+        .heading_pty()
+        .config(
             r#"
 [mavlink]
 url = "{url}"
@@ -96,16 +88,15 @@ protocol = "nmea"
 [outputs.gps_input]
 enabled = true
 [recorder]
-dir = "{logs}"
+dir = "{dir}/logs"
 "#,
-            url = sim.url(),
-            dvl = dvl.slave_path.display(),
-            hdg = hdg.slave_path.display(),
-            logs = logs.display()
-        ),
-    )
-    .unwrap();
-    let mut run = Reckon::run(&config, dir.path().join("reckon.log"));
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (dir, t0, config) = (&rig.dir, rig.t0, rig.config.clone());
+    let logs = dir.path().join("logs");
+    let mut run = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
 

@@ -10,7 +10,7 @@
 
 use crate::common;
 
-use common::{frames::*, process::*, pty::*, tlog::*, wire::*};
+use common::{frames::*, process::*, pty::*, rig::Rig, tlog::*, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{encode_v2, AnyMessage};
@@ -278,24 +278,18 @@ impl Harness {
         extra_toml: &str,
         gps_input_toml: &str,
     ) -> Harness {
-        let t0 = Instant::now();
         let ctl = Arc::new(Mutex::new(Ctl::default()));
         let sim_cfg = sim_config(transport);
         let c = ctl.clone();
-        let sim = SimAutopilot::start(sim_cfg.clone(), move |_t: f64| {
-            truth(t0.elapsed().as_secs_f64(), &c.lock().unwrap())
-        })
-        .await
-        .unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-        let (dvl_link, hdg_link) = (dir.path().join("dvl"), dir.path().join("hdg"));
-        dvl.link_as(&dvl_link);
-        hdg.link_as(&hdg_link);
-        let config = dir.path().join("reckon.toml");
-        std::fs::write(
-            &config,
-            format!(
+        let rig = Rig::builder()
+            .autopilot(sim_cfg.clone())
+            .truth(move |t| truth(t, &c.lock().unwrap()))
+            .dvl_pty()
+            .heading_pty()
+            .linked()
+            .var("gps_input_toml", gps_input_toml)
+            .var("extra_toml", extra_toml)
+            .config(
                 r#"
 state_file = "state.json"
 [mavlink]
@@ -334,17 +328,19 @@ enabled = true
 dir = "logs"
 {extra_toml}
 "#,
-                url = sim.url(),
-                dvl = dvl_link.display(),
-                hdg = hdg_link.display(),
-            ),
-        )
-        .unwrap();
-        let reckon = Reckon::run(&config, dir.path().join("reckon.log"));
-        let (dvl, hdg) = (
-            Arc::new(Mutex::new(Some(dvl))),
-            Arc::new(Mutex::new(Some(hdg))),
-        );
+            )
+            .start()
+            .await;
+        let reckon = rig.reckon();
+        let Rig {
+            t0,
+            sim,
+            dir,
+            dvl,
+            hdg,
+            ..
+        } = rig;
+        let (dvl, hdg) = (Arc::new(Mutex::new(dvl)), Arc::new(Mutex::new(hdg)));
         let stop = Arc::new(AtomicBool::new(false));
         let writer = spawn_sensors(t0, ctl.clone(), dvl.clone(), hdg.clone(), stop.clone());
         Harness {

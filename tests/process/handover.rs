@@ -18,8 +18,7 @@ use crate::common;
 
 use common::frames::{typed, wait_frames};
 use common::mission::Straight;
-use common::process::Reckon;
-use common::pty::PtyDevice;
+use common::rig::Rig;
 use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::link::config::{GpsHandover, MavlinkConfig, OutputsConfig};
 use reckon::link::dialect::{apm, encode_v2, AnyMessage};
@@ -28,11 +27,11 @@ use reckon::link::protocol::{LinkProtocol, ProtocolConfig};
 use reckon::link::task::link_events_for;
 use reckon::nav::NavConfig;
 use reckon::sensors::Decoded;
-use reckon::sim::autopilot::{SimAutopilot, SimAutopilotConfig, SimTransport};
+use reckon::sim::autopilot::{SimAutopilotConfig, SimTransport};
 use reckon::sim::gps_primary::{GpsInstance, GpsSelector, Primary};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use synth::{Happening, Mission};
 
 /// Satellites of the vehicle's GPS in these tests: fewer than reckon's 10.
@@ -302,39 +301,31 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
         dvl_hz: 5.0,
         heading_hz: 10.0,
     };
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             transport: SimTransport::Udp,
             gps_satellites: VEHICLE_SATS,
             ..Default::default()
-        },
-        move |t: f64| m.truth(t),
-    )
-    .await
-    .unwrap();
-    sim.set_param("GPS_AUTO_SWITCH", 1.0);
-    sim.set_param("GPS_PRIMARY", 0.0);
-    let t0 = Instant::now();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let config = dir.path().join("reckon.toml");
-    std::fs::write(
-        &config,
-        format!(
-            "[mavlink]\nurl = \"{}\"\nstream_hz = 5.0\n\n\
+        })
+        .truth(move |t| m.truth(t))
+        .param("GPS_AUTO_SWITCH", 1.0)
+        .param("GPS_PRIMARY", 0.0)
+        .dvl_pty()
+        .heading_pty()
+        .config(
+            "[mavlink]\nurl = \"{url}\"\nstream_hz = 5.0\n\n\
              [nav.surfacing]\ndwell_s = 1.0\n\n\
-             [dvl]\npath = \"{}\"\nprotocol = \"wl-serial\"\n\n\
-             [heading]\npath = \"{}\"\nprotocol = \"nmea\"\n\n\
+             [dvl]\npath = \"{dvl}\"\nprotocol = \"wl-serial\"\n\n\
+             [heading]\npath = \"{hdg}\"\nprotocol = \"nmea\"\n\n\
              [outputs.gps_input]\nenabled = true\ngps_id = 1\nhandover = \"yield\"\n",
-            sim.url(),
-            dvl.slave_path.display(),
-            hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, t0) = (&rig.sim, rig.t0);
     let stop = Arc::new(AtomicBool::new(false));
     let sensors = m.spawn_sensors(t0, dvl, hdg, stop.clone());
-    let mut run = Reckon::run(&config, dir.path().join("reckon.log"));
+    let mut run = rig.reckon();
     // Underwater: GPS2 (reckon) within 1 s of the fix being lost.
     let sim_ref = &sim;
     let after = |t0: f64, want: Primary| {
@@ -425,8 +416,8 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
 /// `reckon check --probe-s 5` against the simulated ArduSub with these
 /// GPS_AUTO_SWITCH / GPS_PRIMARY: (success, stdout).
 async fn check_with(auto_switch: f32, primary: f32, handover: &str) -> (bool, String) {
-    let sim = SimAutopilot::start(SimAutopilotConfig::default(), |_t: f64| {
-        reckon::sim::autopilot::TruthState {
+    let rig = Rig::builder()
+        .truth(|_t| reckon::sim::autopilot::TruthState {
             lat_deg: 43.0,
             lon_deg: 5.0,
             depth_m: 0.0,
@@ -434,29 +425,20 @@ async fn check_with(auto_switch: f32, primary: f32, handover: &str) -> (bool, St
             roll_deg: 0.0,
             pitch_deg: 0.0,
             unix_time_us: 1_767_225_600_000_000,
-        }
-    })
-    .await
-    .unwrap();
-    for (name, value) in [
-        ("GPS2_TYPE", 14.0),
-        ("EK3_SRC1_POSXY", 3.0),
-        ("EK3_SRC1_VELXY", 3.0),
-        ("GPS_AUTO_SWITCH", auto_switch),
-        ("GPS_PRIMARY", primary),
-    ] {
-        sim.set_param(name, value);
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("check.toml");
-    std::fs::write(
-        &path,
-        format!(
-            "[mavlink]\nurl = \"{}\"\n[dvl]\npath = \"/dev/reckon-test-dvl\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"/dev/reckon-test-heading\"\nprotocol = \"nmea\"\n[outputs.gps_input]\nenabled = true\ngps_id = 1\nhandover = \"{handover}\"\n",
-            sim.url()
-        ),
-    )
-    .unwrap();
+        })
+        .param("GPS2_TYPE", 14.0)
+        .param("EK3_SRC1_POSXY", 3.0)
+        .param("EK3_SRC1_VELXY", 3.0)
+        .param("GPS_AUTO_SWITCH", auto_switch)
+        .param("GPS_PRIMARY", primary)
+        .var("handover", handover)
+        .config_file(
+            "check.toml",
+            "[mavlink]\nurl = \"{url}\"\n[dvl]\npath = \"/dev/reckon-test-dvl\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"/dev/reckon-test-heading\"\nprotocol = \"nmea\"\n[outputs.gps_input]\nenabled = true\ngps_id = 1\nhandover = \"{handover}\"\n",
+        )
+        .start()
+        .await;
+    let path = rig.config.clone();
     let out = tokio::task::spawn_blocking(move || {
         common::process::reckon()
             .args(["check", "--probe-s", "5", "--skip-devices", "--config"])

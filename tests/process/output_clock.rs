@@ -14,7 +14,7 @@
 
 use crate::common;
 
-use common::{frames::typed, mission::Straight, process::*, pty::*};
+use common::{frames::typed, mission::Straight, rig::Rig};
 use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::app::config::Config;
 use reckon::geo::{EllipsoidName, GeoPoint};
@@ -22,11 +22,11 @@ use reckon::link::dialect::apm::MavMessage;
 use reckon::link::dialect::AnyMessage;
 use reckon::sample::{DepthSample, DvlSample, GpsSample, HeadingSample, Input, UtcSample};
 use reckon::sensors::Decoded;
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
+use reckon::sim::autopilot::{Flavour, SimAutopilotConfig, SimTransport};
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const LAT0: f64 = 47.6;
 const LON0: f64 = -122.3;
@@ -269,24 +269,17 @@ fn each_output_goes_at_its_configured_rate_whatever_the_dvl_rate() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reckon_run_sends_at_the_configured_rates_with_an_8_hz_dvl() {
-    let t0 = Instant::now();
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::ArduSub,
             transport: SimTransport::Udp,
             default_interval_s: 0.1,
             ..Default::default()
-        },
-        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let config = dir.path().join("reckon.toml");
-    std::fs::write(
-        &config,
-        format!(
+        })
+        .truth(|t| MISSION.truth(t))
+        .dvl_pty()
+        .heading_pty()
+        .config(
             r#"
 [mavlink]
 url = "{url}"
@@ -310,13 +303,12 @@ rate_hz = 10.0
 [recorder]
 enabled = false
 "#,
-            url = sim.url(),
-            dvl = dvl.slave_path.display(),
-            hdg = hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
-    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, t0) = (&rig.sim, rig.t0);
+    let mut reckon = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
     // 20 s of outputs after the first GPS_INPUT.

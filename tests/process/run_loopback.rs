@@ -10,11 +10,11 @@
 
 use crate::common;
 
-use common::{frames::*, process::*, pty::*, python::*, wire::*};
+use common::{frames::*, process::*, pty::*, python::*, rig::Rig, wire::*};
 use reckon::geo::{EllipsoidName, GeoPoint};
 use reckon::link::dialect::apm::{self, MavMessage};
 use reckon::link::dialect::{reckon as rk, AnyMessage};
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport, TruthState};
+use reckon::sim::autopilot::{Flavour, SimAutopilotConfig, SimTransport, TruthState};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -117,24 +117,17 @@ async fn ardusub_gps_input_end_to_end() {
         lock_lost_from_s: 26.0,
         end_s: 29.5,
     };
-    let t0 = Instant::now();
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::ArduSub,
             transport: SimTransport::Udp,
             default_interval_s: 0.1,
             ..Default::default()
-        },
-        move |_t: f64| sc.truth(t0.elapsed().as_secs_f64()),
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let config = dir.path().join("reckon.toml");
-    std::fs::write(
-        &config,
-        format!(
+        })
+        .truth(move |t| sc.truth(t))
+        .dvl_pty()
+        .heading_pty()
+        .config(
             r#"
 state_file = "state.json"
 [mavlink]
@@ -165,13 +158,12 @@ flavour = "ardupilot"
 [outputs.set_gps_global_origin]
 enabled = true
 "#,
-            url = sim.url(),
-            dvl = dvl.slave_path.display(),
-            hdg = hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
-    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, t0) = (&rig.sim, rig.t0);
+    let mut reckon = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = spawn_sensors(sc, t0, dvl, hdg, stop.clone());
 
@@ -413,17 +405,16 @@ enabled = true
     assert!(rx.iter().all(|r| !matches!(r.msg, AnyMessage::Reckon(rk::MavMessage::RECKON_NAV_STATUS(ref s)) if s.reset_counter > 1)));
 
     // Calibration persisted (atomic JSON) for the next start.
-    let state: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("state.json")).expect("state file"),
-    )
-    .unwrap();
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rig.path("state.json")).expect("state file"))
+            .unwrap();
     assert!(
         (f(&state["calibration"]["k"]) - K_TRUE).abs() < 0.02,
         "{state}"
     );
 
     // A restart loads it: synchronise on the start-up log line (bounded).
-    let mut again = Reckon::run(&config, dir.path().join("reckon2.log"));
+    let mut again = rig.reckon_logging_to("reckon2.log");
     let restored = again.wait_log_line(
         "calibration restored from the state file",
         Duration::from_secs(10),
@@ -447,24 +438,18 @@ async fn px4_odometry_end_to_end() {
         lock_lost_from_s: f64::INFINITY,
         end_s: 17.0,
     };
-    let t0 = Instant::now();
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::Px4,
             transport: SimTransport::Tcp,
             default_interval_s: 0.1,
             ..Default::default()
-        },
-        move |_t: f64| sc.truth(t0.elapsed().as_secs_f64()),
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let config = dir.path().join("px4.toml");
-    std::fs::write(
-        &config,
-        format!(
+        })
+        .truth(move |t| sc.truth(t))
+        .dvl_pty()
+        .heading_pty()
+        .config_file(
+            "px4.toml",
             r#"
 [mavlink]
 url = "{url}"
@@ -487,13 +472,12 @@ flavour = "px4"
 [outputs.set_gps_global_origin]
 enabled = true
 "#,
-            url = sim.url(),
-            dvl = dvl.slave_path.display(),
-            hdg = hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
-    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (sim, t0) = (&rig.sim, rig.t0);
+    let mut reckon = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = spawn_sensors(sc, t0, dvl, hdg, stop.clone());
     let end = sc.end_s;
@@ -824,35 +808,28 @@ fn bad_configurations_are_refused_at_start_naming_the_key() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn check_validates_and_probes_the_autopilot() {
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             system_id: 7,
             ..Default::default()
-        },
-        |_t: f64| {
+        })
+        .truth(|_t| {
             Scenario {
                 surface_until_s: 1e9,
                 lock_lost_from_s: 1e9,
                 end_s: 0.0,
             }
             .truth(0.0)
-        },
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let path = dir.path().join("check.toml");
-    std::fs::write(
-        &path,
-        format!(
-            "[mavlink]\nurl = \"{}\"\n[dvl]\npath = \"{}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{}\"\nprotocol = \"nmea\"\n[outputs.odometry]\nenabled = true\nflavour = \"ardupilot\"\n",
-            sim.url(),
-            dvl.slave_path.display(),
-            hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
+        })
+        .dvl_pty()
+        .heading_pty()
+        .config_file(
+            "check.toml",
+            "[mavlink]\nurl = \"{url}\"\n[dvl]\npath = \"{dvl}\"\nprotocol = \"wl-serial\"\n[heading]\npath = \"{hdg}\"\nprotocol = \"nmea\"\n[outputs.odometry]\nenabled = true\nflavour = \"ardupilot\"\n",
+        )
+        .start()
+        .await;
+    let path = rig.config.clone();
     let out = tokio::task::spawn_blocking(move || {
         reckon()
             .args(["check", "--probe-s", "10", "--config"])
@@ -876,7 +853,7 @@ async fn check_validates_and_probes_the_autopilot() {
         stdout.contains("autopilot: system 7 component 1 (MAV_AUTOPILOT_ARDUPILOTMEGA)"),
         "{stdout}"
     );
-    drop((dvl, hdg));
+    drop(rig);
 }
 
 #[test]

@@ -5,9 +5,9 @@
 
 use crate::common;
 
-use common::{mission::Straight, process::Reckon, pty::PtyDevice};
+use common::{mission::Straight, rig::Rig};
 use reckon::nav::{CalibrationState, NavEvent};
-use reckon::sim::autopilot::{Flavour, SimAutopilot, SimAutopilotConfig, SimTransport};
+use reckon::sim::autopilot::{Flavour, SimAutopilotConfig, SimTransport};
 use reckon::web::board::{StatusBoard, StatusView};
 use reckon::web::{WebConfig, WebServer, WebState};
 use serde_json::Value;
@@ -533,30 +533,19 @@ fn dom_value(dom: &str, id: &str) -> (String, String) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn live_api_and_the_page_in_a_real_browser() {
     let browser = chromium();
-    let t0 = Instant::now();
-    let sim = SimAutopilot::start(
-        SimAutopilotConfig {
+    let port = free_port();
+    let mut rig = Rig::builder()
+        .autopilot(SimAutopilotConfig {
             flavour: Flavour::ArduSub,
             transport: SimTransport::Udp,
             default_interval_s: 0.1,
             ..Default::default()
-        },
-        move |_t: f64| MISSION.truth(t0.elapsed().as_secs_f64()),
-    )
-    .await
-    .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
-    let port = free_port();
-    let logs = dir.path().join("logs");
-    std::fs::create_dir(&logs).unwrap();
-    // A finished log from an earlier run, to download byte for byte.
-    let old: Vec<u8> = (0..70_000u32).map(|i| (i % 241) as u8).collect();
-    std::fs::write(logs.join("reckon-20250101-000000.tlog"), &old).unwrap();
-    let config = dir.path().join("reckon.toml");
-    std::fs::write(
-        &config,
-        format!(
+        })
+        .truth(|t| MISSION.truth(t))
+        .dvl_pty()
+        .heading_pty()
+        .var("port", port)
+        .config(
             r#"
 [mavlink]
 url = "{url}"
@@ -579,13 +568,17 @@ dir = "logs"
 [web]
 listen = "127.0.0.1:{port}"
 "#,
-            url = sim.url(),
-            dvl = dvl.slave_path.display(),
-            hdg = hdg.slave_path.display()
-        ),
-    )
-    .unwrap();
-    let mut reckon = Reckon::run(&config, dir.path().join("reckon.log"));
+        )
+        .start()
+        .await;
+    let (dvl, hdg) = rig.take_ptys();
+    let (dir, t0) = (&rig.dir, rig.t0);
+    let logs = dir.path().join("logs");
+    std::fs::create_dir(&logs).unwrap();
+    // A finished log from an earlier run, to download byte for byte.
+    let old: Vec<u8> = (0..70_000u32).map(|i| (i % 241) as u8).collect();
+    std::fs::write(logs.join("reckon-20250101-000000.tlog"), &old).unwrap();
+    let mut reckon = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
     let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
