@@ -404,7 +404,17 @@ fn kill_9_while_recording_loses_at_most_the_last_second_and_reads_cleanly() {
         assert!(start.elapsed().as_secs() < 20, "child did not record");
         std::thread::sleep(std::time::Duration::from_millis(50));
     };
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Kill it mid-recording: once a later flush has grown the file by half
+    // as much again (the recorder flushes at least once a second).
+    let first_len = std::fs::metadata(&file).unwrap().len();
+    let grown = std::time::Instant::now();
+    while std::fs::metadata(&file).unwrap().len() < first_len + first_len / 2 {
+        assert!(
+            grown.elapsed().as_secs() < 20,
+            "the child stopped recording"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     // std sends SIGKILL (kill -9) on Unix.
     child.kill().unwrap();
     let status = child.wait().unwrap();

@@ -9,7 +9,7 @@
 
 use crate::common;
 
-use common::{mission::Straight, process::*, rig::Rig};
+use common::{frames::wait_frames, mission::Straight, process::*, rig::Rig};
 use reckon::sim::autopilot::{Flavour, SimAutopilotConfig, SimTransport};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -107,8 +107,18 @@ dir = "{dir}/logs"
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let written_at_s = t0.elapsed().as_secs_f64();
-    // A little more surface time, then stop.
-    tokio::time::sleep(Duration::from_secs(2)).await;
+    // A little more surface time (2 s more of GPS_INPUT at the autopilot), then stop.
+    wait_frames(
+        &rig.sim,
+        "GPS_INPUT 2 s after the dive file",
+        Duration::from_secs(20),
+        Some(&run),
+        |rx| {
+            rx.iter()
+                .any(|r| r.msg_id() == 232 && r.time_s >= written_at_s + 2.0)
+        },
+    )
+    .await;
     stop.store(true, Ordering::Relaxed);
     let (status, log) = run.stop();
     let _devices = writer.join().unwrap();

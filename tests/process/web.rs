@@ -237,14 +237,20 @@ async fn hostile_requests_get_clear_errors_and_logs_download_exactly() {
         let idle: Vec<TcpStream> = (0..4)
             .map(|_| TcpStream::connect(addr).unwrap())
             .collect();
-        std::thread::sleep(Duration::from_millis(200));
+        // Once the server holds them (the next client is refused), bounded.
+        wait_until(Duration::from_secs(10), "the idle connections held", || {
+            (get(addr, "/api/status").status == 503).then_some(())
+        });
         let t = Instant::now();
         let r = get(addr, "/api/status");
         assert_eq!(r.status, 503, "{}", String::from_utf8_lossy(&r.body));
         assert_eq!(r.json()["error"], "too many connections");
         assert!(t.elapsed() < Duration::from_secs(2));
         drop(idle);
-        std::thread::sleep(Duration::from_millis(300));
+        // Once the server has let them go (a client is served again), bounded.
+        wait_until(Duration::from_secs(10), "the idle connections released", || {
+            (get(addr, "/api/status").status == 200).then_some(())
+        });
         assert_eq!(get(addr, "/api/status").status, 200);
     })
     .await;
