@@ -1,5 +1,7 @@
-//! The one harness for reckon's process-level tests. A test crate includes
-//! it with `mod common;` and imports the modules it uses, e.g.
+//! The one harness for reckon's process-level tests. Both test binaries
+//! (`tests/offline/main.rs`, `tests/process/main.rs`) include it with
+//! `#[path = "../common/mod.rs"] mod common;`; a test module imports it with
+//! `use crate::common;` and the parts it uses, e.g.
 //! `use common::{process::*, pty::*, wire::*};`:
 //!
 //! * [`pty`]: `PtyDevice`, a fake serial device — the master side of a raw
@@ -24,6 +26,12 @@
 //!   reckon's log — and `typed` / `statustext` to pick messages out.
 //! * [`mission`]: `Straight`, a straight-line mission (truth for the
 //!   simulated autopilot, paced pty sensors) for tests that fly `reckon run`.
+//! * [`rig`]: `Rig::builder()` — the set-up of a test that runs reckon
+//!   against the simulated autopilot: the autopilot serving a truth, a
+//!   temporary directory, the sensors' ptys (optionally behind symlinks),
+//!   autopilot parameters and reckon's configuration from a template
+//!   (`{url}`, `{dvl}`, `{hdg}`, `{dir}`, and `var`s); `rig.reckon()`
+//!   starts `reckon run` with it.
 //! * [`tlog`]: the tlogs and raw captures reckon recorded (`find_tlog`,
 //!   `tlog_records`, `tlog_counts`, `raw_capture_text`).
 //! * [`python`]: the interpreter with pymavlink (`$RECKON_PYTHON`, else
@@ -31,8 +39,8 @@
 //!   with bindings pymavlink's mavgen makes from `dialects/reckon.xml`.
 //!
 //! No sleep synchronises anything: every wait is on a condition, with a deadline;
-//! the only sleeps pace simulated sensors. Every test crate compiles this
-//! module on its own and uses part of it, hence the `dead_code` allowance.
+//! the only sleeps pace simulated sensors. Each test binary compiles this
+//! module and uses part of it, hence the `dead_code` allowance.
 
 #![allow(dead_code)]
 
@@ -41,5 +49,6 @@ pub mod mission;
 pub mod process;
 pub mod pty;
 pub mod python;
+pub mod rig;
 pub mod tlog;
 pub mod wire;
