@@ -459,8 +459,7 @@ impl Bridge {
                 sols.held_gps = self.nav.held_solution(time_us);
             }
         }
-        self.outputs
-            .set_beta_sigma_deg(self.nav.calibration().beta_sigma_deg);
+        self.outputs.set_calibration(&self.nav.calibration());
         self.ctx.unix_time_us = self.utc.unix_us_at(time_us);
         for m in self.outputs.on_tick(time_us, &sols, &self.ctx) {
             out.push(Action::Send(m));

@@ -326,6 +326,12 @@ pub struct OdometryConfig {
     pub flavour: OdometryFlavour,
     /// Send rate (Hz), on the outputs' own clock.
     pub rate_hz: f64,
+    /// The PX4 surface handover (docs/link.md "Body-frame outputs"):
+    /// `"yield"` sends the velocity as unknown (zero, σ 100 m/s; the
+    /// position as always) while the vehicle's own GPS is good (the rules
+    /// and times of `[outputs.gps_input]`'s handover) and no calibration has
+    /// been identified yet; `"off"` always sends the velocity. PX4 flavour only.
+    pub handover: GpsHandover,
 }
 
 impl Default for OdometryConfig {
@@ -334,6 +340,7 @@ impl Default for OdometryConfig {
             enabled: false,
             flavour: OdometryFlavour::Px4,
             rate_hz: DEFAULT_OUTPUT_RATE_HZ,
+            handover: GpsHandover::Yield,
         }
     }
 }

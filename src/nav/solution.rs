@@ -56,10 +56,14 @@ pub struct NavSolution {
     pub origin_alt_m: Option<f64>,
     /// Calibrated velocity over ground, NED (m/s).
     pub velocity_ned_m_s: [f64; 3],
-    /// Calibrated velocity over ground, body FRD (m/s).
+    /// Calibrated velocity over ground in the vehicle's *heading frame*
+    /// (m/s): forward and starboard both horizontal, down — the levelled
+    /// body frame (`nav::level`), not the tilted body frame. The outputs
+    /// labelled body-frame rotate it back by [`Self::level_attitude_deg`]
+    /// (`link::outbound::body_frd_m_s`).
     pub velocity_frd_m_s: [f64; 3],
-    /// Displacement integrated by this step, body FRD (m) — for
-    /// VISION_POSITION_DELTA. After a bridged gap it spans the whole gap.
+    /// Displacement integrated by this step in the heading frame (m,
+    /// horizontal only). After a bridged gap it spans the whole gap.
     pub delta_position_frd_m: [f64; 3],
     /// Time spanned by `delta_position_frd_m` (µs): the time since the
     /// previous valid DVL sample (or the last reset) for a valid step.
@@ -70,6 +74,13 @@ pub struct NavSolution {
     pub heading_deg: f64,
     pub roll_deg: Option<f64>,
     pub pitch_deg: Option<f64>,
+    /// Roll and pitch (deg) that levelled this step's DVL velocity into
+    /// the heading frame of `velocity_frd_m_s`; `None` when it was taken as
+    /// level (`attitude_source = "level"`, or `"auto"` with no attitude):
+    /// `velocity_frd_m_s` is then the body-frame velocity as measured
+    /// (calibrated), whatever `roll_deg`/`pitch_deg` say.
+    #[serde(default)]
+    pub level_attitude_deg: Option<[f64; 2]>,
     /// Honest 1σ horizontal position uncertainty (m), per axis.
     pub horizontal_sigma_m: f64,
     /// 1σ velocity uncertainty (m/s), per axis.
@@ -285,6 +296,9 @@ impl Navigator {
                 .attitude
                 .map(|a| a.pitch_rad.to_degrees())
                 .or(self.roll_pitch_deg.1),
+            level_attitude_deg: step
+                .attitude
+                .map(|a| [a.roll_rad.to_degrees(), a.pitch_rad.to_degrees()]),
             horizontal_sigma_m: sigma_m,
             velocity_sigma_m_s: self.velocity_sigma_m_s(step),
             velocity_valid: step.current.is_some(),

@@ -61,9 +61,15 @@ impl VehicleGps {
 /// newer: a solution's time of validity may precede the latest report) and
 /// the fix has been 3D or better for at least `handover_settle_s`. Pure.
 pub fn yields(cfg: &GpsInputConfig, gps: &VehicleGps, now_us: u64) -> bool {
-    if cfg.handover != GpsHandover::Yield {
-        return false;
-    }
+    cfg.handover == GpsHandover::Yield && gps_good(cfg, gps, now_us)
+}
+
+/// Whether the vehicle's GPS counts as good at host time `now_us` by the
+/// handover's rules (`handover_settle_s`, `handover_max_age_s` of
+/// `[outputs.gps_input]`), whatever `handover` says: the latest report is
+/// at most the max age from `now_us` and the fix has been 3D or better for
+/// the settle time. Also the PX4 ODOMETRY surface handover's test. Pure.
+pub fn gps_good(cfg: &GpsInputConfig, gps: &VehicleGps, now_us: u64) -> bool {
     let (Some(last), Some(since)) = (gps.last_report_us, gps.good_since_us) else {
         return false;
     };

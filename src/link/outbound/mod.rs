@@ -67,6 +67,11 @@ pub struct Outputs {
     vehicle_gps: VehicleGps,
     /// Whether the last GPS_INPUT yielded to it.
     gps_yielding: bool,
+    /// Whether a calibration has been identified (at least one baseline),
+    /// for the PX4 ODOMETRY surface handover.
+    calibration_identified: bool,
+    /// Whether the last ODOMETRY stepped aside (velocity sent as unknown).
+    odometry_yielding: bool,
 }
 
 /// What a tick of the outputs' clock sends from.
@@ -138,7 +143,34 @@ impl Outputs {
             beta_sigma_deg: 0.0,
             vehicle_gps: VehicleGps::default(),
             gps_yielding: false,
+            calibration_identified: false,
+            odometry_yielding: false,
         }
+    }
+
+    /// The calibration in use: σ_β for the yaw σ, and whether it was
+    /// identified (at least one baseline) for the PX4 surface handover.
+    pub fn set_calibration(&mut self, cal: &crate::nav::CalibrationState) {
+        self.beta_sigma_deg = cal.beta_sigma_deg;
+        self.calibration_identified = cal.baselines > 0;
+    }
+
+    /// Whether the last ODOMETRY stepped aside at the surface (PX4
+    /// flavour, vehicle GPS good, no calibration identified: velocity sent
+    /// as unknown).
+    pub fn odometry_yielding(&self) -> bool {
+        self.odometry_yielding
+    }
+
+    /// The PX4 ODOMETRY surface handover at host time `now_us`: a
+    /// velocity biased by an unidentified k/β is not white noise, and
+    /// EKF2 fuses it as if it were (docs/link.md "Body-frame outputs").
+    fn odometry_steps_aside(&self, now_us: u64) -> bool {
+        let o = &self.cfg.odometry;
+        o.flavour == crate::link::config::OdometryFlavour::Px4
+            && o.handover == crate::link::config::GpsHandover::Yield
+            && !self.calibration_identified
+            && gps_good(&self.cfg.gps_input, &self.vehicle_gps, now_us)
     }
 
     /// σ_β (deg) of the calibration in use (the yaw σ with `yaw_reference = "dvl"`).
@@ -218,8 +250,12 @@ impl Outputs {
                     }
                 }
                 OutputKind::Odometry => {
-                    if let Some(s) = fresh {
+                    if let Some(mut s) = fresh {
                         let rc = self.reset_counter(&s);
+                        self.odometry_yielding = self.odometry_steps_aside(time_us);
+                        // Stepping aside: the velocity as unknown, the
+                        // position as always (EV position fusion stays on).
+                        s.velocity_valid &= !self.odometry_yielding;
                         out.extend(odometry_yaw(
                             &s,
                             self.cfg.odometry.flavour,
@@ -235,10 +271,11 @@ impl Outputs {
         out
     }
 
-    /// VISION_POSITION_DELTA at a tick: the body-FRD velocity over the time
-    /// since the previous delta (one period for the first, or after more
-    /// than two periods), the heading change over the same time. Nothing
-    /// without bottom lock.
+    /// VISION_POSITION_DELTA at a tick: the body-FRD velocity (the tilted
+    /// body frame, [`body_frd_m_s`]: ArduPilot rotates it by its own
+    /// attitude) over the time since the previous delta (one period for the
+    /// first, or after more than two periods), the heading change over the
+    /// same time as a body-frame angle. Nothing without bottom lock.
     fn tick_delta(&mut self, s: &NavSolution) -> Option<AnyMessage> {
         let period_us = self
             .schedule
@@ -254,8 +291,9 @@ impl Outputs {
         let mut d = *s;
         d.delta_time_us = dt_us;
         d.delta_yaw_rad = dyaw;
-        d.delta_position_frd_m = s.velocity_frd_m_s.map(|v| v * dt_s);
-        let m = vision_position_delta(&d, &self.cfg.vision_position_delta)?;
+        d.delta_position_frd_m = body_frd_m_s(s).map(|v| v * dt_s);
+        let angle_delta_rad = body_angle_delta_rad(s, dyaw);
+        let m = vision_position_delta_body(&d, angle_delta_rad, &self.cfg.vision_position_delta)?;
         self.last_delta = Some((s.time_us, s.heading_deg));
         Some(m)
     }
@@ -365,5 +403,7 @@ impl Outputs {
     }
 }
 
+#[cfg(test)]
+mod body_tests;
 #[cfg(test)]
 pub(crate) mod tests;

@@ -26,6 +26,7 @@ pub(crate) fn solution() -> NavSolution {
         heading_deg: 20.0,
         roll_deg: Some(1.0),
         pitch_deg: Some(-2.0),
+        level_attitude_deg: None,
         horizontal_sigma_m: 1.2,
         velocity_sigma_m_s: 0.02,
         velocity_valid: true,

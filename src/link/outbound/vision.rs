@@ -8,7 +8,39 @@ use crate::geo::{wrap_pi, EllipsoidName};
 use crate::link::config::{OdometryFlavour, VisionDeltaConfig};
 use crate::link::dialect::apm::{self, MavMessage};
 use crate::link::dialect::AnyMessage;
+use crate::nav::level::{unlevel_to_frd, Attitude};
 use crate::nav::NavSolution;
+
+/// The attitude that levelled `sol`'s velocity (level when it was taken
+/// as level).
+fn level_attitude(sol: &NavSolution) -> Attitude {
+    match sol.level_attitude_deg {
+        Some([roll_deg, pitch_deg]) => Attitude::from_degrees(roll_deg, pitch_deg),
+        None => Attitude::LEVEL,
+    }
+}
+
+/// The solution's calibrated velocity in the *tilted* body frame (FRD,
+/// m/s), the frame ArduPilot (VISION_POSITION_DELTA, ODOMETRY) and PX4
+/// (ODOMETRY with `child_frame_id` BODY_FRD) read it in and rotate by
+/// their own attitude: `v_body = R_x(φ)ᵀ · R_y(θ)ᵀ · v_heading` with the
+/// roll φ and pitch θ that levelled it (`NavSolution::level_attitude_deg`,
+/// conventions in `nav::level`). A velocity the navigator took as level
+/// is already in the body frame it was measured in and is returned as it
+/// is: no attitude is needed to undo a rotation that was never applied.
+pub fn body_frd_m_s(sol: &NavSolution) -> [f64; 3] {
+    match sol.level_attitude_deg {
+        Some(_) => unlevel_to_frd(sol.velocity_frd_m_s, level_attitude(sol)),
+        None => sol.velocity_frd_m_s,
+    }
+}
+
+/// A heading change `delta_yaw_rad` (about the vertical) as a body-frame
+/// angle delta (rad): `R_x(φ)ᵀ · R_y(θ)ᵀ · [0, 0, Δψ]` — the body rates
+/// of a pure yaw rate, `[−sin θ, sin φ cos θ, cos φ cos θ] · Δψ`.
+pub fn body_angle_delta_rad(sol: &NavSolution, delta_yaw_rad: f64) -> [f64; 3] {
+    unlevel_to_frd([0.0, 0.0, delta_yaw_rad], level_attitude(sol))
+}
 
 /// VISION_POSITION_DELTA confidence (%) such that ArduPilot's
 /// `VIS_VERR_MIN + (MAX − MIN)(1 − c/100)` equals our velocity σ.
@@ -21,9 +53,21 @@ pub fn confidence_percent(velocity_sigma_m_s: f64, cfg: &VisionDeltaConfig) -> f
     c.clamp(0.0, 100.0) as f32
 }
 
-/// VISION_POSITION_DELTA (body FRD). `None` without bottom lock: a zero delta
-/// would tell the EKF the vehicle stopped.
+/// VISION_POSITION_DELTA of `sol.delta_position_frd_m` as given, with the
+/// angle delta `[0, 0, delta_yaw_rad]`. `None` without bottom lock: a zero
+/// delta would tell the EKF the vehicle stopped. The outputs' clock sends
+/// [`vision_position_delta_body`] with the tilted body-frame delta.
 pub fn vision_position_delta(sol: &NavSolution, cfg: &VisionDeltaConfig) -> Option<AnyMessage> {
+    vision_position_delta_body(sol, [0.0, 0.0, sol.delta_yaw_rad], cfg)
+}
+
+/// VISION_POSITION_DELTA (body FRD) of `sol.delta_position_frd_m` and the
+/// body-frame `angle_delta_rad`. `None` without bottom lock.
+pub fn vision_position_delta_body(
+    sol: &NavSolution,
+    angle_delta_rad: [f64; 3],
+    cfg: &VisionDeltaConfig,
+) -> Option<AnyMessage> {
     if !sol.velocity_valid
         || sol.delta_time_us == 0
         || !sol.delta_position_frd_m.iter().all(|v| v.is_finite())
@@ -35,7 +79,7 @@ pub fn vision_position_delta(sol: &NavSolution, cfg: &VisionDeltaConfig) -> Opti
         apm::VISION_POSITION_DELTA_DATA {
             time_usec: sol.time_us,
             time_delta_usec: sol.delta_time_us,
-            angle_delta: [0.0, 0.0, sol.delta_yaw_rad as f32],
+            angle_delta: angle_delta_rad.map(|a| a as f32),
             position_delta: [d[0] as f32, d[1] as f32, d[2] as f32],
             confidence: confidence_percent(sol.velocity_sigma_m_s, cfg),
         },
@@ -224,8 +268,9 @@ pub fn quaternion_wxyz(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
 /// (its weight is ~1e-6 of a DVL velocity's) yet keeps EV position fused.
 pub const UNKNOWN_VELOCITY_SIGMA_M_S: f64 = 100.0;
 
-/// ODOMETRY: pose from `origin` when known, else from the DR origin; body FRD
-/// velocity. Without bottom lock the velocity is unknown: NaN (the MAVLink
+/// ODOMETRY: pose from `origin` when known, else from the DR origin;
+/// velocity in the tilted body frame ([`body_frd_m_s`], `child_frame_id`
+/// BODY_FRD: PX4 and ArduPilot rotate it by an attitude). Without bottom lock the velocity is unknown: NaN (the MAVLink
 /// definition) in the ArduPilot flavour; in the PX4 flavour zero with a
 /// covariance of [`UNKNOWN_VELOCITY_SIGMA_M_S`]², because PX4 stops fusing
 /// the EV position when the velocity is NaN.
@@ -263,7 +308,7 @@ pub fn odometry_yaw(
         return None;
     }
     let [roll, pitch, yaw] = rpy_rad(sol);
-    let v = sol.velocity_frd_m_s;
+    let v = body_frd_m_s(sol);
     let vel_ok = sol.velocity_valid && v.iter().all(|x| x.is_finite());
     let mut vel_cov = [0.0f32; 21];
     let vel: [f32; 3] = if vel_ok {

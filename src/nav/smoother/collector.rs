@@ -171,6 +171,7 @@ mod tests {
                 heading_deg: 0.0,
                 roll_deg: None,
                 pitch_deg: None,
+                level_attitude_deg: None,
                 horizontal_sigma_m: 2.0,
                 velocity_sigma_m_s: 0.01,
                 velocity_valid: true,

@@ -35,6 +35,7 @@ fn sol(t_us: u64, north_m: f64, state: SurfaceState) -> NavSolution {
         heading_deg: 0.0,
         roll_deg: None,
         pitch_deg: None,
+        level_attitude_deg: None,
         horizontal_sigma_m: 1.5,
         velocity_sigma_m_s: 0.01,
         velocity_valid: true,
