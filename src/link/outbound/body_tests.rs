@@ -153,6 +153,7 @@ fn px4_outputs(handover: GpsHandover, flavour: OdometryFlavour) -> Outputs {
             enabled: true,
             flavour,
             handover,
+            rate_hz: 10.0,
             ..Default::default()
         },
         ..Default::default()
@@ -214,7 +215,7 @@ fn px4_odometry_steps_aside_while_the_gps_is_good_and_k_beta_unknown() {
         baselines: 1,
     };
     out.set_calibration(&identified);
-    let (v, _) = odometry_at(&mut out, 4_100_000);
+    let (v, _) = odometry_at(&mut out, 4_400_000);
     assert!(v[0] > 1.0);
     assert!(!out.odometry_yielding());
     // Unknown again (e.g. a reset calibration), then the GPS is lost on
@@ -223,8 +224,8 @@ fn px4_odometry_steps_aside_while_the_gps_is_good_and_k_beta_unknown() {
         baselines: 0,
         ..identified
     });
-    assert_eq!(odometry_at(&mut out, 4_200_000).1, unknown);
-    let (v, _) = odometry_at(&mut out, 5_100_000);
+    assert_eq!(odometry_at(&mut out, 4_800_000).1, unknown);
+    let (v, _) = odometry_at(&mut out, 5_200_000);
     assert!(v[0] > 1.0, "stale GPS: {v:?}");
     // `handover = "off"` and the ArduPilot flavour never step aside.
     for (h, f) in [
