@@ -17,6 +17,8 @@
 //! * [`gps_primary`]: ArduPilot's primary-GPS selection (`AP_GPS::update_primary`),
 //!   which the simulated ArduSub applies to its GPS and reckon's GPS_INPUT.
 //! * [`lost_lock`]: the lost-bottom-lock policies compared by Monte Carlo.
+//! * [`body_frame`]: the body-frame outputs read as ArduPilot and PX4 read
+//!   them (true attitude), before and after issue 23.4, by Monte Carlo.
 //! * [`px4_ev`]: what PX4 (mavlink_receiver + EKF2 external vision) does
 //!   with an ODOMETRY: position fused or not, resets, unannounced jumps.
 //!
@@ -26,6 +28,7 @@
 //! the DVL measures `R(−β)·(v_true_frd / k)`.
 
 pub mod autopilot;
+pub mod body_frame;
 pub mod decode;
 pub mod gps_primary;
 pub mod lost_lock;

@@ -29,6 +29,10 @@ pub struct Args {
     /// bridge published at once; coast with it blended over `bridge_blend_s`) on the same seeds.
     #[arg(long, requires = "monte_carlo")]
     pub lost_lock: bool,
+    /// With --monte-carlo: read reckon's body-frame outputs (VISION_POSITION_DELTA, PX4 ODOMETRY)
+    /// as ArduPilot and PX4 do, before and after issue 23.4 (docs/link.md "Body-frame outputs").
+    #[arg(long, requires = "monte_carlo", conflicts_with = "lost_lock")]
+    pub body_frame: bool,
     /// With --monte-carlo: how many seeds run at once (default: one per core). The
     /// results are the same, bit for bit, whatever the number.
     #[arg(long, value_name = "N", requires = "monte_carlo", value_parser = clap::value_parser!(u16).range(1..))]
@@ -150,6 +154,20 @@ fn monte_carlo(
     if args.lost_lock {
         return lost_lock(scenario, seed, n, args.json.as_deref(), print_table);
     }
+    if args.body_frame {
+        let stats = sim::body_frame::compare(scenario, seed, n)?;
+        print_table(format!(
+            "reckon sim --monte-carlo --body-frame — scenario `{}`, seeds {}–{}\n{}",
+            scenario.name,
+            seed,
+            seed + n as u64 - 1,
+            sim::body_frame::table(&stats)
+        ));
+        if let Some(target) = &args.json {
+            emit_json(target, &serde_json::to_value(&stats)?)?;
+        }
+        return Ok(());
+    }
     tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
     let bar = progress_bar(n);
     let (mc, reports) = sim::monte_carlo(scenario, seed, n, |i| {
@@ -226,7 +244,9 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         if let Some(j) = args.jobs {
             pool = pool.num_threads(usize::from(j));
         }
-        let pool = pool.build().context("--jobs: starting the worker threads")?;
+        let pool = pool
+            .build()
+            .context("--jobs: starting the worker threads")?;
         tracing::info!(jobs = pool.current_num_threads(), "monte carlo workers");
         pool.install(|| monte_carlo(&scenario, seed, n, &args, print_table))?;
         return Ok(ExitCode::SUCCESS);
