@@ -13,6 +13,7 @@ mod cli_log;
 mod core;
 mod decode;
 mod px4;
+mod px4_tilted;
 mod replay;
 mod sim;
 mod sitl_fixture;
