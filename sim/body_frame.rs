@@ -294,9 +294,9 @@ fn frame_tally(r: &Record, scenario: &Scenario) -> FrameTally {
     }
     if scored.is_some() {
         let [n, e, d] = dr[2];
-        for k in 0..2 {
-            t.dive_end_vertical_m[k] = (dr[k][2] - d).abs();
-            t.dive_end_horizontal_m[k] = (dr[k][0] - n).hypot(dr[k][1] - e);
+        for (k, p) in dr.iter().take(2).enumerate() {
+            t.dive_end_vertical_m[k] = (p[2] - d).abs();
+            t.dive_end_horizontal_m[k] = (p[0] - n).hypot(p[1] - e);
         }
     }
     t

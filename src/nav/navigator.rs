@@ -27,6 +27,9 @@ use crate::nav::SurfaceState;
 use crate::sample::{DepthSample, HeadingSample, Input};
 use serde::{Deserialize, Serialize};
 
+// A solution per DVL sample is the common event: boxing it would allocate
+// on every sample to save space on the rare ones.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum NavEvent {
     /// A new solution: one per DVL sample (valid or not) taken in time

@@ -154,7 +154,6 @@ fn px4_outputs(handover: GpsHandover, flavour: OdometryFlavour) -> Outputs {
             flavour,
             handover,
             rate_hz: 10.0,
-            ..Default::default()
         },
         ..Default::default()
     })
