@@ -282,7 +282,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
     let smoother_cfg = SmootherConfig::from_nav(&cal_cfg);
     let mut cal = Navigator::new(cal_cfg)?;
     let mut cal_2d = nav_config_2d(scenario).map(Navigator::new).transpose()?;
-    let mut collector = DiveCollector::new();
+    let mut collector = DiveCollector::new(&smoother_cfg);
     let mut sim = Simulator::new(scenario, seed)?;
     sim.record_truth();
     let mut decoders =

@@ -16,3 +16,4 @@ mod px4;
 mod replay;
 mod sim;
 mod sitl_fixture;
+mod smoothed_golden;

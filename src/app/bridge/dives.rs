@@ -5,16 +5,19 @@
 //! differ.
 
 use super::Bridge;
-use crate::nav::smoother::{DiveCollector, DiveRecord};
+use crate::nav::smoother::{DiveCollector, DiveRecord, SmootherConfig};
 use crate::nav::NavEvent;
 use crate::sample::Input;
 
 impl Bridge {
     /// Cut the navigator's input and event stream into dives
     /// ([`DiveRecord`], for `nav::smoother`); off by default. The live run
-    /// and the replay both collect here, so they cannot differ.
+    /// and the replay both collect here, so they cannot differ. The
+    /// collector resolves with the smoother's settings from the navigator's
+    /// `[nav]` (`SmootherConfig::from_nav`, as `reckon run` smooths).
     pub fn collect_dives(&mut self, on: bool) {
-        self.dive_collector = on.then(DiveCollector::new);
+        self.dive_collector =
+            on.then(|| DiveCollector::new(&SmootherConfig::from_nav(self.nav.config())));
         self.dives.clear();
     }
 

@@ -1,7 +1,8 @@
 //! [`DiveCollector`]: cuts the stream the navigator is fed into
-//! [`DiveRecord`]s.
+//! [`DiveRecord`]s, keeping what the smoother needs at the rate it needs it.
 
-use super::{DiveFix, DiveRecord};
+use super::resolve::Resolver;
+use super::{DiveFix, DiveRecord, SmootherConfig};
 use crate::nav::calib::Baseline;
 use crate::nav::deviation::DeviationModel;
 use crate::nav::{CalibrationState, NavEvent, SurfaceState};
@@ -14,10 +15,22 @@ use crate::sample::{AttitudeSample, DepthSample, DvlSample, HeadingSample, Input
 /// [`DiveCollector::push_event`] (with the navigator's calibration and
 /// baselines at that moment). A dive opens when the navigator leaves the
 /// surface after a good fix (its start fix is the last good-fix solution)
-/// and closes at the first good-fix solution after resurfacing. While no
-/// dive is open only the last couple of seconds of samples are kept.
-#[derive(Debug, Clone, Default)]
+/// and closes at the first good-fix solution after resurfacing.
+///
+/// Memory is bounded by design (issue 25): from the last good fix on, the
+/// samples go through a resolver (`resolve`) that keeps one resolved DVL
+/// sample per usable DVL sample (56 B) and drops every heading, attitude
+/// and depth sample once no question of the smoother can need it, so what
+/// a dive costs is set by the DVL's rate and the dive's length, not by the
+/// rates the heading sensor and the autopilot stream at: 24 h at 8 Hz DVL
+/// is 691 200 × (56 + ≤ 16) B ≤ 50 MB. Raw samples are kept only for the
+/// last few seconds (a new good fix restarts the record from 3 s before
+/// it) and, before the first good fix, at most 1024 of them. The record is
+/// the one [`super::DiveSamples::record`] gives from every sample, bit for
+/// bit, when each source's samples arrive in time order.
+#[derive(Debug, Clone)]
 pub struct DiveCollector {
+    cfg: SmootherConfig,
     /// The latest good-fix solution while surfaced.
     candidate: Option<DiveFix>,
     /// Calibration, baselines and deviation model when the dive opened.
@@ -27,20 +40,70 @@ pub struct DiveCollector {
         Vec<Baseline>,
         Option<DeviationModel>,
     )>,
+    /// The last seconds of raw samples while no dive is open (a new good
+    /// fix restarts the record from them).
+    raw: Raw,
+    /// From the candidate start fix on: the dive's record being resolved.
+    resolver: Option<Resolver>,
+    state: Option<SurfaceState>,
+}
+
+/// Raw samples, by kind.
+#[derive(Debug, Clone, Default)]
+struct Raw {
     dvl: Vec<DvlSample>,
     heading: Vec<HeadingSample>,
     attitude: Vec<AttitudeSample>,
     depth: Vec<DepthSample>,
-    state: Option<SurfaceState>,
+}
+
+impl Raw {
+    fn len(&self) -> usize {
+        self.dvl.len() + self.heading.len() + self.attitude.len() + self.depth.len()
+    }
+
+    fn retain_from(&mut self, keep_from: u64) {
+        self.dvl.retain(|d| d.time_us >= keep_from);
+        self.heading.retain(|h| h.time_us >= keep_from);
+        self.attitude.retain(|a| a.time_us >= keep_from);
+        self.depth.retain(|d| d.time_us >= keep_from);
+    }
+
+    fn clear(&mut self) {
+        *self = Raw::default();
+    }
 }
 
 /// Samples kept before a candidate start fix (µs): enough for the first
 /// trapezoid step and heading interpolation.
 const KEEP_BEFORE_START_US: u64 = 3_000_000;
 
+/// Raw samples kept while no dive is open (µs): a new good fix restarts
+/// the record from [`KEEP_BEFORE_START_US`] before it, with margin.
+const KEEP_RAW_US: u64 = KEEP_BEFORE_START_US + 10_000_000;
+
+fn push_to(r: &mut Resolver, input: &Input) {
+    match input {
+        Input::Dvl(d) => r.push_dvl(d),
+        Input::Heading(h) => r.push_heading(h),
+        Input::Attitude(a) => r.push_attitude(a),
+        Input::Depth(d) => r.push_depth(d),
+        _ => {}
+    }
+}
+
 impl DiveCollector {
-    pub fn new() -> Self {
-        Self::default()
+    /// A collector resolving with the smoother's re-integration settings
+    /// (smooth its records with the same `cfg`).
+    pub fn new(cfg: &SmootherConfig) -> Self {
+        DiveCollector {
+            cfg: cfg.clone(),
+            candidate: None,
+            open: None,
+            raw: Raw::default(),
+            resolver: None,
+            state: None,
+        }
     }
 
     /// Whether a dive is open (started, not yet closed).
@@ -49,22 +112,79 @@ impl DiveCollector {
     }
 
     pub fn push_input(&mut self, input: &Input) {
-        match input {
-            Input::Dvl(d) => self.dvl.push(*d),
-            Input::Heading(h) => self.heading.push(*h),
-            Input::Attitude(a) => self.attitude.push(*a),
-            Input::Depth(d) => self.depth.push(*d),
-            _ => return,
+        if !matches!(
+            input,
+            Input::Dvl(_) | Input::Heading(_) | Input::Attitude(_) | Input::Depth(_)
+        ) {
+            return;
         }
-        // Nothing to keep a long history for before the first good fix.
-        if self.open.is_none() && self.candidate.is_none() {
-            let keep_from = input.time_us().saturating_sub(KEEP_BEFORE_START_US);
-            if self.dvl.len() + self.heading.len() + self.attitude.len() + self.depth.len() > 1024 {
-                self.dvl.retain(|d| d.time_us >= keep_from);
-                self.heading.retain(|h| h.time_us >= keep_from);
-                self.attitude.retain(|a| a.time_us >= keep_from);
-                self.depth.retain(|d| d.time_us >= keep_from);
-            }
+        if let Some(r) = self.resolver.as_mut() {
+            push_to(r, input);
+            r.step();
+        }
+        if self.open.is_some() {
+            return;
+        }
+        match input {
+            Input::Dvl(d) => self.raw.dvl.push(*d),
+            Input::Heading(h) => self.raw.heading.push(*h),
+            Input::Attitude(a) => self.raw.attitude.push(*a),
+            Input::Depth(d) => self.raw.depth.push(*d),
+            _ => {}
+        }
+        if self.raw.len() > 1024 {
+            // Nothing to keep a long history for before the first good fix.
+            let keep = if self.candidate.is_some() {
+                KEEP_RAW_US
+            } else {
+                KEEP_BEFORE_START_US
+            };
+            self.raw.retain_from(input.time_us().saturating_sub(keep));
+        }
+    }
+
+    /// Restart the record at a new candidate start fix: the raw samples
+    /// from shortly before it go through a fresh resolver.
+    fn restart(&mut self, fix: &DiveFix) {
+        self.raw
+            .retain_from(fix.time_us.saturating_sub(KEEP_BEFORE_START_US));
+        let mut r = Resolver::new(&self.cfg);
+        let raw = &self.raw;
+        raw.dvl.iter().for_each(|d| r.push_dvl(d));
+        raw.heading.iter().for_each(|h| r.push_heading(h));
+        raw.attitude.iter().for_each(|a| r.push_attitude(a));
+        raw.depth.iter().for_each(|d| r.push_depth(d));
+        r.ask_start(fix.time_us);
+        r.step();
+        self.resolver = Some(r);
+    }
+
+    /// The record of the dive opened at `start` from what the resolver holds.
+    fn record(
+        &mut self,
+        (start, cal, base, dev): (
+            DiveFix,
+            CalibrationState,
+            Vec<Baseline>,
+            Option<DeviationModel>,
+        ),
+        end_fix: Option<DiveFix>,
+    ) -> DiveRecord {
+        let out = self
+            .resolver
+            .take()
+            .map(Resolver::finish)
+            .unwrap_or_default();
+        DiveRecord {
+            start_fix: start,
+            end_fix,
+            dvl: out.dvl,
+            bridge_nodes: out.bridge_nodes,
+            start_heading_deg: out.start_heading_deg,
+            depth: out.depth,
+            calibration_before: cal,
+            earlier_baselines: base,
+            deviation_before: dev,
         }
     }
 
@@ -85,6 +205,7 @@ impl DiveCollector {
                     if let Some(start) = self.candidate.take() {
                         self.open =
                             Some((start, calibration, baselines.to_vec(), deviation.copied()));
+                        self.raw.clear();
                     }
                 }
                 None
@@ -97,23 +218,11 @@ impl DiveCollector {
                     sigma_m: s.horizontal_sigma_m,
                     reset_counter: s.reset_counter,
                 };
-                let out = self.open.take().map(|(start, cal, base, dev)| DiveRecord {
-                    start_fix: start,
-                    end_fix: Some(fix),
-                    dvl: std::mem::take(&mut self.dvl),
-                    heading: std::mem::take(&mut self.heading),
-                    attitude: std::mem::take(&mut self.attitude),
-                    depth: std::mem::take(&mut self.depth),
-                    calibration_before: cal,
-                    earlier_baselines: base,
-                    deviation_before: dev,
-                });
+                let out = self.open.take().map(|o| self.record(o, Some(fix)));
                 self.candidate = Some(fix);
-                let keep_from = fix.time_us.saturating_sub(KEEP_BEFORE_START_US);
-                self.dvl.retain(|d| d.time_us >= keep_from);
-                self.heading.retain(|h| h.time_us >= keep_from);
-                self.attitude.retain(|a| a.time_us >= keep_from);
-                self.depth.retain(|d| d.time_us >= keep_from);
+                // After a dive the record restarts empty (as the samples
+                // were all the dive's); at the surface from 3 s before.
+                self.restart(&fix);
                 out
             }
             _ => None,
@@ -121,18 +230,9 @@ impl DiveCollector {
     }
 
     /// The dive still open at the end of the log (never closed), if any.
-    pub fn finish(self) -> Option<DiveRecord> {
-        self.open.map(|(start, cal, base, dev)| DiveRecord {
-            start_fix: start,
-            end_fix: None,
-            dvl: self.dvl,
-            heading: self.heading,
-            attitude: self.attitude,
-            depth: self.depth,
-            calibration_before: cal,
-            earlier_baselines: base,
-            deviation_before: dev,
-        })
+    pub fn finish(mut self) -> Option<DiveRecord> {
+        let open = self.open.take()?;
+        Some(self.record(open, None))
     }
 }
 
@@ -192,7 +292,16 @@ mod tests {
                 device_time_of_validity_us: None,
             })
         };
-        let mut c = DiveCollector::new();
+        let heading = |t: u64| {
+            Input::Heading(HeadingSample {
+                time_us: t,
+                heading_deg: 90.0,
+                roll_deg: None,
+                pitch_deg: None,
+                valid: true,
+            })
+        };
+        let mut c = DiveCollector::new(&SmootherConfig::default());
         let st = |s| NavEvent::SurfaceState {
             time_us: 0,
             state: s,
@@ -207,6 +316,7 @@ mod tests {
         for _ in 0..100 {
             t += 200_000;
             c.push_input(&dvl(t));
+            c.push_input(&heading(t));
             assert!(c
                 .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[], None)
                 .is_none());
@@ -218,6 +328,7 @@ mod tests {
         for _ in 0..1000 {
             t += 200_000;
             c.push_input(&dvl(t));
+            c.push_input(&heading(t));
             assert!(c
                 .push_event(&sol(t, SurfaceState::Submerged), cal, &[], None)
                 .is_none());
@@ -225,12 +336,14 @@ mod tests {
         c.push_event(&st(SurfaceState::Surfaced), cal, &[], None);
         t += 200_000;
         c.push_input(&dvl(t));
+        c.push_input(&heading(t));
         assert!(c
             .push_event(&sol(t, SurfaceState::Surfaced), cal, &[], None)
             .is_none());
         c.push_event(&st(SurfaceState::SurfacedGoodFix), cal, &[], None);
         t += 200_000;
         c.push_input(&dvl(t));
+        c.push_input(&heading(t));
         let rec = c
             .push_event(&sol(t, SurfaceState::SurfacedGoodFix), cal, &[], None)
             .expect("the dive closes at the first good fix");
@@ -249,3 +362,16 @@ mod tests {
         assert!(open.end_fix.is_none());
     }
 }
+
+#[cfg(test)]
+impl DiveCollector {
+    /// Samples and questions held (raw, the resolver's tracks, pending),
+    /// not counting the resolved record.
+    fn held(&self) -> usize {
+        self.raw.len() + self.resolver.as_ref().map_or(0, Resolver::held)
+    }
+}
+
+#[cfg(test)]
+#[path = "collector_stream_tests.rs"]
+mod stream_tests;

@@ -205,7 +205,7 @@ mod tests {
         let before = g.rec.deviation_before.unwrap();
         assert_eq!(before.harmonics(), 2);
         // When it is smoothed.
-        let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        let s = smooth(&g.rec, &SmootherConfig::default()).unwrap();
         // Then it was re-integrated with g(H): the real-time closure is the
         // model's few metres, not the constant model's tens.
         eprintln!(
@@ -249,7 +249,7 @@ mod tests {
         let (mut inside95, mut inside1, mut total) = (0usize, 0usize, 0usize);
         for seed in 0..16 {
             let g = generate_deviation(300 + seed);
-            let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            let s = smooth(&g.rec, &SmootherConfig::default()).unwrap();
             assert!(s.deviation.is_some());
             for (r, sig, en) in errors(&g, &s).into_iter().step_by(25) {
                 total += 1;
@@ -271,13 +271,13 @@ mod tests {
         // constant β cannot absorb the deviation at five headings.
         for seed in 0..6 {
             let g = generate_deviation(400 + seed);
-            let dev = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            let dev = smooth(&g.rec, &SmootherConfig::default()).unwrap();
             let mut r = g.rec.clone();
             r.deviation_before = None;
             // When it is smoothed as a constant-model dive, then the closure
             // (the constant model's real-time track) is inconsistent with
             // its σ and the dive is refused (measured: 6 of 6 seeds).
-            match smooth_dive(&r, &SmootherConfig::default()) {
+            match smooth(&r, &SmootherConfig::default()) {
                 Err(SmoothRefusal::InconsistentClosure {
                     closure_m, chi2, ..
                 }) => {
@@ -298,12 +298,12 @@ mod tests {
         // Given a deviation dive with no earlier baselines kept (one baseline
         // cannot separate the harmonic terms).
         let g = generate_deviation(22);
-        let full = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        let full = smooth(&g.rec, &SmootherConfig::default()).unwrap();
         let mut r = g.rec.clone();
         r.earlier_baselines.clear();
         let before = r.deviation_before.unwrap();
         // When it is smoothed.
-        let s = smooth_dive(&r, &SmootherConfig::default()).unwrap();
+        let s = smooth(&r, &SmootherConfig::default()).unwrap();
         // Then it says it was not recalibrated and smooths about the model
         // in use; the model is linear, so the smoothed track is the one
         // smoothed about the re-identified model (the prior is the model in
@@ -331,14 +331,14 @@ mod tests {
         let mut r = g.rec.clone();
         r.dvl
             .retain(|d| !(1_500_000_000..1_590_000_000).contains(&d.time_us));
-        let s = smooth_dive(&r, &SmootherConfig::default()).unwrap();
+        let s = smooth(&r, &SmootherConfig::default()).unwrap();
         assert!(!s.recalibrated && s.points.iter().any(|p| !p.bottom_lock));
         assert!(s.deviation.is_some());
         // An implausible model is refused, not used.
         let mut r = g.rec.clone();
         r.deviation_before.as_mut().unwrap().c1 = [0.8, 0.0];
         assert!(matches!(
-            smooth_dive(&r, &SmootherConfig::default()),
+            smooth(&r, &SmootherConfig::default()),
             Err(SmoothRefusal::Numerical(why)) if why.contains("deviation model")
         ));
     }

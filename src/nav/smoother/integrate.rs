@@ -1,14 +1,13 @@
-//! Re-integration of a dive's recorded samples, exactly as the navigator
-//! integrated them live: heading and attitude buffers, levelling, the
-//! trapezoid between valid DVL velocities, the lever arm, the deviation
-//! model's basis regressors, and gaps bridged by `nav::bridge` (or held).
+//! Re-integration of a dive's resolved DVL samples ([`DvlAt`], heading
+//! and attitude already taken at each time of validity by
+//! `resolve::Resolver`), exactly as the navigator integrated them live:
+//! the trapezoid between valid DVL velocities, the lever arm, the deviation
+//! model's basis regressors, and gaps bridged through the heading bridge's
+//! nodes (`nav::bridge`, kept in the record) or held.
 
-use super::{DiveFix, DiveRecord, SmootherConfig};
-use crate::nav::bridge::bridge_nodes;
+use super::{DiveFix, DiveRecord, DvlAt, SmootherConfig};
 use crate::nav::deviation::harmonic_basis;
-use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u, HeadingAt, HeadingBuffer};
-use crate::nav::level::{level_frd, Attitude, AttitudeBuffer};
-use crate::sample::DvlSample;
+use crate::nav::dr::{frd_to_ne, lever_arm_velocity_frd, regressors_u};
 
 /// One integrated step of the dive (between consecutive valid DVL samples).
 #[derive(Debug, Clone, Copy)]
@@ -31,6 +30,8 @@ pub(super) struct Step {
     pub(super) held: bool,
     /// Ends at a bridge node (inside a gap, no DVL measurement here).
     pub(super) bridged: bool,
+    /// The heading sensor's latest heading at the step's end (deg; NaN: none).
+    pub(super) heading_deg: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -39,100 +40,50 @@ struct ValidDvl {
     u_ne: [f64; 2],
     lever_ne: [f64; 2],
     sigma_v: f64,
-    v_level_frd_m_s: [f64; 3],
     /// cos H, sin H, cos 2H, sin 2H of the heading at the time of validity.
     basis: [f64; 4],
+    heading_deg: f64,
 }
 
 impl ValidDvl {
-    /// A levelled velocity at time `t` with the heading there: the
-    /// regressors, lever-arm part and deviation basis, as the navigator
-    /// forms them (for a measured sample and for a bridge node alike).
-    fn at(t: u64, v_lev: [f64; 3], h: HeadingAt, sigma_v: f64, cfg: &SmootherConfig) -> Self {
-        let (u1, u2) = regressors_u(v_lev, h.heading_rad);
+    /// A levelled velocity with the heading at its time: the regressors,
+    /// lever-arm part and deviation basis, as the navigator forms them (for
+    /// a measured sample and for a bridge node alike).
+    fn at(d: &DvlAt, sigma_v: f64, cfg: &SmootherConfig) -> Self {
+        let v_lev = [d.v_level_fr_m_s[0], d.v_level_fr_m_s[1], 0.0];
+        let (u1, u2) = regressors_u(v_lev, d.heading_rad);
         let (ln, le) = frd_to_ne(
-            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, h.yaw_rate_rad_s),
-            h.heading_rad,
+            lever_arm_velocity_frd(cfg.dvl_lever_arm_frd_m, d.yaw_rate_rad_s),
+            d.heading_rad,
         );
         ValidDvl {
-            time_us: t,
+            time_us: d.time_us,
             u_ne: [u2, u1],
             lever_ne: [-ln, -le],
             sigma_v,
-            v_level_frd_m_s: v_lev,
-            basis: harmonic_basis(h.heading_rad),
+            basis: harmonic_basis(d.heading_rad),
+            heading_deg: d.heading_deg,
         }
     }
 }
 
-/// Re-integrate the dive's samples: steps ending in (t_start, t_end].
-/// The dive's headings and roll/pitch (heading sensor's, autopilot's)
-/// as the navigator buffers them, with its staleness limit.
-fn buffers(rec: &DiveRecord, max_age_us: u64) -> (HeadingBuffer, AttitudeBuffer, AttitudeBuffer) {
-    let mut headings = HeadingBuffer::new(rec.heading.len() + 2, max_age_us);
-    for h in &rec.heading {
-        if h.valid && h.heading_deg.is_finite() {
-            headings.push(h.time_us, h.heading_deg.to_radians());
-        }
-    }
-    let mut att_sensor = AttitudeBuffer::new(rec.heading.len() + 2, max_age_us);
-    for h in &rec.heading {
-        if let (true, true, Some(r), Some(p)) =
-            (h.valid, h.heading_deg.is_finite(), h.roll_deg, h.pitch_deg)
-        {
-            att_sensor.push(h.time_us, r, p);
-        }
-    }
-    let mut att_autopilot = AttitudeBuffer::new(rec.attitude.len() + 2, max_age_us);
-    for a in &rec.attitude {
-        att_autopilot.push(a.time_us, a.roll_deg, a.pitch_deg);
-    }
-    (headings, att_sensor, att_autopilot)
-}
-
-/// A usable DVL sample at its time of validity `t`, with the heading and
-/// attitude there: levelled, rotated, with its lever-arm part and σ, as the
-/// navigator's measured step.
-fn valid_dvl(d: &DvlSample, t: u64, h: HeadingAt, att: Attitude, cfg: &SmootherConfig) -> ValidDvl {
-    let sigma_v = d
-        .fom_m_s
-        .filter(|f| f.is_finite() && *f > 0.0 && *f < 1.0)
-        .unwrap_or(cfg.dvl_velocity_sigma_m_s);
-    ValidDvl::at(t, level_frd(d.velocity_frd_m_s, att), h, sigma_v, cfg)
-}
-
+/// Re-integrate the dive: steps ending in (t_start, t_end].
 pub(super) fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -> Vec<Step> {
-    let max_age_us = (cfg.heading_max_age_ms.max(0.0) * 1000.0) as u64;
-    let (headings, att_sensor, att_autopilot) = buffers(rec, max_age_us);
-    let latency_us = (cfg.dvl_latency_ms.max(0.0) * 1000.0) as u64;
     let t0 = rec.start_fix.time_us;
     let mut steps = Vec::new();
     let mut prev: Option<ValidDvl> = None;
-    let mut last_us: Option<u64> = None;
+    let mut nodes = rec.bridge_nodes.as_slice();
     for d in &rec.dvl {
-        let t = d.time_us.saturating_sub(latency_us);
-        if last_us.is_some_and(|x| t <= x) {
-            continue;
-        }
-        last_us = Some(t);
+        let t = d.time_us;
         if t > end.time_us {
             break;
         }
-        let v = d.velocity_frd_m_s;
-        let plausible = v.iter().all(|x| x.is_finite()) && v[0].hypot(v[1]) <= cfg.max_speed_m_s;
-        let Some(h) = headings.at(t).filter(|_| d.valid && plausible) else {
-            continue;
-        };
-        // Levelled as the live navigator did (same source rule, same refusals).
-        let Some((att, _)) =
-            crate::nav::level::select(cfg.attitude_source, &att_sensor, &att_autopilot, t)
-                .filter(|(a, _)| a.is_usable())
-        else {
-            continue;
-        };
-        let c = valid_dvl(d, t, h, att, cfg);
+        let c = ValidDvl::at(d, d.sigma_m_s, cfg);
+        // The bridge's nodes of the gap ending here (strictly before t).
+        let (gap_nodes, rest) = nodes.split_at(nodes.partition_point(|n| n.time_us < t));
+        nodes = rest;
         if let Some(p) = prev.filter(|_| t > t0) {
-            push_steps(&mut steps, &headings, p, c, cfg);
+            push_steps(&mut steps, gap_nodes, p, c, cfg);
         }
         prev = Some(c);
     }
@@ -145,7 +96,7 @@ pub(super) fn integrate(rec: &DiveRecord, end: &DiveFix, cfg: &SmootherConfig) -
 /// among them by duration; past `bridge_max_s`, one held step.
 fn push_steps(
     steps: &mut Vec<Step>,
-    headings: &HeadingBuffer,
+    gap_nodes: &[DvlAt],
     p: ValidDvl,
     c: ValidDvl,
     cfg: &SmootherConfig,
@@ -167,6 +118,7 @@ fn push_steps(
             q_fixed_m2: (cfg.lost_lock_speed_m_s * dt).powi(2),
             held: true,
             bridged: false,
+            heading_deg: c.heading_deg,
         });
         return;
     }
@@ -175,21 +127,14 @@ fn push_steps(
     let mut q_gap = (sv * dt).powi(2);
     let nodes = if gap {
         q_gap += (cfg.bridge_sigma_m_s * dt).powi(2);
-        bridge_nodes(
-            cfg.bridge_model,
-            headings,
-            p.time_us,
-            p.v_level_frd_m_s,
-            c.time_us,
-            c.v_level_frd_m_s,
-        )
+        gap_nodes
     } else {
-        Vec::new()
+        &[]
     };
     let n_nodes = nodes.len();
     let path = nodes
-        .into_iter()
-        .map(|n| ValidDvl::at(n.time_us, n.v_level_frd_m_s, n.heading, sv, cfg))
+        .iter()
+        .map(|n| ValidDvl::at(n, sv, cfg))
         .chain(std::iter::once(c));
     let (mut a, mut u, mut ub, mut l) = (p, u0, ub0, l0);
     for (i, b) in path.enumerate() {
@@ -216,6 +161,7 @@ fn push_steps(
             q_fixed_m2: q_gap * dts / dt,
             held: false,
             bridged: i < n_nodes,
+            heading_deg: b.heading_deg,
         });
         a = b;
     }
@@ -249,7 +195,7 @@ mod tests {
         let (cal, bs) = earlier_calibration(&mut rng);
         let mut g = generate(11, cal);
         g.rec.earlier_baselines = bs;
-        let full = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+        let full = smooth(&g.rec, &SmootherConfig::default()).unwrap();
         let t0 = g.rec.start_fix.time_us;
         let gap = (t0 + 690_000_000)..(t0 + 740_000_000);
         for d in g.rec.dvl.iter_mut().filter(|d| gap.contains(&d.time_us)) {
@@ -262,7 +208,7 @@ mod tests {
                 bridge_model,
                 ..SmootherConfig::default()
             };
-            smooth_dive(&g.rec, &cfg).unwrap()
+            smooth(&g.rec, &cfg).unwrap()
         };
         let heading = smooth(BridgeModel::Heading);
         let chord = smooth(BridgeModel::Trapezoid);

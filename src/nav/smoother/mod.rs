@@ -89,10 +89,17 @@
 //!
 //! [`DiveCollector`] cuts the stream the navigator is fed (inputs and its
 //! events) into [`DiveRecord`]s, so the live run, the replay and the
-//! simulator all smooth from the same record. Deterministic, no I/O, no clock.
+//! simulator all smooth from the same record. The record holds what the
+//! smoother asks of the samples, at the DVL's rate: each usable DVL sample
+//! resolved at its time of validity (levelled, with the heading there), the
+//! heading bridge's nodes and the depths the track shows — not every heading
+//! and attitude sample (issue 25: memory set by the DVL's rate and the
+//! dive's length). [`DiveSamples::record`] gives the same record from a
+//! whole recording. Deterministic, no I/O, no clock.
 //!
 //! The code: the types, [`smooth_dive`] and the constant model are here;
-//! `integrate` re-integrates the recorded samples, `rts` holds the forward
+//! `resolve` answers the smoother's questions at each time of validity,
+//! `integrate` re-integrates the record, `rts` holds the forward
 //! pass, the closure and the RTS pass (generic in the state's size),
 //! `deviation` the heading-deviation dives, `collector` [`DiveCollector`].
 
@@ -109,6 +116,7 @@ use serde::{Deserialize, Serialize};
 mod collector;
 mod deviation;
 mod integrate;
+mod resolve;
 mod rts;
 #[cfg(test)]
 mod test_dives;
@@ -141,21 +149,48 @@ impl DiveFix {
     }
 }
 
-/// Everything the smoother needs about one dive — only what the recorder holds.
+/// A DVL sample resolved at its time of validity, as the smoother
+/// integrates it (or a node of the heading bridge inside a DVL gap): the
+/// levelled velocity, the heading there, and what the track shows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DvlAt {
+    /// Time of validity (µs): the sample's time less `dvl_latency_ms`.
+    pub time_us: u64,
+    /// Levelled velocity, forward and starboard (m/s) (`nav::level`).
+    pub v_level_fr_m_s: [f64; 2],
+    /// Heading interpolated to the time of validity (rad) and its rate (rad/s).
+    pub heading_rad: f64,
+    pub yaw_rate_rad_s: f64,
+    /// The DVL's velocity σ (m/s): its figure of merit or the configured
+    /// one (0 for a bridge node: the smoother shares the gap's).
+    pub sigma_m_s: f64,
+    /// The heading sensor's latest heading at this time (deg; NaN: none),
+    /// for the track's column.
+    pub heading_deg: f64,
+}
+
+/// Everything the smoother needs about one dive, at the rate it needs it:
+/// one [`DvlAt`] per usable DVL sample, resolved at its time of validity
+/// from the heading and attitude samples around it ([`DiveCollector`] while
+/// the dive runs, or [`DiveSamples::record`] from the whole recording), so
+/// its size is set by the DVL's rate and the dive's length alone (issue 25).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DiveRecord {
     /// The last good fix before the dive (where the dead reckoning started).
     pub start_fix: DiveFix,
     /// The first good fix after resurfacing; `None` if the dive never closed.
     pub end_fix: Option<DiveFix>,
-    /// The DVL samples from the start fix to the end fix (as fed to the navigator).
-    pub dvl: Vec<DvlSample>,
-    /// The heading samples over the same span.
-    pub heading: Vec<HeadingSample>,
-    /// The autopilot's roll/pitch samples over the same span.
+    /// The usable DVL samples (valid, plausible, with a heading and an
+    /// attitude) from shortly before the start fix to the end fix, in time
+    /// order, each at its time of validity.
+    pub dvl: Vec<DvlAt>,
+    /// The heading bridge's nodes inside the DVL gaps it bridges, in time order.
     #[serde(default)]
-    pub attitude: Vec<AttitudeSample>,
-    /// The depth samples over the same span (for the track's depth column).
+    pub bridge_nodes: Vec<DvlAt>,
+    /// The heading sensor's latest heading at the start fix (deg; NaN: none).
+    pub start_heading_deg: f64,
+    /// The depth samples the track's depth column uses (the latest at or
+    /// before each point).
     #[serde(default)]
     pub depth: Vec<DepthSample>,
     /// The calibration in use during the dive.
@@ -167,6 +202,51 @@ pub struct DiveRecord {
     /// dive ran on the constant k, β.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deviation_before: Option<DeviationModel>,
+}
+
+/// Every sample of one dive as fed to the navigator (what the recorder
+/// holds); [`DiveSamples::record`] resolves it into the [`DiveRecord`] the
+/// smoother takes, exactly as the [`DiveCollector`] does while the dive runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiveSamples {
+    pub start_fix: DiveFix,
+    pub end_fix: Option<DiveFix>,
+    /// The DVL samples from the start fix to the end fix (as fed to the navigator).
+    pub dvl: Vec<DvlSample>,
+    /// The heading samples over the same span.
+    pub heading: Vec<HeadingSample>,
+    /// The autopilot's roll/pitch samples over the same span.
+    pub attitude: Vec<AttitudeSample>,
+    /// The depth samples over the same span (for the track's depth column).
+    pub depth: Vec<DepthSample>,
+    pub calibration_before: CalibrationState,
+    pub earlier_baselines: Vec<Baseline>,
+    pub deviation_before: Option<DeviationModel>,
+}
+
+impl DiveSamples {
+    /// The record the smoother takes, with the re-integration settings of
+    /// `cfg` (smooth it with the same).
+    pub fn record(&self, cfg: &SmootherConfig) -> DiveRecord {
+        let mut r = resolve::Resolver::new(cfg);
+        self.dvl.iter().for_each(|d| r.push_dvl(d));
+        self.heading.iter().for_each(|h| r.push_heading(h));
+        self.attitude.iter().for_each(|a| r.push_attitude(a));
+        self.depth.iter().for_each(|d| r.push_depth(d));
+        r.ask_start(self.start_fix.time_us);
+        let out = r.finish();
+        DiveRecord {
+            start_fix: self.start_fix,
+            end_fix: self.end_fix,
+            dvl: out.dvl,
+            bridge_nodes: out.bridge_nodes,
+            start_heading_deg: out.start_heading_deg,
+            depth: out.depth,
+            calibration_before: self.calibration_before,
+            earlier_baselines: self.earlier_baselines.clone(),
+            deviation_before: self.deviation_before,
+        }
+    }
 }
 
 /// Smoother settings; [`SmootherConfig::from_nav`] takes them from `[nav]`.

@@ -202,9 +202,11 @@ fn smoothed_points<const N: usize>(
             correction_m,
             forward_sigma_m,
             velocity_ne_m_s,
-            heading_deg: latest_at(&rec.heading, t, |h| h.time_us)
-                .map(|h| h.heading_deg)
-                .unwrap_or(f64::NAN),
+            heading_deg: if i == 0 {
+                rec.start_heading_deg
+            } else {
+                steps[i - 1].heading_deg
+            },
             depth_m: latest_at(&rec.depth, t, |d| d.time_us).map(|d| d.depth_m),
             bottom_lock: i == 0 || !(steps[i - 1].held || steps[i - 1].bridged),
             distance_m: points.last().map_or(0.0, |p| p.distance_m) + step_m,
@@ -317,7 +319,7 @@ mod tests {
             let (cal, bs) = earlier_calibration(&mut rng);
             let mut g = generate(100 + seed, cal);
             g.rec.earlier_baselines = bs;
-            let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+            let s = smooth(&g.rec, &SmootherConfig::default()).unwrap();
             for (r, sig, en) in errors(&g, &s).into_iter().step_by(25) {
                 total += 1;
                 // 2.45 σ is the 95 % circle of a per-axis σ.
@@ -343,7 +345,7 @@ mod tests {
         let (cal, bs) = earlier_calibration(&mut rng);
         let mut g = generate(8, cal);
         g.rec.earlier_baselines = bs;
-        assert!(smooth_dive(&g.rec, &SmootherConfig::default()).is_ok());
+        assert!(smooth(&g.rec, &SmootherConfig::default()).is_ok());
         let mut end = g.rec.end_fix.unwrap();
         let p = Ellipsoid::WGS84
             .offset(
@@ -354,7 +356,7 @@ mod tests {
             .unwrap();
         (end.lat_deg, end.lon_deg) = (p.lat_deg(), p.lon_deg());
         g.rec.end_fix = Some(end);
-        match smooth_dive(&g.rec, &SmootherConfig::default()) {
+        match smooth(&g.rec, &SmootherConfig::default()) {
             Err(SmoothRefusal::InconsistentClosure {
                 closure_m, chi2, ..
             }) => {

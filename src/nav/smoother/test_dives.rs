@@ -12,9 +12,14 @@ pub(super) const K_TRUE: f64 = 0.97;
 pub(super) const BETA_TRUE_DEG: f64 = 1.8;
 pub(super) const GPS_SIGMA_M: f64 = 2.0;
 
+/// Resolve the samples into the record (as the collector does) and smooth it.
+pub(super) fn smooth(s: &DiveSamples, cfg: &SmootherConfig) -> Result<SmoothedDive, SmoothRefusal> {
+    smooth_dive(&s.record(cfg), cfg)
+}
+
 /// A generated dive with its truth (N, E relative to the start fix) per DVL time.
 pub(super) struct Generated {
-    pub(super) rec: DiveRecord,
+    pub(super) rec: DiveSamples,
     pub(super) truth: Vec<(u64, [f64; 2])>,
 }
 
@@ -126,7 +131,7 @@ pub(super) fn generate(seed: u64, cal_before: CalibrationState) -> Generated {
         reset_counter: 2,
     };
     Generated {
-        rec: DiveRecord {
+        rec: DiveSamples {
             start_fix,
             end_fix: Some(end_fix),
             dvl,
@@ -311,7 +316,7 @@ pub(super) fn generate_deviation(seed: u64) -> Generated {
         reset_counter,
     };
     Generated {
-        rec: DiveRecord {
+        rec: DiveSamples {
             start_fix: fix(t0_us, origin.lat_deg(), origin.lon_deg(), 1),
             end_fix: Some(fix(end_t, end_geo.lat_deg(), end_geo.lon_deg(), 2)),
             dvl,

@@ -19,7 +19,7 @@ fn known_calibration_error_is_removed_to_within_the_noise() {
         baselines: 1,
     };
     let g = generate(3, cal);
-    let s = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap();
+    let s = smooth(&g.rec, &SmootherConfig::default()).unwrap();
     assert!(s.closure_m > 20.0, "closure {}", s.closure_m);
     assert!(s.recalibrated);
     // Re-identified to within its (now much smaller) σ.
@@ -71,7 +71,7 @@ fn a_dive_without_a_closing_fix_is_refused() {
     let (cal, _) = earlier_calibration(&mut rng);
     let mut g = generate(7, cal);
     g.rec.end_fix = None;
-    let e = smooth_dive(&g.rec, &SmootherConfig::default()).unwrap_err();
+    let e = smooth(&g.rec, &SmootherConfig::default()).unwrap_err();
     assert_eq!(e, SmoothRefusal::NoEndFix);
     assert!(e.to_string().contains("without a good fix"), "{e}");
 }
@@ -85,29 +85,29 @@ fn bad_input_is_refused_or_skipped_never_a_panic() {
     // No samples at all.
     let mut r = g.rec.clone();
     r.dvl.clear();
-    assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+    assert_eq!(smooth(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
     let mut r = g.rec.clone();
     r.heading.clear();
-    assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
+    assert_eq!(smooth(&r, &cfg), Err(SmoothRefusal::NoDvlSteps));
     // Non-finite fixes.
     let mut r = g.rec.clone();
     r.start_fix.lat_deg = f64::NAN;
     assert_eq!(
-        smooth_dive(&r, &cfg),
+        smooth(&r, &cfg),
         Err(SmoothRefusal::BadFix { which: "start" })
     );
     let mut r = g.rec.clone();
     r.end_fix.as_mut().unwrap().sigma_m = f64::INFINITY;
     assert_eq!(
-        smooth_dive(&r, &cfg),
+        smooth(&r, &cfg),
         Err(SmoothRefusal::BadFix { which: "end" })
     );
     let mut r = g.rec.clone();
     r.end_fix.as_mut().unwrap().time_us = r.start_fix.time_us;
-    assert_eq!(smooth_dive(&r, &cfg), Err(SmoothRefusal::EndBeforeStart));
+    assert_eq!(smooth(&r, &cfg), Err(SmoothRefusal::EndBeforeStart));
     // NaN and absurd samples are skipped; the result stays finite and
     // matches the clean record closely.
-    let clean = smooth_dive(&g.rec, &cfg).unwrap();
+    let clean = smooth(&g.rec, &cfg).unwrap();
     let mut r = g.rec.clone();
     for (i, d) in r.dvl.iter_mut().enumerate() {
         if i % 97 == 5 {
@@ -121,7 +121,7 @@ fn bad_input_is_refused_or_skipped_never_a_panic() {
             h.heading_deg = f64::NAN;
         }
     }
-    let dirty = smooth_dive(&r, &cfg).unwrap();
+    let dirty = smooth(&r, &cfg).unwrap();
     assert!(dirty
         .points
         .iter()
@@ -132,10 +132,7 @@ fn bad_input_is_refused_or_skipped_never_a_panic() {
     // A non-finite calibration is refused, not used.
     let mut r = g.rec.clone();
     r.calibration_before.k = f64::NAN;
-    assert!(matches!(
-        smooth_dive(&r, &cfg),
-        Err(SmoothRefusal::Numerical(_))
-    ));
+    assert!(matches!(smooth(&r, &cfg), Err(SmoothRefusal::Numerical(_))));
 }
 
 #[test]
@@ -145,8 +142,8 @@ fn deterministic_and_csv_rows_match_the_points() {
     let mut g = generate(12, cal);
     g.rec.earlier_baselines = bs;
     let cfg = SmootherConfig::default();
-    let a = smooth_dive(&g.rec, &cfg).unwrap();
-    let b = smooth_dive(&g.rec, &cfg).unwrap();
+    let a = smooth(&g.rec, &cfg).unwrap();
+    let b = smooth(&g.rec, &cfg).unwrap();
     assert_eq!(a, b);
     let rows = a.to_csv_rows();
     assert_eq!(rows.len(), a.points.len());
@@ -183,5 +180,5 @@ fn deterministic_and_csv_rows_match_the_points() {
     // Without earlier baselines, identification still includes the dive.
     let mut r = g.rec.clone();
     r.earlier_baselines.clear();
-    assert!(smooth_dive(&r, &cfg).unwrap().recalibrated);
+    assert!(smooth(&r, &cfg).unwrap().recalibrated);
 }
