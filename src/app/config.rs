@@ -14,7 +14,7 @@
 //! [heading]            # same, optional when mavlink.attitude_heading = "always"
 //! [outputs.gps_input]  # link::config::OutputsConfig …
 //! [recorder]           # record::RecorderConfig (enabled, dir, rotation, disk budget)
-//! [web]                # web::WebConfig (listen, max_connections): the status page
+//! [web]                # web::WebConfig (listen, max_connections, max_connections_per_address): the status page
 //! ```
 
 use crate::link::config::{AttitudeHeading, MavlinkConfig, OutputsConfig};

@@ -12,6 +12,10 @@ pub struct WebConfig {
     pub listen: Option<String>,
     /// Connections served at once; more get `503` and are closed.
     pub max_connections: usize,
+    /// Connections served at once to one client address (at most
+    /// `max_connections`); more from that address get `503`, so no single
+    /// client can take every slot.
+    pub max_connections_per_address: usize,
 }
 
 impl Default for WebConfig {
@@ -19,6 +23,7 @@ impl Default for WebConfig {
         WebConfig {
             listen: None,
             max_connections: 32,
+            max_connections_per_address: 8,
         }
     }
 }
@@ -30,6 +35,15 @@ impl WebConfig {
             return Err((
                 "web.max_connections".into(),
                 format!("{} is outside 1..=1024", self.max_connections),
+            ));
+        }
+        if !(1..=self.max_connections).contains(&self.max_connections_per_address) {
+            return Err((
+                "web.max_connections_per_address".into(),
+                format!(
+                    "{} is outside 1..=max_connections ({})",
+                    self.max_connections_per_address, self.max_connections
+                ),
             ));
         }
         match &self.listen {
@@ -61,6 +75,17 @@ mod tests {
             assert!(r.contains("IP:PORT"), "{r}");
         }
         c.listen = None;
+        c.max_connections_per_address = 33;
+        assert_eq!(
+            c.validate().unwrap_err().0,
+            "web.max_connections_per_address"
+        );
+        c.max_connections_per_address = 0;
+        assert_eq!(
+            c.validate().unwrap_err().0,
+            "web.max_connections_per_address"
+        );
+        c.max_connections_per_address = 8;
         c.max_connections = 0;
         assert_eq!(c.validate().unwrap_err().0, "web.max_connections");
     }

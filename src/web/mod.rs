@@ -7,7 +7,9 @@
 //! The navigator never waits for the web side: the run loop replaces the
 //! value in a `watch` channel (never blocks, never queues), and the web
 //! server — on a thread and runtime of its own — only reads it. Everything
-//! is bounded: connections (`max_connections`, more get `503`), request
+//! is bounded: connections (`max_connections`, more get `503`), connections
+//! per client address (`max_connections_per_address`, below the global
+//! limit, more get `503`: one client cannot starve the page), request
 //! head size ([`MAX_HEAD_BYTES`], `431`), URL length ([`MAX_URI_BYTES`],
 //! `414`), time to send the head ([`HEADER_TIMEOUT`], `408` and closed), handler time
 //! ([`REQUEST_TIMEOUT`], `408`), connection lifetime ([`CONNECTION_MAX`]).
@@ -15,11 +17,13 @@
 
 pub mod board;
 pub mod config;
+pub mod limits;
 pub mod routes;
 
 pub use config::WebConfig;
 
 use crate::web::board::StatusView;
+use crate::web::limits::{AddressSlot, PerAddress};
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
 use std::net::SocketAddr;
@@ -34,8 +38,9 @@ use tokio::sync::{watch, Semaphore};
 pub const MAX_HEAD_BYTES: usize = 16 * 1024;
 /// Longest URL (path + query) answered; longer gets `414`.
 pub const MAX_URI_BYTES: usize = 2048;
-/// A client must send its whole request head within this time.
-pub const HEADER_TIMEOUT: Duration = Duration::from_secs(5);
+/// A client must send its whole request head within this time (short: an
+/// idle connection holds a slot no longer than this).
+pub const HEADER_TIMEOUT: Duration = Duration::from_secs(2);
 /// A handler must answer within this time (`408` otherwise).
 pub const REQUEST_TIMEOUT: Duration = Duration::from_secs(10);
 /// A connection (keep-alive included) lives at most this long.
@@ -53,6 +58,7 @@ pub struct WebState {
 pub struct WebServer {
     listener: std::net::TcpListener,
     max_connections: usize,
+    max_per_address: usize,
 }
 
 impl WebServer {
@@ -63,6 +69,7 @@ impl WebServer {
         Ok(WebServer {
             listener,
             max_connections: cfg.max_connections,
+            max_per_address: cfg.max_connections_per_address.min(cfg.max_connections),
         })
     }
 
@@ -86,7 +93,13 @@ impl WebServer {
             .spawn(move || {
                 rt.block_on(async move {
                     match TcpListener::from_std(self.listener) {
-                        Ok(l) => serve(l, self.max_connections, state, shutdown).await,
+                        Ok(l) => {
+                            let limits = Limits {
+                                slots: Arc::new(Semaphore::new(self.max_connections)),
+                                per_address: PerAddress::new(self.max_per_address),
+                            };
+                            serve(l, limits, state, shutdown).await
+                        }
                         Err(e) => tracing::error!(error = %e, "web: cannot serve"),
                     }
                 })
@@ -94,71 +107,99 @@ impl WebServer {
     }
 }
 
+/// The connection limits: global slots and per-address slots.
+struct Limits {
+    slots: Arc<Semaphore>,
+    per_address: PerAddress,
+}
+
+/// The slots one connection holds (given back when it ends), or why it is refused.
+type Slots = (tokio::sync::OwnedSemaphorePermit, AddressSlot);
+
+impl Limits {
+    /// Slots for a connection from `peer`: a global one and one of its
+    /// address's (refused, the global one is given back at once: one
+    /// address never holds more than its share). When both are full the
+    /// answer says the server is full.
+    fn admit(&self, peer: SocketAddr) -> Result<Slots, &'static str> {
+        let Ok(permit) = self.slots.clone().try_acquire_owned() else {
+            return Err(GLOBAL_BODY);
+        };
+        let Some(mine) = self.per_address.try_acquire(peer.ip()) else {
+            return Err(PER_ADDRESS_BODY);
+        };
+        Ok((permit, mine))
+    }
+}
+
+const GLOBAL_BODY: &str = "{\"error\":\"too many connections\"}";
+const PER_ADDRESS_BODY: &str = "{\"error\":\"too many connections from this address\"}";
+
 async fn serve(
     listener: TcpListener,
-    max_connections: usize,
+    limits: Limits,
     state: WebState,
     mut shutdown: watch::Receiver<bool>,
 ) {
     let router = routes::router(state);
-    let slots = Arc::new(Semaphore::new(max_connections));
-    {
-        let mut refused: u64 = 0;
-        loop {
-            let accepted = tokio::select! {
-                _ = shutdown.changed() => break,
-                a = listener.accept() => a,
-            };
-            let (stream, peer) = match accepted {
-                Ok(a) => a,
-                Err(e) => {
-                    // E.g. out of file descriptors: wait instead of spinning.
-                    tracing::warn!(error = %e, "web: accept failed");
-                    tokio::time::sleep(Duration::from_millis(100)).await;
-                    continue;
-                }
-            };
-            let Ok(permit) = slots.clone().try_acquire_owned() else {
+    let mut refused: u64 = 0;
+    loop {
+        let accepted = tokio::select! {
+            _ = shutdown.changed() => break,
+            a = listener.accept() => a,
+        };
+        let (stream, peer) = match accepted {
+            Ok(a) => a,
+            Err(e) => {
+                // E.g. out of file descriptors: wait instead of spinning.
+                tracing::warn!(error = %e, "web: accept failed");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
+            }
+        };
+        let slots = match limits.admit(peer) {
+            Ok(s) => s,
+            Err(body) => {
                 refused += 1;
                 if refused.is_power_of_two() {
-                    tracing::warn!(%peer, refused, "web: too many connections, refusing");
+                    tracing::warn!(%peer, refused, reason = body, "web: too many connections, refusing");
                 }
-                tokio::spawn(refuse(stream));
+                tokio::spawn(refuse(stream, body));
                 continue;
-            };
-            let service = TowerToHyperService::new(router.clone());
-            // A second handle on the socket, to say 408 to a client too slow to send its head.
-            let (stream, spare) = match split_spare(stream) {
-                Ok(s) => s,
-                Err(e) => {
-                    tracing::debug!(%peer, error = %e, "web: cannot set up the connection");
-                    continue;
-                }
-            };
-            tokio::spawn(async move {
-                let mut http = hyper::server::conn::http1::Builder::new();
-                http.timer(TokioTimer::new())
-                    .header_read_timeout(HEADER_TIMEOUT)
-                    .max_buf_size(MAX_HEAD_BYTES)
-                    .max_headers(64);
-                let conn = http.serve_connection(TokioIo::new(stream), service);
-                match tokio::time::timeout(CONNECTION_MAX, conn).await {
-                    Ok(Ok(())) => {}
-                    Ok(Err(e)) if e.is_timeout() => {
-                        tracing::debug!(%peer, "web: request head not received in time");
-                        if let Some(mut s) = spare {
-                            use std::io::Write;
-                            let _ = s.write_all(TIMEOUT_408.as_bytes());
-                        }
-                    }
-                    Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
-                    Err(_) => {
-                        tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
+            }
+        };
+        let service = TowerToHyperService::new(router.clone());
+        // A second handle on the socket, to say 408 to a client too slow to send its head.
+        let (stream, spare) = match split_spare(stream) {
+            Ok(s) => s,
+            Err(e) => {
+                tracing::debug!(%peer, error = %e, "web: cannot set up the connection");
+                continue;
+            }
+        };
+        tokio::spawn(async move {
+            let mut http = hyper::server::conn::http1::Builder::new();
+            http.timer(TokioTimer::new())
+                .header_read_timeout(HEADER_TIMEOUT)
+                .max_buf_size(MAX_HEAD_BYTES)
+                .max_headers(64);
+            let conn = http.serve_connection(TokioIo::new(stream), service);
+            match tokio::time::timeout(CONNECTION_MAX, conn).await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) if e.is_timeout() => {
+                    tracing::debug!(%peer, "web: request head not received in time");
+                    if let Some(mut s) = spare {
+                        use std::io::Write;
+                        let _ = s.write_all(TIMEOUT_408.as_bytes());
                     }
                 }
-                drop(permit);
-            });
-        }
+                Ok(Err(e)) => tracing::debug!(%peer, error = %e, "web: connection ended"),
+                Err(_) => {
+                    tracing::debug!(%peer, "web: connection closed after its maximum lifetime")
+                }
+            }
+            drop(slots);
+        });
     }
 }
 
@@ -173,12 +214,11 @@ fn split_spare(
     Ok((tokio::net::TcpStream::from_std(std_stream)?, spare))
 }
 
-/// Over the connection limit: a short `503` and close, without reading.
-async fn refuse(mut stream: tokio::net::TcpStream) {
-    const BODY: &str = "{\"error\":\"too many connections\"}";
+/// Over a connection limit: a short `503` and close, without reading.
+async fn refuse(mut stream: tokio::net::TcpStream, body: &'static str) {
     let resp = format!(
-        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nretry-after: 1\r\nconnection: close\r\n\r\n{BODY}",
-        BODY.len()
+        "HTTP/1.1 503 Service Unavailable\r\ncontent-type: application/json\r\ncontent-length: {}\r\nretry-after: 1\r\nconnection: close\r\n\r\n{body}",
+        body.len()
     );
     let _ = tokio::time::timeout(Duration::from_secs(1), async {
         let _ = stream.write_all(resp.as_bytes()).await;

@@ -95,11 +95,22 @@ async fn serve(
     logs: Option<PathBuf>,
     max_connections: usize,
 ) -> (SocketAddr, tokio::sync::watch::Sender<bool>) {
+    serve_with(view, logs, max_connections, max_connections, "127.0.0.1:0").await
+}
+
+async fn serve_with(
+    view: StatusView,
+    logs: Option<PathBuf>,
+    max_connections: usize,
+    max_connections_per_address: usize,
+    listen: &str,
+) -> (SocketAddr, tokio::sync::watch::Sender<bool>) {
     let cfg = WebConfig {
-        listen: Some("127.0.0.1:0".into()),
+        listen: Some(listen.into()),
         max_connections,
+        max_connections_per_address,
     };
-    let server = WebServer::bind("127.0.0.1:0".parse().unwrap(), &cfg)
+    let server = WebServer::bind(listen.parse().unwrap(), &cfg)
         .await
         .unwrap();
     let addr = server.local_addr().unwrap();
@@ -226,7 +237,7 @@ async fn hostile_requests_get_clear_errors_and_logs_download_exactly() {
         let _ = slow.read_to_end(&mut buf);
         let waited = t0.elapsed();
         assert!(
-            waited >= Duration::from_secs(4) && waited < Duration::from_secs(9),
+            waited >= Duration::from_millis(1500) && waited < Duration::from_secs(6),
             "slow client dropped after {waited:?}"
         );
         let answer = String::from_utf8_lossy(&buf);
@@ -254,6 +265,106 @@ async fn hostile_requests_get_clear_errors_and_logs_download_exactly() {
         assert_eq!(get(addr, "/api/status").status, 200);
     })
     .await;
+}
+
+/// A TCP connection to `addr` from the local address `from` (any of
+/// 127.0.0.0/8 reaches a server on loopback), as a blocking std stream.
+async fn connect_from(from: &str, addr: SocketAddr) -> TcpStream {
+    let s = tokio::net::TcpSocket::new_v4().unwrap();
+    s.bind(from.parse().unwrap()).unwrap();
+    let s = s.connect(addr).await.unwrap().into_std().unwrap();
+    s.set_nonblocking(false).unwrap();
+    s
+}
+
+/// GET `path` on a connection from `from`.
+async fn get_from(from: &str, addr: SocketAddr, path: &str) -> Resp {
+    let mut s = connect_from(from, addr).await;
+    let req = format!("GET {path} HTTP/1.1\r\nHost: reckon\r\nConnection: close\r\n\r\n");
+    let text = blocking(move || {
+        s.set_read_timeout(Some(Duration::from_secs(15))).unwrap();
+        s.write_all(req.as_bytes()).unwrap();
+        let mut buf = Vec::new();
+        let _ = s.read_to_end(&mut buf);
+        String::from_utf8_lossy(&buf).to_string()
+    })
+    .await;
+    let status = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("bad answer: {text:?}"));
+    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    Resp {
+        status,
+        head: text.clone(),
+        body: body.as_bytes().to_vec(),
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn one_address_with_100_idle_connections_cannot_starve_another_client() {
+    // Given: the page with its default limits (32 connections, 8 per
+    // address), listening on every address.
+    let d = WebConfig::default();
+    let view = StatusBoard::new(0, cal()).publish(1_000_000);
+    let (addr, _stop) = serve_with(
+        view,
+        None,
+        d.max_connections,
+        d.max_connections_per_address,
+        "0.0.0.0:0",
+    )
+    .await;
+    let addr: SocketAddr = format!("127.0.0.1:{}", addr.port()).parse().unwrap();
+    // When: one client (127.0.0.1) opens 100 connections and sends nothing.
+    let mut idle = Vec::new();
+    for _ in 0..100 {
+        idle.push(connect_from("127.0.0.1:0", addr).await);
+    }
+    for s in &idle {
+        s.set_nonblocking(true).unwrap();
+    }
+    // The server takes them all at once: the address's 8 are held (until
+    // the head timeout), the 92 others are refused with a 503 saying why.
+    let peeked = |s: &TcpStream| {
+        let mut b = [0u8; 512];
+        let n = s.peek(&mut b).unwrap_or(0);
+        String::from_utf8_lossy(&b[..n]).to_string()
+    };
+    let t = Instant::now();
+    loop {
+        let answers: Vec<String> = idle.iter().map(peeked).collect();
+        let refused = answers
+            .iter()
+            .filter(|a| a.starts_with("HTTP/1.1 503 "))
+            .count();
+        if refused == 92 {
+            assert!(answers
+                .iter()
+                .filter(|a| a.starts_with("HTTP/1.1 503 "))
+                .all(|a| a.contains("too many connections from this address")));
+            // The 8 held ones were not answered (or, much later, 408).
+            assert!(answers.iter().all(|a| a.is_empty()
+                || a.starts_with("HTTP/1.1 503 ")
+                || a.starts_with("HTTP/1.1 408 ")));
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "refused {refused} of 100"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // Then: another client (127.0.0.2) is answered 200 within 1 s, each time.
+    for _ in 0..5 {
+        let t = Instant::now();
+        let r = get_from("127.0.0.2:0", addr, "/api/status").await;
+        assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+        assert!(t.elapsed() < Duration::from_secs(1), "{:?}", t.elapsed());
+        assert!(r.json().is_object());
+    }
+    drop(idle);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
