@@ -7,8 +7,9 @@
 #   scripts/soak_dive.sh [BASE_REV] [HOURS]
 #
 # The base is exported with `git archive` into a temporary directory (no
-# worktree), with this tree's examples/soak_dive.rs copied in; both builds
-# share this tree's target/ (dependencies built once).
+# worktree), with this tree's examples/soak_dive.rs copied in, and built in
+# target/soak-base/ (its own target directory: two copies of one package
+# sharing a target directory can reuse each other's stale artifacts).
 set -euo pipefail
 here="$(cd "$(dirname "$0")/.." && pwd)"
 base_rev="${1:-f9bbfbf}"
@@ -17,11 +18,10 @@ tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 git -C "$here" archive "$base_rev" | tar -x -C "$tmp"
 cp "$here/examples/soak_dive.rs" "$tmp/examples/soak_dive.rs"
-export CARGO_TARGET_DIR="$here/target"
-(cd "$tmp" && cargo build --release --example soak_dive --quiet)
-cp "$CARGO_TARGET_DIR/release/examples/soak_dive" "$tmp/soak_dive_base"
+(cd "$tmp" && CARGO_TARGET_DIR="$here/target/soak-base" cargo build --release --example soak_dive --quiet)
+cp "$here/target/soak-base/release/examples/soak_dive" "$tmp/soak_dive_base"
 (cd "$here" && cargo build --release --example soak_dive --quiet)
-cp "$CARGO_TARGET_DIR/release/examples/soak_dive" "$tmp/soak_dive_after"
+cp "$here/target/release/examples/soak_dive" "$tmp/soak_dive_after"
 echo "== before ($base_rev)"
 "$tmp/soak_dive_base" "$hours" | tee "$tmp/before.txt"
 echo "== after (working tree $(git -C "$here" rev-parse --short HEAD))"
