@@ -17,3 +17,4 @@ mod px4_tilted;
 mod replay;
 mod sim;
 mod sitl_fixture;
+mod smoothed_golden;
