@@ -4,6 +4,8 @@
 //! markers), and this test holds `src/` and `sim/` to that picture. It also
 //! checks that only the modules the README names spawn tokio tasks. Test
 //! modules (`#[cfg(test)]`) are not the library's shape and are skipped.
+//! It also holds two size rules: no function in `src/` over 80 lines and no
+//! file in `src/` or `sim/` over 700 lines, unless the doc comment says why.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -484,4 +486,70 @@ fn the_length_checker_counts_bodies_and_reads_reasons() {
         .map(|f| f.name)
         .collect();
     assert_eq!(long, ["long_one"]);
+}
+
+// ---------------------------------------------------------------------------
+// File size: no file in `src/` or `sim/` over `MAX_FILE_LINES` lines unless
+// its opening `//!` comment says why (it must contain `BIG_REASON`).
+
+/// Longest a source file may be, its test modules included.
+const MAX_FILE_LINES: usize = 700;
+
+/// What an oversized file's opening comment must say, followed by the reason.
+const BIG_REASON: &str = "Over 700 lines by design";
+
+/// Whether `text` is over [`MAX_FILE_LINES`] without a reason in its opening
+/// `//!` comment (the inner doc lines before the first line of code).
+fn oversized_without_reason(text: &str) -> Option<usize> {
+    let lines = text.lines().count();
+    if lines <= MAX_FILE_LINES {
+        return None;
+    }
+    let opening: String = text
+        .lines()
+        .take_while(|l| l.trim_start().starts_with("//!") || l.trim().is_empty())
+        .collect::<Vec<_>>()
+        .join(" ");
+    (!opening.contains(BIG_REASON)).then_some(lines)
+}
+
+#[test]
+fn no_oversized_file_without_a_reason() {
+    let mut files = Vec::new();
+    rust_files(&Path::new(ROOT).join("src"), &mut files);
+    rust_files(&Path::new(ROOT).join("sim"), &mut files);
+    files.sort();
+    let big: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let n = oversized_without_reason(&std::fs::read_to_string(f).unwrap())?;
+            Some(format!(
+                "{}: {n} lines",
+                f.strip_prefix(ROOT).unwrap().display()
+            ))
+        })
+        .collect();
+    assert!(
+        big.is_empty(),
+        "files over {MAX_FILE_LINES} lines whose opening //! comment does not say \
+         \"{BIG_REASON}: <why>\" (cut them at a seam, or say why not):\n{}",
+        big.join("\n")
+    );
+}
+
+#[test]
+fn the_size_checker_counts_lines_and_reads_the_opening_comment() {
+    let body = "fn f() {}\n".repeat(MAX_FILE_LINES);
+    assert_eq!(
+        oversized_without_reason(&body),
+        None,
+        "exactly at the limit"
+    );
+    let over = format!("//! A module.\n{body}");
+    assert_eq!(oversized_without_reason(&over), Some(MAX_FILE_LINES + 1));
+    let explained = format!("//! A module.\n//!\n//! {BIG_REASON}: one table.\n{body}");
+    assert_eq!(oversized_without_reason(&explained), None);
+    // A reason further down the file is not the opening comment's.
+    let buried = format!("//! A module.\n{body}//! {BIG_REASON}: late.\n");
+    assert!(oversized_without_reason(&buried).is_some());
 }
