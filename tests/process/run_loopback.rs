@@ -62,6 +62,14 @@ impl Scenario {
     }
 }
 
+/// What the sensor thread did: its devices back, and the truth-clock time at
+/// which it actually wrote the first report without bottom lock (a loaded
+/// machine can write it later than the scenario's nominal second).
+struct Written {
+    devices: (PtyDevice, PtyDevice),
+    lock_lost_written_s: Option<f64>,
+}
+
 /// Writes the DVL (5 Hz) and heading (10 Hz) sentences, paced by the truth clock.
 fn spawn_sensors(
     sc: Scenario,
@@ -69,9 +77,10 @@ fn spawn_sensors(
     dvl: PtyDevice,
     hdg: PtyDevice,
     stop: Arc<AtomicBool>,
-) -> std::thread::JoinHandle<(PtyDevice, PtyDevice)> {
+) -> std::thread::JoinHandle<Written> {
     std::thread::spawn(move || {
         let mut i = 0u64;
+        let mut lock_lost_written_s = None;
         while !stop.load(Ordering::Relaxed) {
             let t = i as f64 * 0.1;
             if t > sc.end_s + 10.0 {
@@ -90,10 +99,16 @@ fn spawn_sensors(
                 };
                 let alt = if lock { 10.0 } else { -1.0 };
                 dvl.send(wrz(v, lock, alt, UNIX0_US + (t * 1e6) as u64).as_bytes());
+                if !lock && lock_lost_written_s.is_none() {
+                    lock_lost_written_s = Some(t0.elapsed().as_secs_f64());
+                }
             }
             i += 1;
         }
-        (dvl, hdg)
+        Written {
+            devices: (dvl, hdg),
+            lock_lost_written_s,
+        }
     })
 }
 
@@ -177,8 +192,20 @@ enabled = true
     stop.store(true, Ordering::Relaxed);
     let (status, log) = reckon.stop();
     // Keep the ptys open: the restart below opens them again.
-    let _devices = writer.join().unwrap();
+    let written = writer.join().unwrap();
+    let _devices = written.devices;
     waited.unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
+    // The loss is judged from when the no-lock report really reached the pty,
+    // not from the scenario's nominal second: reckon must react within
+    // REACT_S of the byte arriving, however late the writer was scheduled.
+    const REACT_S: f64 = 0.8;
+    let lost_at = written
+        .lock_lost_written_s
+        .expect("the sensor thread wrote the no-lock report");
+    assert!(
+        lost_at >= sc.lock_lost_from_s && lost_at + REACT_S < sc.end_s,
+        "no-lock report written at t={lost_at:.2} s: the scenario has no loss window left"
+    );
     assert!(
         status.success(),
         "reckon exited with {status} after SIGTERM:\n{log}"
@@ -246,7 +273,7 @@ enabled = true
             p["time_week_ms"]
         );
         let truth = sc.truth(*t);
-        if (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t) {
+        if (sc.surface_until_s + 2.0..lost_at).contains(t) {
             dived += 1;
             let err = ne_error_m(f(&p["lat"]) * 1e-7, f(&p["lon"]) * 1e-7, &truth);
             assert!(err < 3.0, "t={t:.1}: DR error {err:.2} m");
@@ -277,7 +304,7 @@ enabled = true
             let acc = f(&p["horiz_accuracy"]);
             assert!(acc > 0.0 && acc < 5.0, "horiz_accuracy {acc}");
         }
-        if (sc.lock_lost_from_s + 0.8..sc.end_s).contains(t) {
+        if (lost_at + REACT_S..sc.end_s).contains(t) {
             lost += 1;
             let flags = p["ignore_flags"].as_u64().unwrap();
             assert_eq!(
@@ -302,7 +329,7 @@ enabled = true
     assert_eq!(vpd.len(), of_type(&py, "VISION_POSITION_DELTA").len());
     let locked: Vec<_> = vpd
         .iter()
-        .filter(|(t, _)| (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t))
+        .filter(|(t, _)| (sc.surface_until_s + 2.0..lost_at).contains(t))
         .collect();
     assert!(locked.len() > 20);
     for (_, d) in &locked {
@@ -314,10 +341,7 @@ enabled = true
         assert!((d.position_delta[1] as f64).abs() < 0.05, "{d:?}");
         assert!(d.confidence > 50.0, "{d:?}");
     }
-    let after = vpd
-        .iter()
-        .filter(|(t, _)| *t >= sc.lock_lost_from_s + 0.8)
-        .count();
+    let after = vpd.iter().filter(|(t, _)| *t >= lost_at + REACT_S).count();
     assert_eq!(after, 0, "VISION_POSITION_DELTA sent without bottom lock");
 
     // VISION_POSITION_ESTIMATE: NED metres from the EKF origin, learned back
@@ -332,7 +356,7 @@ enabled = true
     assert_eq!(vpe.len(), vpe_py.len());
     let mut checked = 0;
     for ((t, _), p) in vpe.iter().zip(&vpe_py) {
-        if (sc.surface_until_s + 2.0..sc.lock_lost_from_s).contains(t) {
+        if (sc.surface_until_s + 2.0..lost_at).contains(t) {
             checked += 1;
             let truth = sc.truth(*t);
             let (n, east) = e
