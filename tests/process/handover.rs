@@ -338,7 +338,7 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
     };
     let wait = Duration::from_secs(60);
     wait_frames(
-        &sim,
+        sim,
         "GPS2 primary after the dive",
         wait,
         Some(&run),
@@ -347,7 +347,7 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
     .await;
     // Back at the surface: GPS1 within 25 s.
     wait_frames(
-        &sim,
+        sim,
         "GPS1 primary after resurfacing",
         wait,
         Some(&run),
