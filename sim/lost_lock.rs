@@ -199,7 +199,8 @@ fn stats(
     first_seed: u64,
     runs: usize,
 ) -> Result<PolicyStats, RunError> {
-    let tallies = super::monte_carlo::in_parallel(first_seed, runs, &|_| {}, |seed| tally(sc, seed));
+    let tallies =
+        super::monte_carlo::in_parallel(first_seed, runs, &|_| {}, |seed| tally(sc, seed));
     let (mut max_err, mut term) = (Vec::new(), Vec::new());
     let (mut n, mut in95, mut in50, mut jumps) = (0usize, 0usize, 0usize, 0usize);
     let mut largest_step: f64 = 0.0;

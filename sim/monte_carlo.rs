@@ -403,8 +403,12 @@ mod tests {
             serde_json::to_string(&alone).unwrap()
         );
         let policies = [crate::nav::LostLockPolicy::Hold];
-        let a = on_threads(1, || super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap());
-        let b = on_threads(2, || super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap());
+        let a = on_threads(1, || {
+            super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap()
+        });
+        let b = on_threads(2, || {
+            super::super::lost_lock::compare(&lake, 3, 3, &policies).unwrap()
+        });
         assert_eq!(
             serde_json::to_string(&a).unwrap(),
             serde_json::to_string(&b).unwrap()

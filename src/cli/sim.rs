@@ -226,7 +226,9 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         if let Some(j) = args.jobs {
             pool = pool.num_threads(usize::from(j));
         }
-        let pool = pool.build().context("--jobs: starting the worker threads")?;
+        let pool = pool
+            .build()
+            .context("--jobs: starting the worker threads")?;
         tracing::info!(jobs = pool.current_num_threads(), "monte carlo workers");
         pool.install(|| monte_carlo(&scenario, seed, n, &args, print_table))?;
         return Ok(ExitCode::SUCCESS);
