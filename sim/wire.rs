@@ -6,22 +6,38 @@
 //! * Teledyne RDI PD6 (`:SA`, `:TS`, `:BI`, `:BS`, `:BD`, no checksum, `\r\n`);
 //! * NMEA 0183 `$HEHDT`, `$HETHS`, `$GNGGA` (XOR checksum, upper-case hex, `\r\n`).
 
+mod fmt;
+
+use fmt::{push_fixed, push_hex2, push_u64};
+
 /// CRC-8, polynomial 0x07, init 0x00, no reflection, no final xor
 /// (the Water Linked checksum; check value of "123456789" is 0xF4).
 pub fn crc8_wl(bytes: &[u8]) -> u8 {
-    let mut crc: u8 = 0;
-    for &b in bytes {
-        crc ^= b;
-        for _ in 0..8 {
+    bytes
+        .iter()
+        .fold(0u8, |crc, &b| CRC8_TABLE[usize::from(crc ^ b)])
+}
+
+/// [`crc8_wl`] one byte at a time: the bitwise loop, tabulated.
+const CRC8_TABLE: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut crc = i as u8;
+        let mut bit = 0;
+        while bit < 8 {
             crc = if crc & 0x80 != 0 {
                 (crc << 1) ^ 0x07
             } else {
                 crc << 1
             };
+            bit += 1;
         }
+        t[i] = crc;
+        i += 1;
     }
-    crc
-}
+    t
+};
 
 /// NMEA 0183 checksum: XOR of every byte between `$` and `*`.
 pub fn nmea_checksum(body: &[u8]) -> u8 {
@@ -30,12 +46,34 @@ pub fn nmea_checksum(body: &[u8]) -> u8 {
 
 /// Wrap a Water Linked report body (`wrz,...`, no `*`) with its checksum and `\n`.
 pub fn wl_line(body: &str) -> Vec<u8> {
-    format!("{body}*{:02x}\n", crc8_wl(body.as_bytes())).into_bytes()
+    let mut out = body.as_bytes().to_vec();
+    finish_wl(&mut out);
+    out
+}
+
+/// Append `*xx\n` (the CRC-8 of everything so far) to a Water Linked body.
+fn finish_wl(out: &mut Vec<u8>) {
+    let crc = crc8_wl(out);
+    out.push(b'*');
+    push_hex2(out, crc, false);
+    out.push(b'\n');
 }
 
 /// Wrap an NMEA body (between `$` and `*`) into a full sentence with `\r\n`.
 pub fn nmea_line(body: &str) -> Vec<u8> {
-    format!("${body}*{:02X}\r\n", nmea_checksum(body.as_bytes())).into_bytes()
+    let mut out = Vec::with_capacity(body.len() + 6);
+    out.push(b'$');
+    out.extend_from_slice(body.as_bytes());
+    finish_nmea(&mut out);
+    out
+}
+
+/// Append `*XX\r\n` (the XOR of everything after the leading `$`).
+fn finish_nmea(out: &mut Vec<u8>) {
+    let cs = nmea_checksum(out.get(1..).unwrap_or(&[]));
+    out.push(b'*');
+    push_hex2(out, cs, true);
+    out.extend_from_slice(b"\r\n");
 }
 
 /// One Water Linked velocity report (`wrz`, protocol ≥ 2.3).
@@ -58,15 +96,24 @@ pub struct WrzReport {
 
 /// Format a number like C's `%g` with 6 significant digits is too loose for
 /// the covariance; Water Linked prints short forms (`1e-07`, `0`, `1.4`).
-fn fmt_cov(x: f64) -> String {
+fn push_cov(out: &mut Vec<u8>, x: f64) {
     if x == 0.0 {
-        return "0".to_string();
+        out.push(b'0');
+        return;
     }
     let a = x.abs();
     if (1e-4..1e5).contains(&a) {
-        let s = format!("{x:.6}");
-        let s = s.trim_end_matches('0').trim_end_matches('.');
-        s.to_string()
+        // `{x:.6}` without its trailing zeros and point.
+        let start = out.len();
+        push_fixed(out, x, 6);
+        let digits = &out[start..];
+        let keep = digits.len() - digits.iter().rev().take_while(|&&b| b == b'0').count();
+        let keep = if digits[..keep].ends_with(b".") {
+            keep - 1
+        } else {
+            keep
+        };
+        out.truncate(start + keep);
     } else {
         // C-style exponent with at least two digits: 1e-07, 1e+09.
         let s = format!("{x:.3e}");
@@ -74,28 +121,36 @@ fn fmt_cov(x: f64) -> String {
         let mant = mant.trim_end_matches('0').trim_end_matches('.');
         let exp: i32 = exp.parse().unwrap_or(0);
         let sign = if exp < 0 { '-' } else { '+' };
-        format!("{mant}e{sign}{:02}", exp.abs())
+        out.extend_from_slice(format!("{mant}e{sign}{:02}", exp.abs()).as_bytes());
     }
 }
 
 /// The `wrz` line for one report.
 pub fn wrz(r: &WrzReport) -> Vec<u8> {
-    let cov: Vec<String> = r.covariance.iter().map(|&c| fmt_cov(c)).collect();
-    let body = format!(
-        "wrz,{:.3},{:.3},{:.3},{},{:.2},{:.3},{},{},{},{:.2},{}",
-        r.velocity_frd_m_s[0],
-        r.velocity_frd_m_s[1],
-        r.velocity_frd_m_s[2],
-        if r.valid { 'y' } else { 'n' },
-        r.altitude_m,
-        r.fom_m_s,
-        cov.join(";"),
-        r.time_of_validity_unix_us,
-        r.time_of_transmission_unix_us,
-        r.time_since_last_ms,
-        r.status
-    );
-    wl_line(&body)
+    let mut out = Vec::with_capacity(160);
+    out.extend_from_slice(b"wrz");
+    for v in r.velocity_frd_m_s {
+        out.push(b',');
+        push_fixed(&mut out, v, 3);
+    }
+    out.extend_from_slice(if r.valid { b",y," } else { b",n," });
+    push_fixed(&mut out, r.altitude_m, 2);
+    out.push(b',');
+    push_fixed(&mut out, r.fom_m_s, 3);
+    for (i, &c) in r.covariance.iter().enumerate() {
+        out.push(if i == 0 { b',' } else { b';' });
+        push_cov(&mut out, c);
+    }
+    out.push(b',');
+    push_u64(&mut out, r.time_of_validity_unix_us);
+    out.push(b',');
+    push_u64(&mut out, r.time_of_transmission_unix_us);
+    out.push(b',');
+    push_fixed(&mut out, r.time_since_last_ms, 2);
+    out.push(b',');
+    push_u64(&mut out, u64::from(r.status));
+    finish_wl(&mut out);
+    out
 }
 
 /// One PD6 ensemble's worth of content.
@@ -176,16 +231,30 @@ fn wrap_rounded(heading_deg: f64, scale: f64) -> f64 {
     }
 }
 
+/// `$` + talker + sentence + `,` + heading with `decimals`, `,` + `tail`.
+fn heading_sentence(talker: &str, id: &[u8], h: f64, decimals: usize, tail: char) -> Vec<u8> {
+    let mut out = Vec::with_capacity(32);
+    out.push(b'$');
+    out.extend_from_slice(talker.as_bytes());
+    out.extend_from_slice(id);
+    push_fixed(&mut out, h, decimals);
+    out.push(b',');
+    let mut utf8 = [0u8; 4];
+    out.extend_from_slice(tail.encode_utf8(&mut utf8).as_bytes());
+    finish_nmea(&mut out);
+    out
+}
+
 /// `$--HDT,deg,T` (talker e.g. `HE`).
 pub fn hdt(talker: &str, heading_deg: f64) -> Vec<u8> {
     let h = wrap_rounded(heading_deg, 1000.0);
-    nmea_line(&format!("{talker}HDT,{h:.3},T"))
+    heading_sentence(talker, b"HDT,", h, 3, 'T')
 }
 
 /// `$--THS,deg,mode` (mode `A` autonomous, `V` invalid, `S` simulator, …).
 pub fn ths(talker: &str, heading_deg: f64, mode: char) -> Vec<u8> {
     let h = wrap_rounded(heading_deg, 100.0);
-    nmea_line(&format!("{talker}THS,{h:.2},{mode}"))
+    heading_sentence(talker, b"THS,", h, 2, mode)
 }
 
 /// `$PASHR,hhmmss.sss,heading,T,roll,pitch,heave,roll_sd,pitch_sd,heading_sd,gnss_quality,imu_status`
@@ -410,6 +479,89 @@ mod tests {
         d.flush(&mut out);
         assert_eq!(d.rejects().total(), 0, "{}", String::from_utf8_lossy(bytes));
         out
+    }
+
+    /// The `format!` forms the emitters were written with, kept as the
+    /// reference the allocation-free ones must match byte for byte.
+    fn reference_cov(x: f64) -> String {
+        if x == 0.0 {
+            return "0".to_string();
+        }
+        if (1e-4..1e5).contains(&x.abs()) {
+            let s = format!("{x:.6}");
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            let s = format!("{x:.3e}");
+            let (mant, exp) = s.split_once('e').unwrap();
+            let mant = mant.trim_end_matches('0').trim_end_matches('.');
+            let exp: i32 = exp.parse().unwrap();
+            let sign = if exp < 0 { '-' } else { '+' };
+            format!("{mant}e{sign}{:02}", exp.abs())
+        }
+    }
+
+    fn reference_wrz(r: &WrzReport) -> String {
+        let cov: Vec<String> = r.covariance.iter().map(|&c| reference_cov(c)).collect();
+        let body = format!(
+            "wrz,{:.3},{:.3},{:.3},{},{:.2},{:.3},{},{},{},{:.2},{}",
+            r.velocity_frd_m_s[0],
+            r.velocity_frd_m_s[1],
+            r.velocity_frd_m_s[2],
+            if r.valid { 'y' } else { 'n' },
+            r.altitude_m,
+            r.fom_m_s,
+            cov.join(";"),
+            r.time_of_validity_unix_us,
+            r.time_of_transmission_unix_us,
+            r.time_since_last_ms,
+            r.status
+        );
+        format!("{body}*{:02x}\n", crc8_wl(body.as_bytes()))
+    }
+
+    fn reference_nmea(body: &str) -> String {
+        format!("${body}*{:02X}\r\n", nmea_checksum(body.as_bytes()))
+    }
+
+    proptest! {
+        #[test]
+        fn wrz_is_byte_identical_to_its_format_reference(
+            v in proptest::array::uniform3(-20.0f64..20.0), valid in any::<bool>(),
+            alt in -1.0f64..200.0, fom in 0.0f64..3.0,
+            cov in proptest::array::uniform9(prop_oneof![Just(0.0), 1e-9f64..1e6, -1e3f64..1e3]),
+            tov in any::<u64>(), tot in any::<u64>(), since in 0.0f64..1e4, status in any::<u8>(),
+        ) {
+            let r = WrzReport {
+                velocity_frd_m_s: v, valid, altitude_m: alt, fom_m_s: fom, covariance: cov,
+                time_of_validity_unix_us: tov, time_of_transmission_unix_us: tot,
+                time_since_last_ms: since, status,
+            };
+            prop_assert_eq!(s(wrz(&r)), reference_wrz(&r));
+        }
+
+        #[test]
+        fn heading_sentences_are_byte_identical_to_their_format_reference(
+            h in -720.0f64..720.0, mode in prop_oneof![Just('A'), Just('V'), Just('S')],
+        ) {
+            let hd = wrap_rounded(h, 1000.0);
+            prop_assert_eq!(s(hdt("HE", h)), reference_nmea(&format!("HEHDT,{hd:.3},T")));
+            let ht = wrap_rounded(h, 100.0);
+            prop_assert_eq!(s(ths("GP", h, mode)), reference_nmea(&format!("GPTHS,{ht:.2},{mode}")));
+            prop_assert_eq!(nmea_line("GPTHS,1.00,A"), reference_nmea("GPTHS,1.00,A").into_bytes());
+            prop_assert_eq!(wl_line("wcp,3"), b"wcp,3*74\n".to_vec());
+        }
+
+        #[test]
+        fn crc8_table_is_the_bitwise_crc(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
+            let mut crc: u8 = 0;
+            for &b in &bytes {
+                crc ^= b;
+                for _ in 0..8 {
+                    crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x07 } else { crc << 1 };
+                }
+            }
+            prop_assert_eq!(crc8_wl(&bytes), crc);
+        }
     }
 
     proptest! {
