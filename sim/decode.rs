@@ -52,18 +52,22 @@ impl PortDecoder {
 
     /// Feed bytes received at `receive_time_us`; returns the completed samples.
     pub fn push(&mut self, bytes: &[u8], receive_time_us: u64) -> Vec<Input> {
+        let mut out = Vec::new();
+        self.push_into(bytes, receive_time_us, &mut out);
+        out
+    }
+
+    /// [`Self::push`], appending the samples to `out`.
+    pub fn push_into(&mut self, bytes: &[u8], receive_time_us: u64, out: &mut Vec<Input>) {
         self.items.clear();
         self.inner
             .push_into(bytes, receive_time_us, &mut self.items);
-        self.items
-            .drain(..)
-            .filter_map(|d| match d {
-                Decoded::Dvl(s) => Some(Input::Dvl(s)),
-                Decoded::Heading(s) => Some(Input::Heading(s)),
-                Decoded::Gps(s) => Some(Input::Gps(s)),
-                Decoded::Other(_) => None,
-            })
-            .collect()
+        out.extend(self.items.drain(..).filter_map(|d| match d {
+            Decoded::Dvl(s) => Some(Input::Dvl(s)),
+            Decoded::Heading(s) => Some(Input::Heading(s)),
+            Decoded::Gps(s) => Some(Input::Gps(s)),
+            Decoded::Other(_) => None,
+        }));
     }
 }
 

@@ -315,7 +315,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                         .iter_mut()
                         .find(|d| d.port() == port)
                         .expect("a decoder per port");
-                    inputs.extend(d.push(&bytes, e.time_us));
+                    d.push_into(&bytes, e.time_us, &mut inputs);
                 }
                 Output::Autopilot(i) => inputs.push(i),
             }

@@ -366,7 +366,6 @@ impl Simulator {
     /// Return what is due up to `end` with the truth at `end`.
     fn drain_step(&mut self, end: u64, truth: TruthState) -> Step {
         self.now_us = end;
-        self.pending.sort_by_key(|(t, s, _)| (*t, *s));
         let n = self.pending.partition_point(|(t, _, _)| *t <= end);
         let emissions = self
             .pending
@@ -386,8 +385,16 @@ impl Simulator {
         }
     }
 
+    /// Queue an emission, keeping `pending` sorted by (time, sequence):
+    /// the sequence only grows, so it goes after everything due at or
+    /// before `time_us` (nearly always the end: only the DVL's latency
+    /// moves an emission behind later ones).
     fn push(&mut self, time_us: u64, output: Output) {
-        self.pending.push((time_us, self.seq, output));
+        let mut i = self.pending.len();
+        while i > 0 && self.pending[i - 1].0 > time_us {
+            i -= 1;
+        }
+        self.pending.insert(i, (time_us, self.seq, output));
         self.seq += 1;
     }
 }
