@@ -179,7 +179,9 @@ impl Ellipsoid {
         )
     }
 
-    fn geodesic(&self) -> Geodesic {
+    /// The geodesic behind [`Self::distance_m`] and [`Self::direct`]; build
+    /// it once when computing many distances (the same results, bit for bit).
+    pub fn geodesic(&self) -> Geodesic {
         Geodesic::new(self.a_m, self.flattening())
     }
 

@@ -7,6 +7,7 @@ use super::{heading_model, Fix, RunError, RunResult, Score, SimReport, SmoothedR
 use crate::geo::{Ellipsoid, GeoPoint};
 use crate::nav::smoother::{ClosedBy, DiveFix, SmoothRefusal, SmoothedDive};
 use crate::sim::truth::{interpolate, TruthState};
+use geographiclib_rs::{Geodesic, InverseGeodesic};
 
 /// The truth at any time (linear interpolation between truth steps).
 pub fn truth_at(truth: &[TruthState], time_us: u64) -> TruthState {
@@ -18,6 +19,21 @@ pub fn truth_at(truth: &[TruthState], time_us: u64) -> TruthState {
         return truth[truth.len() - 1];
     }
     interpolate(&truth[i - 1], &truth[i], time_us)
+}
+
+/// [`Ellipsoid::distance_m`] on WGS-84 with the geodesic built once for
+/// many distances (the same computation, so the same bits).
+struct Distance(Geodesic);
+
+impl Distance {
+    fn wgs84() -> Distance {
+        Distance(Ellipsoid::WGS84.geodesic())
+    }
+
+    fn m(&self, p1: GeoPoint, p2: GeoPoint) -> f64 {
+        self.0
+            .inverse(p1.lat_deg(), p1.lon_deg(), p2.lat_deg(), p2.lon_deg())
+    }
 }
 
 /// Dives found on the truth: (index of the first submerged state, index of
@@ -76,7 +92,19 @@ fn score_track(
     t1: u64,
     t_target: u64,
 ) -> Result<Score, RunError> {
-    let e = Ellipsoid::WGS84;
+    score_track_errors(name, scenario, truth, track, (t0, t1, t_target)).map(|(s, _, _)| s)
+}
+
+/// [`score_track`], with the error of every solution of the dive
+/// (`track[a..]`) and `a`.
+fn score_track_errors(
+    name: &str,
+    scenario: &str,
+    truth: &[TruthState],
+    track: &[Fix],
+    (t0, t1, t_target): (u64, u64, u64),
+) -> Result<(Score, Vec<f64>, usize), RunError> {
+    let dist = Distance::wgs84();
     let not = |reason: String| RunError::NotScorable {
         scenario: scenario.to_string(),
         reason,
@@ -91,29 +119,33 @@ fn score_track(
             t1 as f64 * 1e-6
         )));
     }
-    let err = |f: &Fix| {
-        let tr = truth_at(truth, f.time_us);
-        (
-            e.distance_m(f.position(), tr.position()),
-            tr.distance_m - d0,
-        )
+    let errors: Vec<f64> = track[a..b]
+        .iter()
+        .map(|f| dist.m(f.position(), truth_at(truth, f.time_us).position()))
+        .collect();
+    // (error, distance travelled) of solution i, the error taken from `errors`.
+    let err = |i: usize| {
+        let f = &track[i];
+        let err = match i.checked_sub(a).and_then(|j| errors.get(j)) {
+            Some(&e) => e,
+            None => dist.m(f.position(), truth_at(truth, f.time_us).position()),
+        };
+        (err, truth_at(truth, f.time_us).distance_m - d0)
     };
-    let last = &track[b - 1];
-    let (term_err, term_dist) = err(last);
+    let (term_err, term_dist) = err(b - 1);
     let bt = track.partition_point(|f| f.time_us <= t_target);
-    let tgt = if bt > a { &track[bt - 1] } else { &track[a] };
-    let (tgt_err, tgt_dist) = err(tgt);
-    let errors: Vec<f64> = track[a..b].iter().map(|f| err(f).0).collect();
+    let (tgt_err, tgt_dist) = err(if bt > a { bt - 1 } else { a });
     let max_error_m = errors.iter().copied().fold(0.0, f64::max);
     let median_error_m = percentile(&errors, 50.0);
-    Ok(Score {
+    let score = Score {
         terminal_error_m: term_err,
         relative_error: term_err / term_dist.max(1e-9),
         target_error_m: tgt_err,
         target_relative_error: tgt_err / tgt_dist.max(1e-9),
         max_error_m,
         median_error_m,
-    })
+    };
+    Ok((score, errors, a))
 }
 
 /// The smoothed dive of the scored dive [t0, t1] (truth times; the
@@ -173,23 +205,33 @@ fn smoothed_report(r: &RunResult, realtime: &Score, t0: u64, t1: u64, tt: u64) -
         Some(Ok(s)) => s,
     };
     let track = smoothed_track(s);
-    let score = match score_track("smoothed", &r.scenario.name, &r.truth, &track, t0, t1, tt) {
-        Ok(sc) => sc,
-        Err(e) => return refused(e.to_string()),
-    };
+    let window = (t0, t1, tt);
+    let (score, errors, first) =
+        match score_track_errors("smoothed", &r.scenario.name, &r.truth, &track, window) {
+            Ok(sc) => sc,
+            Err(e) => return refused(e.to_string()),
+        };
     let e = Ellipsoid::WGS84;
+    let dist = Distance::wgs84();
+    // Points in time order: those of the window are the scored ones, whose
+    // errors are known already.
+    let sorted = s.points.windows(2).all(|w| w[0].time_us <= w[1].time_us);
     let (mut in95, mut in1, mut n) = (0usize, 0usize, 0usize);
     let origin = GeoPoint::from_degrees(s.closed_by.start.lat_deg, s.closed_by.start.lon_deg);
-    for p in s
+    for (i, p) in s
         .points
         .iter()
-        .filter(|p| p.time_us >= t0 && p.time_us <= t1)
+        .enumerate()
+        .filter(|(_, p)| p.time_us >= t0 && p.time_us <= t1)
     {
         let tr = truth_at(&r.truth, p.time_us);
         n += 1;
-        if e.distance_m(GeoPoint::from_degrees(p.lat_deg, p.lon_deg), tr.position())
-            <= 2.45 * p.sigma_m
-        {
+        let known = i.checked_sub(first).and_then(|j| errors.get(j));
+        let error_m = match known {
+            Some(&d) if sorted => d,
+            _ => dist.m(GeoPoint::from_degrees(p.lat_deg, p.lon_deg), tr.position()),
+        };
+        if error_m <= 2.45 * p.sigma_m {
             in95 += 1;
         }
         if let Ok((tn, _)) = e.local_ne_m(origin, tr.position()) {
@@ -247,16 +289,15 @@ pub fn scored_dive(r: &RunResult) -> Result<(u64, u64, u64, usize, usize), RunEr
         )));
     }
     let (a, b) = ds[idx - 1];
-    let e = Ellipsoid::WGS84;
+    let dist = Distance::wgs84();
     let p0 = r.truth[a].position();
+    // The last of the farthest (as `max_by`), each distance computed once.
     let far = (a..=b)
         .step_by(10)
         .chain(std::iter::once(b))
-        .max_by(|&i, &j| {
-            e.distance_m(p0, r.truth[i].position())
-                .total_cmp(&e.distance_m(p0, r.truth[j].position()))
-        })
-        .unwrap_or(b);
+        .map(|i| (dist.m(p0, r.truth[i].position()), i))
+        .max_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(b, |(_, i)| i);
     Ok((
         r.truth[a].time_us,
         r.truth[b].time_us,
@@ -492,6 +533,65 @@ mod tests {
         assert!((rep.calibrated.target_relative_error - 0.01).abs() < 1e-4);
         assert!((rep.calibrated.max_error_m - 0.01 * dist).abs() < 0.2);
         assert!(rep.calibration_fixed_during_dive);
+    }
+
+    /// Each distance is computed once and reused (the smoothed coverage,
+    /// the terminal error, the target point): the results are those of
+    /// `Ellipsoid::distance_m` point by point, bit for bit.
+    #[test]
+    fn reused_errors_are_the_point_by_point_ones() {
+        let s = Scenario::load("lake").unwrap();
+        let r = crate::sim::run::run(&s, 2).unwrap();
+        let (t0, t1, tt, ..) = scored_dive(&r).unwrap();
+        let e = Ellipsoid::WGS84;
+        let err = |lat, lon, t| {
+            e.distance_m(
+                GeoPoint::from_degrees(lat, lon),
+                truth_at(&r.truth, t).position(),
+            )
+        };
+        let (score, errors, a) =
+            score_track_errors("calibrated", "lake", &r.truth, &r.calibrated, (t0, t1, tt))
+                .unwrap();
+        assert!(errors.len() > 1000);
+        for (f, got) in r.calibrated[a..].iter().zip(&errors) {
+            assert_eq!(
+                got.to_bits(),
+                err(f.lat_deg, f.lon_deg, f.time_us).to_bits()
+            );
+        }
+        assert_eq!(score.terminal_error_m, *errors.last().unwrap());
+        // The target point: the last farthest truth state, every 10th.
+        let (da, db) = *dives(&r.truth, s.scoring.surface_depth_m).last().unwrap();
+        let p0 = r.truth[da].position();
+        let far = (da..=db)
+            .step_by(10)
+            .chain(std::iter::once(db))
+            .max_by(|&i, &j| {
+                e.distance_m(p0, r.truth[i].position())
+                    .total_cmp(&e.distance_m(p0, r.truth[j].position()))
+            })
+            .unwrap();
+        assert_eq!(tt, r.truth[far].time_us);
+        // The smoothed report's coverage, counted the slow way.
+        let rep = r.report().unwrap();
+        let Some(Ok(sm)) = smoothed_for(&r, t0, t1) else {
+            panic!("the lake dive is smoothed")
+        };
+        let window: Vec<_> = sm
+            .points
+            .iter()
+            .filter(|p| p.time_us >= t0 && p.time_us <= t1)
+            .collect();
+        let in95 = window
+            .iter()
+            .filter(|p| err(p.lat_deg, p.lon_deg, p.time_us) <= 2.45 * p.sigma_m)
+            .count();
+        assert!(in95 > 0, "{in95} of {}", window.len());
+        assert_eq!(
+            rep.smoothed.sigma_coverage_95,
+            Some(in95 as f64 / window.len() as f64)
+        );
     }
 
     #[test]
