@@ -399,12 +399,55 @@ impl Decoder for MountedDecoder {
 /// Parse a decimal field (surrounding spaces allowed, as in PD6); non-finite
 /// values are malformed.
 pub(crate) fn num(field: &str) -> Result<f64, Reject> {
+    if let Some(v) = plain_decimal(field.as_bytes().trim_ascii()) {
+        return Ok(v);
+    }
     let v: f64 = field.trim().parse().map_err(|_| Reject::Malformed)?;
     if v.is_finite() {
         Ok(v)
     } else {
         Err(Reject::Malformed)
     }
+}
+
+/// The common field shape `[+-]digits[.digits]` with at most 15 digits,
+/// without `str::parse`'s general machinery: the digits as an integer
+/// (exact, < 2^53) divided by 10^decimals (exact up to 10^22) is one
+/// correctly rounded operation, so the same `f64` as `parse` gives.
+/// Anything else is None (and left to `trim` and `parse`: a field whose
+/// ASCII-trimmed bytes are all sign, digits and point has nothing else
+/// for `str::trim` to remove).
+fn plain_decimal(s: &[u8]) -> Option<f64> {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let (negative, body) = match s.split_first()? {
+        (b'-', rest) => (true, rest),
+        (b'+', rest) => (false, rest),
+        _ => (false, s),
+    };
+    let (mut m, mut digits, mut decimals): (u64, usize, Option<usize>) = (0, 0, None);
+    for &b in body {
+        match b {
+            b'0'..=b'9' if digits < 15 => {
+                m = m * 10 + u64::from(b - b'0');
+                digits += 1;
+                if let Some(d) = decimals.as_mut() {
+                    *d += 1;
+                }
+            }
+            b'.' if decimals.is_none() && digits > 0 => decimals = Some(0),
+            _ => return None,
+        }
+    }
+    let decimals = match decimals {
+        Some(0) => return None,
+        Some(d) => d,
+        None if digits > 0 => 0,
+        None => return None,
+    };
+    let v = m as f64 / POW10[decimals];
+    Some(if negative { -v } else { v })
 }
 
 /// Parse an optional decimal field: empty = `None`.
@@ -454,6 +497,60 @@ mod tests {
         });
         assert!(r.to_input().is_none());
         assert_eq!(r.time_us(), 1);
+    }
+
+    #[test]
+    fn plain_decimals_parse_to_the_same_bits_as_str_parse() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut fast = 0;
+        for i in 0..300_000u32 {
+            let s = match i % 3 {
+                // What the devices print: fixed decimals.
+                0 => format!("{:.*}", (i % 8) as usize, rng.gen_range(-1e4..1e4f64)),
+                // Random digit strings with a sign and a point anywhere.
+                1 => {
+                    let len = rng.gen_range(1..19);
+                    let mut s: String = (0..len)
+                        .map(|_| char::from(b'0' + rng.gen_range(0..10u8)))
+                        .collect();
+                    if rng.gen_bool(0.7) {
+                        s.insert(rng.gen_range(0..=s.len()), '.');
+                    }
+                    match rng.gen_range(0..3) {
+                        0 => format!("-{s}"),
+                        1 => format!("+{s}"),
+                        _ => s,
+                    }
+                }
+                // Shortest round-trip forms of any finite value.
+                _ => {
+                    let v = f64::from_bits(rng.gen::<u64>());
+                    if v.is_finite() {
+                        v.to_string()
+                    } else {
+                        "1.5".into()
+                    }
+                }
+            };
+            let want = s.parse::<f64>().ok().filter(|v| v.is_finite());
+            if let Some(v) = plain_decimal(s.as_bytes()) {
+                fast += 1;
+                assert_eq!(Some(v.to_bits()), want.map(f64::to_bits), "{s}");
+            }
+            assert_eq!(
+                num(&s).ok().map(f64::to_bits),
+                want.map(f64::to_bits),
+                "{s}"
+            );
+        }
+        assert!(fast > 100_000, "{fast}");
+        for s in [
+            "-0", "-0.000", "+0.5", "1.", ".5", "-", "+", "", "1e5", "0x1", "1.2.3", "12 ",
+        ] {
+            let want = s.trim().parse::<f64>().ok().map(f64::to_bits);
+            assert_eq!(num(s).ok().map(f64::to_bits), want, "{s:?}");
+        }
     }
 
     #[test]

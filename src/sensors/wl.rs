@@ -140,10 +140,28 @@ impl LineParser for WlSerialParser {
             None if rest.is_empty() => "",
             None => return Err(Reject::Malformed),
         };
-        let fields: Vec<&str> = if rest.is_empty() {
-            Vec::new()
+        // The fields on the stack (a `wrz` has 11); a longer line spills.
+        let mut held = [""; 16];
+        let mut spilled = Vec::new();
+        let mut n = 0;
+        if !rest.is_empty() {
+            for part in rest.split(',') {
+                match held.get_mut(n) {
+                    Some(slot) => *slot = part,
+                    None => {
+                        if spilled.is_empty() {
+                            spilled.extend_from_slice(&held);
+                        }
+                        spilled.push(part);
+                    }
+                }
+                n += 1;
+            }
+        }
+        let fields: &[&str] = if n <= held.len() {
+            &held[..n]
         } else {
-            rest.split(',').collect()
+            &spilled
         };
         let get = |i: usize| fields.get(i).copied().ok_or(Reject::Malformed);
         let reply = |kind| {
@@ -158,14 +176,14 @@ impl LineParser for WlSerialParser {
                 if fields.len() < 11 {
                     return Err(Reject::Malformed);
                 }
-                Decoded::Dvl(velocity_report(&fields, t, true)?)
+                Decoded::Dvl(velocity_report(fields, t, true)?)
             }
             "wrs" if fields.len() == 4 => reply(ReplyKind::TimeStatus),
             "wrs" => {
                 if fields.len() < 10 {
                     return Err(Reject::Malformed);
                 }
-                Decoded::Other(Report::WaterTrack(velocity_report(&fields, t, false)?))
+                Decoded::Other(Report::WaterTrack(velocity_report(fields, t, false)?))
             }
             "wrx" => {
                 if fields.len() < 8 {
