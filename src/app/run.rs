@@ -21,7 +21,9 @@ use crate::app::config::Config;
 use crate::app::state;
 use crate::link::dialect::AnyMessage;
 use crate::link::protocol::{ProtocolConfig, ProtocolEvent, PROVISIONAL_SYSTEM_ID};
-use crate::link::task::{link_task, Clock, FrameTap, LinkEvent, LinkTaskConfig};
+use crate::link::task::{
+    link_task, Clock, FrameTap, LinkCounters, LinkEvent, LinkStats, LinkTaskConfig,
+};
 use crate::nav::smoother::{smooth_dive, DiveRecord, SmootherConfig, SMOOTHED_CSV_HEADER};
 use crate::nav::CalibrationState;
 use crate::record::{LinkTap, Recorder, RecorderHandle, Tap, TimeBase};
@@ -196,7 +198,14 @@ struct Edges {
     /// dive files being smoothed and written on blocking threads.
     smoother: SmootherConfig,
     dive_writes: Vec<tokio::task::JoinHandle<()>>,
+    /// The link task's counters, and what the last `link counters` line said.
+    link_counters: Arc<LinkCounters>,
+    link_logged: LinkStats,
 }
+
+/// The `link counters` line is written at most this often (status ticks),
+/// and only when a counter changed.
+const LINK_STATS_EVERY_TICKS: u32 = 10;
 
 /// Smooth one closed dive and write it atomically (temporary file, then
 /// rename) as `dir/dive-YYYYMMDDTHHMMSSZ.csv`. Runs on a blocking thread.
@@ -277,10 +286,32 @@ impl Edges {
 
     /// Once a second: sensor health and recorder counters to the board,
     /// and a new view for the page (never blocks: the page reads the latest).
-    fn publish(&mut self, sensors: &Sensors) {
+    /// The link's counters: to the page, and to the log (the stats line)
+    /// every [`LINK_STATS_EVERY_TICKS`] ticks when they changed.
+    fn link_stats(&mut self, tick: u32) -> LinkStats {
+        let s = self.link_counters.read();
+        if tick.is_multiple_of(LINK_STATS_EVERY_TICKS) && s != self.link_logged {
+            self.link_logged = s;
+            tracing::info!(
+                frames = s.frames,
+                skipped_bytes = s.skipped_bytes,
+                crc_failed = s.crc_failed,
+                unknown_id = s.unknown_id,
+                bad_signature = s.bad_signature,
+                undecodable = s.undecodable,
+                other_system = s.other_system,
+                other_component = s.other_component,
+                "link counters"
+            );
+        }
+        s
+    }
+
+    fn publish(&mut self, sensors: &Sensors, link: LinkStats) {
         let (Some(b), Some(tx)) = (self.board.as_mut(), &self.web_tx) else {
             return;
         };
+        b.on_link_stats(link);
         for (name, s) in &sensors.handles {
             b.on_port_health(name, &s.health.borrow());
         }
@@ -543,6 +574,8 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         time_base,
         smoother: SmootherConfig::from_nav(bridge.navigator().config()),
         dive_writes: Vec::new(),
+        link_counters: link.counters.clone(),
+        link_logged: LinkStats::default(),
     };
     // Dive files go beside the tlogs; without the recorder there are none
     // (the replay of a log could not reproduce them).
@@ -564,6 +597,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
     let mut next_output_us = bridge.next_output_due_us();
     let mut status = tokio::time::interval(Duration::from_secs(1));
     status.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut ticks = 0u32;
     loop {
         tokio::select! {
             biased;
@@ -595,7 +629,9 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
                     bridge.on_port_state(name, state, &mut actions);
                 }
                 bridge.on_recorder_dropped(edges.recorder.dropped(), &mut actions);
-                edges.publish(&sensors);
+                ticks = ticks.wrapping_add(1);
+                let link_stats = edges.link_stats(ticks);
+                edges.publish(&sensors, link_stats);
                 // Until a resume is decided the file keeps what it had.
                 if !bridge.resume_pending() {
                     edges.persist(bridge.persisted_nav());
@@ -607,7 +643,7 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         edges.dives(&mut bridge);
         next_output_us = bridge.next_output_due_us();
     }
-    tracing::info!(stats = ?bridge.stats, "shutting down");
+    tracing::info!(stats = ?bridge.stats, link = ?link.counters.read(), "shutting down");
     shut_down(edges, &bridge, sensors, link, link_join, web_thread).await?;
     Ok(bridge.stats)
 }

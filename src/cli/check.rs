@@ -193,6 +193,7 @@ pub fn heading_model_line(cfg: &Config) -> String {
 
 /// The autopilot probe's lines; false when something is wrong.
 fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool {
+    println!("  {}", link_counters_line(&report.link));
     match report {
         AutopilotReport { vehicle: None, .. } => {
             println!("  autopilot: no vehicle heartbeat within {} s", probe_s);
@@ -201,6 +202,7 @@ fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool
         AutopilotReport {
             vehicle: Some(v),
             params,
+            ..
         } => {
             println!(
                 "  autopilot: system {} component {} ({:?})",
@@ -219,6 +221,23 @@ fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool
             ok
         }
     }
+}
+
+/// What the link met during the probe besides the vehicle's frames (the
+/// link task's counters; docs/link.md, "Framing").
+pub fn link_counters_line(s: &crate::link::task::LinkStats) -> String {
+    format!(
+        "link: {} frames; {} bytes skipped; rejected: {} CRC, {} unknown id, {} signature, \
+         {} undecodable; ignored: {} of other systems, {} of other components",
+        s.frames,
+        s.skipped_bytes,
+        s.crc_failed,
+        s.unknown_id,
+        s.bad_signature,
+        s.undecodable,
+        s.other_system,
+        s.other_component
+    )
 }
 
 /// The handover line of a probe that read GPS_AUTO_SWITCH (ArduSub with

@@ -43,9 +43,24 @@ impl From<reckon::MavMessage> for AnyMessage {
     }
 }
 
-/// True when `id` is one of reckon's own message ids.
+/// True when `id` is one of reckon's own message ids (a binary search in
+/// the dialect's sorted id list: no message is built).
 pub fn is_reckon_id(id: u32) -> bool {
-    <reckon::MavMessage as Message>::default_message_from_id(id).is_some()
+    reckon::MavMessage::all_ids().binary_search(&id).is_ok()
+}
+
+/// The `CRC_EXTRA` of a message id this build knows (reckon, then
+/// ardupilotmega incl. common), `None` for an unknown id: two binary
+/// searches in the dialects' sorted id lists, then their `extra_crc`.
+/// What the framer asks of every frame.
+pub fn known_extra_crc(id: u32) -> Option<u8> {
+    if is_reckon_id(id) {
+        Some(<reckon::MavMessage as Message>::extra_crc(id))
+    } else if apm::MavMessage::all_ids().binary_search(&id).is_ok() {
+        Some(<apm::MavMessage as Message>::extra_crc(id))
+    } else {
+        None
+    }
 }
 
 impl Message for AnyMessage {

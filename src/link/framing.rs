@@ -16,7 +16,7 @@
 //! (the tlog reader must step over records of messages this build does not
 //! know, and resynchronise one byte at a time inside a damaged file).
 
-use crate::link::dialect::AnyMessage;
+use crate::link::dialect::{known_extra_crc, AnyMessage};
 use mavlink::{MavHeader, MavlinkVersion, Message};
 
 /// MAVLink 1 start-of-frame marker.
@@ -143,7 +143,7 @@ impl FrameHeader {
 
 /// True when this build knows the message id (ardupilotmega, common, reckon).
 pub fn is_known_id(msg_id: u32) -> bool {
-    AnyMessage::default_message_from_id(msg_id).is_some()
+    known_extra_crc(msg_id).is_some()
 }
 
 fn raw_v2(frame: &[u8]) -> mavlink::MAVLinkV2MessageRaw {
@@ -177,11 +177,12 @@ pub fn check(h: &FrameHeader, frame: &[u8]) -> Crc {
     if frame.len() < h.frame_len || frame.len() < end + 2 {
         return Crc::Invalid;
     }
-    if !is_known_id(h.msg_id) {
+    // A lookup in the dialects' sorted id lists (no message is built).
+    let Some(extra) = known_extra_crc(h.msg_id) else {
         return Crc::UnknownId;
-    }
+    };
     let want = u16::from_le_bytes([frame[end], frame[end + 1]]);
-    if x25_crc(&frame[1..end], AnyMessage::extra_crc(h.msg_id)) == want {
+    if x25_crc(&frame[1..end], extra) == want {
         Crc::Valid
     } else {
         Crc::Invalid
@@ -212,108 +213,226 @@ pub struct ReceivedFrame {
     pub raw: Vec<u8>,
 }
 
-/// Splits a byte stream (TCP, serial, or one UDP datagram) into frames.
-/// Split frames wait for their rest; junk and CRC failures are skipped one
-/// byte at a time so an embedded start marker is not lost.
+/// What the framer does with a candidate frame whose claimed length runs
+/// past the bytes it has: the one difference between a stream and a
+/// datagram.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// TCP, serial: more bytes will come. The candidate waits for its rest
+    /// — at most [`MAX_FRAME_LEN`] bytes — and then its CRC decides: a
+    /// stray start marker delays the frames behind it by at most its
+    /// claimed length, and loses none of them.
+    #[default]
+    Stream,
+    /// One UDP datagram: it is all there is. An incomplete candidate is
+    /// junk (one byte skipped, the scan goes on), so a stray marker with a
+    /// large claimed length cannot take the valid frames after it.
+    Datagram,
+}
+
+/// What a framer met besides the frames it returned. Every skipped byte is
+/// counted once; each rejected candidate once, by its reason. A candidate
+/// is any start marker with a whole header: a corrupted frame, or a
+/// marker byte inside junk.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct FrameCounters {
+    /// Frames returned (CRC-valid, decoded, signature verified if asked).
+    pub frames: u64,
+    /// Bytes skipped: junk, and the first byte of every rejected candidate.
+    pub skipped_bytes: u64,
+    /// Whole candidates of a known id whose CRC failed.
+    pub crc_failed: u64,
+    /// Whole candidates of an id this build does not know (another
+    /// dialect's frame, or junk): the CRC cannot be checked.
+    pub unknown_id: u64,
+    /// CRC-valid frames dropped by MAVLink 2 signature verification.
+    pub bad_signature: u64,
+    /// CRC-valid frames the dialect refuses (e.g. an enum value it does not have).
+    pub undecodable: u64,
+}
+
+impl FrameCounters {
+    /// Add `other` to these counters.
+    pub fn add(&mut self, other: &FrameCounters) {
+        self.frames += other.frames;
+        self.skipped_bytes += other.skipped_bytes;
+        self.crc_failed += other.crc_failed;
+        self.unknown_id += other.unknown_id;
+        self.bad_signature += other.bad_signature;
+        self.undecodable += other.undecodable;
+    }
+}
+
+/// The one framer: splits a byte stream (TCP, serial) or datagrams (UDP,
+/// one [`FrameBuffer::push`] per datagram) into frames, per its [`Mode`].
+/// Junk and rejected candidates are skipped one byte at a time so that a
+/// start marker inside them is not lost.
 #[derive(Default)]
 pub struct FrameBuffer {
     buf: Vec<u8>,
+    mode: Mode,
     signing: Option<std::sync::Arc<mavlink::SigningData>>,
-    /// Bytes skipped as junk or bad frames.
-    pub skipped_bytes: u64,
-    /// CRC-valid frames dropped whole (signature verification failed, bad enum value).
-    pub dropped_frames: u64,
+    /// What was met besides the frames returned.
+    pub counters: FrameCounters,
 }
 
 impl FrameBuffer {
+    /// A stream framer without signature verification.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// Verify MAVLink 2 signatures with `signing`.
+    /// A stream framer verifying MAVLink 2 signatures with `signing`.
     pub fn with_signing(signing: Option<std::sync::Arc<mavlink::SigningData>>) -> Self {
+        Self::with_mode(Mode::Stream, signing)
+    }
+
+    /// A framer of `mode` verifying MAVLink 2 signatures with `signing`.
+    pub fn with_mode(mode: Mode, signing: Option<std::sync::Arc<mavlink::SigningData>>) -> Self {
         FrameBuffer {
+            mode,
             signing,
             ..Self::default()
         }
     }
 
-    /// Feed bytes; returns every frame they complete.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Bytes held back: the start of an incomplete frame (stream mode).
+    pub fn pending(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// The counters so far, reset to zero.
+    pub fn take_counters(&mut self) -> FrameCounters {
+        std::mem::take(&mut self.counters)
+    }
+
+    /// Feed bytes (the next piece of the stream, or one whole datagram);
+    /// returns every frame they complete.
     pub fn push(&mut self, bytes: &[u8]) -> Vec<ReceivedFrame> {
-        self.buf.extend_from_slice(bytes);
         let mut out = Vec::new();
-        let used = split_frames(
-            &self.buf,
-            self.signing.as_deref(),
-            &mut out,
-            &mut self.skipped_bytes,
-            &mut self.dropped_frames,
-        );
-        self.buf.drain(..used);
+        let signing = self.signing.as_deref();
+        if self.buf.is_empty() {
+            // Nothing held back: frame the input in place (every datagram,
+            // most stream reads), keeping only an incomplete tail.
+            let used = split_frames(bytes, self.mode, signing, &mut out, &mut self.counters);
+            self.buf.extend_from_slice(&bytes[used..]);
+        } else {
+            self.buf.extend_from_slice(bytes);
+            let used = split_frames(&self.buf, self.mode, signing, &mut out, &mut self.counters);
+            self.buf.drain(..used);
+        }
+        // A held-back tail is shorter than one frame by construction; the
+        // bound is kept as a guard.
         if self.buf.len() > MAX_BUFFER {
-            self.skipped_bytes += self.buf.len() as u64;
+            self.counters.skipped_bytes += self.buf.len() as u64;
             self.buf.clear();
         }
         out
     }
 }
 
-/// Every whole frame of `bytes` into `out`; returns how many bytes were
-/// consumed (the rest is the start of an incomplete frame).
+/// Every whole frame of `bytes` into `out`, counting the rest; returns how
+/// many bytes were consumed. In [`Mode::Stream`] the rest is the start of
+/// an incomplete frame (fewer than [`MAX_FRAME_LEN`] bytes); in
+/// [`Mode::Datagram`] everything is consumed.
 fn split_frames(
     bytes: &[u8],
+    mode: Mode,
     signing: Option<&mavlink::SigningData>,
     out: &mut Vec<ReceivedFrame>,
-    skipped_bytes: &mut u64,
-    dropped_frames: &mut u64,
+    counters: &mut FrameCounters,
 ) -> usize {
     let mut start = 0;
     while start < bytes.len() {
         let b = &bytes[start..];
-        let h = match parse_header(b) {
-            Ok(h) => h,
-            Err(FrameProblem::Incomplete(_)) => break,
-            Err(_) => {
-                start += 1;
-                *skipped_bytes += 1;
-                continue;
-            }
-        };
-        if b.len() < h.frame_len {
-            break;
-        }
-        let f = &b[..h.frame_len];
-        // The candidate must be one CRC-valid frame starting here: a stray
-        // start marker must not swallow the real frames that follow it.
-        if check(&h, f) != Crc::Valid {
-            start += 1;
-            *skipped_bytes += 1;
+        if b[0] != STX_V2 && b[0] != STX_V1 {
+            // Junk up to the next marker, in one step.
+            let n = memchr::memchr2(STX_V2, STX_V1, b).unwrap_or(b.len());
+            start += n;
+            counters.skipped_bytes += n as u64;
             continue;
         }
-        // A whole frame: decoded, or dropped whole (signature verification
-        // failed, or a field the dialect refuses).
-        let verified = signing.is_none_or(|s| signature_ok(&h, f, s));
-        match decode(&h, f).filter(|_| verified) {
-            Some(msg) => out.push(ReceivedFrame {
-                header: h.mav_header(),
-                msg,
-                raw: f.to_vec(),
-            }),
-            None => *dropped_frames += 1,
+        let whole = match parse_header(b) {
+            Ok(h) if b.len() >= h.frame_len => Some(h),
+            // Stream: wait for the rest (at most one frame's length; then
+            // the CRC decides). Datagram: nothing more will come.
+            Ok(_) | Err(FrameProblem::Incomplete(_)) if mode == Mode::Stream => break,
+            _ => None,
+        };
+        match whole.filter(|h| take_frame(h, &b[..h.frame_len], signing, out, counters)) {
+            Some(h) => start += h.frame_len,
+            None => {
+                start += 1;
+                counters.skipped_bytes += 1;
+            }
         }
-        start += h.frame_len;
     }
     start
 }
 
-/// Every complete, CRC-valid frame in `bytes` (MAVLink 1 or 2), in order,
-/// verifying MAVLink 2 signatures with `signing` when given (frames that
-/// fail are dropped; unsigned ones per its `allow_unsigned`). Junk and
-/// frames of unknown ids are skipped; an incomplete last frame is ignored.
+/// One whole candidate `f` described by `h`: `false` when it is not a
+/// frame (CRC failed, unknown id: the caller skips one byte); `true` when
+/// it is one, returned or dropped whole (signature verification failed, or
+/// a field the dialect refuses).
+fn take_frame(
+    h: &FrameHeader,
+    f: &[u8],
+    signing: Option<&mavlink::SigningData>,
+    out: &mut Vec<ReceivedFrame>,
+    counters: &mut FrameCounters,
+) -> bool {
+    // The candidate must be one CRC-valid frame starting here: a stray
+    // start marker must not swallow the real frames that follow it.
+    match check(h, f) {
+        Crc::Valid => {}
+        Crc::Invalid => {
+            counters.crc_failed += 1;
+            return false;
+        }
+        Crc::UnknownId => {
+            counters.unknown_id += 1;
+            return false;
+        }
+    }
+    if !signing.is_none_or(|s| signature_ok(h, f, s)) {
+        counters.bad_signature += 1;
+        return true;
+    }
+    match decode(h, f) {
+        Some(msg) => {
+            counters.frames += 1;
+            out.push(ReceivedFrame {
+                header: h.mav_header(),
+                msg,
+                raw: f.to_vec(),
+            });
+        }
+        None => counters.undecodable += 1,
+    }
+    true
+}
+
+/// Every CRC-valid frame in `bytes` (MAVLink 1 or 2) taken as one whole
+/// datagram ([`Mode::Datagram`]), in order, verifying MAVLink 2 signatures
+/// with `signing` when given (frames that fail are dropped; unsigned ones
+/// per its `allow_unsigned`). Junk, incomplete candidates and frames of
+/// unknown ids are skipped.
 pub fn frames_in(bytes: &[u8], signing: Option<&mavlink::SigningData>) -> Vec<ReceivedFrame> {
+    frames_in_counted(bytes, signing, &mut FrameCounters::default())
+}
+
+/// [`frames_in`], adding what it met to `counters`.
+pub fn frames_in_counted(
+    bytes: &[u8],
+    signing: Option<&mavlink::SigningData>,
+    counters: &mut FrameCounters,
+) -> Vec<ReceivedFrame> {
     let mut out = Vec::new();
-    let (mut skipped, mut dropped) = (0, 0);
-    split_frames(bytes, signing, &mut out, &mut skipped, &mut dropped);
+    split_frames(bytes, Mode::Datagram, signing, &mut out, counters);
     out
 }
 
@@ -343,149 +462,4 @@ pub mod test_support {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::link::dialect::{apm, encode_v2};
-
-    fn frame(seq: u8) -> Vec<u8> {
-        let h = MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: seq,
-        };
-        encode_v2(
-            h,
-            &AnyMessage::Apm(apm::MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
-                time_unix_usec: 1,
-                time_boot_ms: seq as u32,
-            })),
-        )
-    }
-
-    #[test]
-    fn split_back_to_back_and_junk() {
-        let mut fb = FrameBuffer::new();
-        let mut all = vec![0x00, 0xFD, 0x01];
-        all.extend(frame(1));
-        all.extend(frame(2));
-        let mut bad = frame(3);
-        bad[12] ^= 0x55; // payload corrupted: CRC fails
-        all.extend(bad);
-        all.extend(frame(4));
-        let mut got = Vec::new();
-        for chunk in all.chunks(5) {
-            got.extend(fb.push(chunk).into_iter().map(|f| f.header.sequence));
-        }
-        assert_eq!(got, vec![1, 2, 4]);
-        assert!(fb.skipped_bytes > 0);
-        assert!(fb.buf.is_empty());
-    }
-
-    #[test]
-    fn signed_stream_verified_and_a_bad_signature_drops_only_that_frame() {
-        use crate::link::dialect::encode_v2_signed;
-        use mavlink::{SigningConfig, SigningData};
-        let key = [42u8; 32];
-        let tx = SigningData::from_config(SigningConfig::new(key, 1, true, false));
-        let h = |s| MavHeader {
-            system_id: 1,
-            component_id: 1,
-            sequence: s,
-        };
-        let m = AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default()));
-        let mut bytes = encode_v2_signed(h(1), &m, &tx);
-        let mut forged = encode_v2_signed(h(2), &m, &tx);
-        let n = forged.len();
-        forged[n - 1] ^= 1; // last signature byte: CRC still fine, signature not
-        bytes.extend(forged);
-        bytes.extend(encode_v2_signed(h(3), &m, &tx));
-        bytes.extend(frame(4)); // unsigned
-        let rx = std::sync::Arc::new(SigningData::from_config(SigningConfig::new(
-            key, 0, true, false,
-        )));
-        let mut fb = FrameBuffer::with_signing(Some(rx));
-        let got: Vec<u8> = fb
-            .push(&bytes)
-            .into_iter()
-            .map(|f| f.header.sequence)
-            .collect();
-        assert_eq!(got, vec![1, 3]);
-        assert_eq!(fb.dropped_frames, 2);
-    }
-
-    #[test]
-    fn x25_is_mavlink_cores_crc() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        for len in 0..300 {
-            let data: Vec<u8> = (0..len).map(|_| rng.gen()).collect();
-            let extra: u8 = rng.gen();
-            assert_eq!(
-                x25_crc(&data, extra),
-                mavlink::calculate_crc(&data, extra),
-                "{len} bytes, extra {extra}"
-            );
-        }
-        // CRC-16/MCRF4XX's check value (over "123456789", the last byte
-        // standing for CRC_EXTRA).
-        assert_eq!(x25_crc(b"12345678", b'9'), 0x6F91);
-    }
-
-    #[test]
-    fn one_byte_at_a_time() {
-        let mut fb = FrameBuffer::new();
-        let f = frame(9);
-        let mut n = 0;
-        for b in &f {
-            n += fb.push(std::slice::from_ref(b)).len();
-        }
-        assert_eq!(n, 1);
-    }
-
-    #[test]
-    fn headers_of_both_versions_and_bad_candidates() {
-        let f = frame(7);
-        let h = parse_header(&f).unwrap();
-        assert_eq!(
-            (h.version, h.seq, h.sys_id, h.comp_id, h.msg_id),
-            (2, 7, 1, 1, 2)
-        );
-        assert_eq!(h.frame_len, f.len());
-        assert_eq!(check(&h, &f), Crc::Valid);
-        let mut bad = f.clone();
-        bad[10] ^= 1;
-        assert_eq!(check(&h, &bad), Crc::Invalid);
-        assert_eq!(parse_header(&f[..5]), Err(FrameProblem::Incomplete(10)));
-        assert_eq!(parse_header(&[0x00, 1]), Err(FrameProblem::NoMarker));
-        let mut flags = f.clone();
-        flags[2] = 0x04;
-        assert_eq!(parse_header(&flags), Err(FrameProblem::UnsupportedFlags));
-        // MAVLink 1, built by mavlink-core.
-        let mut v1 = mavlink::MAVLinkV1MessageRaw::new();
-        v1.serialize_message(
-            MavHeader {
-                system_id: 3,
-                component_id: 4,
-                sequence: 5,
-            },
-            &AnyMessage::Apm(apm::MavMessage::HEARTBEAT(Default::default())),
-        );
-        let v1 = v1.raw_bytes().to_vec();
-        let h1 = parse_header(&v1).unwrap();
-        assert_eq!((h1.version, h1.seq, h1.sys_id, h1.msg_id), (1, 5, 3, 0));
-        assert_eq!(check(&h1, &v1), Crc::Valid);
-        let mut fb = FrameBuffer::new();
-        let got = fb.push(&v1);
-        assert_eq!(got.len(), 1);
-        assert_eq!(got[0].raw, v1, "the frame as it arrived");
-        // An unknown id cannot be checked.
-        let mut unknown = f.clone();
-        unknown[7] = 0xFF;
-        unknown[8] = 0xFF;
-        unknown[9] = 0x0F;
-        assert_eq!(
-            check(&parse_header(&unknown).unwrap(), &unknown),
-            Crc::UnknownId
-        );
-    }
-}
+mod tests;

@@ -31,8 +31,11 @@ use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 
+mod counters;
 mod session;
 mod transport;
+
+pub use counters::{LinkCounters, LinkStats};
 
 use session::{session, SessionIo};
 use transport::{connect, Listener};
@@ -86,6 +89,9 @@ pub enum LinkEvent {
 pub struct LinkHandle {
     pub events: mpsc::Receiver<LinkEvent>,
     pub outgoing: mpsc::Sender<AnyMessage>,
+    /// What the link met besides the vehicle's frames (framing, signing,
+    /// other systems), counted by the task.
+    pub counters: Arc<LinkCounters>,
 }
 
 const CHANNEL_DEPTH: usize = 256;
@@ -102,12 +108,14 @@ pub fn link_task(
 ) {
     let (ev_tx, ev_rx) = mpsc::channel(CHANNEL_DEPTH);
     let (out_tx, out_rx) = mpsc::channel(CHANNEL_DEPTH);
+    let counters = Arc::new(LinkCounters::default());
     (
         LinkHandle {
             events: ev_rx,
             outgoing: out_tx,
+            counters: counters.clone(),
         },
-        supervise(cfg, clock, ev_tx, out_rx, shutdown),
+        supervise(cfg, clock, ev_tx, out_rx, shutdown, counters),
     )
 }
 
@@ -117,6 +125,7 @@ async fn supervise(
     events: mpsc::Sender<LinkEvent>,
     mut outgoing: mpsc::Receiver<AnyMessage>,
     mut shutdown: watch::Receiver<bool>,
+    counters: Arc<LinkCounters>,
 ) {
     let mut protocol = LinkProtocol::new(cfg.protocol.clone());
     let mut listener = Listener { tcp: None };
@@ -147,6 +156,7 @@ async fn supervise(
                     shutdown: &mut shutdown,
                     signing: &cfg.signing,
                     tap: &cfg.tap,
+                    counters: &counters,
                 };
                 let reason = session(transport, io).await;
                 match reason {
@@ -216,6 +226,9 @@ pub fn accept_frame(
     }
     accepted
 }
+
+#[cfg(test)]
+mod datagram_tests;
 
 #[cfg(test)]
 mod tests {

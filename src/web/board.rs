@@ -117,6 +117,7 @@ pub struct StatusBoard {
     rates_hz: BTreeMap<&'static str, f64>,
     recorder_enabled: bool,
     recorder_dropped: u64,
+    link_stats: crate::link::task::LinkStats,
 }
 
 impl StatusBoard {
@@ -155,6 +156,7 @@ impl StatusBoard {
             rates_hz: BTreeMap::new(),
             recorder_enabled: false,
             recorder_dropped: 0,
+            link_stats: Default::default(),
         }
     }
 
@@ -345,6 +347,11 @@ impl StatusBoard {
         }
     }
 
+    /// The link task's counters (polled by the run loop once a second).
+    pub fn on_link_stats(&mut self, s: crate::link::task::LinkStats) {
+        self.link_stats = s;
+    }
+
     /// The recorder's counters.
     pub fn on_recorder(&mut self, enabled: bool, dropped: u64) {
         self.recorder_enabled = enabled;
@@ -472,6 +479,7 @@ impl StatusBoard {
                 frames: self.frames,
                 rates_hz: self.rates_hz.clone(),
                 last_disconnect: self.link_last_disconnect.clone(),
+                counters: self.link_stats,
             },
             recorder: RecorderStatus {
                 enabled: self.recorder_enabled,

@@ -19,6 +19,8 @@ pub struct AutopilotReport {
     pub vehicle: Option<Vehicle>,
     /// Each wanted parameter with the (name, value) that answered.
     pub params: Vec<(ParamWant, Option<(String, f32)>)>,
+    /// The link's counters at the end of the probe.
+    pub link: crate::link::task::LinkStats,
 }
 
 /// Long by design: one select loop over the probe window (heartbeat, parameter requests and replies, deadline).
@@ -42,6 +44,7 @@ pub(super) async fn probe_autopilot(
         return AutopilotReport {
             vehicle: None,
             params: Vec::new(),
+            link: link.counters.read(),
         };
     };
     let px4 = v.autopilot == apm::MavAutopilot::MAV_AUTOPILOT_PX4;
@@ -101,5 +104,6 @@ pub(super) async fn probe_autopilot(
     AutopilotReport {
         vehicle: Some(v),
         params,
+        link: link.counters.read(),
     }
 }

@@ -5,7 +5,7 @@
 //! supervisor are elsewhere.
 
 use super::transport::{is_transient, read, Transport};
-use super::{link_events_for, Clock, FrameTap, LinkEvent};
+use super::{accept_frame, Clock, FrameTap, LinkCounters, LinkEvent};
 use crate::link::dialect::{encode_v2, AnyMessage};
 use crate::link::framing::ReceivedFrame;
 use crate::link::protocol::LinkProtocol;
@@ -46,6 +46,7 @@ pub(super) struct SessionIo<'a> {
     pub(super) shutdown: &'a mut watch::Receiver<bool>,
     pub(super) signing: &'a Option<Arc<mavlink::SigningData>>,
     pub(super) tap: &'a Option<Arc<dyn FrameTap>>,
+    pub(super) counters: &'a LinkCounters,
 }
 
 /// Why a session step ended the session: `None` inside means shut down.
@@ -85,10 +86,13 @@ pub(super) async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
                 }
                 continue;
             }
-            r = read(&mut t, &mut buf, io.signing) => match r {
-                Ok(frames) => frames,
-                Err(e) if is_transient(&e) => continue,
-                Err(e) => return Some(format!("receive: {e}")),
+            r = read(&mut t, &mut buf) => {
+                io.counters.add_framing(&t.take_counters());
+                match r {
+                    Ok(frames) => frames,
+                    Err(e) if is_transient(&e) => continue,
+                    Err(e) => return Some(format!("receive: {e}")),
+                }
             },
         };
         let now = (io.clock)();
@@ -101,27 +105,51 @@ pub(super) async fn session(mut t: Transport, mut io: SessionIo<'_>) -> End {
 }
 
 /// One received frame: run through the protocol (replies sent), forwarded
-/// to the application with its raw bytes when it is the vehicle's.
-/// `Some(end)` ends the session.
+/// to the application with its raw bytes when it is the vehicle's (the
+/// link task's rule, `link_events_for`), counted when another system's or
+/// component's. `Some(end)` ends the session.
 async fn on_frame(
     t: &mut Transport,
     io: &mut SessionIo<'_>,
     now: u64,
     f: ReceivedFrame,
 ) -> Option<End> {
-    let evs = link_events_for(io.protocol, now, f);
+    let mut evs = Vec::new();
+    let accepted = accept_frame(io.protocol, now, &f.header, &f.msg, |e| evs.push(e));
+    if !accepted {
+        count_ignored(io, &f.header);
+    }
     for m in io.protocol.take_replies() {
         let bytes = encode(io.signing, io.protocol.next_header(), &m);
         if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
             return Some(Some(reason));
         }
     }
-    for ev in evs {
+    let frame = accepted.then_some(LinkEvent::Frame {
+        time_us: now,
+        header: f.header,
+        msg: f.msg,
+        raw: f.raw,
+    });
+    for ev in evs.into_iter().chain(frame) {
         if io.events.send(ev).await.is_err() {
             return Some(None);
         }
     }
     None
+}
+
+/// A frame the protocol refused, once the vehicle is known: another
+/// system's, or another component's of the vehicle's system.
+fn count_ignored(io: &SessionIo<'_>, h: &MavHeader) {
+    let Some(v) = io.protocol.vehicle() else {
+        return;
+    };
+    if h.system_id != v.system_id as u32 {
+        io.counters.ignored(true);
+    } else if h.component_id != v.component_id {
+        io.counters.ignored(false);
+    }
 }
 
 fn encode(

@@ -3,7 +3,7 @@
 //! sending bytes, and which I/O errors are only transient. Split from
 //! `task.rs`; the session and the reconnecting supervisor are elsewhere.
 
-use crate::link::framing::{FrameBuffer, ReceivedFrame};
+use crate::link::framing::{FrameBuffer, FrameCounters, Mode, ReceivedFrame};
 use crate::link::url::LinkUrl;
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -18,6 +18,8 @@ pub(super) enum Transport {
         sock: UdpSocket,
         peer: Option<SocketAddr>,
         learn_peer: bool,
+        /// The framer in datagram mode: one push per datagram.
+        frames: FrameBuffer,
     },
     Stream {
         read: BoxRead,
@@ -27,6 +29,15 @@ pub(super) enum Transport {
 }
 
 impl Transport {
+    /// What the framer counted since the last call.
+    pub(super) fn take_counters(&mut self) -> FrameCounters {
+        match self {
+            Transport::Udp { frames, .. } | Transport::Stream { frames, .. } => {
+                frames.take_counters()
+            }
+        }
+    }
+
     /// Send one frame; `Ok(false)` when there is nobody to send it to yet
     /// (udpin before the first frame arrived, an ICMP-unreachable UDP peer).
     pub(super) async fn send(&mut self, bytes: &[u8]) -> std::io::Result<bool> {
@@ -77,6 +88,7 @@ pub(super) async fn connect(
                     sock,
                     peer: None,
                     learn_peer: true,
+                    frames: FrameBuffer::with_mode(Mode::Datagram, signing.clone()),
                 },
                 format!("udpin {local}"),
             ))
@@ -93,6 +105,7 @@ pub(super) async fn connect(
                     sock,
                     peer: Some(*addr),
                     learn_peer: false,
+                    frames: FrameBuffer::with_mode(Mode::Datagram, signing.clone()),
                 },
                 format!("udpout {addr}"),
             ))
@@ -147,22 +160,21 @@ pub(super) async fn connect(
 }
 
 /// Read once from the transport (cancel-safe: no bytes are lost if dropped).
-pub(super) async fn read(
-    t: &mut Transport,
-    buf: &mut [u8],
-    signing: &Option<Arc<mavlink::SigningData>>,
-) -> std::io::Result<Vec<ReceivedFrame>> {
+pub(super) async fn read(t: &mut Transport, buf: &mut [u8]) -> std::io::Result<Vec<ReceivedFrame>> {
     match t {
         Transport::Udp {
             sock,
             peer,
             learn_peer,
+            frames,
         } => {
             let (n, from) = sock.recv_from(buf).await?;
             if !*learn_peer && Some(from) != *peer {
                 return Ok(Vec::new());
             }
-            let frames = crate::link::framing::frames_in(&buf[..n], signing.as_deref());
+            // One datagram is all there is: a candidate running past its
+            // end is junk (link::framing::Mode::Datagram).
+            let frames = frames.push(&buf[..n]);
             // udpin: the peer is whoever last sent a frame that decoded (and,
             // with signing, verified): a stray or forged datagram cannot
             // redirect the outputs.

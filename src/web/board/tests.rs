@@ -226,3 +226,30 @@ fn link_events_give_heartbeat_age_reboots_and_rates() {
     assert_eq!(l.last_disconnect.as_deref(), Some("gone"));
     assert_eq!(l.rates_hz["HEARTBEAT"], 0.0);
 }
+
+#[test]
+fn the_link_counters_reach_the_status_json() {
+    let mut b = StatusBoard::new(0, cal(1.0));
+    let zero = serde_json::to_value(b.publish(1_000_000).status).unwrap();
+    assert_eq!(zero["link"]["counters"]["skipped_bytes"], 0);
+    b.on_link_stats(crate::link::task::LinkStats {
+        frames: 9,
+        skipped_bytes: 300,
+        crc_failed: 2,
+        other_system: 4,
+        ..Default::default()
+    });
+    let v = serde_json::to_value(b.publish(2_000_000).status).unwrap();
+    let c = &v["link"]["counters"];
+    assert_eq!(
+        (
+            &c["frames"],
+            &c["skipped_bytes"],
+            &c["crc_failed"],
+            &c["other_system"]
+        ),
+        (&9.into(), &300.into(), &2.into(), &4.into())
+    );
+    assert_eq!(c["unknown_id"], 0);
+    assert_eq!(c["other_component"], 0);
+}

@@ -120,6 +120,9 @@ pub struct LinkStatus {
     /// Messages per second from the autopilot, by name.
     pub rates_hz: BTreeMap<&'static str, f64>,
     pub last_disconnect: Option<String>,
+    /// What the link met besides the vehicle's frames: bytes skipped,
+    /// candidates and frames rejected, other systems' frames ignored.
+    pub counters: crate::link::task::LinkStats,
 }
 
 /// The flight recorder (`recorder`); the web side adds the current file.
