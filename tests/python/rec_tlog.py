@@ -2,10 +2,14 @@
 
   rec_tlog.py read  RECKON_XML TLOG   read a tlog with mavutil (dialect
                                       "reckon"), print a JSON summary
-  rec_tlog.py write RECKON_XML TLOG   write a MAVProxy-style tlog: an ArduSub
+  rec_tlog.py write RECKON_XML TLOG [SECONDS]
+                                      write a MAVProxy-style tlog: an ArduSub
                                       autopilot, reckon's raw DVL/heading
                                       messages and unrelated traffic from
-                                      other systems; print a JSON summary
+                                      other systems; print a JSON summary.
+                                      SECONDS (default 360: one dive) repeats
+                                      the 300 s surface + dive cycle (the
+                                      replay bench's long survey)
 """
 import json
 import math
@@ -49,7 +53,7 @@ def read(xml, path):
     rec_dialect.cleanup()
 
 
-def write(xml, path):
+def write(xml, path, seconds=None):
     mod = rec_dialect.load(xml)
     out = open(path, "wb")
     links = {}
@@ -72,10 +76,11 @@ def write(xml, path):
     lat0, lon0 = 47.0, -3.0
     R = 6378137.0
     surf, dive = 60.0, 240.0
-    end = surf + dive + surf
+    end = float(seconds) if seconds else surf + dive + surf
 
     def depth(t):
-        if t < surf or t >= surf + dive:
+        t = t % (surf + dive)
+        if t < surf:
             return 0.0
         d = t - surf
         return max(0.0, min(10.0, d / 2.0, (dive - d) / 2.0))
@@ -128,4 +133,4 @@ def write(xml, path):
 
 if __name__ == "__main__":
     cmd, xml, path = sys.argv[1], sys.argv[2], sys.argv[3]
-    {"read": read, "write": write}[cmd](xml, path)
+    {"read": read, "write": write}[cmd](xml, path, *sys.argv[4:])
