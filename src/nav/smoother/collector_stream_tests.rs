@@ -28,6 +28,7 @@ fn solution(fix: &DiveFix, state: SurfaceState) -> NavEvent {
         heading_deg: 0.0,
         roll_deg: None,
         pitch_deg: None,
+        level_attitude_deg: None,
         horizontal_sigma_m: fix.sigma_m,
         velocity_sigma_m_s: 0.01,
         velocity_valid: true,
