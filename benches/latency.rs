@@ -209,6 +209,16 @@ fn main() {
     c.bench_function("baseline_heartbeat_serialise", |b| {
         b.iter(|| black_box(heartbeat_bytes(black_box(h))))
     });
+    // The distributions below belong to the first benchmark: not when
+    // nextest lists the benchmarks (`--list`) or runs only the baseline.
+    let args: Vec<String> = std::env::args().collect();
+    if args
+        .iter()
+        .any(|a| a == "--list" || a == "baseline_heartbeat_serialise")
+    {
+        c.final_summary();
+        return;
+    }
 
     // Per-sample distribution (median, p99), same run.
     let n = 20_000;

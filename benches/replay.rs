@@ -106,7 +106,10 @@ fn main() {
         return;
     }
     let path = default_path();
-    let records = write_tlog(&path);
+    // nextest lists the benchmarks first (`--list`), then runs each: the
+    // log is written only for a run.
+    let listing = args.iter().any(|a| a == "--list");
+    let records = if listing { 0 } else { write_tlog(&path) };
     let mut c = Criterion::default().configure_from_args().sample_size(10);
     let mut g = c.benchmark_group("tlog");
     g.throughput(Throughput::Elements(records));

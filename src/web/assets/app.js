@@ -121,7 +121,7 @@ function renderStatus(s) {
   ], "no sensor port", 8);
 
   const l = s.link;
-  const c = l.counters;
+  const lc = l.counters;
   const rates = Object.entries(l.rates_hz).filter(([, v]) => v > 0).sort((a, b) => b[1] - a[1]).slice(0, 8)
     .map(([k, v]) => k + " " + v.toFixed(1)).join(", ");
   dl($("link"), [
@@ -131,9 +131,9 @@ function renderStatus(s) {
     ["reboots seen", String(l.reboots)],
     ["frames", String(l.frames)],
     ["rates (Hz)", rates || "–"],
-    ["rejected", "CRC " + c.crc_failed + " · unknown id " + c.unknown_id + " · signature " + c.bad_signature + " · undecodable " + c.undecodable],
-    ["bytes skipped", String(c.skipped_bytes)],
-    ["other systems / components", c.other_system + " / " + c.other_component],
+    ["rejected", "CRC " + lc.crc_failed + " · unknown id " + lc.unknown_id + " · signature " + lc.bad_signature + " · undecodable " + lc.undecodable],
+    ["bytes skipped", String(lc.skipped_bytes)],
+    ["other systems / components", lc.other_system + " / " + lc.other_component],
   ]);
   const r = s.recorder;
   dl($("recorder"), [
