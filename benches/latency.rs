@@ -220,8 +220,11 @@ fn main() {
         return;
     }
 
-    // Per-sample distribution (median, p99), same run.
-    let n = 20_000;
+    // Per-sample distribution (median, p99), same run; as a test (each
+    // bench run once, no `--bench`), a tenth of the samples: the same
+    // assertions, less time.
+    let measuring = args.iter().any(|a| a == "--bench");
+    let n = if measuring { 20_000 } else { 2_000 };
     let mut dvl = Vec::with_capacity(n);
     let mut base = Vec::with_capacity(n);
     let mut out_frames = 0;
@@ -251,7 +254,8 @@ fn main() {
         dm.as_secs_f64() / bm.as_secs_f64(),
         d99.as_secs_f64() / b99.as_secs_f64(),
     );
-    web_clients_do_not_slow_navigation(&mut rig, &mut actions, &mut frames);
+    let web_samples = if measuring { 4000 } else { 1000 };
+    web_clients_do_not_slow_navigation(&mut rig, &mut actions, &mut frames, web_samples);
     c.final_summary();
 }
 
@@ -305,11 +309,11 @@ fn web_clients_do_not_slow_navigation(
     rig: &mut Rig,
     actions: &mut Vec<Action>,
     frames: &mut Vec<Vec<u8>>,
+    n_samples: usize,
 ) {
     use reckon::web::board::StatusBoard;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
-    const N: usize = 4000;
     let pace = Duration::from_millis(1);
 
     let run_phase =
@@ -320,9 +324,9 @@ fn web_clients_do_not_slow_navigation(
          board: &mut Option<StatusBoard>,
          publish: &mut Vec<Duration>| {
             rig.bridge.keep_events(board.is_some());
-            let mut v = Vec::with_capacity(N);
+            let mut v = Vec::with_capacity(n_samples);
             let start = Instant::now();
-            for i in 0..N {
+            for i in 0..n_samples {
                 rig.prepare();
                 frames.clear();
                 let t = Instant::now();

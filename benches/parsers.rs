@@ -15,7 +15,21 @@ use reckon::sensors::rdi::pd0_checksum;
 use reckon::sensors::wl::crc8;
 use reckon::sensors::{build_decoder, Decoded, DecoderOptions, Format};
 
+/// How many bytes of each protocol a measured run decodes.
 const TARGET_BYTES: usize = 512 * 1024;
+/// As a test (`cargo test`/`cargo nextest run` run each bench once, without
+/// `--bench`), the same streams cut to this size: every assertion still
+/// runs, on fewer reports, instead of generating 25 MB of junk per process.
+const TEST_TARGET_BYTES: usize = 16 * 1024;
+
+/// The stream size for this run: the full one only when measuring.
+fn target_bytes() -> usize {
+    if std::env::args().any(|a| a == "--bench") {
+        TARGET_BYTES
+    } else {
+        TEST_TARGET_BYTES
+    }
+}
 
 fn wl_line(i: usize) -> String {
     let body = format!(
@@ -88,9 +102,10 @@ fn sample(format: Format, i: usize) -> Vec<u8> {
 }
 
 fn stream(format: Format) -> (Vec<u8>, usize) {
-    let mut out = Vec::with_capacity(TARGET_BYTES + 4096);
+    let target = target_bytes();
+    let mut out = Vec::with_capacity(target + 4096);
     let mut n = 0;
-    while out.len() < TARGET_BYTES {
+    while out.len() < target {
         out.extend(sample(format, n));
         n += 1;
     }

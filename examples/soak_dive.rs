@@ -10,7 +10,9 @@
 //!
 //! Reports the process's peak RSS (VmHWM) at the end of the dive, RSS at
 //! 25/50/75/100 % of it, and the peak after resurfacing with the closed
-//! dive's record in hand (before smoothing it).
+//! dive's record in hand (before smoothing it); then smooths each closed
+//! dive as the dive-file writer does and reports that pass's CPU and the
+//! peak after it.
 //!
 //! `cargo run --release --example soak_dive -- [HOURS]`; before/after in one
 //! run: `scripts/soak_dive.sh [BASE_REV] [HOURS]`.
@@ -245,8 +247,24 @@ fn main() -> anyhow::Result<()> {
     }
     println!("  peak RSS (VmHWM) at the end of the dive: {hwm_dive} kB");
     println!("  peak RSS (VmHWM) after resurfacing, the dive's record in hand: {hwm_end} kB");
+    // Then smooth each closed dive, as the dive-file writer does, and
+    // measure what that transient pass costs.
+    let (c1, w1) = (cpu_s(), Instant::now());
+    let cfg_s = reckon::nav::smoother::SmootherConfig::default();
+    let mut smoothed_points = 0;
+    for d in &dives {
+        match reckon::nav::smoother::smooth_dive(d, &cfg_s) {
+            Ok(s) => smoothed_points += s.points.len(),
+            Err(e) => println!("  dive refused by the smoother: {e}"),
+        }
+    }
+    let (smooth_cpu, smooth_wall) = (cpu_s() - c1, w1.elapsed().as_secs_f64());
+    let (_, hwm_smooth) = rss_kb();
     println!(
-        "SOAK_DIVE hours={hours} hwm_dive_kb={hwm_dive} hwm_end_kb={hwm_end} dives={}",
+        "  smoothed: {smoothed_points} points, {smooth_cpu:.1} s CPU, {smooth_wall:.1} s wall; peak RSS (VmHWM) after smoothing: {hwm_smooth} kB"
+    );
+    println!(
+        "SOAK_DIVE hours={hours} hwm_dive_kb={hwm_dive} hwm_end_kb={hwm_end} hwm_smooth_kb={hwm_smooth} smooth_cpu_s={smooth_cpu:.2} dives={}",
         dives.len()
     );
     Ok(())

@@ -30,3 +30,4 @@ b="$(grep '^SOAK_DIVE' "$tmp/before.txt")"
 a="$(grep '^SOAK_DIVE' "$tmp/after.txt")"
 kb() { sed -n "s/.*$1=\([0-9]*\).*/\1/p" <<<"$2"; }
 echo "== ${hours} h dive, peak RSS at the end of the dive: before $(kb hwm_dive_kb "$b") kB, after $(kb hwm_dive_kb "$a") kB; with the record in hand: before $(kb hwm_end_kb "$b") kB, after $(kb hwm_end_kb "$a") kB"
+echo "== smoothing the closed dive: peak RSS before $(kb hwm_smooth_kb "$b") kB, after $(kb hwm_smooth_kb "$a") kB; CPU before $(sed -n 's/.*smooth_cpu_s=\([0-9.]*\).*/\1/p' <<<"$b") s, after $(sed -n 's/.*smooth_cpu_s=\([0-9.]*\).*/\1/p' <<<"$a") s"

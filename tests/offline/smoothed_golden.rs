@@ -2,8 +2,11 @@
 //! exercise the heading bridge) are those of the dive collector before it
 //! bounded its memory (issue 25): every smoothed dive, serialised to JSON
 //! (shortest round-trip floats, so bit for bit), is digested and compared
-//! with the digest the starting commit gave, kept in
-//! `tests/fixtures/smoothed-golden.txt`. Regenerate (only on purpose, for a
+//! with the digest kept in `tests/fixtures/smoothed-golden.txt`. It was
+//! regenerated once since, when the RTS pass became the structured O(N)
+//! one (`nav::smoother::rts`, checked there against the textbook
+//! recursion to 1e-9): every closure, k and max correction printed here
+//! stayed the same to its last digit, β moved by ≤ 4e-12°. Regenerate (only on purpose, for a
 //! change that is meant to alter the smoothed track) with
 //! `RECKON_WRITE_GOLDEN=1 cargo test --test offline smoothed_golden`.
 

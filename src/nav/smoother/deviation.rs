@@ -73,7 +73,7 @@ fn smooth_deviation_n<const N: usize>(
     let rt = track(&d.steps, at(*before));
     let prior0 = deviation_prior::<N>(d, before, &new);
     let pass = smooth_pass(d, cfg, (&g_rows, &step_len), prior0, (&dr, &rt))?;
-    let (x, p) = (&pass.xs[0], &pass.ps[0]);
+    let (x, p) = (&pass.x0_s, &pass.p0_s);
     let mut c = new.coefficients();
     let mut sigma = [0.0; 5];
     for j in 0..terms {

@@ -680,8 +680,8 @@ fn smooth_constant(d: &Dive, cfg: &SmootherConfig) -> Result<SmoothedDive, Smoot
     let rt = track(&d.steps, |s| position(&a_before, s.u_ne, s.lever_ne));
     let prior0 = prior(&d.cal, a_before, a_new, d.sigma_start);
     let pass = smooth_pass(d, cfg, (&g_rows, &step_len), prior0, (&dr, &rt))?;
-    let a_s = Vector2::new(a_new[0] + pass.xs[0][2], a_new[1] + pass.xs[0][3]);
-    let cov_s = pass.ps[0].fixed_view::<2, 2>(2, 2).into_owned();
+    let a_s = Vector2::new(a_new[0] + pass.x0_s[2], a_new[1] + pass.x0_s[3]);
+    let cov_s = pass.p0_s.fixed_view::<2, 2>(2, 2).into_owned();
     smoothed_dive(d, pass, a_s, cov_s, recalibrated, None)
 }
 

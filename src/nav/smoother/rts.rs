@@ -1,6 +1,21 @@
 //! The shared Rauch–Tung–Striebel machinery of (b), generic in the state's
 //! size `N`: the forward pass, the end-fix closure with its χ² gate, the
 //! backward pass and the smoothed track, for either heading model.
+//!
+//! The state is the position error e (2) and the calibration errors θ
+//! (N − 2). Every step's transition is F = [[I, G], [0, I]] and only e
+//! takes process noise, so two facts make the pass O(N) per point instead
+//! of O(N³):
+//!
+//! * the forward covariance changes only in its first two rows (and
+//!   columns): θ's block stays the prior's, so each point keeps just those
+//!   two rows;
+//! * the only measurement is the end fix (H = [I 0]), so the RTS gains
+//!   telescope: smoothing point i is conditioning it on the end point,
+//!   x̂ᵢ = xᵢ + Cov(xᵢ, x_end) Hᵀ S⁻¹ ν and P̂ᵢ = Pᵢ − Cov(xᵢ, x_end) Hᵀ
+//!   S⁻¹ H Cov(xᵢ, x_end)ᵀ, with Cov(xᵢ, x_end) = Pᵢ (I + E Σⱼ≥ᵢ Gⱼ)ᵀ.
+//!   No N×N matrix is inverted; the test below checks the result against
+//!   the textbook recursion.
 
 use super::integrate::Step;
 use super::{
@@ -17,61 +32,76 @@ fn latest_at<T: Copy>(v: &[T], t: u64, time: impl Fn(&T) -> u64) -> Option<T> {
 }
 
 /// (b) The forward pass's predictions: point 0 is the start fix (`x0`,
-/// `p0`), point i ≥ 1 ends step i−1; with each step's transition F.
-/// `N` is the state's size: 2 position errors and the calibration errors.
+/// `p0`), point i ≥ 1 ends step i−1. Per point, the predicted position
+/// error and the first two rows of its covariance; θ's part of the state
+/// is the prior's at every point. `N` is the state's size.
 struct Forward<const N: usize> {
-    x_pred: Vec<SVector<f64, N>>,
-    p_pred: Vec<SMatrix<f64, N, N>>,
-    fs: Vec<SMatrix<f64, N, N>>,
+    e_pred: Vec<Vector2<f64>>,
+    p_top: Vec<SMatrix<f64, 2, N>>,
+    x0: SVector<f64, N>,
+    p0: SMatrix<f64, N, N>,
+    /// The last point's full predicted state and covariance.
+    x_last: SVector<f64, N>,
+    p_last: SMatrix<f64, N, N>,
 }
 
-/// Predict through every step; the random walk adds `q_d` per metre of
-/// `step_len` on top of each step's fixed variance. `g_rows` are each
-/// step's first two rows of F − I: how the calibration errors move the
-/// position error (G_i in the columns after the position's).
+/// Predict through every step, `q_m2[i]` the variance per axis step i
+/// adds to the position error. `g_rows` are each step's first two rows of
+/// F − I: how the calibration errors move the position error (Gᵢ in the
+/// columns after the position's, zeros in the first two).
 fn forward_pass<const N: usize>(
-    steps: &[Step],
+    q_m2: &[f64],
     g_rows: &[SMatrix<f64, 2, N>],
-    step_len: &[f64],
-    q_d: f64,
     x0: SVector<f64, N>,
     p0: SMatrix<f64, N, N>,
 ) -> Forward<N> {
-    let n = steps.len() + 1;
-    let mut fw = Forward {
-        x_pred: Vec::with_capacity(n),
-        p_pred: Vec::with_capacity(n),
-        fs: Vec::with_capacity(steps.len()),
-    };
+    let n = q_m2.len() + 1;
+    let (mut e_pred, mut p_top) = (Vec::with_capacity(n), Vec::with_capacity(n));
     let (mut x, mut p) = (x0, p0);
-    fw.x_pred.push(x);
-    fw.p_pred.push(p);
-    for ((s, g), len) in steps.iter().zip(g_rows).zip(step_len) {
-        let mut f = SMatrix::<f64, N, N>::identity();
-        let mut top = f.fixed_view_mut::<2, N>(0, 0);
-        top += g;
-        let q = s.q_fixed_m2 + q_d * len;
-        x = f * x;
-        p = f * p * f.transpose();
-        p[(0, 0)] += q;
-        p[(1, 1)] += q;
-        fw.fs.push(f);
-        fw.x_pred.push(x);
-        fw.p_pred.push(p);
+    e_pred.push(x.fixed_rows::<2>(0).into_owned());
+    p_top.push(p.fixed_rows::<2>(0).into_owned());
+    for (g, q) in g_rows.iter().zip(q_m2) {
+        // e ← e + G θ; P ← F P Fᵀ + Q, of which only the first two rows
+        // and columns change: with W = G P, rows ← rows + W, then the
+        // 2×2 corner also takes Wᵀ's corner, W Gᵀ and Q.
+        let dx = g * x;
+        let w = g * p;
+        let corner = w.fixed_columns::<2>(0).transpose() + w * g.transpose();
+        let mut rows = p.fixed_rows::<2>(0) + w;
+        let mut c = rows.fixed_columns_mut::<2>(0);
+        c += corner;
+        c[(0, 0)] += q;
+        c[(1, 1)] += q;
+        let off = 0.5 * (c[(0, 1)] + c[(1, 0)]);
+        (c[(0, 1)], c[(1, 0)]) = (off, off);
+        p.fixed_rows_mut::<2>(0).copy_from(&rows);
+        p.fixed_columns_mut::<2>(0).copy_from(&rows.transpose());
+        let mut e = x.fixed_rows_mut::<2>(0);
+        e += dx;
+        e_pred.push(x.fixed_rows::<2>(0).into_owned());
+        p_top.push(rows);
     }
-    fw
+    Forward {
+        e_pred,
+        p_top,
+        x0,
+        p0,
+        x_last: x,
+        p_last: p,
+    }
 }
 
 /// The end fix as a measurement of the last point's position error.
-struct Closure<const N: usize> {
-    x_upd: SVector<f64, N>,
-    p_upd: SMatrix<f64, N, N>,
+struct Closure {
+    /// S⁻¹ ν: the innovation weighted by its inverse covariance.
+    s_inv_nu: Vector2<f64>,
+    s_inv: Matrix2<f64>,
     chi2: f64,
     residual_closure_m: f64,
     closure_m: f64,
 }
 
-/// Update the last prediction with the end fix: z = e_N + v, `z` the fix
+/// Test the end fix against the last prediction: z = e_N + v, `z` the fix
 /// minus the dead reckoning about `a_new`; gated by χ² (`closure_m`, the
 /// real-time track's closure, is reported with a refusal).
 fn close<const N: usize>(
@@ -80,16 +110,15 @@ fn close<const N: usize>(
     sigma_end: f64,
     closure_m: f64,
     cfg: &SmootherConfig,
-) -> Result<Closure<N>, SmoothRefusal> {
-    let n = fw.x_pred.len();
-    let p_end = fw.p_pred[n - 1];
-    let s_mat =
-        p_end.fixed_view::<2, 2>(0, 0).into_owned() + Matrix2::identity() * (sigma_end * sigma_end);
+) -> Result<Closure, SmoothRefusal> {
+    let s_mat = fw.p_last.fixed_view::<2, 2>(0, 0).into_owned()
+        + Matrix2::identity() * (sigma_end * sigma_end);
     let s_inv = s_mat
         .try_inverse()
         .ok_or_else(|| SmoothRefusal::Numerical("singular closure covariance".into()))?;
-    let nu = z - fw.x_pred[n - 1].fixed_rows::<2>(0).into_owned();
-    let chi2 = (nu.transpose() * s_inv * nu)[(0, 0)];
+    let nu = z - fw.x_last.fixed_rows::<2>(0).into_owned();
+    let s_inv_nu = s_inv * nu;
+    let chi2 = nu.dot(&s_inv_nu);
     if !chi2.is_finite() {
         return Err(SmoothRefusal::Numerical("closure χ² not finite".into()));
     }
@@ -101,41 +130,63 @@ fn close<const N: usize>(
             gate: cfg.closure_gate_chi2,
         });
     }
-    let h_t = p_end.fixed_view::<N, 2>(0, 0).into_owned(); // P·Hᵀ
-    let gain = h_t * s_inv;
     Ok(Closure {
-        x_upd: fw.x_pred[n - 1] + gain * nu,
-        p_upd: p_end - gain * h_t.transpose(),
+        s_inv_nu,
+        s_inv,
         chi2,
         residual_closure_m: z.norm(),
         closure_m,
     })
 }
 
-/// The smoothed states and covariances, one per point.
-type SmoothedStates<const N: usize> = (Vec<SVector<f64, N>>, Vec<SMatrix<f64, N, N>>);
+/// One point of the smoothed pass: the smoothed position error (N, E),
+/// its per-axis σ and the forward (unsmoothed) σ.
+#[derive(Debug, Clone, Copy)]
+struct SmoothedError {
+    e_ne_m: Vector2<f64>,
+    sigma_m: f64,
+    forward_sigma_m: f64,
+}
 
-/// Backward (RTS) pass from the updated last point. Filtered = predicted
-/// before the end.
+/// Half the trace of a position covariance: the per-axis σ².
+fn half_trace(p: &Matrix2<f64>) -> f64 {
+    0.5 * (p[(0, 0)] + p[(1, 1)])
+}
+
+/// Backward pass: every point conditioned on the end fix through its
+/// covariance with the end point (the module's note), and the full
+/// smoothed state and covariance at the start.
 fn rts_backward<const N: usize>(
     fw: &Forward<N>,
-    c: &Closure<N>,
-) -> Result<SmoothedStates<N>, SmoothRefusal> {
-    let n = fw.x_pred.len();
-    let mut xs = vec![SVector::<f64, N>::zeros(); n];
-    let mut ps = vec![SMatrix::<f64, N, N>::zeros(); n];
-    xs[n - 1] = c.x_upd;
-    ps[n - 1] = c.p_upd;
-    for i in (0..n - 1).rev() {
-        let f = &fw.fs[i];
-        let pp_inv = fw.p_pred[i + 1]
-            .try_inverse()
-            .ok_or_else(|| SmoothRefusal::Numerical("singular predicted covariance".into()))?;
-        let g = fw.p_pred[i] * f.transpose() * pp_inv;
-        xs[i] = fw.x_pred[i] + g * (xs[i + 1] - fw.x_pred[i + 1]);
-        ps[i] = fw.p_pred[i] + g * (ps[i + 1] - fw.p_pred[i + 1]) * g.transpose();
+    g_rows: &[SMatrix<f64, 2, N>],
+    c: &Closure,
+) -> (Vec<SmoothedError>, SVector<f64, N>, SMatrix<f64, N, N>) {
+    let n = fw.e_pred.len();
+    let mut out = Vec::with_capacity(n);
+    // Σⱼ≥ᵢ Gⱼ, the transition from point i to the end being I + E·sum.
+    let mut g_sum = SMatrix::<f64, 2, N>::zeros();
+    for i in (0..n).rev() {
+        if i < n - 1 {
+            g_sum += g_rows[i];
+        }
+        let top = &fw.p_top[i];
+        let a = top.fixed_columns::<2>(0).into_owned();
+        // Cov(eᵢ, e_end) = Aᵢ + (Pᵢ's first rows)·sumᵀ.
+        let u = a + top * g_sum.transpose();
+        let e_ne_m = fw.e_pred[i] + u * c.s_inv_nu;
+        let p_s = a - u * c.s_inv * u.transpose();
+        out.push(SmoothedError {
+            e_ne_m,
+            sigma_m: half_trace(&p_s).max(0.0).sqrt(),
+            forward_sigma_m: half_trace(&a).max(0.0).sqrt(),
+        });
     }
-    Ok((xs, ps))
+    out.reverse();
+    // Cov(x₀, e_end) = P₀ (Hᵀ + sumᵀ).
+    let cross = fw.p0.fixed_columns::<2>(0).into_owned() + fw.p0 * g_sum.transpose();
+    let x0_s = fw.x0 + cross * c.s_inv_nu;
+    let p0_s = fw.p0 - cross * c.s_inv * cross.transpose();
+    (out, x0_s, p0_s)
 }
 
 /// The dead reckoning at every point (the start fix, then each step's
@@ -150,30 +201,26 @@ pub(super) fn track(steps: &[Step], at: impl Fn(&Step) -> Vector2<f64>) -> Vec<V
 /// corrected by the smoothed error, on the ellipsoid from `origin`, with
 /// its correction from the real-time track `rt` (the calibration in use
 /// during the dive); and the largest correction.
-#[allow(clippy::too_many_arguments)] // the pieces of one dive, named
-fn smoothed_points<const N: usize>(
+fn smoothed_points(
     rec: &DiveRecord,
     steps: &[Step],
-    xs: &[SVector<f64, N>],
-    ps: &[SMatrix<f64, N, N>],
-    p_pred: &[SMatrix<f64, N, N>],
-    dr: &[Vector2<f64>],
-    rt: &[Vector2<f64>],
+    errors: &[SmoothedError],
+    (dr, rt): (&[Vector2<f64>], &[Vector2<f64>]),
     origin: GeoPoint,
     ell: Ellipsoid,
 ) -> Result<(Vec<SmoothedPoint>, f64), SmoothRefusal> {
-    let n = xs.len();
+    let n = errors.len();
     let mut points: Vec<SmoothedPoint> = Vec::with_capacity(n);
     let mut max_correction_m: f64 = 0.0;
-    for i in 0..n {
+    for (i, err) in errors.iter().enumerate() {
         let t = if i == 0 {
             rec.start_fix.time_us
         } else {
             steps[i - 1].time_us
         };
-        let sm = Vector2::new(dr[i][0] + xs[i][0], dr[i][1] + xs[i][1]);
+        let sm = dr[i] + err.e_ne_m;
         let correction_m = (sm - rt[i]).norm();
-        let sigma_m = (0.5 * (ps[i][(0, 0)] + ps[i][(1, 1)])).max(0.0).sqrt();
+        let sigma_m = err.sigma_m;
         let geo = ell
             .offset(origin, sm[0], sm[1])
             .map_err(|e| SmoothRefusal::Numerical(e.to_string()))?;
@@ -181,9 +228,7 @@ fn smoothed_points<const N: usize>(
             return Err(SmoothRefusal::Numerical("smoothed track not finite".into()));
         }
         max_correction_m = max_correction_m.max(correction_m);
-        let forward_sigma_m = (0.5 * (p_pred[i][(0, 0)] + p_pred[i][(1, 1)]))
-            .max(0.0)
-            .sqrt();
+        let forward_sigma_m = err.forward_sigma_m;
         let (velocity_ne_m_s, step_m) = match points.last() {
             Some(prev) if t > prev.time_us => {
                 let (dn, de) = (sm[0] - prev.north_m, sm[1] - prev.east_m);
@@ -220,9 +265,11 @@ fn smoothed_points<const N: usize>(
 
 /// The forward pass closed by the end fix and smoothed backwards.
 pub(super) struct Pass<const N: usize> {
-    closure: Closure<N>,
-    pub(super) xs: Vec<SVector<f64, N>>,
-    pub(super) ps: Vec<SMatrix<f64, N, N>>,
+    closure: Closure,
+    /// The smoothed state and covariance at the start (θ is constant
+    /// through the dive: this is the smoothed calibration error).
+    pub(super) x0_s: SVector<f64, N>,
+    pub(super) p0_s: SMatrix<f64, N, N>,
     points: Vec<SmoothedPoint>,
     max_correction_m: f64,
     distance_m: f64,
@@ -243,28 +290,25 @@ pub(super) fn smooth_pass<const N: usize>(
     // The random-walk density q_d = f²·D.
     let distance_m: f64 = step_len.iter().sum();
     let q_d = cfg.unmodelled_error_fraction.powi(2) * distance_m;
-    let fw = forward_pass(&d.steps, g_rows, step_len, q_d, x0, p0);
+    let q_m2: Vec<f64> = d
+        .steps
+        .iter()
+        .zip(step_len)
+        .map(|(s, len)| s.q_fixed_m2 + q_d * len)
+        .collect();
+    let fw = forward_pass(&q_m2, g_rows, x0, p0);
     let (dr_end, rt_end) = (dr[dr.len() - 1], rt[rt.len() - 1]);
     let [zn, ze] = d.z_ne;
     let z = Vector2::new(zn - dr_end[0], ze - dr_end[1]);
     let closure_m = (zn - rt_end[0]).hypot(ze - rt_end[1]);
     let closure = close(&fw, z, d.sigma_end, closure_m, cfg)?;
-    let (xs, ps) = rts_backward(&fw, &closure)?;
-    let (points, max_correction_m) = smoothed_points(
-        d.rec,
-        &d.steps,
-        &xs,
-        &ps,
-        &fw.p_pred,
-        dr,
-        rt,
-        d.origin,
-        cfg.ellipsoid,
-    )?;
+    let (errors, x0_s, p0_s) = rts_backward(&fw, g_rows, &closure);
+    let (points, max_correction_m) =
+        smoothed_points(d.rec, &d.steps, &errors, (dr, rt), d.origin, cfg.ellipsoid)?;
     Ok(Pass {
         closure,
-        xs,
-        ps,
+        x0_s,
+        p0_s,
         points,
         max_correction_m,
         distance_m,
@@ -306,10 +350,116 @@ pub(super) fn smoothed_dive<const N: usize>(
 
 #[cfg(test)]
 mod tests {
+    use super::*;
     use crate::nav::smoother::test_dives::*;
     use crate::nav::smoother::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
+
+    /// The smoothed states and covariances, and the predicted covariances.
+    type Textbook<const N: usize> = (
+        Vec<SVector<f64, N>>,
+        Vec<SMatrix<f64, N, N>>,
+        Vec<SMatrix<f64, N, N>>,
+    );
+
+    /// The textbook recursion (full N×N covariances, an inverse per
+    /// point), for the structured pass to be checked against.
+    fn textbook<const N: usize>(
+        q_m2: &[f64],
+        g_rows: &[SMatrix<f64, 2, N>],
+        (x0, p0): (SVector<f64, N>, SMatrix<f64, N, N>),
+        z: Vector2<f64>,
+        sigma_end: f64,
+    ) -> Textbook<N> {
+        let (mut x, mut p) = (x0, p0);
+        let (mut xp, mut pp, mut fs) = (vec![x], vec![p], Vec::new());
+        for (g, q) in g_rows.iter().zip(q_m2) {
+            let mut f = SMatrix::<f64, N, N>::identity();
+            let mut top = f.fixed_view_mut::<2, N>(0, 0);
+            top += g;
+            x = f * x;
+            p = f * p * f.transpose();
+            p[(0, 0)] += q;
+            p[(1, 1)] += q;
+            fs.push(f);
+            xp.push(x);
+            pp.push(p);
+        }
+        let n = xp.len();
+        let h_t = pp[n - 1].fixed_view::<N, 2>(0, 0).into_owned();
+        let s_mat = pp[n - 1].fixed_view::<2, 2>(0, 0) + Matrix2::identity() * sigma_end.powi(2);
+        let gain = h_t * s_mat.try_inverse().unwrap();
+        let nu = z - xp[n - 1].fixed_rows::<2>(0);
+        let (mut xs, mut ps) = (xp.clone(), pp.clone());
+        xs[n - 1] = xp[n - 1] + gain * nu;
+        ps[n - 1] = pp[n - 1] - gain * h_t.transpose();
+        for i in (0..n - 1).rev() {
+            let c = pp[i] * fs[i].transpose() * pp[i + 1].try_inverse().unwrap();
+            xs[i] = xp[i] + c * (xs[i + 1] - xp[i + 1]);
+            ps[i] = pp[i] + c * (ps[i + 1] - pp[i + 1]) * c.transpose();
+        }
+        (xs, ps, pp)
+    }
+
+    /// A random problem: steps that move the position error by random G,
+    /// a correlated prior, an end fix a couple of σ off.
+    fn structured_equals_textbook<const N: usize>(seed: u64, steps: usize) {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut g_rows = Vec::new();
+        let mut q_m2 = Vec::new();
+        for _ in 0..steps {
+            let mut g = SMatrix::<f64, 2, N>::zeros();
+            for r in 0..2 {
+                for c in 2..N {
+                    g[(r, c)] = rng.gen_range(-0.5..0.5);
+                }
+            }
+            g_rows.push(g);
+            q_m2.push(rng.gen_range(0.0..0.02));
+        }
+        let l = SMatrix::<f64, N, N>::from_fn(|_, _| rng.gen_range(-0.1..0.1));
+        let p0 = l * l.transpose() + SMatrix::<f64, N, N>::identity() * 1e-3;
+        let x0 = SVector::<f64, N>::from_fn(|_, _| rng.gen_range(-0.01..0.01));
+        let fw = forward_pass(&q_m2, &g_rows, x0, p0);
+        let sigma_end = 1.5;
+        let spread = (0.5 * fw.p_last.fixed_view::<2, 2>(0, 0).trace()).sqrt() + sigma_end;
+        let z = fw.x_last.fixed_rows::<2>(0) + Vector2::new(spread, -0.5 * spread);
+        let c = close(&fw, z, sigma_end, 0.0, &SmootherConfig::default()).unwrap();
+        let (errors, x0_s, p0_s) = rts_backward(&fw, &g_rows, &c);
+        let (xs, ps, pp) = textbook(&q_m2, &g_rows, (x0, p0), z, sigma_end);
+        let close_to = |a: f64, b: f64, what: &str| {
+            assert!(
+                (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                "{what}: {a} vs {b}"
+            );
+        };
+        assert_eq!(errors.len(), steps + 1);
+        for (i, e) in errors.iter().enumerate() {
+            close_to(e.e_ne_m[0], xs[i][0], "north");
+            close_to(e.e_ne_m[1], xs[i][1], "east");
+            let sig = (0.5 * (ps[i][(0, 0)] + ps[i][(1, 1)])).sqrt();
+            close_to(e.sigma_m, sig, "σ");
+            let fsig = (0.5 * (pp[i][(0, 0)] + pp[i][(1, 1)])).sqrt();
+            close_to(e.forward_sigma_m, fsig, "forward σ");
+        }
+        for r in 0..N {
+            close_to(x0_s[r], xs[0][r], "start state");
+            for k in 0..N {
+                close_to(p0_s[(r, k)], ps[0][(r, k)], "start covariance");
+            }
+        }
+        // Smoothing pulled the track towards the fix: not a vacuous check.
+        assert!((errors[steps].e_ne_m - fw.e_pred[steps]).norm() > 0.1 * spread);
+    }
+
+    #[test]
+    fn the_structured_pass_equals_the_textbook_rts_recursion() {
+        structured_equals_textbook::<4>(1, 300);
+        structured_equals_textbook::<12>(2, 300);
+        structured_equals_textbook::<12>(3, 7);
+    }
 
     #[test]
     fn sigma_covers_the_actual_error_on_at_least_90_percent_of_points() {
