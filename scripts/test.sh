@@ -38,6 +38,13 @@ chromium_dep() {
     fi
 }
 
+clippy_dep() {
+    if [ ! -x "$(rustc --print sysroot)/bin/clippy-driver" ] && command -v rustup >/dev/null 2>&1; then
+        echo "installing the clippy component (rustup)" >&2
+        rustup component add clippy
+    fi
+}
+
 nextest_dep() {
     if ! cargo nextest --version >/dev/null 2>&1; then
         echo "installing cargo-nextest from source (once per machine)" >&2
@@ -48,6 +55,7 @@ nextest_dep() {
 deps() {
     python_deps
     chromium_dep
+    clippy_dep
     nextest_dep
 }
 
@@ -55,10 +63,20 @@ stage deps deps
 export RECKON_PYTHON="$PWD/.venv/bin/python"
 
 stage fmt cargo fmt --all -- --check
-stage clippy cargo clippy --all-targets --locked -- -D warnings
 # Build every test target once (lib, bin, the integration binaries, benches
 # and examples in test mode), then run them all through nextest: every test
-# in its own process, up to four at once (.config/nextest.toml).
+# in its own process, up to eight at once (.config/nextest.toml).
+#
+# The build is the lint: this package's crates are compiled by clippy-driver
+# (what `cargo clippy` runs, as RUSTC_WORKSPACE_WRAPPER) with `-D warnings`,
+# so every target `cargo clippy --all-targets` checks is linted while it is
+# compiled, and any lint fails the build; dependencies are compiled by rustc
+# as usual. A separate `cargo clippy` pass would compile everything a second
+# time (docs/figures.md#the-test-suite). Incremental compilation is off: a
+# from-scratch build is ~20 % faster without it.
+export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}"
+export RUSTC_WORKSPACE_WRAPPER="$(rustc --print sysroot)/bin/clippy-driver"
+export CLIPPY_ARGS="-Dwarnings"
 stage build cargo nextest run --all-targets --locked --no-run
 stage test cargo nextest run --all-targets --locked --profile "${RECKON_NEXTEST_PROFILE:-default}"
 printf 'stage %-8s %4d s\n' total $((SECONDS - SUITE_T0)) >&2
