@@ -29,11 +29,15 @@ impl Drop for Reaped {
     }
 }
 
-/// Read lines from `stdout` until one contains `needle`, within `timeout`.
-/// Panics (with what was read) on a timeout or when the stream ends first.
-/// The reader thread keeps draining the pipe afterwards, so the child never
-/// blocks on a full pipe.
-pub fn wait_stdout_line(stdout: std::process::ChildStdout, needle: &str, timeout: Duration) {
+/// Read lines from `stdout` until one contains `needle`, within `timeout`,
+/// and return that line. Panics (with what was read) on a timeout or when
+/// the stream ends first. The reader thread keeps draining the pipe
+/// afterwards, so the child never blocks on a full pipe.
+pub fn wait_stdout_line(
+    stdout: std::process::ChildStdout,
+    needle: &str,
+    timeout: Duration,
+) -> String {
     let (tx, rx) = std::sync::mpsc::channel();
     let needle_owned = needle.to_string();
     std::thread::spawn(move || {
@@ -43,7 +47,7 @@ pub fn wait_stdout_line(stdout: std::process::ChildStdout, needle: &str, timeout
             let Ok(line) = line else { break };
             if !sent {
                 if line.contains(&needle_owned) {
-                    let _ = tx.send(Ok(()));
+                    let _ = tx.send(Ok(line.clone()));
                     sent = true;
                 } else {
                     seen.push(line);
@@ -55,7 +59,7 @@ pub fn wait_stdout_line(stdout: std::process::ChildStdout, needle: &str, timeout
         }
     });
     match rx.recv_timeout(timeout) {
-        Ok(Ok(())) => {}
+        Ok(Ok(line)) => line,
         Ok(Err(seen)) => panic!("output ended before {needle:?}: {seen:?}"),
         Err(_) => panic!("no {needle:?} within {timeout:?}"),
     }

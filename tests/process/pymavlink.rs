@@ -116,14 +116,6 @@ fn reckon_replays_a_tlog_written_by_pymavlink_with_foreign_traffic() {
     );
 }
 
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// How the live run ends.
 #[derive(Clone, Copy, PartialEq)]
 enum Stop {
@@ -137,7 +129,27 @@ fn live_session(duration_s: f64, stop: Stop) {
     let py = require_pymavlink();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let d = tempfile::tempdir().unwrap();
-    let port = free_udp_port();
+    let ap_json = d.path().join("autopilot.json");
+    let mut autopilot = Reaped(
+        Command::new(&py)
+            .arg(root.join("tests/python/rec_autopilot.py"))
+            .arg(root.join("dialects/reckon.xml"))
+            .arg("0")
+            .arg(duration_s.to_string())
+            .arg(&ap_json)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap(),
+    );
+    // Start reckon once pymavlink listens (mavgen takes a moment).
+    let ready = autopilot.0.stdout.take().unwrap();
+    let line = wait_stdout_line(ready, "listening", Duration::from_secs(120));
+    let port: u16 = line
+        .trim()
+        .strip_prefix("listening ")
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no port on {line:?}"));
     let (dvl, hdg) = (PtyDevice::new(), PtyDevice::new());
     let config = d.path().join("reckon.toml");
     std::fs::write(
@@ -171,22 +183,6 @@ raw_capture = true
         ),
     )
     .unwrap();
-    let ap_json = d.path().join("autopilot.json");
-    let mut autopilot = Reaped(
-        Command::new(&py)
-            .arg(root.join("tests/python/rec_autopilot.py"))
-            .arg(root.join("dialects/reckon.xml"))
-            .arg(port.to_string())
-            .arg(duration_s.to_string())
-            .arg(&ap_json)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .unwrap(),
-    );
-    // Start reckon once pymavlink listens (mavgen takes a moment).
-    let ready = autopilot.0.stdout.take().unwrap();
-    wait_stdout_line(ready, "listening", Duration::from_secs(120));
     let mut reckon = Reckon::run(&config, d.path().join("reckon.log"));
     // Sensors: DVL 5 Hz forward at 1.5/k m/s, heading 30° at 10 Hz, paced by the clock.
     let t0 = Instant::now();

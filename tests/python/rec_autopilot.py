@@ -33,9 +33,12 @@ def main():
     xml, port, duration, out_path = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
     mod = rec_dialect.load(xml)
     from pymavlink import mavutil
+    # Port 0: the kernel picks a free one, said on the "listening" line (a
+    # port picked by the test and bound here later can be taken meanwhile).
     conn = mavutil.mavlink_connection("udpin:127.0.0.1:%d" % port, dialect="reckon",
                                       source_system=1, source_component=1)
-    print("listening", flush=True)  # the test starts reckon on this line
+    port = conn.port.getsockname()[1]
+    print("listening %d" % port, flush=True)  # the test starts reckon on this line
     got = {}
     reckon_ids = set()
     first = {}
