@@ -61,14 +61,6 @@ fn truth_at(rows: &[TruthRow], t: f64) -> Option<(GeoPoint, f64)> {
     ))
 }
 
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 #[test]
 fn sim_live_for_60_s_with_reckon_run_attached_gps_input_tracks_the_truth_within_its_sigma() {
     let d = tempfile::tempdir().unwrap();
@@ -76,12 +68,13 @@ fn sim_live_for_60_s_with_reckon_run_attached_gps_input_tracks_the_truth_within_
         Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sim-live/live-60s.toml");
     let config = d.path().join("reckon.toml");
     let truth_csv = d.path().join("truth.csv");
-    let port = free_udp_port();
     let mut cmd = reckon();
     cmd.current_dir(d.path())
         .args(["sim", "--live", "--duration-s", "62", "--scenario"])
         .arg(&scenario)
-        .args(["--mavlink", &format!("udpin:127.0.0.1:{port}")])
+        // Port 0: the simulated autopilot binds a free port and says which
+        // (a port picked here could be taken before it binds).
+        .args(["--mavlink", "udpin:127.0.0.1:0"])
         .arg("--write-config")
         .arg(&config)
         .arg("--truth-csv")
@@ -92,9 +85,16 @@ fn sim_live_for_60_s_with_reckon_run_attached_gps_input_tracks_the_truth_within_
     let stdout = std::fs::read_to_string(d.path().join("sim.out")).unwrap();
     assert!(stdout.contains("dvl: /dev/pts/"), "{stdout}");
     assert!(stdout.contains("heading: /dev/pts/"), "{stdout}");
+    let port: u16 = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("mavlink: udpout:127.0.0.1:"))
+        .and_then(|p| p.parse().ok())
+        .unwrap_or_else(|| panic!("no mavlink line: {stdout}"));
+    assert_ne!(port, 0, "{stdout}");
+    let written = std::fs::read_to_string(&config).unwrap();
     assert!(
-        stdout.contains(&format!("mavlink: udpout:127.0.0.1:{port}")),
-        "{stdout}"
+        written.contains(&format!("udpout:127.0.0.1:{port}")),
+        "{written}"
     );
     assert!(stdout.lines().any(|l| l == "ready"), "{stdout}");
 

@@ -460,14 +460,6 @@ fn wait_until<T>(limit: Duration, what: &str, mut f: impl FnMut() -> Option<T>) 
     }
 }
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// Assert `v[key]` exists and has the JSON type `t` ("number", "string",
 /// "bool", "array", "object", "number|null", …).
 fn has(v: &Value, path: &str, t: &str) {
@@ -650,7 +642,6 @@ fn dom_value(dom: &str, id: &str) -> (String, String) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn live_api_and_the_page_in_a_real_browser() {
     let browser = chromium();
-    let port = free_port();
     let mut rig = Rig::builder()
         .autopilot(SimAutopilotConfig {
             flavour: Flavour::ArduSub,
@@ -661,7 +652,6 @@ async fn live_api_and_the_page_in_a_real_browser() {
         .truth(|t| MISSION.truth(t))
         .dvl_pty()
         .heading_pty()
-        .var("port", port)
         .config(
             r#"
 [mavlink]
@@ -683,7 +673,7 @@ gps_id = 1
 [recorder]
 dir = "logs"
 [web]
-listen = "127.0.0.1:{port}"
+listen = "127.0.0.1:0"
 "#,
         )
         .start()
@@ -698,9 +688,22 @@ listen = "127.0.0.1:{port}"
     let mut reckon = rig.reckon();
     let stop = Arc::new(AtomicBool::new(false));
     let writer = MISSION.spawn_sensors(t0, dvl, hdg, stop.clone());
-    let addr: SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
     let log_path = dir.path().join("reckon.log");
     let log = move || std::fs::read_to_string(&log_path).unwrap_or_default();
+    // Port 0: reckon binds a free port and logs which (a port picked here
+    // could be taken before reckon binds it).
+    let addr: SocketAddr = {
+        let log = log.clone();
+        tokio::task::spawn_blocking(move || {
+            wait_until(Duration::from_secs(20), "the status page's address", || {
+                let text = log();
+                let rest = text.split("status page on http://").nth(1)?;
+                rest.split('/').next()?.parse().ok()
+            })
+        })
+        .await
+        .unwrap()
+    };
 
     let result = tokio::task::spawn_blocking(move || {
         // Up: the page answers while navigation runs.
