@@ -158,6 +158,11 @@ fn main() {
     let report: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&json).expect("replay json")).expect("json");
     let records = report["records"].as_u64().unwrap_or(0);
+    // Timing a replay that read a different log would be meaningless.
+    assert_eq!(
+        records, py_records,
+        "reckon replayed {records} records, pymavlink read {py_records}"
+    );
     let lib_s = (0..5)
         .map(|_| {
             let t = Instant::now();
