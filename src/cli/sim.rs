@@ -129,15 +129,35 @@ fn lost_lock(
     let variants = sim::lost_lock::Variant::standard(blend_s);
     tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "lost-lock comparison");
     let stats = sim::lost_lock::compare_variants(scenario, seed, n, &variants)?;
+    let table = sim::lost_lock::table(&stats);
+    comparison_out(
+        "--lost-lock",
+        (scenario, seed, n),
+        &table,
+        &stats,
+        json,
+        print_table,
+    )
+}
+
+/// A comparison's table, headed by what was compared on which seeds, and
+/// its JSON when asked.
+fn comparison_out(
+    flag: &str,
+    (scenario, seed, n): (&Scenario, u64, usize),
+    table: &str,
+    stats: &impl serde::Serialize,
+    json: Option<&str>,
+    print_table: impl Fn(String),
+) -> anyhow::Result<()> {
     print_table(format!(
-        "reckon sim --monte-carlo --lost-lock — scenario `{}`, seeds {}–{}\n{}",
+        "reckon sim --monte-carlo {flag} — scenario `{}`, seeds {}–{}\n{table}",
         scenario.name,
         seed,
         seed + n as u64 - 1,
-        sim::lost_lock::table(&stats)
     ));
     if let Some(target) = json {
-        emit_json(target, &serde_json::to_value(&stats)?)?;
+        emit_json(target, &serde_json::to_value(stats)?)?;
     }
     Ok(())
 }
@@ -156,17 +176,16 @@ fn monte_carlo(
     }
     if args.body_frame {
         let stats = sim::body_frame::compare(scenario, seed, n)?;
-        print_table(format!(
-            "reckon sim --monte-carlo --body-frame — scenario `{}`, seeds {}–{}\n{}",
-            scenario.name,
-            seed,
-            seed + n as u64 - 1,
-            sim::body_frame::table(&stats)
-        ));
-        if let Some(target) = &args.json {
-            emit_json(target, &serde_json::to_value(&stats)?)?;
-        }
-        return Ok(());
+        let table = sim::body_frame::table(&stats);
+        let json = args.json.as_deref();
+        return comparison_out(
+            "--body-frame",
+            (scenario, seed, n),
+            &table,
+            &stats,
+            json,
+            print_table,
+        );
     }
     tracing::info!(scenario = %scenario.name, first_seed = seed, runs = n, "monte carlo");
     let bar = progress_bar(n);

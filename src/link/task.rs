@@ -231,7 +231,7 @@ pub fn accept_frame(
 mod datagram_tests;
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::link::dialect::encode_v2;
     use crate::link::framing::FrameBuffer;
@@ -256,12 +256,12 @@ mod tests {
     }
     use crate::sim::autopilot::{SimAutopilot, SimAutopilotConfig, TruthState};
 
-    fn clock() -> Clock {
+    pub(super) fn clock() -> Clock {
         let start = std::time::Instant::now();
         Arc::new(move || start.elapsed().as_micros() as u64)
     }
 
-    fn cfg(url: LinkUrl) -> LinkTaskConfig {
+    pub(super) fn cfg(url: LinkUrl) -> LinkTaskConfig {
         LinkTaskConfig {
             url,
             protocol: ProtocolConfig {

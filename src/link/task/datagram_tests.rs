@@ -1,23 +1,9 @@
 //! The link task over UDP with junk in its datagrams: every valid frame
 //! taken, and what it skipped and ignored counted (issue 25 item 1).
 
+use super::tests::{cfg, clock};
 use super::*;
 use crate::link::dialect::{apm, encode_v2};
-
-fn cfg(url: LinkUrl) -> LinkTaskConfig {
-    LinkTaskConfig {
-        url,
-        protocol: ProtocolConfig {
-            system_id: None,
-            component_id: 191,
-            heartbeat_period_us: 1_000_000,
-            stream_interval_us: 100_000,
-        },
-        reconnect_max: Duration::from_millis(500),
-        signing: None,
-        tap: None,
-    }
-}
 
 fn frame(sys: u8, comp: u8, seq: u8, m: apm::MavMessage) -> Vec<u8> {
     let h = MavHeader {
@@ -45,12 +31,10 @@ fn system_time(ms: u32) -> apm::MavMessage {
 
 #[tokio::test]
 async fn udp_datagrams_with_stray_markers_lose_no_frame_and_are_counted() {
-    let start = std::time::Instant::now();
-    let clock: Clock = Arc::new(move || start.elapsed().as_micros() as u64);
     let (_stop_tx, stop) = watch::channel(false);
     let (mut h, fut) = link_task(
         cfg(LinkUrl::UdpIn("127.0.0.1:0".parse().unwrap())),
-        clock,
+        clock(),
         stop,
     );
     // The link task runs beside the test's body (no task spawned here).
