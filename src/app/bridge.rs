@@ -353,6 +353,18 @@ impl Bridge {
                     self.announce_start(time_us, out);
                 }
                 ProtocolEvent::VehicleLost => tracing::warn!(time_us, "vehicle heartbeat lost"),
+                ProtocolEvent::VehiclesAmbiguous(vs) => tracing::warn!(
+                    time_us,
+                    autopilots = %crate::link::protocol::vehicles_text(&vs),
+                    "more than one autopilot heard: reckon binds to none; set [mavlink] system_id to the vehicle's"
+                ),
+                ProtocolEvent::OtherVehicle(v) => tracing::warn!(
+                    time_us,
+                    system_id = v.system_id,
+                    component_id = v.component_id,
+                    autopilot = ?v.autopilot,
+                    "another autopilot heard: its messages are ignored"
+                ),
                 ProtocolEvent::VehicleRebooted => {
                     tracing::warn!(
                         time_us,

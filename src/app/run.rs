@@ -301,6 +301,8 @@ impl Edges {
                 undecodable = s.undecodable,
                 other_system = s.other_system,
                 other_component = s.other_component,
+                unbound = s.unbound,
+                other_autopilots = s.other_autopilots,
                 "link counters"
             );
         }
@@ -461,6 +463,7 @@ fn start_link(
                 component_id: cfg.mavlink.component_id,
                 heartbeat_period_us: (1e6 / cfg.mavlink.heartbeat_hz) as u64,
                 stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
+                bind_window_us: crate::link::protocol::BIND_WINDOW_US,
             },
             reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
             signing,

@@ -83,6 +83,7 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                         component_id: cfg.mavlink.component_id,
                         heartbeat_period_us: (1e6 / cfg.mavlink.heartbeat_hz) as u64,
                         stream_interval_us: (1e6 / cfg.mavlink.stream_hz) as u64,
+                        bind_window_us: crate::link::protocol::BIND_WINDOW_US,
                     },
                     reconnect_max: Duration::from_secs_f64(cfg.mavlink.reconnect_max_s),
                     signing: signing.clone(),
@@ -194,7 +195,25 @@ pub fn heading_model_line(cfg: &Config) -> String {
 /// The autopilot probe's lines; false when something is wrong.
 fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool {
     println!("  {}", link_counters_line(&report.link));
+    for o in &report.others {
+        println!(
+            "  another autopilot heard, ignored: {o} ({:?})",
+            o.autopilot
+        );
+    }
     match report {
+        AutopilotReport {
+            vehicle: None,
+            ambiguous,
+            ..
+        } if !ambiguous.is_empty() => {
+            println!(
+                "  autopilot: {} autopilots heard ({}): reckon binds to none; set [mavlink] system_id to the vehicle's",
+                ambiguous.len(),
+                crate::link::protocol::vehicles_text(ambiguous)
+            );
+            false
+        }
         AutopilotReport { vehicle: None, .. } => {
             println!("  autopilot: no vehicle heartbeat within {} s", probe_s);
             false
@@ -228,7 +247,8 @@ fn print_autopilot(report: &AutopilotReport, probe_s: f64, cfg: &Config) -> bool
 pub fn link_counters_line(s: &crate::link::task::LinkStats) -> String {
     format!(
         "link: {} frames; {} bytes skipped; rejected: {} CRC, {} unknown id, {} signature, \
-         {} undecodable; ignored: {} of other systems, {} of other components",
+         {} undecodable; ignored: {} of other systems, {} of other components, \
+         {} before a vehicle was bound; {} other autopilots heard",
         s.frames,
         s.skipped_bytes,
         s.crc_failed,
@@ -236,7 +256,9 @@ pub fn link_counters_line(s: &crate::link::task::LinkStats) -> String {
         s.bad_signature,
         s.undecodable,
         s.other_system,
-        s.other_component
+        s.other_component,
+        s.unbound,
+        s.other_autopilots
     )
 }
 

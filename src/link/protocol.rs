@@ -25,6 +25,14 @@ const STREAM_RETRY_US: u64 = 2_000_000;
 const REBOOT_BACKSTEP_MS: u32 = 1_000;
 /// Until the vehicle's system id is known we heartbeat with this one.
 pub const PROVISIONAL_SYSTEM_ID: u8 = 1;
+/// With `[mavlink] system_id` unset, how long reckon listens from the first
+/// autopilot HEARTBEAT before it binds: ArduSub and PX4 send theirs at 1 Hz,
+/// so every autopilot on the network has been heard at least once, and the
+/// one bound has sent three (it binds on the first HEARTBEAT at or after
+/// the window's end). The live link's window; a replay binds on the first
+/// HEARTBEAT it reads (the log holds only the frames the live run took,
+/// whose first is the HEARTBEAT it bound on).
+pub const BIND_WINDOW_US: u64 = 1_500_000;
 
 #[derive(Debug, Clone)]
 pub struct ProtocolConfig {
@@ -32,6 +40,9 @@ pub struct ProtocolConfig {
     pub component_id: u8,
     pub heartbeat_period_us: u64,
     pub stream_interval_us: u64,
+    /// With `system_id` unset: listen this long before binding
+    /// ([`BIND_WINDOW_US`] live, 0 in a replay).
+    pub bind_window_us: u64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +60,13 @@ pub enum ProtocolEvent {
     VehicleLost,
     /// time_boot_ms went backwards: a new autopilot boot (origin may be set again).
     VehicleRebooted,
+    /// With `system_id` unset, more than one autopilot was heard in the
+    /// start window: reckon binds to none of them (all heard so far, in
+    /// the order heard; again whenever another one is heard).
+    VehiclesAmbiguous(Vec<Vehicle>),
+    /// An autopilot other than the vehicle (or than the configured
+    /// `system_id`): its messages are never used. Once per sender.
+    OtherVehicle(Vehicle),
 }
 
 #[derive(Debug)]
@@ -67,6 +85,36 @@ pub struct LinkProtocol {
     boots: u32,
     /// Replies to send right away (TIMESYNC).
     replies: Vec<AnyMessage>,
+    /// Choosing the vehicle (`system_id` unset): when the first autopilot
+    /// HEARTBEAT was heard and every autopilot heard since.
+    window_start_us: Option<u64>,
+    candidates: Vec<Vehicle>,
+    /// How many candidates the last [`ProtocolEvent::VehiclesAmbiguous`] named.
+    ambiguous_reported: usize,
+    /// Autopilots heard besides the vehicle (each reported once).
+    others: Vec<Vehicle>,
+}
+
+impl std::fmt::Display for Vehicle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "system {} component {}",
+            self.system_id, self.component_id
+        )
+    }
+}
+
+/// Autopilots for a log line or the page: "system 1 component 1, system 2 component 1".
+pub fn vehicles_text(vs: &[Vehicle]) -> String {
+    vs.iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn same_sender(a: &Vehicle, b: &Vehicle) -> bool {
+    a.system_id == b.system_id && a.component_id == b.component_id
 }
 
 fn is_vehicle_autopilot(hb: &apm::HEARTBEAT_DATA) -> bool {
@@ -102,6 +150,20 @@ impl LinkProtocol {
             sequence: 0,
             boots: 0,
             replies: Vec::new(),
+            window_start_us: None,
+            candidates: Vec::new(),
+            ambiguous_reported: 0,
+            others: Vec::new(),
+        }
+    }
+
+    /// Autopilots heard other than the vehicle, in the order heard (with
+    /// `system_id` unset and no vehicle bound: every one heard).
+    pub fn other_vehicles(&self) -> &[Vehicle] {
+        if self.vehicle.is_none() && self.cfg.system_id.is_none() {
+            &self.candidates
+        } else {
+            &self.others
         }
     }
 
@@ -161,30 +223,14 @@ impl LinkProtocol {
             return (false, events);
         };
         if let MavMessage::HEARTBEAT(hb) = m {
-            let sysid_ok = u8::try_from(header.system_id)
-                .ok()
-                .filter(|s| self.cfg.system_id.is_none_or(|c| c == *s));
-            if let (Some(sysid), true) = (sysid_ok, is_vehicle_autopilot(hb)) {
+            let sysid = u8::try_from(header.system_id).ok();
+            if let (Some(system_id), true) = (sysid, is_vehicle_autopilot(hb)) {
                 let v = Vehicle {
-                    system_id: sysid,
+                    system_id,
                     component_id: header.component_id,
                     autopilot: hb.autopilot,
                 };
-                let known = self.vehicle.is_some_and(|k| {
-                    k.system_id == v.system_id && k.component_id == v.component_id
-                });
-                if self.vehicle.is_none() || known {
-                    self.vehicle = Some(v);
-                    self.last_vehicle_heartbeat_us = time_us;
-                    if !self.vehicle_alive {
-                        self.vehicle_alive = true;
-                        self.streams_pending = true;
-                        self.acks_since_request = 0;
-                        self.next_stream_request_us = time_us;
-                        events.push(ProtocolEvent::VehicleFound(v));
-                    }
-                    return (true, events);
-                }
+                return (self.vehicle_heartbeat(time_us, v, &mut events), events);
             }
             return (false, events);
         }
@@ -233,6 +279,67 @@ impl LinkProtocol {
             }
         }
         (true, events)
+    }
+
+    /// An autopilot's HEARTBEAT: whether it is the vehicle's (taken).
+    /// The vehicle is the one bound, else the configured `system_id`'s
+    /// first, else the only autopilot heard through the start window.
+    fn vehicle_heartbeat(
+        &mut self,
+        time_us: u64,
+        v: Vehicle,
+        events: &mut Vec<ProtocolEvent>,
+    ) -> bool {
+        let take = match (self.vehicle, self.cfg.system_id) {
+            (Some(k), _) => same_sender(&k, &v),
+            (None, Some(c)) => c == v.system_id,
+            (None, None) => self.choose(time_us, v, events),
+        };
+        if !take {
+            if self.vehicle.is_some() || self.cfg.system_id.is_some() {
+                self.note_other(v, events);
+            }
+            return false;
+        }
+        self.vehicle = Some(v);
+        self.last_vehicle_heartbeat_us = time_us;
+        if !self.vehicle_alive {
+            self.vehicle_alive = true;
+            self.streams_pending = true;
+            self.acks_since_request = 0;
+            self.next_stream_request_us = time_us;
+            events.push(ProtocolEvent::VehicleFound(v));
+        }
+        true
+    }
+
+    /// The start window (`system_id` unset, nothing bound yet): bind on
+    /// `v`'s HEARTBEAT at or after the window's end if it is the only
+    /// autopilot heard; with more than one, refuse and say so.
+    fn choose(&mut self, time_us: u64, v: Vehicle, events: &mut Vec<ProtocolEvent>) -> bool {
+        let start = *self.window_start_us.get_or_insert(time_us);
+        if !self.candidates.iter().any(|c| same_sender(c, &v)) {
+            self.candidates.push(v);
+        }
+        if time_us < start.saturating_add(self.cfg.bind_window_us) {
+            return false;
+        }
+        if self.candidates.len() == 1 {
+            self.candidates.clear();
+            return true;
+        }
+        if self.candidates.len() > self.ambiguous_reported {
+            self.ambiguous_reported = self.candidates.len();
+            events.push(ProtocolEvent::VehiclesAmbiguous(self.candidates.clone()));
+        }
+        false
+    }
+
+    fn note_other(&mut self, v: Vehicle, events: &mut Vec<ProtocolEvent>) {
+        if !self.others.iter().any(|o| same_sender(o, &v)) {
+            self.others.push(v);
+            events.push(ProtocolEvent::OtherVehicle(v));
+        }
     }
 
     /// Replies to send immediately (answering TIMESYNC must not wait for a tick:
@@ -309,181 +416,4 @@ pub fn name(m: &AnyMessage) -> &'static str {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn cfg() -> ProtocolConfig {
-        ProtocolConfig {
-            system_id: None,
-            component_id: 191,
-            heartbeat_period_us: 1_000_000,
-            stream_interval_us: 200_000,
-        }
-    }
-    fn hdr(s: u32, c: u8) -> MavHeader {
-        MavHeader {
-            system_id: s,
-            component_id: c,
-            sequence: 0,
-        }
-    }
-    fn vehicle_hb() -> AnyMessage {
-        AnyMessage::Apm(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
-            mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
-            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-            ..Default::default()
-        }))
-    }
-    fn systime(ms: u32) -> AnyMessage {
-        AnyMessage::Apm(MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
-            time_unix_usec: 0,
-            time_boot_ms: ms,
-        }))
-    }
-
-    #[test]
-    fn learns_the_vehicle_system_id_and_uses_it() {
-        let mut p = LinkProtocol::new(cfg());
-        assert_eq!(p.system_id(), PROVISIONAL_SYSTEM_ID);
-        // A GCS heartbeat is not the vehicle.
-        let gcs = AnyMessage::Apm(MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
-            mavtype: apm::MavType::MAV_TYPE_GCS,
-            autopilot: apm::MavAutopilot::MAV_AUTOPILOT_INVALID,
-            ..Default::default()
-        }));
-        assert!(!p.accept(0, &hdr(255, 190), &gcs).0);
-        let (ok, ev) = p.accept(0, &hdr(7, 1), &vehicle_hb());
-        assert!(ok);
-        assert!(matches!(ev.as_slice(), [ProtocolEvent::VehicleFound(v)] if v.system_id == 7));
-        assert_eq!(p.system_id(), 7);
-        let h = p.next_header();
-        assert_eq!((h.system_id, h.component_id), (7, 191));
-        assert_eq!(p.next_header().sequence, h.sequence.wrapping_add(1));
-        // Frames from other systems/components, and our own, are refused.
-        assert!(!p.accept(0, &hdr(8, 1), &systime(5)).0);
-        assert!(!p.accept(0, &hdr(7, 191), &systime(5)).0);
-        assert!(p.accept(0, &hdr(7, 1), &systime(5)).0);
-    }
-
-    #[test]
-    fn heartbeat_is_an_onboard_controller_at_the_configured_rate() {
-        let mut p = LinkProtocol::new(cfg());
-        let (m, _) = p.poll(0);
-        let [AnyMessage::Apm(MavMessage::HEARTBEAT(hb))] = m.as_slice() else {
-            panic!("{m:?}")
-        };
-        assert_eq!(hb.mavtype, apm::MavType::MAV_TYPE_ONBOARD_CONTROLLER);
-        assert_eq!(hb.autopilot, apm::MavAutopilot::MAV_AUTOPILOT_INVALID);
-        assert!(p.poll(999_999).0.is_empty());
-        assert_eq!(p.poll(1_000_000).0.len(), 1);
-    }
-
-    #[test]
-    fn requests_streams_until_acknowledged_and_again_after_reboot() {
-        let mut p = LinkProtocol::new(cfg());
-        p.accept(0, &hdr(1, 1), &vehicle_hb());
-        let (m, _) = p.poll(0);
-        let reqs: Vec<_> = m
-            .iter()
-            .filter_map(|m| match m {
-                AnyMessage::Apm(MavMessage::COMMAND_LONG(c)) => Some(c),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(reqs.len(), STREAMS.len());
-        assert!(reqs
-            .iter()
-            .all(|c| c.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
-                && c.param2 == 200_000.0
-                && c.target_system == 1));
-        assert_eq!(reqs[0].param1, 24.0);
-        // Not acknowledged: repeated after 2 s.
-        assert!(p.poll(1_000_000).0.iter().all(|m| m.message_id() == 0));
-        let cmds = |m: Vec<AnyMessage>| m.iter().filter(|m| m.message_id() == 76).count();
-        assert_eq!(cmds(p.poll(2_000_000).0), STREAMS.len());
-        let ack = AnyMessage::Apm(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
-            command: apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            result: apm::MavResult::MAV_RESULT_ACCEPTED,
-            ..Default::default()
-        }));
-        // Acks addressed to a GCS do not count.
-        let AnyMessage::Apm(MavMessage::COMMAND_ACK(a)) = &ack else {
-            unreachable!()
-        };
-        let gcs_ack = AnyMessage::Apm(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
-            target_system: 255,
-            target_component: 190,
-            ..a.clone()
-        }));
-        for _ in STREAMS {
-            p.accept(2_050_000, &hdr(1, 1), &gcs_ack);
-        }
-        assert_eq!(cmds(p.poll(4_050_000).0), STREAMS.len(), "still pending");
-        for _ in STREAMS {
-            p.accept(4_100_000, &hdr(1, 1), &ack);
-        }
-        assert!(p.poll(6_500_000).0.iter().all(|m| m.message_id() == 0));
-        // Boot time runs forward: no reboot. Backwards: reboot, streams again.
-        assert!(p
-            .accept(4_600_000, &hdr(1, 1), &systime(60_000))
-            .1
-            .is_empty());
-        assert!(p
-            .accept(4_700_000, &hdr(1, 1), &systime(60_100))
-            .1
-            .is_empty());
-        let (_, ev) = p.accept(4_800_000, &hdr(1, 1), &systime(300));
-        assert_eq!(ev, vec![ProtocolEvent::VehicleRebooted]);
-        assert_eq!(p.boots(), 1);
-        assert_eq!(cmds(p.poll(4_800_000).0), STREAMS.len());
-    }
-
-    #[test]
-    fn answers_timesync_requests_with_our_clock_in_ns() {
-        let mut p = LinkProtocol::new(cfg());
-        p.accept(0, &hdr(1, 1), &vehicle_hb());
-        let req = |tc1| {
-            AnyMessage::Apm(MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
-                tc1,
-                ts1: 123_456_789,
-                target_system: 0,
-                target_component: 0,
-            }))
-        };
-        assert!(p.accept(2_500_000, &hdr(1, 1), &req(0)).0);
-        let r = p.take_replies();
-        let [AnyMessage::Apm(MavMessage::TIMESYNC(t))] = r.as_slice() else {
-            panic!("{r:?}")
-        };
-        assert_eq!(
-            (t.tc1, t.ts1, t.target_system, t.target_component),
-            (2_500_000_000, 123_456_789, 1, 1)
-        );
-        assert!(p.take_replies().is_empty());
-        // A reply (tc1 != 0) is not answered; nor a request from another system.
-        p.accept(2_600_000, &hdr(1, 1), &req(5));
-        p.accept(2_600_000, &hdr(9, 1), &req(0));
-        assert!(p.take_replies().is_empty());
-    }
-
-    #[test]
-    fn vehicle_lost_after_five_silent_seconds_and_found_again() {
-        let mut p = LinkProtocol::new(cfg());
-        p.accept(0, &hdr(1, 1), &vehicle_hb());
-        assert!(p.poll(5_000_000).1.is_empty());
-        assert_eq!(p.poll(5_000_001).1, vec![ProtocolEvent::VehicleLost]);
-        let (_, ev) = p.accept(6_000_000, &hdr(1, 1), &vehicle_hb());
-        assert!(matches!(ev.as_slice(), [ProtocolEvent::VehicleFound(_)]));
-    }
-
-    #[test]
-    fn configured_system_id_only_accepts_that_vehicle() {
-        let mut p = LinkProtocol::new(ProtocolConfig {
-            system_id: Some(2),
-            ..cfg()
-        });
-        assert_eq!(p.system_id(), 2);
-        assert!(!p.accept(0, &hdr(1, 1), &vehicle_hb()).0);
-        assert!(p.accept(0, &hdr(2, 1), &vehicle_hb()).0);
-    }
-}
+mod tests;

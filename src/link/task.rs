@@ -269,6 +269,9 @@ pub(super) mod tests {
                 component_id: 191,
                 heartbeat_period_us: 1_000_000,
                 stream_interval_us: 100_000,
+                // The task's mechanics; the start window is link::protocol's
+                // (and tests/process/vehicles.rs's).
+                bind_window_us: 0,
             },
             reconnect_max: Duration::from_millis(500),
             signing: None,

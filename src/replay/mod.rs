@@ -194,6 +194,9 @@ impl<'a> Replayer<'a> {
             component_id: reckon.1,
             heartbeat_period_us: 1_000_000,
             stream_interval_us: 200_000,
+            // The log holds only the frames the live run took: its first
+            // autopilot HEARTBEAT is the one it bound on.
+            bind_window_us: 0,
         });
         Ok(Replayer {
             bridge,

@@ -12,7 +12,7 @@
 use crate::geo::{EllipsoidName, GeoPoint};
 use crate::link::dialect::apm::{MavMessage, MavSeverity};
 use crate::link::dialect::AnyMessage;
-use crate::link::protocol::ProtocolEvent;
+use crate::link::protocol::{ProtocolEvent, Vehicle};
 use crate::link::task::LinkEvent;
 use crate::nav::{CalibrationState, NavEvent, NavSolution, SurfaceState};
 use crate::sensors::serial::{PortState, SensorHealth};
@@ -118,6 +118,10 @@ pub struct StatusBoard {
     recorder_enabled: bool,
     recorder_dropped: u64,
     link_stats: crate::link::task::LinkStats,
+    /// The autopilots heard when reckon refused to bind (`system_id` unset).
+    refused_autopilots: Vec<Vehicle>,
+    /// Autopilots heard besides the vehicle (ignored).
+    other_autopilots: Vec<Vehicle>,
 }
 
 impl StatusBoard {
@@ -157,6 +161,8 @@ impl StatusBoard {
             recorder_enabled: false,
             recorder_dropped: 0,
             link_stats: Default::default(),
+            refused_autopilots: Vec::new(),
+            other_autopilots: Vec::new(),
         }
     }
 
@@ -332,10 +338,24 @@ impl StatusBoard {
                     self.last_heartbeat_us = Some(*time_us);
                 }
             }
-            LinkEvent::Protocol { event, .. } => match event {
+            LinkEvent::Protocol { time_us, event } => match event {
                 ProtocolEvent::VehicleFound(v) => self.system_id = Some(v.system_id),
                 ProtocolEvent::VehicleRebooted => self.reboots += 1,
                 ProtocolEvent::VehicleLost => {}
+                ProtocolEvent::VehiclesAmbiguous(vs) => {
+                    self.refused_autopilots = vs.clone();
+                    let text = format!(
+                        "{} autopilots heard ({}): reckon binds to none; set [mavlink] system_id",
+                        vs.len(),
+                        crate::link::protocol::vehicles_text(vs)
+                    );
+                    self.message(*time_us, "link", "warning", text);
+                }
+                ProtocolEvent::OtherVehicle(v) => {
+                    self.other_autopilots.push(*v);
+                    let text = format!("another autopilot heard, ignored: {v}");
+                    self.message(*time_us, "link", "warning", text);
+                }
             },
         }
     }
@@ -480,6 +500,8 @@ impl StatusBoard {
                 rates_hz: self.rates_hz.clone(),
                 last_disconnect: self.link_last_disconnect.clone(),
                 counters: self.link_stats,
+                refused_autopilots: self.refused_autopilots.iter().map(Into::into).collect(),
+                other_autopilots: self.other_autopilots.iter().map(Into::into).collect(),
             },
             recorder: RecorderStatus {
                 enabled: self.recorder_enabled,

@@ -1588,22 +1588,30 @@ async fn f11_no_resume_when_the_state_is_too_old_or_was_saved_at_the_surface() {
 // ---------------------------------------------------------------------------
 // 12. A GPS glitch in the first seconds at the surface (issue 15.4).
 
-/// A 60 m jump from 1 to 10 s after start, inside the first dwell (2 s),
-/// no trusted position yet: the jumped fixes are refused, and the origin
-/// comes from the true fixes within dwell + 5 s of their return. (The jump
-/// used to start at 2 s, the dwell's very end: on a loaded machine the
-/// injection came 60 ms after reckon had already set its origin.)
+/// A 60 m jump for 9 s from 1 s after reckon bound to the vehicle (its
+/// stream requests), inside the first dwell (2 s), no trusted position
+/// yet: the jumped fixes are refused, and the origin comes from the true
+/// fixes within dwell + 5 s of their return. (The jump used to start at a
+/// fixed time after start: on a loaded machine the injection once came
+/// 60 ms after reckon had set its origin, and since reckon binds after its
+/// start window a fixed time can come before it hears any true fix.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn f12_gps_glitch_in_the_first_seconds_still_gives_an_origin() {
     let mut h = Harness::start(SimTransport::Udp, "").await;
     h.set(|c| c.dive_at_s = 1e9);
-    h.wait("1 s at the surface", 10.0, |rx| {
-        rx.last().is_some_and(|r| r.time_s > 1.0)
+    let rx = h
+        .wait("reckon's stream requests", 15.0, |rx| {
+            rx.iter().any(|r| r.msg_id() == 76)
+        })
+        .await;
+    let t_bound = rx.iter().find(|r| r.msg_id() == 76).unwrap().time_s;
+    h.wait("1 s of true fixes", 10.0, |rx| {
+        rx.last().is_some_and(|r| r.time_s > t_bound + 1.0)
     })
     .await;
     h.sim().set_gps_fault((60.0, 0.0), false);
     h.wait("9 s of jumped GPS", 15.0, |rx| {
-        rx.last().is_some_and(|r| r.time_s > 10.0)
+        rx.last().is_some_and(|r| r.time_s > t_bound + 10.0)
     })
     .await;
     h.sim().set_gps_fault((0.0, 0.0), false);

@@ -76,6 +76,7 @@ fn fly(handover: GpsHandover) -> (Mission, Flight) {
         component_id: 191,
         heartbeat_period_us: 1_000_000,
         stream_interval_us: 200_000,
+        bind_window_us: reckon::link::protocol::BIND_WINDOW_US,
     });
     let ms = |t_us: u64| t_us.saturating_sub(mission.t0_us) / 1000;
     let mut f = Flight::default();

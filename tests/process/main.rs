@@ -21,4 +21,5 @@ mod record_tap;
 mod run_loopback;
 mod serial_pty;
 mod sim_live;
+mod vehicles;
 mod web;

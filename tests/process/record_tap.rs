@@ -100,6 +100,34 @@ fn signed_mavlink2_and_mavlink1_frames_are_recorded_byte_for_byte() {
         }
         r.assert_alive();
     };
+    // reckon binds to the vehicle (system 1) once it has heard only it
+    // through its start window: heartbeats of our own making (not among
+    // the frames under test) until it asks for the streams.
+    let hb = reckon::link::dialect::encode_v2(
+        mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        },
+        &reckon::link::dialect::AnyMessage::Apm(reckon::link::dialect::apm::MavMessage::HEARTBEAT(
+            reckon::link::dialect::apm::HEARTBEAT_DATA {
+                mavtype: reckon::link::dialect::apm::MavType::MAV_TYPE_SUBMARINE,
+                autopilot: reckon::link::dialect::apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+                mavlink_version: 3,
+                ..Default::default()
+            },
+        )),
+    );
+    let mut next_hb = Instant::now();
+    while !r.log_text().contains("vehicle found") {
+        assert!(Instant::now() < deadline, "not bound:\n{}", r.log_text());
+        if Instant::now() >= next_hb {
+            autopilot.send_to(&hb, peer).unwrap();
+            next_hb += Duration::from_millis(500);
+        }
+        let _ = autopilot.recv_from(&mut buf);
+        r.assert_alive();
+    }
     // Each frame in a datagram of its own, and all of them once more in one datagram.
     for (_, f) in &frames {
         autopilot.send_to(f, peer).unwrap();
@@ -155,6 +183,7 @@ fn navigation_is_identical_with_the_recorder_on_or_off_and_replays_exactly() {
                 component_id: 191,
                 heartbeat_period_us: 1_000_000,
                 stream_interval_us: 200_000,
+                bind_window_us: reckon::link::protocol::BIND_WINDOW_US,
             });
         let mut out = Vec::new();
         let mut events = Vec::new();

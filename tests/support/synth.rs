@@ -17,7 +17,7 @@ use reckon::app::bridge::{Action, Bridge, BridgeConfig};
 use reckon::link::dialect::{apm, encode_v2, AnyMessage};
 use reckon::link::framing::frames_in;
 use reckon::link::protocol::{LinkProtocol, ProtocolConfig};
-use reckon::link::task::link_events_for;
+use reckon::link::task::{link_events_for, LinkEvent};
 use reckon::nav::{NavConfig, NavEvent};
 use reckon::record::{RecordSink, Tap, TimeBase};
 use reckon::sample::{DvlSample, HeadingSample};
@@ -329,6 +329,7 @@ pub fn live_run_with<S: RecordSink>(
         component_id: 191,
         heartbeat_period_us: 1_000_000,
         stream_interval_us: 200_000,
+        bind_window_us: reckon::link::protocol::BIND_WINDOW_US,
     });
     let mut actions = Vec::new();
     let mut all = Vec::new();
@@ -353,9 +354,14 @@ pub fn live_run_with<S: RecordSink>(
         }
         match &h {
             Happening::Frame(f) => {
-                tap.frame(t, f);
                 for rf in frames_in(f, None) {
                     for ev in link_events_for(&mut protocol, t, rf) {
+                        // Recorded as the live run loop records: the frames
+                        // the link took, as they arrived (not the other
+                        // systems', nor the vehicle's before it was bound).
+                        if let LinkEvent::Frame { time_us, raw, .. } = &ev {
+                            tap.frame(*time_us, raw);
+                        }
                         bridge.on_link(ev, &mut actions);
                     }
                 }

@@ -21,6 +21,20 @@ pub struct AutopilotReport {
     pub params: Vec<(ParamWant, Option<(String, f32)>)>,
     /// The link's counters at the end of the probe.
     pub link: crate::link::task::LinkStats,
+    /// With `system_id` unset: the autopilots heard when reckon refused to
+    /// bind to any (more than one in the start window).
+    pub ambiguous: Vec<Vehicle>,
+    /// Autopilots heard besides the vehicle (ignored).
+    pub others: Vec<Vehicle>,
+}
+
+/// What the probe learns from the link's protocol events besides the vehicle.
+fn note_event(ev: &ProtocolEvent, ambiguous: &mut Vec<Vehicle>, others: &mut Vec<Vehicle>) {
+    match ev {
+        ProtocolEvent::VehiclesAmbiguous(vs) => *ambiguous = vs.clone(),
+        ProtocolEvent::OtherVehicle(v) => others.push(*v),
+        _ => {}
+    }
 }
 
 /// Long by design: one select loop over the probe window (heartbeat, parameter requests and replies, deadline).
@@ -30,12 +44,16 @@ pub(super) async fn probe_autopilot(
     window: Duration,
 ) -> AutopilotReport {
     let deadline = tokio::time::Instant::now() + window;
+    let (mut ambiguous, mut others) = (Vec::new(), Vec::new());
     let vehicle = loop {
         match tokio::time::timeout_at(deadline, link.events.recv()).await {
             Ok(Some(LinkEvent::Protocol {
                 event: ProtocolEvent::VehicleFound(v),
                 ..
             })) => break Some(v),
+            Ok(Some(LinkEvent::Protocol { event, .. })) => {
+                note_event(&event, &mut ambiguous, &mut others)
+            }
             Ok(Some(_)) => {}
             Ok(None) | Err(_) => break None,
         }
@@ -45,6 +63,8 @@ pub(super) async fn probe_autopilot(
             vehicle: None,
             params: Vec::new(),
             link: link.counters.read(),
+            ambiguous,
+            others,
         };
     };
     let px4 = v.autopilot == apm::MavAutopilot::MAV_AUTOPILOT_PX4;
@@ -86,6 +106,7 @@ pub(super) async fn probe_autopilot(
                         }
                     }
                 }
+                Some(LinkEvent::Protocol { event, .. }) => note_event(&event, &mut ambiguous, &mut others),
                 Some(_) => {}
                 None => break 'outer,
             },
@@ -105,5 +126,7 @@ pub(super) async fn probe_autopilot(
         vehicle: Some(v),
         params,
         link: link.counters.read(),
+        ambiguous,
+        others,
     }
 }

@@ -31,6 +31,11 @@ pub struct LinkStats {
     /// Frames of the vehicle's system but another component (a camera,
     /// a gimbal, another companion), ignored.
     pub other_component: u64,
+    /// Frames heard while no vehicle was bound (the start window, or
+    /// several autopilots heard with `system_id` unset), not used.
+    pub unbound: u64,
+    /// Autopilots heard other than the vehicle (each counted once).
+    pub other_autopilots: u64,
 }
 
 impl LinkStats {
@@ -52,6 +57,8 @@ pub struct LinkCounters {
     undecodable: AtomicU64,
     other_system: AtomicU64,
     other_component: AtomicU64,
+    unbound: AtomicU64,
+    other_autopilots: AtomicU64,
 }
 
 impl LinkCounters {
@@ -80,6 +87,16 @@ impl LinkCounters {
         }
     }
 
+    /// One frame heard while no vehicle was bound.
+    pub fn unbound(&self) {
+        self.unbound.fetch_add(1, Relaxed);
+    }
+
+    /// Another autopilot than the vehicle was heard.
+    pub fn other_autopilot(&self) {
+        self.other_autopilots.fetch_add(1, Relaxed);
+    }
+
     /// The counters now.
     pub fn read(&self) -> LinkStats {
         LinkStats {
@@ -91,6 +108,8 @@ impl LinkCounters {
             undecodable: self.undecodable.load(Relaxed),
             other_system: self.other_system.load(Relaxed),
             other_component: self.other_component.load(Relaxed),
+            unbound: self.unbound.load(Relaxed),
+            other_autopilots: self.other_autopilots.load(Relaxed),
         }
     }
 }
@@ -115,6 +134,9 @@ mod tests {
         c.ignored(true);
         c.ignored(false);
         c.ignored(false);
+        c.unbound();
+        c.other_autopilot();
+        c.other_autopilot();
         let s = c.read();
         assert_eq!(
             s,
@@ -127,6 +149,8 @@ mod tests {
                 undecodable: 10,
                 other_system: 1,
                 other_component: 2,
+                unbound: 1,
+                other_autopilots: 2,
             }
         );
         assert_eq!(s.rejected(), 24);

@@ -8,7 +8,7 @@ use super::transport::{is_transient, read, Transport};
 use super::{accept_frame, Clock, FrameTap, LinkCounters, LinkEvent};
 use crate::link::dialect::{encode_v2, AnyMessage};
 use crate::link::framing::ReceivedFrame;
-use crate::link::protocol::LinkProtocol;
+use crate::link::protocol::{LinkProtocol, ProtocolEvent};
 use mavlink::MavHeader;
 use std::sync::Arc;
 use std::time::Duration;
@@ -119,6 +119,15 @@ async fn on_frame(
     if !accepted {
         count_ignored(io, &f.header);
     }
+    for e in &evs {
+        if let LinkEvent::Protocol {
+            event: ProtocolEvent::OtherVehicle(_),
+            ..
+        } = e
+        {
+            io.counters.other_autopilot();
+        }
+    }
     for m in io.protocol.take_replies() {
         let bytes = encode(io.signing, io.protocol.next_header(), &m);
         if let Some(reason) = send_frame(t, io.tap, io.clock, &bytes).await {
@@ -139,10 +148,11 @@ async fn on_frame(
     None
 }
 
-/// A frame the protocol refused, once the vehicle is known: another
-/// system's, or another component's of the vehicle's system.
+/// A frame the protocol refused: heard before a vehicle was bound, or,
+/// once it is, another system's or another component's of its system.
 fn count_ignored(io: &SessionIo<'_>, h: &MavHeader) {
     let Some(v) = io.protocol.vehicle() else {
+        io.counters.unbound();
         return;
     };
     if h.system_id != v.system_id as u32 {

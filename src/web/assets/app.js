@@ -38,6 +38,7 @@ function bytes(n) {
   if (n < 1048576) return (n / 1024).toFixed(1) + " KiB";
   return (n / 1048576).toFixed(1) + " MiB";
 }
+function ids(a) { return a.system_id + ":" + a.component_id; }
 function el(tag, attrs, text) {
   const e = document.createElement(tag);
   for (const k in (attrs || {})) e.setAttribute(k, attrs[k]);
@@ -134,7 +135,9 @@ function renderStatus(s) {
     ["rejected", "CRC " + lc.crc_failed + " · unknown id " + lc.unknown_id + " · signature " + lc.bad_signature + " · undecodable " + lc.undecodable],
     ["bytes skipped", String(lc.skipped_bytes)],
     ["other systems / components", lc.other_system + " / " + lc.other_component],
-  ]);
+    ["unbound frames", String(lc.unbound)],
+    ["other autopilots", l.other_autopilots.length ? l.other_autopilots.map(ids).join(", ") + " (ignored)" : "none"],
+  ].concat(l.refused_autopilots.length ? [["not bound", l.refused_autopilots.length + " autopilots heard (" + l.refused_autopilots.map(ids).join(", ") + "): set [mavlink] system_id"]] : []));
   const r = s.recorder;
   dl($("recorder"), [
     ["state", r.enabled ? "recording" : "off"],
@@ -149,7 +152,7 @@ function renderStatus(s) {
   for (const m of s.messages) {
     const li = el("li");
     li.appendChild(el("span", { class: "age" }, age(m.age_s)));
-    li.appendChild(el("span", { class: "sev sev-" + m.severity }, m.kind === "warning" ? "nav warn" : m.severity));
+    li.appendChild(el("span", { class: "sev sev-" + m.severity }, m.kind === "warning" ? "nav warn" : m.kind === "link" ? "link warn" : m.severity));
     li.appendChild(el("span", {}, m.text + (m.count > 1 ? "  ×" + m.count : "")));
     ul.appendChild(li);
   }

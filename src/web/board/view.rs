@@ -78,7 +78,8 @@ pub struct TrackPoint {
 pub struct Message {
     pub time_us: u64,
     pub age_s: f64,
-    /// `statustext` (sent to the autopilot) or `warning` (from the navigator).
+    /// `statustext` (sent to the autopilot), `warning` (from the navigator)
+    /// or `link` (the autopilot link: several autopilots, another one heard).
     pub kind: &'static str,
     pub severity: &'static str,
     pub text: String,
@@ -123,6 +124,27 @@ pub struct LinkStatus {
     /// What the link met besides the vehicle's frames: bytes skipped,
     /// candidates and frames rejected, other systems' frames ignored.
     pub counters: crate::link::task::LinkStats,
+    /// With `[mavlink] system_id` unset: the autopilots heard in the start
+    /// window when there was more than one (reckon then binds to none).
+    pub refused_autopilots: Vec<AutopilotId>,
+    /// Autopilots heard besides the vehicle: never used.
+    pub other_autopilots: Vec<AutopilotId>,
+}
+
+/// An autopilot heard on the link (`link.refused_autopilots`, `link.other_autopilots`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AutopilotId {
+    pub system_id: u8,
+    pub component_id: u8,
+}
+
+impl From<&crate::link::protocol::Vehicle> for AutopilotId {
+    fn from(v: &crate::link::protocol::Vehicle) -> Self {
+        AutopilotId {
+            system_id: v.system_id,
+            component_id: v.component_id,
+        }
+    }
 }
 
 /// The flight recorder (`recorder`); the web side adds the current file.
