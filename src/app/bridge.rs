@@ -13,13 +13,15 @@
 //! * the `mavlink.attitude_heading` rule (ATTITUDE yaw as heading: off,
 //!   always, or as a fallback when no serial heading is fresher than
 //!   [`SERIAL_HEADING_FRESH_US`]);
-//! * announcements (STATUSTEXT, NAMED_VALUE_FLOAT, the dialect's messages)
-//!   and their rate limits;
+//! * announcements (STATUSTEXT, NAMED_VALUE_FLOAT, the dialect's messages),
+//!   episodes (a loss of an input is one event, not one per sample) and the
+//!   one rate limit on STATUSTEXT;
 //! * what is logged beside what is sent: `RECKON_NAV_STATUS` whenever the
 //!   surface state, bottom lock or reset counter changes, and
 //!   `RECKON_CALIBRATION` for every calibration event.
 //!
-//! The announcements are in `bridge/announce.rs`, the dive collection in
+//! The announcements are in `bridge/announce.rs` (the episodes' and the
+//! rate limit's bookkeeping in `link::outbound::episodes`), the dive collection in
 //! `bridge/dives.rs`, the start and resume in `bridge/resume.rs`.
 
 use crate::app::config::Config;
@@ -27,7 +29,6 @@ use crate::app::state::PersistedNav;
 use crate::link::config::{
     AnnounceConfig, AttitudeHeading, MavlinkConfig, OnDvlSilent, OutputsConfig,
 };
-use crate::link::dialect::apm::MavSeverity;
 use crate::link::dialect::{self, AnyMessage};
 use crate::link::gps_time::UtcClock;
 use crate::link::inbound::{self, AutopilotSample};
@@ -46,6 +47,10 @@ use serde::{Deserialize, Serialize};
 mod announce;
 mod dives;
 mod resume;
+
+pub use crate::link::outbound::{
+    AnnounceCounts, Announcement, EpisodeCount, EpisodeCounts, EpisodeKind,
+};
 
 /// What the bridge needs of the configuration.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -125,6 +130,8 @@ pub struct BridgeStats {
     pub recorder_dropped: u64,
     /// Inputs fed to the navigator, by kind.
     pub inputs: InputCounts,
+    /// STATUSTEXT sent and held back, episodes by kind.
+    pub announce: AnnounceCounts,
 }
 
 /// A serial heading younger than this suppresses the ATTITUDE fallback.
@@ -140,9 +147,29 @@ pub struct Bridge {
     mavlink: MavlinkConfig,
     announce: AnnounceConfig,
     last_serial_heading_us: Option<u64>,
-    last_bottom_lock: Option<bool>,
-    /// When each kind of navigator warning last went to the GCS.
-    last_warning_us: std::collections::HashMap<&'static str, u64>,
+    /// The latest time the bridge has seen (µs, injected clock): the rate
+    /// limit's and the episodes' clock.
+    now_us: u64,
+    /// The one rate limit on STATUSTEXT.
+    rate_limit: outbound::RateLimit,
+    /// The `id` of the next chunked STATUSTEXT (never 0).
+    next_text_id: u16,
+    /// The DVL velocity's gap in progress, if any.
+    dvl_gap: Option<outbound::DvlGap>,
+    /// The last solution with a usable velocity (where a gap starts from).
+    last_valid: Option<NavSolution>,
+    /// Sensor ports without valid samples: since when (µs) and whether
+    /// that was announced (not when a DVL gap explained it).
+    port_gaps: std::collections::HashMap<String, (u64, bool)>,
+    /// A DR origin exists (set or resumed): surface states are announced
+    /// from then on (before it, "origin set" says what a user needs).
+    origin_known: bool,
+    /// The vehicle has dived: the surface handover is announced from then on.
+    dived: bool,
+    /// The attitude source in use was announced once (the first is logged only).
+    attitude_source_seen: bool,
+    /// Announcements kept for the status page ([`Bridge::drain_announcements`]).
+    announcements: Vec<Announcement>,
     warned_no_ekf_origin: bool,
     /// GPS_INPUT was yielding to the vehicle's GPS (the surface handover).
     gps_yielding: bool,
@@ -196,8 +223,19 @@ impl Bridge {
             mavlink: cfg.mavlink.clone(),
             announce: cfg.outputs.announce.clone(),
             last_serial_heading_us: None,
-            last_bottom_lock: None,
-            last_warning_us: std::collections::HashMap::new(),
+            now_us: 0,
+            rate_limit: outbound::RateLimit::new(
+                cfg.outputs.announce.statustext_per_minute,
+                cfg.outputs.announce.statustext_burst,
+            ),
+            next_text_id: 1,
+            dvl_gap: None,
+            last_valid: None,
+            port_gaps: std::collections::HashMap::new(),
+            origin_known: false,
+            dived: false,
+            attitude_source_seen: false,
+            announcements: Vec::new(),
             warned_no_ekf_origin: false,
             gps_yielding: false,
             port_states: std::collections::HashMap::new(),
@@ -246,6 +284,7 @@ impl Bridge {
         if let Input::Utc(u) = input {
             self.utc.update(*u);
         }
+        self.see_time(input.time_us());
         self.stats.inputs.count(input);
         self.collect_input(input);
         let events = self.nav.push(input);
@@ -262,6 +301,12 @@ impl Bridge {
                 self.decide_resume(d.time_us, p, out);
             }
         }
+        self.check_dvl_gap(out);
+    }
+
+    /// The bridge's clock: the latest time seen (inputs, link events, ticks).
+    fn see_time(&mut self, time_us: u64) {
+        self.now_us = self.now_us.max(time_us);
     }
 
     /// Log `RECKON_NAV_STATUS` when the surface state, bottom lock or reset
@@ -280,29 +325,13 @@ impl Bridge {
     fn on_solution(&mut self, sol: &NavSolution, out: &mut Vec<Action>) {
         self.stats.solutions += 1;
         self.log_status_change(sol, out);
-        if self.last_bottom_lock != Some(sol.velocity_valid) {
-            if sol.velocity_valid {
-                if self.last_bottom_lock.is_some() {
-                    tracing::info!(time_us = sol.time_us, "DVL bottom lock regained");
-                    self.text(
-                        out,
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        "DVL bottom lock regained".into(),
-                    );
-                }
-            } else {
-                tracing::warn!(
-                    time_us = sol.time_us,
-                    sigma_m = sol.horizontal_sigma_m,
-                    "DVL bottom lock lost: holding position, no velocity sent"
-                );
-                self.text(
-                    out,
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    "DVL bottom lock lost".into(),
-                );
-            }
-            self.last_bottom_lock = Some(sol.velocity_valid);
+        // Bottom lock (a usable velocity) lost and back is an episode
+        // (`link::outbound::episodes`), opened and closed by the navigator's
+        // warnings; the solutions in between measure it.
+        if sol.velocity_valid {
+            self.last_valid = Some(*sol);
+        } else if let Some(g) = self.dvl_gap.as_mut() {
+            g.on_solution(sol);
         }
         let oc = self.outputs.config();
         let needs_origin =
@@ -343,6 +372,9 @@ impl Bridge {
 
     /// One event from the link task.
     pub fn on_link(&mut self, ev: LinkEvent, out: &mut Vec<Action>) {
+        if let LinkEvent::Protocol { time_us, .. } = &ev {
+            self.see_time(*time_us);
+        }
         match ev {
             LinkEvent::Connected { peer } => tracing::info!(%peer, "autopilot link up"),
             LinkEvent::Disconnected { reason } => tracing::warn!(%reason, "autopilot link down"),
@@ -370,6 +402,7 @@ impl Bridge {
     /// without moving the message.
     pub fn on_autopilot_frame(&mut self, time_us: u64, msg: &AnyMessage, out: &mut Vec<Action>) {
         self.stats.autopilot_frames += 1;
+        self.see_time(time_us);
         for s in inbound::decode(&self.mavlink, msg, time_us) {
             match s {
                 AutopilotSample::Input(i) => {
@@ -448,6 +481,8 @@ impl Bridge {
     /// the fix type falling with σ. Output only: navigation is untouched
     /// (a replay reproduces it whatever the ticks).
     pub fn on_output_tick(&mut self, time_us: u64, out: &mut Vec<Action>) {
+        self.see_time(time_us);
+        self.check_dvl_gap(out);
         let mut sols = outbound::TickSolutions::default();
         if let Some(last) = self.nav.solution() {
             let age_us = time_us.saturating_sub(last.time_us);
@@ -469,6 +504,7 @@ impl Bridge {
 
     /// Once a second: status for the ground station.
     pub fn on_status_tick(&mut self, out: &mut Vec<Action>) {
+        self.check_dvl_gap(out);
         let Some(sol) = self.nav.solution().copied() else {
             return;
         };

@@ -281,6 +281,10 @@ impl Edges {
             for ev in bridge.drain_events() {
                 b.on_nav_event(&ev);
             }
+            for a in bridge.drain_announcements() {
+                b.on_announcement(&a);
+            }
+            b.on_announce_counts(bridge.stats.announce);
         }
     }
 
@@ -643,6 +647,17 @@ pub async fn run(cfg: Config, mut shutdown: watch::Receiver<bool>) -> anyhow::Re
         edges.dives(&mut bridge);
         next_output_us = bridge.next_output_due_us();
     }
+    let a = bridge.stats.announce;
+    tracing::info!(
+        statustext_sent = a.statustext_sent,
+        statustext_held_back = a.statustext_held_back,
+        episodes = a.episodes.total(),
+        episodes_by_kind = %serde_json::to_string(&a.episodes).unwrap_or_default(),
+        "announcements: {} STATUSTEXT sent, {} held back by the rate limit, {} episodes",
+        a.statustext_sent,
+        a.statustext_held_back,
+        a.episodes.total()
+    );
     tracing::info!(stats = ?bridge.stats, link = ?link.counters.read(), "shutting down");
     shut_down(edges, &bridge, sensors, link, link_join, web_thread).await?;
     Ok(bridge.stats)

@@ -377,7 +377,25 @@ pub struct AnnounceConfig {
     pub named_value_float: bool,
     /// Send reckon's own RECKON_NAV_STATUS at 1 Hz (for the tlog / a GCS with the dialect).
     pub reckon_messages: bool,
+    /// A loss of an input (bottom lock, a usable DVL velocity, a sensor
+    /// port's valid samples) shorter than this (s) is a short gap: nothing
+    /// is announced and GPS_INPUT keeps its fix type (the σ grows as the
+    /// gap implies). A longer one is an episode: one STATUSTEXT when it
+    /// reaches this length, one when it ends (docs/link.md "Episodes").
+    /// The default, 2 s, is chosen from the `lake` model's dropouts: its
+    /// single dropped pings make gaps of 0.125–0.375 s, its bursts last
+    /// 5–30 s.
+    pub short_gap_s: f64,
+    /// The one rate limit on everything sent as STATUSTEXT (navigator
+    /// warnings and reckon's own texts): this many a minute on average ...
+    pub statustext_per_minute: f64,
+    /// ... and at most this many at once (a token bucket, full at start).
+    /// What it holds back is logged, counted, and shown on the status page.
+    pub statustext_burst: u32,
 }
+
+/// Default of `[outputs.announce] short_gap_s`.
+pub const DEFAULT_SHORT_GAP_S: f64 = 2.0;
 
 impl Default for AnnounceConfig {
     fn default() -> Self {
@@ -385,6 +403,9 @@ impl Default for AnnounceConfig {
             statustext: true,
             named_value_float: true,
             reckon_messages: true,
+            short_gap_s: DEFAULT_SHORT_GAP_S,
+            statustext_per_minute: 6.0,
+            statustext_burst: 8,
         }
     }
 }
@@ -569,6 +590,20 @@ impl OutputsConfig {
         }
         if let Some(e) = &self.ekf_origin {
             lat_lon("outputs.ekf_origin", e.lat_deg, e.lon_deg)?;
+        }
+        let a = &self.announce;
+        within("outputs.announce.short_gap_s", a.short_gap_s, 0.0, 600.0)?;
+        within(
+            "outputs.announce.statustext_per_minute",
+            a.statustext_per_minute,
+            0.1,
+            600.0,
+        )?;
+        if !(1..=100).contains(&a.statustext_burst) {
+            return Err(bad(
+                "outputs.announce.statustext_burst",
+                format!("must be between 1 and 100, got {}", a.statustext_burst),
+            ));
         }
         Ok(())
     }

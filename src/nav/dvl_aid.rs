@@ -127,7 +127,11 @@ impl Navigator {
 
     /// Is the sample's velocity usable (valid, plausible, with heading and
     /// an attitude within ±`MAX_PITCH_DEG`)? Counts the unusable ones and
-    /// warns on every change, and on every change of the attitude source.
+    /// warns on every change, and on every change of the attitude source —
+    /// from the first usable sample on: before it, the samples are waiting
+    /// for the heading and attitude of a normal start, and nothing is
+    /// warned (the start is not a loss, the first usable sample not a
+    /// recovery).
     fn check_dvl(
         &mut self,
         d: &DvlSample,
@@ -140,7 +144,7 @@ impl Navigator {
         let speed = v[0].hypot(v[1]);
         let plausible = v.iter().all(|x| x.is_finite()) && speed <= self.cfg.max_speed_m_s;
         let attitude_in_range = attitude.is_some_and(|(a, _)| a.is_usable());
-        if !has_heading && self.heading_ok {
+        if !has_heading && self.heading_ok && self.dvl_started {
             ev.push(NavEvent::Warning {
                 time_us: t,
                 warning: NavWarning::NoHeadingAtDvlTime,
@@ -160,6 +164,10 @@ impl Navigator {
                 });
             }
             self.attitude_used = Some(used);
+        }
+        if usable && !self.dvl_started {
+            self.dvl_started = true;
+            self.velocity_valid = true;
         }
         if usable != self.velocity_valid {
             let warning = if usable {

@@ -148,6 +148,10 @@ pub struct Navigator {
     pub(super) velocity_valid: bool,
     /// A heading existed at the last DVL sample's time of validity.
     pub(super) heading_ok: bool,
+    /// A usable DVL velocity has been seen: until then the samples wait
+    /// for the heading and attitude they need (not integrated, counted in
+    /// `rejected_dvl`), and nothing is warned (a quiet start).
+    pub(super) dvl_started: bool,
     pub(super) rejected_dvl: u64,
 }
 
@@ -225,6 +229,7 @@ impl Navigator {
             last_gated_fix_us: None,
             velocity_valid: false,
             heading_ok: true,
+            dvl_started: false,
             rejected_dvl: 0,
             cfg,
         })

@@ -136,7 +136,7 @@ impl fmt::Display for NavWarning {
                 f,
                 "deviation model on: {harmonics} harmonic(s), ±{max_departure_deg:.1}° ({baselines} baselines; β(H) departs from a constant β by up to that)"
             ),
-            // The first 42 characters are what a GCS shows (STATUSTEXT).
+            // Long: the GCS gets it whole, in STATUSTEXT chunks.
             NavWarning::DeviationRefused { error, kept_model } => write!(
                 f,
                 "deviation refused: do a compass swing: {error}; {}; {}",

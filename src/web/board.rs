@@ -1,5 +1,6 @@
 //! The status board behind the web page (`[web]`): a pure record of what
-//! the run loop saw — solutions and navigator events, STATUSTEXT sent,
+//! the run loop saw — solutions and navigator events, the bridge's
+//! announcements (episodes, not samples) and their counts,
 //! sensor port health, autopilot link events, recorder counters — turned
 //! into a [`StatusView`] (the JSON model of `/api/status`, `/api/track`,
 //! `/api/calibration`) once a second.
@@ -10,7 +11,7 @@
 //! observes; nothing in it feeds back into navigation.
 
 use crate::geo::{EllipsoidName, GeoPoint};
-use crate::link::dialect::apm::{MavMessage, MavSeverity};
+use crate::link::dialect::apm::MavSeverity;
 use crate::link::dialect::AnyMessage;
 use crate::link::protocol::ProtocolEvent;
 use crate::link::task::LinkEvent;
@@ -118,6 +119,7 @@ pub struct StatusBoard {
     recorder_enabled: bool,
     recorder_dropped: u64,
     link_stats: crate::link::task::LinkStats,
+    announce: crate::link::outbound::AnnounceCounts,
 }
 
 impl StatusBoard {
@@ -157,6 +159,7 @@ impl StatusBoard {
             recorder_enabled: false,
             recorder_dropped: 0,
             link_stats: Default::default(),
+            announce: Default::default(),
         }
     }
 
@@ -296,21 +299,27 @@ impl StatusBoard {
                     self.history.pop_front();
                 }
             }
-            NavEvent::Warning { time_us, warning } => {
-                self.message(*time_us, "warning", "warning", warning.to_string())
-            }
+            // What a warning says reaches the page as the bridge's
+            // announcement (one per episode, not one per sample).
+            NavEvent::Warning { .. } => {}
         }
     }
 
-    /// A message the run loop handed to the link (counted; STATUSTEXT kept).
-    pub fn on_sent(&mut self, time_us: u64, msg: &AnyMessage) {
+    /// A message the run loop handed to the link (counted).
+    pub fn on_sent(&mut self, _time_us: u64, _msg: &AnyMessage) {
         self.outputs += 1;
-        if let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) = msg {
-            let text = String::from_utf8_lossy(s.text.as_slice())
-                .trim_end_matches('\0')
-                .to_string();
-            self.message(time_us, "statustext", severity_name(s.severity), text);
-        }
+    }
+
+    /// What the bridge announced (`Bridge::drain_announcements`): sent as
+    /// STATUSTEXT, or held back by its rate limit (or with STATUSTEXT off).
+    pub fn on_announcement(&mut self, a: &crate::link::outbound::Announcement) {
+        let kind = if a.sent { "statustext" } else { "held_back" };
+        self.message(a.time_us, kind, severity_name(a.severity), a.text.clone());
+    }
+
+    /// The bridge's counts of STATUSTEXT sent, held back, and episodes.
+    pub fn on_announce_counts(&mut self, c: crate::link::outbound::AnnounceCounts) {
+        self.announce = c;
     }
 
     /// An event from the link task.
@@ -488,6 +497,7 @@ impl StatusBoard {
                 bytes: None,
             },
             messages,
+            announcements: self.announce,
         };
         StatusView {
             status,

@@ -9,6 +9,7 @@ mod common;
 #[path = "../support/synth.rs"]
 mod synth;
 
+mod announce;
 mod cli_log;
 mod core;
 mod decode;

@@ -574,7 +574,7 @@ async fn f02_dvl_silent_then_heading_silent() {
     // made-up solution (the autopilot's GPS driver times the input out).
     let t_quiet = h.now_s();
     h.set(|c| c.dvl_on = false);
-    let t_silent = h.wait_text("DVL silent", t_quiet, 15.0).await;
+    let t_silent = h.wait_text("no valid DVL sample", t_quiet, 15.0).await;
     h.wait("3 s of DVL silence", 15.0, |rx| {
         rx.last().is_some_and(|r| r.time_s > t_silent + 2.5)
     })
@@ -593,19 +593,19 @@ async fn f02_dvl_silent_then_heading_silent() {
     assert_eq!(during, 0, "GPS_INPUT made up while the DVL was silent");
 
     // Heading silent: the DVL velocity cannot be rotated; no velocity, the
-    // fix degrades, both announced.
+    // fix degrades; one episode announced (the heading port's silence is
+    // what the DVL's "no heading" says: not announced twice).
     let t_h = h.now_s();
     h.set(|c| c.hdg_on = false);
-    h.wait_text("heading silent", t_h, 15.0).await;
-    h.wait_text("unusable without heading", t_h, 15.0).await;
+    h.wait_text("DVL velocity unusable: no heading for", t_h, 15.0)
+        .await;
     h.wait_gps_input("degraded GPS_INPUT without heading", t_h, 3, 15.0, |g| {
         g.ignore_flags & IGNORE_VEL == IGNORE_VEL && g.fix_type <= 2
     })
     .await;
     let t_h_back = h.now_s();
     h.set(|c| c.hdg_on = true);
-    h.wait_text("heading receiving again", t_h_back, 15.0).await;
-    h.wait_text("DVL velocity valid again", t_h_back, 15.0)
+    h.wait_text("DVL velocity usable again after", t_h_back, 15.0)
         .await;
     h.wait_gps_input("velocity back with the heading", t_h_back, 3, 15.0, |g| {
         g.ignore_flags & IGNORE_VEL == 0 && g.fix_type >= 2
@@ -637,7 +637,7 @@ async fn f02c_dvl_silent_with_degrade_keeps_sending_an_honest_held_fix() {
     h.steady().await;
     let t_quiet = h.now_s();
     h.set(|c| c.dvl_on = false);
-    h.wait_text("DVL silent", t_quiet, 15.0).await;
+    h.wait_text("no valid DVL sample", t_quiet, 15.0).await;
     let rx = h
         .wait_gps_input("held GPS_INPUT with σ past 5 m", t_quiet, 1, 20.0, |g| {
             g.horiz_accuracy > 5.0
@@ -946,7 +946,8 @@ enabled = true
         assert!(window(20.0, lost_from)
             .all(|(_, g)| g.fix_type == 3 && g.ignore_flags & IGNORE_VEL == 0));
         // During: velocity ignored and zero, fix ≤ 2, accuracy growing, finally no fix.
-        let lost: Vec<_> = window(lost_from + 0.5, lost_to).collect();
+        // (From `short_gap_s`, 2 s, on: a shorter loss keeps the fix type.)
+        let lost: Vec<_> = window(lost_from + 2.5, lost_to).collect();
         assert!(lost.len() > 200, "{} GPS_INPUT while lost", lost.len());
         for (t, g) in &lost {
             assert_eq!(g.ignore_flags & IGNORE_VEL, IGNORE_VEL, "t={t}: {g:?}");
@@ -982,7 +983,7 @@ enabled = true
         // After: lock back, velocity sent again, deltas again.
         assert!(texts
             .iter()
-            .any(|(t, s)| *t >= lost_to && s.contains("bottom lock regained")));
+            .any(|(t, s)| *t >= lost_to && s.contains("bottom lock back after")));
         let back: Vec<_> = window(lost_to + 1.0, end).collect();
         assert!(!back.is_empty() && back.iter().all(|(_, g)| g.ignore_flags & IGNORE_VEL == 0));
         assert!(deltas.iter().any(|t| *t > lost_to + 1.0));

@@ -17,6 +17,7 @@ mod faults;
 mod handover;
 mod output_clock;
 mod pymavlink;
+mod quiet_start;
 mod record_tap;
 mod run_loopback;
 mod serial_pty;

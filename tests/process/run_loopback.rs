@@ -129,7 +129,7 @@ async fn ardusub_gps_input_end_to_end() {
     require_pymavlink();
     let sc = Scenario {
         surface_until_s: 16.0,
-        lock_lost_from_s: 26.0,
+        lock_lost_from_s: 24.5,
         end_s: 29.5,
     };
     let mut rig = Rig::builder()
@@ -197,8 +197,10 @@ enabled = true
     waited.unwrap_or_else(|rx| panic!("no GPS_INPUT by t={end} s ({} frames):\n{log}", rx.len()));
     // The loss is judged from when the no-lock report really reached the pty,
     // not from the scenario's nominal second: reckon must react within
-    // REACT_S of the byte arriving, however late the writer was scheduled.
-    const REACT_S: f64 = 0.8;
+    // REACT_S of the byte arriving, however late the writer was scheduled —
+    // after the 2 s of `[outputs.announce] short_gap_s`, during which
+    // GPS_INPUT keeps its fix type (a dropped ping is not a lost fix).
+    const REACT_S: f64 = 2.0 + 0.8;
     let lost_at = written
         .lock_lost_written_s
         .expect("the sensor thread wrote the no-lock report");

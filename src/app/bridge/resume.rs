@@ -112,6 +112,7 @@ impl Bridge {
             msg: AnyMessage::Reckon(reckon::MavMessage::RECKON_RESUME(m.clone())),
         });
         if self.resume(&Resume::from(&m)) {
+            self.origin_known = true;
             let sigma_m = r
                 .sigma_m
                 .hypot(self.nav.config().lost_lock_speed_m_s * r.outage_s);

@@ -126,11 +126,13 @@ fn attitude_roll_pitch_reach_the_navigator_whatever_the_heading_rule() {
     }
 }
 
+/// The STATUSTEXT in `out`, chunks joined as a ground station joins them.
 pub(super) fn texts(out: &[Action]) -> Vec<String> {
+    let mut joiner = outbound::StatustextJoiner::default();
     out.iter()
         .filter_map(|a| match a {
             Action::Send(AnyMessage::Apm(crate::link::dialect::apm::MavMessage::STATUSTEXT(s))) => {
-                Some(s.text.to_str().unwrap().to_string())
+                joiner.push(s)
             }
             _ => None,
         })

@@ -28,6 +28,17 @@ pub fn yaw_cdeg(heading_deg: f64) -> u16 {
 
 /// The fix_type GPS_INPUT reports for a solution.
 pub fn gps_fix_type(sol: &NavSolution, cfg: &GpsInputConfig) -> apm::GpsFixType {
+    gps_fix_type_in_gap(sol, cfg, false)
+}
+
+/// [`gps_fix_type`]; in a `short_gap` (the velocity unusable for less than
+/// `[outputs.announce] short_gap_s`) by σ alone, without
+/// `degrade_without_bottom_lock`.
+pub fn gps_fix_type_in_gap(
+    sol: &NavSolution,
+    cfg: &GpsInputConfig,
+    short_gap: bool,
+) -> apm::GpsFixType {
     use apm::GpsFixType::*;
     let s = sol.horizontal_sigma_m;
     let by_sigma = if !s.is_finite() || s > cfg.fix2_max_sigma_m {
@@ -37,7 +48,11 @@ pub fn gps_fix_type(sol: &NavSolution, cfg: &GpsInputConfig) -> apm::GpsFixType 
     } else {
         GPS_FIX_TYPE_3D_FIX
     };
-    if !sol.velocity_valid && cfg.degrade_without_bottom_lock && by_sigma == GPS_FIX_TYPE_3D_FIX {
+    if !sol.velocity_valid
+        && !short_gap
+        && cfg.degrade_without_bottom_lock
+        && by_sigma == GPS_FIX_TYPE_3D_FIX
+    {
         GPS_FIX_TYPE_2D_FIX
     } else {
         by_sigma
@@ -52,8 +67,18 @@ fn hdop_from_sigma(sigma_m: f64) -> f32 {
 /// GPS_INPUT. `unix_time_us`: UTC at the solution's time (None: week 0, and
 /// ArduPilot's jitter correction stays off).
 pub fn gps_input(sol: &NavSolution, cfg: &GpsInputConfig, unix_time_us: Option<u64>) -> AnyMessage {
+    gps_input_in_gap(sol, cfg, unix_time_us, false)
+}
+
+/// [`gps_input`], the fix type as [`gps_fix_type_in_gap`] says.
+pub fn gps_input_in_gap(
+    sol: &NavSolution,
+    cfg: &GpsInputConfig,
+    unix_time_us: Option<u64>,
+    short_gap: bool,
+) -> AnyMessage {
     use apm::GpsInputIgnoreFlags as F;
-    let fix = gps_fix_type(sol, cfg);
+    let fix = gps_fix_type_in_gap(sol, cfg, short_gap);
     let mut ignore = F::GPS_INPUT_IGNORE_FLAG_VDOP;
     let week = unix_time_us.and_then(gps_week_time_from_unix_us);
     let (lat, lon) = match (deg_e7(sol.lat_deg), deg_e7(sol.lon_deg)) {

@@ -1,7 +1,9 @@
 //! Outbound encoders: `NavSolution + config → MAVLink message` (pure):
 //! `gps_input` (GPS_INPUT), `vision` (VISION_*, ODOMETRY,
-//! SET_GPS_GLOBAL_ORIGIN), `announce` (STATUSTEXT, NAMED_VALUE_FLOAT, reckon's
-//! messages), and [`Outputs`], which decides what is sent when.
+//! SET_GPS_GLOBAL_ORIGIN), `announce` (STATUSTEXT, chunked and ASCII,
+//! NAMED_VALUE_FLOAT, reckon's messages), `episodes` (a loss of an input as
+//! one event, the one STATUSTEXT rate limit, their counts), and
+//! [`Outputs`], which decides what is sent when.
 //!
 //! Facts from `docs/autopilots.md` that these rely on are pinned by the tests
 //! below: GPS_INPUT ignore_flags bits and week/ms, degE7, yaw cdeg (36000 =
@@ -14,12 +16,16 @@
 #![allow(deprecated)]
 
 mod announce;
+pub mod episodes;
 mod gps_input;
 mod handover;
 pub mod schedule;
 mod vision;
 
 pub use announce::*;
+pub use episodes::{
+    AnnounceCounts, Announcement, DvlGap, EpisodeCount, EpisodeCounts, EpisodeKind, RateLimit,
+};
 pub use gps_input::*;
 pub use handover::*;
 pub use schedule::{OutputKind, Schedule};
@@ -72,6 +78,10 @@ pub struct Outputs {
     calibration_identified: bool,
     /// Whether the last ODOMETRY stepped aside (velocity sent as unknown).
     odometry_yielding: bool,
+    /// Time of validity of the first solution without a usable velocity
+    /// since the last one with it (µs): while younger than
+    /// `[outputs.announce] short_gap_s` GPS_INPUT keeps its fix type.
+    velocity_lost_us: Option<u64>,
 }
 
 /// What a tick of the outputs' clock sends from.
@@ -145,6 +155,7 @@ impl Outputs {
             gps_yielding: false,
             calibration_identified: false,
             odometry_yielding: false,
+            velocity_lost_us: None,
         }
     }
 
@@ -192,6 +203,11 @@ impl Outputs {
     /// (at a new solution: it needs the DR origin).
     pub fn on_new_solution(&mut self, sol: &NavSolution, ap: &AutopilotContext) -> Vec<AnyMessage> {
         let mut out = Vec::new();
+        self.velocity_lost_us = if sol.velocity_valid {
+            None
+        } else {
+            self.velocity_lost_us.or(Some(sol.time_us))
+        };
         self.origin(sol, ap, &mut out);
         out
     }
@@ -359,8 +375,19 @@ impl Outputs {
         self.gps_yielding
     }
 
+    /// Whether the velocity has been unusable, at `now_us`, for less than
+    /// `[outputs.announce] short_gap_s` (a short gap, e.g. a dropped ping).
+    pub fn in_short_gap(&self, now_us: u64) -> bool {
+        let short_us = (self.cfg.announce.short_gap_s * 1e6) as u64;
+        self.velocity_lost_us
+            .is_some_and(|t| now_us.saturating_sub(t) < short_us)
+    }
+
     /// GPS_INPUT for `sol` at host time `now_us`, the surface handover
-    /// applied. Every GPS_INPUT reckon sends is built here.
+    /// applied. Every GPS_INPUT reckon sends is built here. In a short gap
+    /// ([`Outputs::in_short_gap`]) the fix type is σ's alone
+    /// (`degrade_without_bottom_lock` waits for the gap to last): a single
+    /// dropped ping does not change it; σ grows as the gap implies.
     pub fn gps_input_message(
         &mut self,
         sol: &NavSolution,
@@ -368,7 +395,7 @@ impl Outputs {
         now_us: u64,
     ) -> AnyMessage {
         let g = &self.cfg.gps_input;
-        let mut m = gps_input(sol, g, unix_time_us);
+        let mut m = gps_input_in_gap(sol, g, unix_time_us, self.in_short_gap(now_us));
         if let AnyMessage::Apm(crate::link::dialect::apm::MavMessage::GPS_INPUT(d)) = &mut m {
             self.gps_yielding = apply_handover(d, g, &self.vehicle_gps, now_us);
         }

@@ -449,11 +449,13 @@ fn raw_sample_messages_keep_units_and_mark_missing_as_nan() {
 #[test]
 fn statustext_and_named_value_float_truncate() {
     let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) =
-        statustext(apm::MavSeverity::MAV_SEVERITY_WARNING, &"é".repeat(40))
+        statustext(apm::MavSeverity::MAV_SEVERITY_WARNING, &"é".repeat(60))
     else {
         panic!()
     };
-    assert_eq!(s.text.to_str().unwrap().len(), 50);
+    // Made ASCII, then cut to one chunk.
+    assert_eq!(s.text.to_str().unwrap(), "?".repeat(50));
+    assert_eq!((s.id, s.chunk_seq), (0, 0));
     let AnyMessage::Apm(MavMessage::NAMED_VALUE_FLOAT(n)) =
         named_value_float(5, "DR_SIG_TOO_LONG", 1.5)
     else {
@@ -599,4 +601,57 @@ fn the_tick_sends_each_output_at_its_own_rate_with_the_send_time() {
     // Nothing fresh: nothing sent, deadlines move on.
     let none = TickSolutions::default();
     assert!(o.on_tick(sol.time_us + 20_000_000, &none, &ap).is_empty());
+}
+
+fn chunk_fields(m: &AnyMessage) -> (String, u16, u8) {
+    let AnyMessage::Apm(MavMessage::STATUSTEXT(s)) = m else {
+        panic!("not a STATUSTEXT: {m:?}")
+    };
+    let text = String::from_utf8(s.text.as_slice().to_vec()).unwrap();
+    (text.trim_end_matches('\0').to_string(), s.id, s.chunk_seq)
+}
+
+#[test]
+fn gcs_text_is_ascii_with_the_symbols_written_out() {
+    assert_eq!(
+        gcs_ascii("position jumped 3.0 m (σ 1.2 m): β(H) ±3.4° 1σ 4.26° k, β – 2×"),
+        "position jumped 3.0 m (sigma 1.2 m): beta(H) +/-3.4 deg 1 sigma 4.26 deg k, beta - 2x"
+    );
+    assert_eq!(gcs_ascii("tab\there 日本"), "tab here ??");
+    assert!(gcs_ascii("µs ≤ ≥ → … ’").is_ascii());
+}
+
+#[test]
+fn a_short_text_is_one_message_and_a_long_one_is_chunked_as_the_spec_says() {
+    let sev = apm::MavSeverity::MAV_SEVERITY_INFO;
+    // Within 50 bytes: one message, id 0 (emitted at once by a GCS).
+    let one = statustext_chunks(sev, &"a".repeat(50), 7);
+    assert_eq!(one.len(), 1);
+    assert_eq!(chunk_fields(&one[0]), ("a".repeat(50), 0, 0));
+    // 51..99 bytes: two chunks sharing a non-zero id, the last shorter than 50.
+    let text: String = (0..120)
+        .map(|i| char::from(b'a' + (i % 26) as u8))
+        .collect();
+    let c = statustext_chunks(sev, &text[..73], 7);
+    let f: Vec<_> = c.iter().map(chunk_fields).collect();
+    assert_eq!(f.len(), 2);
+    assert_eq!((f[0].1, f[0].2, f[1].1, f[1].2), (7, 0, 7, 1));
+    assert_eq!(f[0].0.len(), 50);
+    assert_eq!(format!("{}{}", f[0].0, f[1].0), &text[..73]);
+    // Exactly 100 bytes: a third, empty chunk carries the NUL.
+    let c = statustext_chunks(sev, &text[..100], 9);
+    let f: Vec<_> = c.iter().map(chunk_fields).collect();
+    assert_eq!(f.iter().map(|x| x.2).collect::<Vec<_>>(), [0, 1, 2]);
+    assert_eq!(f[2].0, "");
+    assert!(f.iter().all(|x| x.1 == 9));
+    // id 0 is reserved for single messages: a chunked text never uses it.
+    assert!(statustext_chunks(sev, &text[..80], 0)
+        .iter()
+        .all(|m| chunk_fields(m).1 != 0));
+    // Beyond the chunk limit: cut, ending "...", the last chunk still short.
+    let long = "x".repeat(1000);
+    let c = statustext_chunks(sev, &long, 3);
+    assert_eq!(c.len(), STATUSTEXT_MAX_CHUNKS);
+    let joined: String = c.iter().map(|m| chunk_fields(m).0).collect();
+    assert!(joined.ends_with("...") && joined.len() < 50 * STATUSTEXT_MAX_CHUNKS);
 }

@@ -1,5 +1,6 @@
 use super::*;
-use crate::link::dialect::apm;
+use crate::link::dialect::apm::MavMessage;
+use crate::link::outbound::Announcement;
 
 fn cal(k: f64) -> CalibrationState {
     CalibrationState {
@@ -166,33 +167,53 @@ fn surfacings_calibrations_and_messages_are_kept_bounded() {
     assert_eq!(v.calibration.current.k, last_adopted.k);
     assert_eq!(v.status.calibration.k, last_adopted.k);
 
-    // Messages: newest first, repeats folded, bounded.
+    // Messages: the bridge's announcements, newest first, repeats folded,
+    // bounded; a navigator warning itself adds none (its announcement
+    // does: one per episode, not one per sample).
+    b.on_nav_event(&NavEvent::Warning {
+        time_us: 1,
+        warning: crate::nav::NavWarning::BottomLockLost,
+    });
+    assert!(b.publish(2).status.messages.is_empty());
     for i in 0..100u64 {
-        b.on_nav_event(&NavEvent::Warning {
+        b.on_announcement(&Announcement {
             time_us: i,
-            warning: crate::nav::NavWarning::DvlGapNotBridged { gap_s: i as f64 },
+            severity: MavSeverity::MAV_SEVERITY_WARNING,
+            text: format!("DVL gap of {i} s not bridged"),
+            sent: i % 2 == 0,
         });
     }
     for _ in 0..3 {
-        b.on_sent(
-            200,
-            &AnyMessage::Apm(MavMessage::STATUSTEXT(apm::STATUSTEXT_DATA {
-                severity: MavSeverity::MAV_SEVERITY_WARNING,
-                text: "reckon: DVL silent".into(),
-                ..Default::default()
-            })),
-        );
+        b.on_announcement(&Announcement {
+            time_us: 200,
+            severity: MavSeverity::MAV_SEVERITY_WARNING,
+            text: "no valid DVL sample".into(),
+            sent: true,
+        });
     }
-    let m = b.publish(1_000_200).status.messages;
+    let mut counts = crate::link::outbound::AnnounceCounts {
+        statustext_sent: 53,
+        statustext_held_back: 50,
+        ..Default::default()
+    };
+    counts.episodes.bottom_lock.not_announced = 7;
+    b.on_announce_counts(counts);
+    let st = b.publish(1_000_200).status;
+    let m = st.messages;
     assert_eq!(m.len(), MESSAGE_CAPACITY);
-    assert_eq!(m[0].text, "reckon: DVL silent");
+    assert_eq!(m[0].text, "no valid DVL sample");
     assert_eq!(
         (m[0].kind, m[0].severity, m[0].count),
         ("statustext", "warning", 3)
     );
     assert_eq!(m[0].age_s, 1.0);
-    let newest = crate::nav::NavWarning::DvlGapNotBridged { gap_s: 99.0 };
-    assert_eq!(m[1].text, newest.to_string());
+    assert_eq!(m[1].text, "DVL gap of 99 s not bridged");
+    assert_eq!(m[1].kind, "held_back");
+    assert_eq!(st.announcements, counts);
+    // The page's JSON carries the counts.
+    let json = serde_json::to_value(st.announcements).unwrap();
+    assert_eq!(json["statustext_held_back"], 50);
+    assert_eq!(json["episodes"]["bottom_lock"]["not_announced"], 7);
 }
 
 #[test]

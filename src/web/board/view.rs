@@ -73,12 +73,13 @@ pub struct TrackPoint {
     pub bottom_lock: bool,
 }
 
-/// One warning or STATUSTEXT (`messages`).
+/// One announcement of the bridge (`messages`): episodes, not samples.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Message {
     pub time_us: u64,
     pub age_s: f64,
-    /// `statustext` (sent to the autopilot) or `warning` (from the navigator).
+    /// `statustext` (sent to the autopilot) or `held_back` (by the rate
+    /// limit, or with `[outputs.announce] statustext = false`).
     pub kind: &'static str,
     pub severity: &'static str,
     pub text: String,
@@ -173,6 +174,8 @@ pub struct StatusSnapshot {
     pub recorder: RecorderStatus,
     /// Newest first.
     pub messages: Vec<Message>,
+    /// STATUSTEXT sent, held back by the rate limit, episodes by kind.
+    pub announcements: crate::link::outbound::AnnounceCounts,
 }
 
 /// `GET /api/calibration`.
