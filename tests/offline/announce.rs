@@ -205,6 +205,11 @@ fn ten_submerged_minutes_of_dropped_pings_make_no_text_and_no_fix_change() {
         .iter()
         .filter(|(t, _)| window.contains(t))
         .collect();
+    eprintln!(
+        "10 submerged minutes: {in_window} dropouts, {} texts ({:.1} a minute): {texts:?}",
+        texts.len(),
+        texts.len() as f64 / 10.0
+    );
     assert!(
         texts.len() <= 10,
         "{} texts in 10 min: {texts:?}",
@@ -230,6 +235,10 @@ fn ten_submerged_minutes_of_dropped_pings_make_no_text_and_no_fix_change() {
         .collect();
     assert!(submerged.len() > 2900, "{} GPS_INPUT", submerged.len());
     let in_dropout = submerged.iter().filter(|g| g.3).count();
+    eprintln!(
+        "{} GPS_INPUT, {in_dropout} of them during a dropout",
+        submerged.len()
+    );
     assert!(in_dropout >= 10, "{in_dropout} GPS_INPUT during a dropout");
     for (t, fix, sigma, _) in &submerged {
         assert_eq!(

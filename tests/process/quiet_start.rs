@@ -7,7 +7,7 @@
 
 use crate::common;
 
-use common::{pty::*, rig::Rig, wire::*};
+use common::{rig::Rig, wire::*};
 use reckon::link::dialect::apm::MavMessage;
 use reckon::link::dialect::AnyMessage;
 use reckon::link::outbound::StatustextJoiner;

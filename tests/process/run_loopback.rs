@@ -392,17 +392,13 @@ enabled = true
         "ODOMETRY frames"
     );
 
-    // Announcements: surfacing, calibration, bottom lock loss.
+    // Announcements: the origin (at start the surface states are not
+    // announced: "origin set" says it), diving, calibration, bottom lock loss.
     let texts: Vec<String> = of_type(&py, "STATUSTEXT")
         .iter()
         .map(|s| s["text"].as_str().unwrap_or("").to_string())
         .collect();
-    for want in [
-        "surfaced with a good GPS fix",
-        "submerged",
-        "cal adopted",
-        "bottom lock lost",
-    ] {
+    for want in ["origin set", "submerged", "cal adopted", "bottom lock lost"] {
         assert!(
             texts.iter().any(|t| t.contains(want)),
             "no STATUSTEXT with {want:?} in {texts:?}\n{log}"

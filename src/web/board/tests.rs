@@ -166,7 +166,11 @@ fn surfacings_calibrations_and_messages_are_kept_bounded() {
         .unwrap();
     assert_eq!(v.calibration.current.k, last_adopted.k);
     assert_eq!(v.status.calibration.k, last_adopted.k);
+}
 
+#[test]
+fn messages_are_the_bridges_announcements_folded_and_bounded() {
+    let mut b = StatusBoard::new(0, cal(1.0));
     // Messages: the bridge's announcements, newest first, repeats folded,
     // bounded; a navigator warning itself adds none (its announcement
     // does: one per episode, not one per sample).
