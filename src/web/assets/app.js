@@ -149,7 +149,7 @@ function renderStatus(s) {
   for (const m of s.messages) {
     const li = el("li");
     li.appendChild(el("span", { class: "age" }, age(m.age_s)));
-    li.appendChild(el("span", { class: "sev sev-" + m.severity }, m.kind === "warning" ? "nav warn" : m.severity));
+    li.appendChild(el("span", { class: "sev sev-" + m.severity }, m.kind === "held_back" ? m.severity + " (held back)" : m.severity));
     li.appendChild(el("span", {}, m.text + (m.count > 1 ? "  ×" + m.count : "")));
     ul.appendChild(li);
   }
