@@ -164,8 +164,8 @@ pub struct Bridge {
     /// A DR origin exists (set or resumed): surface states are announced
     /// from then on (before it, "origin set" says what a user needs).
     origin_known: bool,
-    /// The vehicle has dived: the surface handover is announced from then on.
-    dived: bool,
+    /// The surface handover changed once: later changes are announced.
+    handover_seen: bool,
     /// The attitude source in use was announced once (the first is logged only).
     attitude_source_seen: bool,
     /// Announcements kept for the status page ([`Bridge::drain_announcements`]).
@@ -233,7 +233,7 @@ impl Bridge {
             last_valid: None,
             port_gaps: std::collections::HashMap::new(),
             origin_known: false,
-            dived: false,
+            handover_seen: false,
             attitude_source_seen: false,
             announcements: Vec::new(),
             warned_no_ekf_origin: false,

@@ -387,7 +387,8 @@ pub struct AnnounceConfig {
     /// 5–30 s.
     pub short_gap_s: f64,
     /// The one rate limit on everything sent as STATUSTEXT (navigator
-    /// warnings and reckon's own texts): this many a minute on average ...
+    /// warnings and reckon's own texts; a navigator warning of the same
+    /// kind at most every 10 s as well): this many a minute on average ...
     pub statustext_per_minute: f64,
     /// ... and at most this many at once (a token bucket, full at start).
     /// What it holds back is logged, counted, and shown on the status page.
@@ -404,8 +405,8 @@ impl Default for AnnounceConfig {
             named_value_float: true,
             reckon_messages: true,
             short_gap_s: DEFAULT_SHORT_GAP_S,
-            statustext_per_minute: 6.0,
-            statustext_burst: 8,
+            statustext_per_minute: 10.0,
+            statustext_burst: 12,
         }
     }
 }

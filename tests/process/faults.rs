@@ -1564,10 +1564,11 @@ async fn f11_no_resume_when_the_state_is_too_old_or_was_saved_at_the_surface() {
         "a position sent from a state too old"
     );
     // Surface, a good fix, crash, restart at once: no resume, GPS origin.
+    // (The restarted reckon has no origin yet: its first good fix is
+    // announced as the origin, not as a surface state.)
     let t_up = h.now_s();
     h.set(|c| c.resurfaced = true);
-    h.wait_text("surfaced with a good GPS fix", t_up, 20.0)
-        .await;
+    h.wait_text("origin set", t_up, 20.0).await;
     let t = h.now_s();
     h.wait("2 s at the surface", 10.0, |rx| {
         rx.last().is_some_and(|r| r.time_s > t + 2.0)

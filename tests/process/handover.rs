@@ -214,8 +214,9 @@ fn yield_hands_over_both_ways_in_every_switching_mode() {
             assert_eq!((fix, sats), (1, 0), "surfaced at {t} ms");
         }
     }
-    // Announced once per change, no flapping: yield on the first leg,
-    // reckon's fix at the dive, yield again after resurfacing.
+    // Announced once per change, no flapping: reckon's fix at the dive,
+    // yield again after resurfacing (the yield on the first leg, at start,
+    // is logged only: a normal start says nothing of it).
     let handovers: Vec<_> = f
         .texts
         .iter()
@@ -224,7 +225,6 @@ fn yield_hands_over_both_ways_in_every_switching_mode() {
     assert_eq!(
         handovers,
         [
-            "reckon: GPS handover: vehicle GPS (3D fix)",
             "reckon: GPS handover: reckon's fix",
             "reckon: GPS handover: vehicle GPS (3D fix)"
         ],

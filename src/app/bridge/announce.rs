@@ -27,6 +27,16 @@ fn state_text(s: SurfaceState) -> &'static str {
     }
 }
 
+/// How a text passes the one rate limit.
+#[derive(Debug, Clone, Copy)]
+enum Gate {
+    /// Through it; `Some(kind)`: also at most once per [`outbound::episodes::REPEAT_US`]
+    /// for that kind (a navigator warning).
+    Limited(Option<&'static str>),
+    /// Past it: an episode's end whose start was sent.
+    Always,
+}
+
 /// The surface handover's (log line, STATUSTEXT) when GPS_INPUT starts
 /// (`yielding`) or stops yielding to the vehicle's GPS.
 fn handover_texts(yielding: bool) -> (&'static str, &'static str) {
@@ -46,7 +56,7 @@ fn handover_texts(yielding: bool) -> (&'static str, &'static str) {
 impl Bridge {
     /// A text for the ground station, through the one rate limit.
     pub(super) fn text(&mut self, out: &mut Vec<Action>, severity: MavSeverity, text: String) {
-        self.announce_text(out, severity, text, false);
+        self.announce_text(out, severity, text, Gate::Limited(None));
     }
 
     /// `text`, or with `always` past the rate limit: an episode's end
@@ -59,9 +69,13 @@ impl Bridge {
         out: &mut Vec<Action>,
         severity: MavSeverity,
         text: String,
-        always: bool,
+        gate: Gate,
     ) {
-        let sent = self.announce.statustext && (always || self.rate_limit.admit(self.now_us));
+        let sent = self.announce.statustext
+            && match gate {
+                Gate::Always => true,
+                Gate::Limited(kind) => self.rate_limit.admit_kind(self.now_us, kind),
+            };
         if sent {
             let id = self.next_text_id;
             self.next_text_id = self.next_text_id.checked_add(1).unwrap_or(1);
@@ -195,7 +209,7 @@ impl Bridge {
                 g.kind.back(),
                 g.coasted_m
             ),
-            true,
+            Gate::Always,
         );
     }
 
@@ -287,9 +301,9 @@ impl Bridge {
             return;
         }
         self.gps_yielding = yielding;
-        // Before the first dive the vehicle's GPS is simply in use: the
-        // start says nothing of it (logged only).
-        let announce = self.dived;
+        // The first handover (at start: the vehicle's GPS simply in use)
+        // is logged only.
+        let announce = std::mem::replace(&mut self.handover_seen, true);
         let (log, text) = handover_texts(yielding);
         tracing::info!(time_us, yielding, "{log}");
         if announce {
@@ -303,7 +317,6 @@ impl Bridge {
             NavEvent::Solution(ref sol) => self.on_solution(sol, out),
             NavEvent::SurfaceState { time_us, state } => {
                 tracing::info!(time_us, ?state, "surface state");
-                self.dived |= state == SurfaceState::Submerged;
                 let sev = if state == SurfaceState::SurfacedGoodFix {
                     MavSeverity::MAV_SEVERITY_NOTICE
                 } else {
@@ -399,8 +412,10 @@ impl Bridge {
                     return;
                 }
                 tracing::warn!(time_us, kind = warning.kind(), %text, "navigator warning");
-                // Every one in the log; to the GCS through the one rate limit.
-                self.text(out, MavSeverity::MAV_SEVERITY_WARNING, text);
+                // Every one in the log; to the GCS through the one rate
+                // limit, the same kind at most every 10 s.
+                let kind = Gate::Limited(Some(warning.kind()));
+                self.announce_text(out, MavSeverity::MAV_SEVERITY_WARNING, text, kind);
             }
         }
     }
@@ -453,7 +468,7 @@ impl Bridge {
                         out,
                         MavSeverity::MAV_SEVERITY_INFO,
                         format!("{name} receiving again"),
-                        true,
+                        Gate::Always,
                     );
                 } else {
                     count.not_announced += 1;

@@ -139,14 +139,22 @@ pub struct AnnounceCounts {
 }
 
 /// The one rate limit on STATUSTEXT: a token bucket holding `burst`
-/// tokens, refilled at `per_minute`, full at start.
+/// tokens, refilled at `per_minute`, full at start; and a text of a kind
+/// sent less than [`REPEAT_US`] ago (a navigator warning repeating) is
+/// held back without spending a token, so that one noisy kind cannot
+/// starve the others.
 #[derive(Debug, Clone)]
 pub struct RateLimit {
     tokens: f64,
     burst: f64,
     per_us: f64,
     last_us: Option<u64>,
+    /// When each kind last went (µs).
+    last_of_kind: std::collections::HashMap<&'static str, u64>,
 }
+
+/// The same kind of text goes at most this often (µs).
+pub const REPEAT_US: u64 = 10_000_000;
 
 impl RateLimit {
     pub fn new(per_minute: f64, burst: u32) -> RateLimit {
@@ -156,7 +164,24 @@ impl RateLimit {
             burst,
             per_us: per_minute.max(0.0) / 60e6,
             last_us: None,
+            last_of_kind: std::collections::HashMap::new(),
         }
+    }
+
+    /// May a text of `kind` (`None`: a text that may repeat) go at
+    /// `now_us`? Takes a token if so.
+    pub fn admit_kind(&mut self, now_us: u64, kind: Option<&'static str>) -> bool {
+        if let Some(k) = kind {
+            let last = self.last_of_kind.get(k).copied();
+            if last.is_some_and(|t| now_us >= t && now_us - t < REPEAT_US) {
+                return false;
+            }
+        }
+        let ok = self.admit(now_us);
+        if let (true, Some(k)) = (ok, kind) {
+            self.last_of_kind.insert(k, now_us);
+        }
+        ok
     }
 
     /// May a text go at `now_us`? Takes a token if so.
@@ -261,6 +286,15 @@ mod tests {
         assert_eq!(n, 3);
         // Time going backwards never adds tokens.
         assert!(!admitted(&mut r, 100.0));
+        // A kind repeating within 10 s is held without spending a token.
+        let mut r = RateLimit::new(6.0, 3);
+        assert!(r.admit_kind(0, Some("glitch")));
+        assert!(!r.admit_kind(1_000_000, Some("glitch")));
+        assert!(!r.admit_kind(9_000_000, Some("glitch")));
+        assert!(r.admit_kind(9_000_000, Some("other")));
+        assert!(r.admit_kind(9_000_000, None));
+        assert!(!r.admit_kind(9_500_000, None), "the bucket is empty");
+        assert!(r.admit_kind(20_000_000, Some("glitch")));
     }
 
     #[test]

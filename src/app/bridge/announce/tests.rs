@@ -81,22 +81,33 @@ fn every_text_passes_one_rate_limit_and_what_it_holds_back_is_counted() {
         lat_deg: 1.0,
         lon_deg: 2.0,
     };
+    let deviation = || NavWarning::PositionJump {
+        distance_m: 3.0,
+        sigma_m: 1.0,
+        reset_counter: 1,
+    };
     b.on_nav_event(&w(0, glitch()), &mut out);
     b.on_nav_event(&w(0, NavWarning::DvlVelocityAbsurd), &mut out);
+    // The same kind again within 10 s: held, no token spent.
     b.on_nav_event(&w(0, glitch()), &mut out);
     b.on_recorder_dropped(5, &mut out);
-    b.on_nav_event(&w(0, glitch()), &mut out);
+    b.on_nav_event(&w(0, deviation()), &mut out);
+    // The bucket (3) is empty: another kind is held too.
+    b.on_nav_event(
+        &w(0, NavWarning::DvlGapNotBridged { gap_s: 70.0 }),
+        &mut out,
+    );
     // A DVL edge is an episode, not a text: neither sent nor held.
     assert_eq!(texts(&out).len(), 3, "{:?}", texts(&out));
     assert_eq!(b.stats.announce.statustext_sent, 3);
-    assert_eq!(b.stats.announce.statustext_held_back, 1);
+    assert_eq!(b.stats.announce.statustext_held_back, 2);
     // 6 a minute: 10 s later one more goes.
     b.see_time(10_500_000);
     b.on_nav_event(&w(10_500_000, glitch()), &mut out);
     assert_eq!(texts(&out).len(), 4);
     // The page sees every one, held back or not.
     let kept: Vec<bool> = b.drain_announcements().map(|a| a.sent).collect();
-    assert_eq!(kept, [true, true, true, false, true]);
+    assert_eq!(kept, [true, false, true, true, false, true]);
 }
 
 /// Every navigator warning, with worst-case numbers. The `match` has
@@ -263,13 +274,13 @@ fn every_statustext_reckon_can_send_is_ascii_and_whole() {
         );
     }
     for w in every_warning() {
-        b.on_nav_event(
-            &NavEvent::Warning {
-                time_us: t,
-                warning: w,
-            },
-            &mut out,
-        );
+        // 11 s apart: a kind repeating within 10 s is held back.
+        b.see_time(b.now_us + 11_000_000);
+        let ev = NavEvent::Warning {
+            time_us: b.now_us,
+            warning: w,
+        };
+        b.on_nav_event(&ev, &mut out);
     }
     // Every episode kind, a day long: start and end.
     for w in [
@@ -279,6 +290,8 @@ fn every_statustext_reckon_can_send_is_ascii_and_whole() {
         NavWarning::DvlVelocityWithoutAttitude,
     ] {
         let t0 = b.now_us;
+        // (The edges among `every_warning` left a gap open: start afresh.)
+        b.dvl_gap = None;
         b.on_nav_event(
             &NavEvent::Warning {
                 time_us: t0,
