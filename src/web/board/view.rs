@@ -73,13 +73,14 @@ pub struct TrackPoint {
     pub bottom_lock: bool,
 }
 
-/// One warning or STATUSTEXT (`messages`).
+/// One announcement of the bridge (`messages`): episodes, not samples.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Message {
     pub time_us: u64,
     pub age_s: f64,
-    /// `statustext` (sent to the autopilot), `warning` (from the navigator)
-    /// or `link` (the autopilot link: several autopilots, another one heard).
+    /// `statustext` (sent to the autopilot), `held_back` (by the rate
+    /// limit, or with `[outputs.announce] statustext = false`) or `link`
+    /// (the autopilot link: several autopilots, another one heard).
     pub kind: &'static str,
     pub severity: &'static str,
     pub text: String,
@@ -195,6 +196,8 @@ pub struct StatusSnapshot {
     pub recorder: RecorderStatus,
     /// Newest first.
     pub messages: Vec<Message>,
+    /// STATUSTEXT sent, held back by the rate limit, episodes by kind.
+    pub announcements: crate::link::outbound::AnnounceCounts,
 }
 
 /// `GET /api/calibration`.
