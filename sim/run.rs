@@ -304,6 +304,8 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
         deviation_messages: Vec::new(),
     };
     let mut inputs: Vec<Input> = Vec::new();
+    // Each navigator's events of one input, in one buffer reused throughout.
+    let mut evs = Vec::new();
     let mut t_us = 0u64;
     while !sim.is_finished() {
         t_us += 10_000_000;
@@ -321,7 +323,8 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
             }
             for input in inputs.drain(..) {
                 count(&mut res.counts, &input);
-                for ev in unc.push(&input) {
+                unc.push_into(&input, &mut evs);
+                for ev in evs.drain(..) {
                     match ev {
                         NavEvent::Solution(s) => res.uncalibrated.push(fix(&s)),
                         NavEvent::Warning { .. } => res.counts.warnings += 1,
@@ -329,14 +332,16 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                     }
                 }
                 if let Some(c) = constant.as_mut() {
-                    for ev in c.push(&input) {
+                    c.push_into(&input, &mut evs);
+                    for ev in evs.drain(..) {
                         if let NavEvent::Solution(s) = ev {
                             res.constant_model.push(fix(&s));
                         }
                     }
                 }
                 if let Some(n2) = cal_2d.as_mut() {
-                    for ev in n2.push(&input) {
+                    n2.push_into(&input, &mut evs);
+                    for ev in evs.drain(..) {
                         if let NavEvent::Solution(s) = ev {
                             res.calibrated_2d.push(fix(&s));
                         }
@@ -344,7 +349,8 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
                 }
                 let mut changed = false;
                 collector.push_input(&input);
-                for ev in cal.push(&input) {
+                cal.push_into(&input, &mut evs);
+                for ev in evs.drain(..) {
                     if let Some(rec) = collector.push_event(
                         &ev,
                         cal.calibration(),
@@ -411,7 +417,7 @@ pub fn run(scenario: &Scenario, seed: u64) -> Result<RunResult, RunError> {
         res.smoothed_dives.push(smooth_dive(&rec, &smoother_cfg));
     }
     res.counts.rejected_lines = decoders.iter().map(|d| d.rejected()).sum();
-    res.truth = sim.truth_history().to_vec();
+    res.truth = sim.take_truth_history();
     Ok(res)
 }
 

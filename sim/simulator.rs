@@ -265,6 +265,14 @@ impl Simulator {
     pub fn truth_history(&self) -> &[TruthState] {
         self.history.as_deref().unwrap_or(&[])
     }
+    /// The truth recorded so far, moved out (no copy); recording goes on
+    /// from empty.
+    pub fn take_truth_history(&mut self) -> Vec<TruthState> {
+        self.history
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
+    }
     pub fn dvl_records(&self) -> &[DvlTruthRecord] {
         self.dvl_records.as_deref().unwrap_or(&[])
     }

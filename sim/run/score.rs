@@ -11,7 +11,15 @@ use geographiclib_rs::{Geodesic, InverseGeodesic};
 
 /// The truth at any time (linear interpolation between truth steps).
 pub fn truth_at(truth: &[TruthState], time_us: u64) -> TruthState {
-    let i = truth.partition_point(|s| s.time_us <= time_us);
+    state_at(
+        truth,
+        truth.partition_point(|s| s.time_us <= time_us),
+        time_us,
+    )
+}
+
+/// The truth at `time_us` from `i`, the number of truth steps at or before it.
+fn state_at(truth: &[TruthState], i: usize, time_us: u64) -> TruthState {
     if i == 0 {
         return truth[0];
     }
@@ -19,6 +27,48 @@ pub fn truth_at(truth: &[TruthState], time_us: u64) -> TruthState {
         return truth[truth.len() - 1];
     }
     interpolate(&truth[i - 1], &truth[i], time_us)
+}
+
+/// [`truth_at`] along a track in time order: the index `partition_point`
+/// gives, found by stepping on from the previous time's (the truth is in
+/// time order, so the same index, the same state bit for bit) instead of a
+/// binary search over the whole run per solution; a time before the
+/// previous one, or far after it, searches again.
+struct TruthCursor<'a> {
+    truth: &'a [TruthState],
+    i: usize,
+    last_us: Option<u64>,
+}
+
+impl<'a> TruthCursor<'a> {
+    fn new(truth: &'a [TruthState]) -> Self {
+        TruthCursor {
+            truth,
+            i: 0,
+            last_us: None,
+        }
+    }
+
+    fn at(&mut self, time_us: u64) -> TruthState {
+        let t = self.truth;
+        let mut i = match self.last_us {
+            Some(last) if time_us >= last => self.i,
+            _ => 0,
+        };
+        // Every step before `i` is at or before the previous time, so at or
+        // before this one: the partition point is at or after `i`.
+        let mut steps = 0;
+        while i < t.len() && t[i].time_us <= time_us && steps < 16 {
+            i += 1;
+            steps += 1;
+        }
+        if steps == 16 {
+            i += t[i..].partition_point(|s| s.time_us <= time_us);
+        }
+        self.i = i;
+        self.last_us = Some(time_us);
+        state_at(t, i, time_us)
+    }
 }
 
 /// [`Ellipsoid::distance_m`] on WGS-84 with the geodesic built once for
@@ -119,9 +169,10 @@ fn score_track_errors(
             t1 as f64 * 1e-6
         )));
     }
+    let mut cursor = TruthCursor::new(truth);
     let errors: Vec<f64> = track[a..b]
         .iter()
-        .map(|f| dist.m(f.position(), truth_at(truth, f.time_us).position()))
+        .map(|f| dist.m(f.position(), cursor.at(f.time_us).position()))
         .collect();
     // (error, distance travelled) of solution i, the error taken from `errors`.
     let err = |i: usize| {
@@ -218,13 +269,14 @@ fn smoothed_report(r: &RunResult, realtime: &Score, t0: u64, t1: u64, tt: u64) -
     let sorted = s.points.windows(2).all(|w| w[0].time_us <= w[1].time_us);
     let (mut in95, mut in1, mut n) = (0usize, 0usize, 0usize);
     let origin = GeoPoint::from_degrees(s.closed_by.start.lat_deg, s.closed_by.start.lon_deg);
+    let mut cursor = TruthCursor::new(&r.truth);
     for (i, p) in s
         .points
         .iter()
         .enumerate()
         .filter(|(_, p)| p.time_us >= t0 && p.time_us <= t1)
     {
-        let tr = truth_at(&r.truth, p.time_us);
+        let tr = cursor.at(p.time_us);
         n += 1;
         let known = i.checked_sub(first).and_then(|j| errors.get(j));
         let error_m = match known {

@@ -367,17 +367,24 @@ impl Navigator {
     /// Feed one sample; returns what happened because of it.
     pub fn push(&mut self, input: &Input) -> Vec<NavEvent> {
         let mut ev = Vec::new();
+        self.push_into(input, &mut ev);
+        ev
+    }
+
+    /// [`Navigator::push`] into a buffer the caller keeps (cleared first,
+    /// then holding what happened): no allocation per sample.
+    pub fn push_into(&mut self, input: &Input, ev: &mut Vec<NavEvent>) {
+        ev.clear();
         match input {
             Input::Heading(h) => self.on_heading(h),
-            Input::Depth(d) => self.on_depth(d, &mut ev),
-            Input::Gps(g) => self.on_gps(g, &mut ev),
-            Input::Dvl(d) => self.on_dvl(d, &mut ev),
+            Input::Depth(d) => self.on_depth(d, ev),
+            Input::Gps(g) => self.on_gps(g, ev),
+            Input::Dvl(d) => self.on_dvl(d, ev),
             Input::Utc(_) => {}
             Input::Attitude(a) => {
                 self.att_autopilot.push(a.time_us, a.roll_deg, a.pitch_deg);
             }
         }
-        ev
     }
 
     fn on_heading(&mut self, h: &HeadingSample) {

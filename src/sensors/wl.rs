@@ -7,9 +7,12 @@
 use super::line::{LineDecoder, LineParser};
 use super::{dvl, num, Decoded, Reject, ReplyKind, Report, MAX_LINE};
 use crate::sample::DvlSample;
-use crc::{Crc, CRC_8_SMBUS};
+use crc::{Crc, Table, CRC_8_SMBUS};
 
-const CRC8: Crc<u8> = Crc::<u8>::new(&CRC_8_SMBUS);
+/// Slice-by-16 (4 KiB, in a `static`: one table, not one per use): the
+/// simulator's Monte Carlo checks and writes a CRC per `wr*` line, and the
+/// crate's byte-wise table was 3–4 % of a run.
+static CRC8: Crc<u8, Table<16>> = Crc::<u8, Table<16>>::new(&CRC_8_SMBUS);
 
 /// The Water Linked CRC-8 of `bytes`.
 pub fn crc8(bytes: &[u8]) -> u8 {
