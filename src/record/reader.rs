@@ -75,6 +75,8 @@ pub struct TlogReader<R> {
     eof: bool,
     in_sync: bool,
     last_time_us: Option<u64>,
+    /// A time that jumped from `last_time_us`, waiting for a second record to confirm it.
+    jumped_time_us: Option<u64>,
     stats: ReadStats,
     done: bool,
     consumed: u64,
@@ -103,6 +105,7 @@ impl<R: Read> TlogReader<R> {
             eof: false,
             in_sync: true,
             last_time_us: None,
+            jumped_time_us: None,
             stats: ReadStats::default(),
             done: false,
             consumed: 0,
@@ -141,6 +144,24 @@ impl<R: Read> TlogReader<R> {
 
     /// Skip one byte and look for the next marker that could start a frame
     /// (8 bytes after a record start).
+    /// The time a resynchronisation is judged against: a record's time,
+    /// unless it jumps more than [`RESYNC_WINDOW_US`] from the last one —
+    /// then only once a second record confirms the jump. A flipped bit in
+    /// one time stamp (its frame's CRC does not cover it) must not make
+    /// every later record look implausible after the next damage.
+    fn note_time(&mut self, t: u64) {
+        let near = |a: u64| t.abs_diff(a) <= RESYNC_WINDOW_US;
+        match self.last_time_us {
+            Some(last) if !near(last) && !self.jumped_time_us.is_some_and(near) => {
+                self.jumped_time_us = Some(t);
+            }
+            _ => {
+                self.last_time_us = Some(t);
+                self.jumped_time_us = None;
+            }
+        }
+    }
+
     fn resync(&mut self) {
         self.stats.corrupt += 1;
         if self.in_sync {
@@ -236,7 +257,7 @@ impl<R: Read> TlogReader<R> {
                 continue;
             }
             self.in_sync = true;
-            self.last_time_us = Some(time_unix_us);
+            self.note_time(time_unix_us);
             self.stats.records += 1;
             if !verified {
                 self.stats.unverified += 1;
@@ -296,6 +317,41 @@ mod tests {
         let mut r = TlogReader::new(bytes);
         let recs: Vec<Record> = (&mut r).map(|x| x.unwrap()).collect();
         (recs, r.stats().clone())
+    }
+
+    #[test]
+    fn a_flipped_bit_in_one_time_stamp_does_not_lose_the_records_after_later_damage() {
+        let t0 = 1_700_000_000_000_000u64;
+        let mut b = Vec::new();
+        for i in 0..20u64 {
+            let mut r = rec(t0 + i * 1000, i as u8);
+            if i == 5 {
+                r[1] ^= 0x40; // years off, CRC still valid (it covers the frame only)
+            }
+            b.extend(r);
+        }
+        b.extend([0xFD, 0x55, 0xFE, 0x01, 0x02, 0x13]);
+        for i in 20..40u64 {
+            b.extend(rec(t0 + i * 1000, i as u8));
+        }
+        let (recs, st) = read_all(&b);
+        assert_eq!(recs.len(), 40, "{st:?}");
+        assert_eq!(recs[39].time_unix_us, t0 + 39_000);
+        assert_eq!(st.resyncs, 1, "{st:?}");
+        // A real jump (a clock step) is taken once a second record confirms it.
+        let mut b = Vec::new();
+        for i in 0..10u64 {
+            let t = if i < 5 {
+                t0
+            } else {
+                t0 + 10 * RESYNC_WINDOW_US
+            };
+            b.extend(rec(t + i, i as u8));
+        }
+        b.extend([0xFD, 0x55, 0x13]);
+        b.extend(rec(t0 + 10 * RESYNC_WINDOW_US + 20, 20));
+        let (recs, _) = read_all(&b);
+        assert_eq!(recs.len(), 11);
     }
 
     #[test]
