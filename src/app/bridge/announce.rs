@@ -402,9 +402,13 @@ impl Bridge {
                     return;
                 }
                 let text = warning.to_string();
-                if let NavWarning::AttitudeSource { .. } = warning {
-                    // The first source is part of a normal start: logged only.
-                    let first = !std::mem::replace(&mut self.attitude_source_seen, true);
+                if let NavWarning::AttitudeSource { source } = warning {
+                    // The first real source is part of a normal start:
+                    // logged only. So is "level" before any attitude came
+                    // (the DVL can talk before the autopilot is bound).
+                    let real = *source != crate::nav::level::AttitudeUsed::Level;
+                    let first = !self.attitude_source_seen;
+                    self.attitude_source_seen |= real;
                     tracing::info!(time_us, %text, "attitude source");
                     if !first {
                         self.text(out, MavSeverity::MAV_SEVERITY_INFO, text);
