@@ -8,7 +8,7 @@ use super::writer::{TlogWriter, WriterStats, FLUSH_INTERVAL};
 use std::collections::HashMap;
 use std::io;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{self, RecvTimeoutError, SyncSender, TryRecvError, TrySendError};
 use std::sync::Arc;
 
 /// Records queued before [`RecorderHandle::record`] starts dropping.
@@ -84,6 +84,28 @@ impl Recorder {
     }
 }
 
+/// How long the recorder thread pauses once its queue ran dry before it
+/// waits on the queue again. Records queued in the meantime are taken
+/// without a wake-up, so a busy link costs no thread wake-up per record
+/// (a sender wakes the thread only when it is blocked waiting); the cost
+/// is at most this much more delay before a record reaches the file.
+const BATCH_PAUSE: std::time::Duration = std::time::Duration::from_millis(5);
+
+/// The next command: taken at once while the queue has some (`busy`);
+/// once it is empty, after [`BATCH_PAUSE`], waiting up to the flush interval.
+fn next_cmd(rx: &mpsc::Receiver<Cmd>, busy: &mut bool) -> Result<Cmd, RecvTimeoutError> {
+    if *busy {
+        match rx.try_recv() {
+            Ok(c) => return Ok(c),
+            Err(TryRecvError::Disconnected) => return Err(RecvTimeoutError::Disconnected),
+            Err(TryRecvError::Empty) => std::thread::sleep(BATCH_PAUSE),
+        }
+    }
+    let c = rx.recv_timeout(FLUSH_INTERVAL);
+    *busy = c.is_ok();
+    c
+}
+
 /// Long by design: the recorder thread's one command loop (record, raw capture, flush, rotate, close), whose state the arms share.
 fn run(mut writer: TlogWriter, rx: mpsc::Receiver<Cmd>, dropped: Arc<AtomicU64>) {
     let mut raws: HashMap<String, RawCaptureWriter> = HashMap::new();
@@ -107,8 +129,9 @@ fn run(mut writer: TlogWriter, rx: mpsc::Receiver<Cmd>, dropped: Arc<AtomicU64>)
                 raw_bytes,
             })
         };
+    let mut busy = false;
     loop {
-        match rx.recv_timeout(FLUSH_INTERVAL) {
+        match next_cmd(&rx, &mut busy) {
             Ok(Cmd::Record {
                 time_unix_us,
                 frame,
