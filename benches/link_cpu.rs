@@ -8,13 +8,15 @@
 //! The bench is the autopilot: a UDP socket on loopback that `reckon run`
 //! (the real binary, flight recorder on, GPS_INPUT on) reaches with
 //! `udpout`. Once reckon has bound to it, the bench sends for S seconds
-//! (default 10) the traffic of a BlueOS network as mavlink-router forwards
-//! it — the vehicle's streams (ATTITUDE, RAW_IMU, SERVO_OUTPUT_RAW,
-//! GPS_RAW_INT, SCALED_PRESSURE2, SYSTEM_TIME, HEARTBEAT), another vehicle
-//! (system 2), a ground station (255), a camera (component 100), MAVLink 1
-//! frames, 1 % of frames with a bad CRC and frames of ids no dialect knows —
-//! at two loads: 2 000 datagrams/s of one frame, and 11 500 datagrams/s of
-//! eight. reckon's CPU time (user + system, all threads, from
+//! (default 10) the vehicle's streams that reckon uses at ArduSub's rates
+//! (HEARTBEAT and SYSTEM_TIME 1 Hz, ATTITUDE 50 Hz — the heading, with
+//! `attitude_heading = "always"` — SCALED_PRESSURE2 10 Hz, GPS_RAW_INT
+//! 5 Hz, one frame a datagram) and a flood of what else a BlueOS network
+//! carries as mavlink-router forwards it: the vehicle's streams reckon does
+//! not use (RAW_IMU, SERVO_OUTPUT_RAW), another vehicle (system 2), a ground
+//! station (255), a camera (component 100), MAVLink 1 frames, ids no
+//! dialect knows and 1 % of frames with a bad CRC — at two loads: 2 000
+//! datagrams/s of one frame, and 11 500 datagrams/s of eight. reckon's CPU time (user + system, all threads, from
 //! /proc/PID/stat) over the sending window, divided by the datagrams and
 //! frames sent, is the figure. With `--baseline`, another reckon binary
 //! (e.g. an older commit's) is measured the same way in the same run, the
@@ -62,72 +64,67 @@ fn heartbeat(autopilot: bool) -> MavMessage {
     })
 }
 
-/// One frame of the mix, the `i`-th (cycled), as bytes.
-fn mix_frame(i: u64) -> Vec<u8> {
+/// The vehicle's streams that reckon uses, at the rates ArduSub sends them
+/// on a BlueOS vehicle: (period, the frame at step `i`).
+fn stream_frame(kind: usize, i: u64) -> Vec<u8> {
     let seq = i as u8;
-    let boot_ms = (i / 10) as u32;
+    let boot_ms = (i * 20) as u32;
+    let m = match kind {
+        0 => MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+            time_boot_ms: boot_ms,
+            yaw: 1.0,
+            ..Default::default()
+        }),
+        1 => MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
+            time_boot_ms: boot_ms,
+            press_abs: 1013.25,
+            ..Default::default()
+        }),
+        2 => MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
+            lat: 470_000_000,
+            lon: 80_000_000,
+            fix_type: apm::GpsFixType::GPS_FIX_TYPE_3D_FIX,
+            eph: 80,
+            satellites_visible: 14,
+            ..Default::default()
+        }),
+        _ => MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
+            time_unix_usec: 1_767_225_600_000_000 + i * 20_000,
+            time_boot_ms: boot_ms,
+        }),
+    };
+    encode_v2(hdr(1, 1, seq), &AnyMessage::Apm(m))
+}
+
+/// The streams' periods (ms): ATTITUDE 50 Hz, SCALED_PRESSURE2 10 Hz,
+/// GPS_RAW_INT 5 Hz, SYSTEM_TIME 1 Hz.
+const STREAM_PERIOD_MS: [u64; 4] = [20, 100, 200, 1000];
+
+/// One frame of the flood, the `i`-th (cycled), as bytes: what else a
+/// shared network carries — the vehicle's streams reckon does not use,
+/// another vehicle, a ground station, a camera, MAVLink 1, unknown ids,
+/// 1 % bad CRC.
+fn flood_frame(i: u64) -> Vec<u8> {
+    let seq = i as u8;
     let v2 = |sys, comp, m: MavMessage| encode_v2(hdr(sys, comp, seq), &AnyMessage::Apm(m));
-    let mut f = match i % 20 {
-        0..=5 => v2(
-            1,
-            1,
-            MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
-                time_boot_ms: boot_ms,
-                yaw: 1.0,
-                ..Default::default()
-            }),
-        ),
-        6..=7 => v2(1, 1, MavMessage::RAW_IMU(Default::default())),
-        8 => v2(1, 1, MavMessage::SERVO_OUTPUT_RAW(Default::default())),
-        9 => v2(
-            1,
-            1,
-            MavMessage::GPS_RAW_INT(apm::GPS_RAW_INT_DATA {
-                lat: 470_000_000,
-                lon: 80_000_000,
-                fix_type: apm::GpsFixType::GPS_FIX_TYPE_3D_FIX,
-                eph: 80,
-                satellites_visible: 14,
-                ..Default::default()
-            }),
-        ),
-        10 => v2(
-            1,
-            1,
-            MavMessage::SCALED_PRESSURE2(apm::SCALED_PRESSURE2_DATA {
-                time_boot_ms: boot_ms,
-                press_abs: 1013.25,
-                ..Default::default()
-            }),
-        ),
-        11 => v2(
-            1,
-            1,
-            MavMessage::SYSTEM_TIME(apm::SYSTEM_TIME_DATA {
-                time_unix_usec: 1_767_225_600_000_000,
-                time_boot_ms: boot_ms,
-            }),
-        ),
-        // Another vehicle, a ground station, a camera of the vehicle.
-        12..=13 => v2(2, 1, MavMessage::ATTITUDE(Default::default())),
-        14 => v2(255, 190, heartbeat(false)),
-        15 => v2(1, 100, MavMessage::RAW_IMU(Default::default())),
-        // MAVLink 1 from the vehicle.
-        16..=17 => {
+    let mut f = match i % 10 {
+        0..=2 => v2(1, 1, MavMessage::RAW_IMU(Default::default())),
+        3 => v2(1, 1, MavMessage::SERVO_OUTPUT_RAW(Default::default())),
+        4 => v2(2, 1, MavMessage::ATTITUDE(Default::default())),
+        5 => v2(255, 190, heartbeat(false)),
+        6 => v2(1, 100, MavMessage::RAW_IMU(Default::default())),
+        7 => {
             let mut b = Vec::new();
             let m = AnyMessage::Apm(MavMessage::RAW_IMU(Default::default()));
             mavlink::write_v1_msg(&mut b, hdr(1, 1, seq), &m).expect("v1 frame");
             b
         }
         // An id no dialect knows (a MAVLink 2 frame of id 60 000).
-        18 => {
-            let mut b = vec![0xFD, 4, 0, 0, seq, 1, 1, 0x60, 0xEA, 0x00, 1, 2, 3, 4];
-            b.extend([0x12, 0x34]);
-            b
-        }
-        _ => v2(1, 1, MavMessage::RAW_IMU(Default::default())),
+        8 => vec![
+            0xFD, 4, 0, 0, seq, 1, 1, 0x60, 0xEA, 0x00, 1, 2, 3, 4, 0x12, 0x34,
+        ],
+        _ => v2(2, 1, MavMessage::GPS_RAW_INT(Default::default())),
     };
-    // 1 % of frames with a bad CRC.
     if i % 100 == 37 {
         let n = f.len();
         f[n - 1] ^= 0x5A;
@@ -181,7 +178,7 @@ fn start(bin: &Path) -> Run {
     std::fs::write(
         &cfg,
         format!(
-            "[mavlink]\nurl = \"udpout:{}\"\n[dvl_tcp]\naddress = \"127.0.0.1:1\"\nprotocol = \"wl-json\"\n\
+            "[mavlink]\nurl = \"udpout:{}\"\nattitude_heading = \"always\"\n[dvl_tcp]\naddress = \"127.0.0.1:1\"\nprotocol = \"wl-json\"\n\
              [outputs.gps_input]\nenabled = true\n[recorder]\nenabled = true\ndir = \"{}\"\n",
             sock.local_addr().expect("addr"),
             dir.path().join("logs").display()
@@ -200,7 +197,11 @@ fn start(bin: &Path) -> Run {
     let mut buf = [0u8; 2048];
     let deadline = Instant::now() + Duration::from_secs(30);
     let peer = loop {
-        assert!(Instant::now() < deadline, "no heartbeat from reckon");
+        assert!(
+            Instant::now() < deadline,
+            "no heartbeat from reckon:\n{}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        );
         if let Ok((_, from)) = sock.recv_from(&mut buf) {
             break from;
         }
@@ -233,7 +234,7 @@ fn start(bin: &Path) -> Run {
 /// the datagrams and frames sent.
 fn measure(run: &mut Run, load: &Load, seconds: f64) -> (f64, u64, u64) {
     let pid = run.child.id();
-    let pool: Vec<Vec<u8>> = (0..2000).map(mix_frame).collect();
+    let pool: Vec<Vec<u8>> = (0..2000).map(flood_frame).collect();
     let hb = encode_v2(hdr(1, 1, 0), &AnyMessage::Apm(heartbeat(true)));
     let mut buf = [0u8; 2048];
     let (mut datagrams, mut frames, mut k) = (0u64, 0u64, 0usize);
@@ -241,6 +242,7 @@ fn measure(run: &mut Run, load: &Load, seconds: f64) -> (f64, u64, u64) {
     let c0 = cpu_s(pid);
     let t0 = Instant::now();
     let mut next_hb = t0;
+    let mut streams = [0u64; 4];
     loop {
         let elapsed = t0.elapsed().as_secs_f64();
         if elapsed >= seconds {
@@ -249,6 +251,15 @@ fn measure(run: &mut Run, load: &Load, seconds: f64) -> (f64, u64, u64) {
         if Instant::now() >= next_hb {
             run.sock.send_to(&hb, run.peer).expect("send");
             next_hb += Duration::from_secs(1);
+        }
+        let ms = (elapsed * 1e3) as u64;
+        for (kind, period) in STREAM_PERIOD_MS.iter().enumerate() {
+            while streams[kind] * period <= ms {
+                let _ = run
+                    .sock
+                    .send_to(&stream_frame(kind, streams[kind]), run.peer);
+                streams[kind] += 1;
+            }
         }
         // Catch up to the schedule, then sleep about a millisecond.
         let due = (elapsed * load.datagrams_per_s as f64) as u64;
@@ -271,7 +282,8 @@ fn measure(run: &mut Run, load: &Load, seconds: f64) -> (f64, u64, u64) {
         std::thread::sleep(Duration::from_micros(500));
     }
     let cpu = cpu_s(pid) - c0;
-    (cpu, datagrams, frames)
+    let stream_datagrams: u64 = streams.iter().sum::<u64>() + seconds.ceil() as u64;
+    (cpu, datagrams + stream_datagrams, frames + stream_datagrams)
 }
 
 fn stop(mut run: Run) {
