@@ -21,6 +21,7 @@
 //! EKF2's external-vision rules ([`crate::sim::px4_ev`]).
 
 mod engine;
+pub mod sub_model;
 
 use crate::link::dialect::{apm, AnyMessage};
 use crate::link::framing::FrameBuffer;
@@ -89,6 +90,15 @@ pub struct SimAutopilotConfig {
     /// Satellites the vehicle's GPS reports with its 3D fix (GPS_RAW_INT
     /// and the primary-GPS selection).
     pub gps_satellites: u8,
+    /// SITL mode (ArduSub flavour): stands in for an ArduSub SITL to
+    /// `reckon sim --live --truth-from`. The vehicle ([`sub_model`]) starts
+    /// where the truth is at time 0 and is then flown by MANUAL_CONTROL
+    /// (armed, ALT_HOLD); SIM_STATE is served (on SET_MESSAGE_INTERVAL);
+    /// the parameters start as a wiped SITL's
+    /// ([`sub_model::SITL_DEFAULT_PARAMS`]); GPS1 has a fix whenever
+    /// `SIM_GPS1_ENABLE` is 1, at any depth as the SITL's does, of type 6
+    /// (RTK) with `SIM_GPS1_TYPE` 1 (u-blox) and 3 with 5 (NMEA).
+    pub sitl: bool,
 }
 
 impl Default for SimAutopilotConfig {
@@ -103,6 +113,7 @@ impl Default for SimAutopilotConfig {
             water_density_kg_m3: 1025.0,
             site_alt_msl_m: 0.0,
             gps_satellites: 12,
+            sitl: false,
         }
     }
 }
@@ -135,6 +146,8 @@ struct Shared {
     faults: Faults,
     /// PX4 flavour: what EKF2's external-vision rules made of each ODOMETRY.
     px4_ev: crate::sim::px4_ev::Px4Ev,
+    /// SITL mode: a copy of the vehicle at the last tick.
+    sitl_vehicle: Option<sub_model::SubModel>,
 }
 
 /// ArduSub flavour: the primary-GPS selection, GPS2 (reckon's GPS_INPUT,
@@ -210,19 +223,42 @@ impl SimAutopilot {
         truth: impl Truth,
         bind: SocketAddr,
     ) -> std::io::Result<SimAutopilot> {
-        let shared = Arc::new(Mutex::new(Shared::default()));
+        let io = match cfg.transport {
+            SimTransport::Udp => Io::Udp(tokio::net::UdpSocket::bind(bind).await?, None),
+            SimTransport::Tcp => Io::TcpListening(tokio::net::TcpListener::bind(bind).await?),
+        };
+        Self::serve(cfg, truth, io)
+    }
+
+    /// [`SimAutopilot::start`] (TCP) on a listener the caller made: a test
+    /// binds a socket, lets connections to it be refused, then listens.
+    pub fn start_on(
+        cfg: SimAutopilotConfig,
+        truth: impl Truth,
+        listener: tokio::net::TcpListener,
+    ) -> std::io::Result<SimAutopilot> {
+        let cfg = SimAutopilotConfig {
+            transport: SimTransport::Tcp,
+            ..cfg
+        };
+        Self::serve(cfg, truth, Io::TcpListening(listener))
+    }
+
+    fn serve(cfg: SimAutopilotConfig, truth: impl Truth, io: Io) -> std::io::Result<SimAutopilot> {
+        let mut shared = Shared::default();
+        if cfg.sitl {
+            shared.params = sub_model::SITL_DEFAULT_PARAMS
+                .iter()
+                .map(|(n, v)| (n.to_string(), *v))
+                .collect();
+        }
+        let shared = Arc::new(Mutex::new(shared));
         let notify = Arc::new(Notify::new());
         let (stop, stop_rx) = watch::channel(false);
         let start = Instant::now();
-        let (addr, io) = match cfg.transport {
-            SimTransport::Udp => {
-                let s = tokio::net::UdpSocket::bind(bind).await?;
-                (s.local_addr()?, Io::Udp(s, None))
-            }
-            SimTransport::Tcp => {
-                let l = tokio::net::TcpListener::bind(bind).await?;
-                (l.local_addr()?, Io::TcpListening(l))
-            }
+        let addr = match &io {
+            Io::Udp(s, _) => s.local_addr()?,
+            Io::TcpListening(l) => l.local_addr()?,
         };
         let gps = Arc::new(Mutex::new(GpsSelection::default()));
         let engine = Engine::new(cfg.clone(), Box::new(truth), start, gps.clone());
@@ -260,6 +296,20 @@ impl SimAutopilot {
             Some(p) => p.1 = value,
             None => g.params.push((name.to_string(), value)),
         }
+    }
+
+    /// The value of a parameter now (as set, or by PARAM_SET).
+    pub fn param(&self, name: &str) -> Option<f32> {
+        lock(&self.shared)
+            .params
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| *v)
+    }
+
+    /// SITL mode: the vehicle now (`None` before its first tick, or not in SITL mode).
+    pub fn sitl_vehicle(&self) -> Option<sub_model::SubModel> {
+        lock(&self.shared).sitl_vehicle
     }
 
     /// Seconds since start (the truth's time base).

@@ -4,6 +4,7 @@
 //! SET_GPS_GLOBAL_ORIGIN, PARAM_REQUEST_READ, GPS_INPUT (echoed as
 //! GPS2_RAW, and ArduPilot's primary-GPS selection) and PX4's ODOMETRY.
 
+use super::sub_model::{self, SubModel};
 use super::{
     lock, lock_gps, Flavour, GpsSelection, Received, Shared, SimAutopilotConfig, Truth, TruthState,
 };
@@ -23,6 +24,9 @@ const MSG_GLOBAL_POSITION_INT: u32 = 33;
 const MSG_GPS_GLOBAL_ORIGIN: u32 = 49;
 const MSG_SCALED_PRESSURE2: u32 = 137;
 const MSG_TIMESYNC: u32 = 111;
+const MSG_SIM_STATE: u32 = 108;
+/// ArduPilot's `MAV_GCS_SYSID` default: MANUAL_CONTROL only from it.
+const GCS_SYSID: u32 = 255;
 
 /// The autopilot's behaviour, independent of the socket.
 pub(super) struct Engine {
@@ -36,6 +40,14 @@ pub(super) struct Engine {
     storm_since_s: Option<f64>,
     storm_done: u64,
     gps: Arc<Mutex<GpsSelection>>,
+    /// HEARTBEAT custom mode (ArduSub's numbers) and armed flag, as
+    /// DO_SET_MODE and COMPONENT_ARM_DISARM leave them.
+    mode: u32,
+    armed: bool,
+    /// SITL mode: the vehicle, and GPS1's state from `SIM_GPS1_ENABLE` /
+    /// `SIM_GPS1_TYPE` (fix, fix type).
+    model: Option<SubModel>,
+    sitl_gps1: (bool, u8),
 }
 
 impl Engine {
@@ -72,6 +84,44 @@ impl Engine {
             storm_since_s: None,
             storm_done: 0,
             gps,
+            mode: sub_model::MODE_MANUAL,
+            armed: false,
+            model: None,
+            sitl_gps1: (true, 6),
+        }
+    }
+
+    /// GPS1's fix and its type at this state: the SITL's receiver has one
+    /// whenever enabled; the simulated vehicle's only at the surface.
+    fn gps1_fix(&self, s: &TruthState, no_fix: bool) -> (bool, u8) {
+        if self.cfg.sitl {
+            (self.sitl_gps1.0 && !no_fix, self.sitl_gps1.1)
+        } else {
+            (s.depth_m <= self.cfg.surface_depth_m && !no_fix, 3)
+        }
+    }
+
+    /// The truth now: the truth source's, or in SITL mode the flown vehicle
+    /// (started where the truth is at 0).
+    fn state(&mut self, now_s: f64) -> TruthState {
+        let s = self.truth.state(now_s);
+        if !self.cfg.sitl {
+            return s;
+        }
+        let m = self
+            .model
+            .get_or_insert_with(|| SubModel::new(s.lat_deg, s.lon_deg, s.heading_deg));
+        m.armed = self.armed;
+        m.mode = self.mode;
+        m.step_to(now_s);
+        TruthState {
+            lat_deg: m.lat_deg,
+            lon_deg: m.lon_deg,
+            depth_m: m.depth_m,
+            heading_deg: m.heading_deg,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: s.unix_time_us,
         }
     }
 
@@ -97,9 +147,8 @@ impl Engine {
         gps_fault: ((f64, f64), bool),
     ) -> Option<MavMessage> {
         let boot_ms = self.boot_ms();
-        let surfaced = s.depth_m <= self.cfg.surface_depth_m;
         let ((off_n, off_e), no_fix) = gps_fault;
-        let gps_fix = surfaced && !no_fix;
+        let (gps_fix, gps1_fix_type) = self.gps1_fix(s, no_fix);
         let (gps_lat, gps_lon) = if off_n != 0.0 || off_e != 0.0 {
             let e = crate::geo::EllipsoidName::Wgs84.ellipsoid();
             let p = crate::geo::GeoPoint::from_degrees(s.lat_deg, s.lon_deg);
@@ -111,13 +160,18 @@ impl Engine {
         let e7 = |d: f64| (d * 1e7).round() as i32;
         Some(match id {
             MSG_HEARTBEAT => MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
-                custom_mode: 19, // ArduSub MANUAL
+                custom_mode: self.mode,
                 mavtype: apm::MavType::MAV_TYPE_SUBMARINE,
                 autopilot: match self.cfg.flavour {
                     Flavour::ArduSub => apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
                     Flavour::Px4 => apm::MavAutopilot::MAV_AUTOPILOT_PX4,
                 },
-                base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                base_mode: if self.armed {
+                    apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                        | apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+                } else {
+                    apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                },
                 system_status: apm::MavState::MAV_STATE_ACTIVE,
                 mavlink_version: 3,
             }),
@@ -138,7 +192,9 @@ impl Engine {
                 epv: u16::MAX,
                 vel: 0,
                 cog: 0,
-                fix_type: if gps_fix {
+                fix_type: if gps_fix && gps1_fix_type == 6 {
+                    apm::GpsFixType::GPS_FIX_TYPE_RTK_FIXED
+                } else if gps_fix {
                     apm::GpsFixType::GPS_FIX_TYPE_3D_FIX
                 } else {
                     apm::GpsFixType::GPS_FIX_TYPE_NO_FIX
@@ -177,6 +233,22 @@ impl Engine {
                 temperature_press_diff: 0,
             }),
             MSG_GPS_GLOBAL_ORIGIN => MavMessage::GPS_GLOBAL_ORIGIN(origin?),
+            MSG_SIM_STATE => {
+                let m = self.model.as_ref()?;
+                let v = m.velocity_ned_m_s();
+                MavMessage::SIM_STATE(apm::SIM_STATE_DATA {
+                    lat: s.lat_deg as f32,
+                    lon: s.lon_deg as f32,
+                    lat_int: e7(s.lat_deg),
+                    lon_int: e7(s.lon_deg),
+                    alt: (self.cfg.site_alt_msl_m - s.depth_m) as f32,
+                    vn: v[0] as f32,
+                    ve: v[1] as f32,
+                    vd: v[2] as f32,
+                    yaw: crate::geo::wrap_pi(s.heading_deg.to_radians()) as f32,
+                    ..Default::default()
+                })
+            }
             MSG_TIMESYNC => MavMessage::TIMESYNC(apm::TIMESYNC_DATA {
                 tc1: 0,
                 ts1: self.boot_start.elapsed().as_nanos() as i64,
@@ -200,6 +272,17 @@ impl Engine {
                 sel.gps2 = GpsInstance::default();
                 self.boot_start = Instant::now();
             }
+            if self.cfg.sitl {
+                let p = |name: &str| g.params.iter().find(|(n, _)| n == name).map(|(_, v)| *v);
+                self.sitl_gps1 = (
+                    p("SIM_GPS1_ENABLE").is_none_or(|v| v != 0.0),
+                    if p("SIM_GPS1_TYPE") == Some(5.0) {
+                        3
+                    } else {
+                        6
+                    },
+                );
+            }
             let f = &g.faults;
             let offset = if f.glitch_fixes_left > 0 {
                 f.glitch_ne_m
@@ -208,7 +291,10 @@ impl Engine {
             };
             (g.origin.clone(), (offset, f.gps_no_fix))
         };
-        let s = self.truth.state(now_s);
+        let s = self.state(now_s);
+        if self.cfg.sitl {
+            lock(shared).sitl_vehicle = self.model;
+        }
         if self.cfg.flavour == Flavour::ArduSub {
             self.select_gps(shared, now_s, &s, gps_fault.1);
         }
@@ -241,9 +327,9 @@ impl Engine {
     /// GPS2 reckon's last GPS_INPUT.
     fn select_gps(&mut self, shared: &Mutex<Shared>, now_s: f64, s: &TruthState, no_fix: bool) {
         let boot_ms = self.boot_ms() as u64;
-        let fix = s.depth_m <= self.cfg.surface_depth_m && !no_fix;
+        let (fix, fix_type) = self.gps1_fix(s, no_fix);
         let gps1 = GpsInstance {
-            fix_type: if fix { 3 } else { 1 },
+            fix_type: if fix { fix_type } else { 1 },
             satellites: if fix { self.cfg.gps_satellites } else { 0 },
             h_acc_m: fix.then_some(0.8),
             last_ms: Some(boot_ms),
@@ -301,19 +387,7 @@ impl Engine {
         if let AnyMessage::Apm(m) = &msg {
             match m {
                 MavMessage::COMMAND_LONG(c) if c.target_system == self.cfg.system_id => {
-                    let result = if c.command == apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
-                        let id = c.param1 as u32;
-                        let iv = match c.param2 {
-                            v if v < 0.0 => 0.0,
-                            0.0 => self.cfg.default_interval_s,
-                            v => v as f64 / 1e6,
-                        };
-                        self.interval_s.insert(id, iv);
-                        self.next_due_s.remove(&id);
-                        apm::MavResult::MAV_RESULT_ACCEPTED
-                    } else {
-                        apm::MavResult::MAV_RESULT_UNSUPPORTED
-                    };
+                    let result = self.command(c);
                     replies.push(MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
                         command: c.command,
                         result,
@@ -342,8 +416,25 @@ impl Engine {
                 MavMessage::PARAM_REQUEST_READ(r) if r.target_system == self.cfg.system_id => {
                     replies.extend(param_value(&g.params, r));
                 }
+                MavMessage::PARAM_SET(p) if p.target_system == self.cfg.system_id => {
+                    replies.extend(param_set(&mut g.params, p));
+                }
+                MavMessage::MANUAL_CONTROL(mc)
+                    if header.system_id == GCS_SYSID && mc.target == self.cfg.system_id =>
+                {
+                    if let Some(m) = self.model.as_mut() {
+                        m.manual_control(time_s, mc.x, mc.r, mc.z);
+                    }
+                }
+                // AP_GPS hands GPS_INPUT with gps_id 1 to GPS2 when its type is
+                // MAV (14); a parameter table without GPS2_TYPE takes it.
                 MavMessage::GPS_INPUT(gi)
-                    if self.cfg.flavour == Flavour::ArduSub && gi.gps_id == 1 =>
+                    if self.cfg.flavour == Flavour::ArduSub
+                        && gi.gps_id == 1
+                        && g.params
+                            .iter()
+                            .find(|(n, _)| n == "GPS2_TYPE")
+                            .is_none_or(|(_, v)| *v == 14.0) =>
                 {
                     let no_h_acc = gi.ignore_flags.contains(
                         apm::GpsInputIgnoreFlags::GPS_INPUT_IGNORE_FLAG_HORIZONTAL_ACCURACY,
@@ -376,6 +467,39 @@ impl Engine {
             msg,
         });
         replies
+    }
+
+    /// COMMAND_LONG: SET_MESSAGE_INTERVAL; DO_SET_MODE (param1 custom-mode
+    /// flag, param2 an ArduSub mode) and COMPONENT_ARM_DISARM (param1 1 / 0),
+    /// both shown in the HEARTBEAT.
+    fn command(&mut self, c: &apm::COMMAND_LONG_DATA) -> apm::MavResult {
+        match c.command {
+            apm::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = c.param1 as u32;
+                let iv = match c.param2 {
+                    v if v < 0.0 => 0.0,
+                    0.0 => self.cfg.default_interval_s,
+                    v => v as f64 / 1e6,
+                };
+                self.interval_s.insert(id, iv);
+                self.next_due_s.remove(&id);
+                apm::MavResult::MAV_RESULT_ACCEPTED
+            }
+            apm::MavCmd::MAV_CMD_DO_SET_MODE => {
+                let mode = c.param2 as u32;
+                if c.param2 >= 0.0 && sub_model::MODES.contains(&mode) {
+                    self.mode = mode;
+                    apm::MavResult::MAV_RESULT_ACCEPTED
+                } else {
+                    apm::MavResult::MAV_RESULT_FAILED
+                }
+            }
+            apm::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => {
+                self.armed = c.param1 == 1.0;
+                apm::MavResult::MAV_RESULT_ACCEPTED
+            }
+            _ => apm::MavResult::MAV_RESULT_UNSUPPORTED,
+        }
     }
 
     /// Record one chunk of bytes and handle the frames it completed, under one
@@ -414,6 +538,24 @@ fn param_value(params: &[(String, f32)], r: &apm::PARAM_REQUEST_READ_DATA) -> Op
         param_count: params.len() as u16,
         param_index: index as u16,
         param_id: name.as_str().into(),
+        param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
+    }))
+}
+
+/// PARAM_SET: a known parameter takes the value and is answered with
+/// PARAM_VALUE (as ArduPilot does); an unknown one gets no answer.
+fn param_set(params: &mut [(String, f32)], p: &apm::PARAM_SET_DATA) -> Option<MavMessage> {
+    let id = p.param_id.to_str().ok()?.trim_end_matches('\0');
+    let index = params.iter().position(|(n, _)| n == id)?;
+    if !p.param_value.is_finite() {
+        return None;
+    }
+    params[index].1 = p.param_value;
+    Some(MavMessage::PARAM_VALUE(apm::PARAM_VALUE_DATA {
+        param_value: p.param_value,
+        param_count: params.len() as u16,
+        param_index: index as u16,
+        param_id: id.into(),
         param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
     }))
 }
