@@ -43,6 +43,7 @@ pub const BUILT_IN: &[(&str, &str)] = &[
     ("magnetic", include_str!("scenarios/magnetic.toml")),
     ("auv", include_str!("scenarios/auv.toml")),
     ("auv-level", include_str!("scenarios/auv-level.toml")),
+    ("sitl-dive", include_str!("scenarios/sitl-dive.toml")),
 ];
 
 /// The default scenario of `reckon sim`.

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Built-in scenario name (lake, lake-5km, lake-2800m, lawnmower, ahrs, lake-ideal, straight, lake-bursts; see --list) or a scenario TOML file.
+    /// Built-in scenario name (lake, lake-5km, lake-2800m, lawnmower, ahrs, lake-ideal, straight, lake-bursts, sitl-dive; see --list) or a scenario TOML file.
     #[arg(long, default_value = sim::scenario::DEFAULT_SCENARIO)]
     pub scenario: String,
     /// Random seed (default: the scenario's `seed`). With --monte-carlo, the first seed.
@@ -52,8 +52,25 @@ pub struct Args {
     #[arg(long, value_name = "URL", default_value = "udpin:127.0.0.1:14551")]
     pub mavlink: String,
     /// With --live: take the truth from an ArduPilot SITL's SIM_STATE (`tcpout:HOST:PORT`) instead of flying the scenario.
-    #[arg(long, value_name = "URL")]
+    /// Retries a refused connection with back-off (0.5 s doubling to 8 s).
+    #[arg(long, value_name = "URL", requires = "live")]
     pub truth_from: Option<String>,
+    /// With --truth-from: set the experiment's ArduSub parameters (docs/sitl.md) with PARAM_SET,
+    /// each checked by the PARAM_VALUE read back, before anything else.
+    #[arg(long, requires = "truth_from")]
+    pub set_params: bool,
+    /// With --truth-from: fly the scenario's mission on the SITL (ALT_HOLD, armed, MANUAL_CONTROL),
+    /// then stop. Implies --set-params.
+    #[arg(long, requires = "truth_from")]
+    pub fly: bool,
+    /// With --set-params (or --fly): the SITL's simulated GPS1: `3d` (NMEA, a plain 3D fix) or `rtk`
+    /// (u-blox, ArduPilot SITL's default, which reports an RTK fix).
+    #[arg(long, value_name = "KIND", default_value = "3d", value_parser = ["3d", "rtk"])]
+    pub gps1: String,
+    /// Write the experiment's ArduSub parameters as a .parm file (for `ardusub --defaults
+    /// sub.parm,FILE`) and exit.
+    #[arg(long, value_name = "FILE", conflicts_with = "live")]
+    pub write_parm: Option<PathBuf>,
     /// With --live: stop after this many seconds (default: the mission's end, or Ctrl-C / SIGTERM).
     #[arg(long, value_name = "S")]
     pub duration_s: Option<f64>,
@@ -230,6 +247,13 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let seed = args.seed.unwrap_or(scenario.seed);
+    let gps1 = crate::cli::sim_live::Gps1::from_flag(&args.gps1)?;
+    if let Some(p) = &args.write_parm {
+        std::fs::write(p, crate::cli::sim_live::parm_file(gps1))
+            .with_context(|| format!("writing {}", p.display()))?;
+        println!("parm: {}", p.display());
+        return Ok(ExitCode::SUCCESS);
+    }
     if args.live {
         crate::cli::sim_live::main(
             scenario,
@@ -245,6 +269,9 @@ pub fn main(args: Args) -> anyhow::Result<ExitCode> {
                 surface_alt_m: args.surface_alt_m,
                 status_every_s: args.status_every_s,
                 reckon_mavlink: args.reckon_mavlink,
+                set_params: args.set_params || args.fly,
+                fly: args.fly,
+                gps1,
             },
         )?;
         return Ok(ExitCode::SUCCESS);

@@ -29,7 +29,11 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+mod fly;
+mod params;
+mod report;
 mod sitl;
+pub use params::{parm_file, Gps1};
 use sitl::truth_from;
 pub use sitl::truth_from_sim_state;
 
@@ -47,6 +51,12 @@ pub struct LiveOptions {
     pub status_every_s: f64,
     /// With `truth_from`: the URL `reckon run` uses to reach the SITL (for `--write-config`).
     pub reckon_mavlink: String,
+    /// With `truth_from`: set the experiment's parameters first (`--set-params`, `--fly`).
+    pub set_params: bool,
+    /// With `truth_from`: fly the scenario's mission on the SITL (`--fly`).
+    pub fly: bool,
+    /// The SITL's simulated GPS1 that `set_params` selects (`--gps1`).
+    pub gps1: Gps1,
 }
 
 /// A simulated serial device: the master of a raw pseudo-terminal.

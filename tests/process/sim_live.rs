@@ -362,3 +362,216 @@ fn truth_from_a_sitl_sim_state_stream_drives_the_dvl_and_switches_the_gps() {
         assert!(near < 1.0, "heading {h} far from every true yaw");
     }
 }
+
+/// `--truth-from` without `--live` is refused (it used to run the offline
+/// scenario silently), and so are `--fly` / `--set-params` without `--truth-from`.
+#[test]
+fn truth_from_without_live_and_fly_without_truth_from_are_refused() {
+    for args in [
+        &["sim", "--truth-from", "tcpout:127.0.0.1:5760"][..],
+        &["sim", "--live", "--fly"][..],
+        &["sim", "--live", "--set-params"][..],
+    ] {
+        let out = reckon().args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        let needed = if args.contains(&"--truth-from") {
+            "--live"
+        } else {
+            "--truth-from"
+        };
+        assert!(
+            err.contains("required arguments were not provided") && err.contains(needed),
+            "{args:?}: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{args:?} ran something");
+    }
+}
+
+/// `--truth-from … --fly` against reckon's simulated ArduSub in SITL mode
+/// (a vehicle flown by MANUAL_CONTROL as ALT_HOLD flies it, SIM_STATE,
+/// PARAM_SET, SIM_GPS1_ENABLE) on a port that refuses the first
+/// connections (bound, not yet listening, as ArduSub before it has
+/// started): reckon sim retries, connects, sets the experiment's parameters
+/// (each read back), puts the vehicle in ALT_HOLD, arms, flies the
+/// mission's legs, switches GPS1 off below 1.5 m and on again near the
+/// surface, disarms and prints the report.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn truth_from_retries_a_refused_connection_then_flies_the_mission() {
+    use reckon::sim::autopilot::{self, SimAutopilot, SimAutopilotConfig, TruthState};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap();
+    let sock = tokio::net::TcpSocket::new_v4().unwrap();
+    sock.bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let port = sock.local_addr().unwrap().port();
+    let truth_csv = d.path().join("truth.csv");
+    let sim_out = d.path().join("sim.out");
+    let mut cmd = reckon();
+    cmd.current_dir(d.path())
+        .args([
+            "sim",
+            "--live",
+            "--fly",
+            "--duration-s",
+            "400",
+            "--scenario",
+        ])
+        .arg(root.join("tests/fixtures/sim-live/fly-sitl.toml"))
+        .args(["--truth-from", &format!("tcpout:127.0.0.1:{port}")])
+        .args(["--gps-off-depth-m", "1.5", "--gps-on-depth-m", "0.8"])
+        .arg("--truth-csv")
+        .arg(&truth_csv)
+        .stdout(std::fs::File::create(&sim_out).unwrap());
+    let mut sim = Reckon::spawn(cmd, d.path().join("sim.log"));
+    // Refused twice (0.5 s, then 1.0 s of back-off), then the port listens.
+    tokio::task::block_in_place(|| sim.wait_log_line("retrying in 1.0 s", Duration::from_secs(60)));
+    let start = std::time::Instant::now();
+    let cfg = SimAutopilotConfig {
+        sitl: true,
+        ..Default::default()
+    };
+    let ap = SimAutopilot::start_on(
+        cfg,
+        move |t: f64| TruthState {
+            lat_deg: 47.6,
+            lon_deg: -122.3,
+            depth_m: 0.0,
+            heading_deg: 0.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            unix_time_us: 1_800_000_000_000_000 + (t * 1e6) as u64,
+        },
+        sock.listen(8).unwrap(),
+    )
+    .unwrap();
+    tokio::task::block_in_place(|| {
+        sim.wait_log_line("connected to the SITL", Duration::from_secs(60));
+        sim.wait_log_line("live simulation stopped", Duration::from_secs(360));
+    });
+    let (st, log) = sim.stop();
+    assert!(st.success(), "{st}\n{log}");
+    eprintln!(
+        "flown in {:.0} s after the port listened",
+        start.elapsed().as_secs_f64()
+    );
+    assert!(
+        log.matches("the SITL is not answering yet").count() >= 2,
+        "{log}"
+    );
+    assert!(log.contains("--fly: mission flown, disarmed"), "{log}");
+    // The parameters, each read back, and in the autopilot.
+    for (name, value) in [
+        ("GPS1_TYPE", 5.0),
+        ("GPS2_TYPE", 14.0),
+        ("GPS_AUTO_SWITCH", 1.0),
+        ("EK3_SRC1_POSXY", 3.0),
+        ("SIM_GPS1_TYPE", 5.0),
+    ] {
+        assert!(
+            log.contains(&format!("parameter {name} = {value}: read back")),
+            "{name}:\n{log}"
+        );
+        assert_eq!(ap.param(name), Some(value as f32), "{name}");
+    }
+    assert_eq!(ap.param("SIM_GPS1_ENABLE"), Some(1.0), "GPS1 on at the end");
+
+    // What the autopilot received, in order: ALT_HOLD, arm, sticks, disarm.
+    use reckon::link::dialect::apm::{MavCmd, MavMessage as M};
+    let rx = ap.received();
+    let pos = |f: &dyn Fn(&M) -> bool| {
+        rx.iter()
+            .position(|r| matches!(&r.msg, AnyMessage::Apm(m) if f(m)))
+    };
+    let mode = pos(&|m| matches!(m, M::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_DO_SET_MODE && c.param2 == 2.0))
+        .expect("DO_SET_MODE ALT_HOLD");
+    let arm = pos(&|m| matches!(m, M::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.param1 == 1.0))
+        .expect("arm");
+    let first_push = pos(&|m| matches!(m, M::MANUAL_CONTROL(mc) if mc.x != 0 || mc.z != 500))
+        .expect("sticks moved");
+    let disarm = pos(&|m| matches!(m, M::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.param1 == 0.0))
+        .expect("disarm");
+    assert!(mode < arm && arm < first_push && first_push < disarm);
+    let manual: Vec<f64> = rx
+        .iter()
+        .filter(|r| r.msg_id() == 69)
+        .map(|r| r.time_s)
+        .collect();
+    assert!(manual.len() > 200, "{} MANUAL_CONTROL", manual.len());
+    let worst_gap = manual.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(
+        worst_gap < 3.0,
+        "MANUAL_CONTROL silent {worst_gap:.2} s (pilot failsafe)"
+    );
+    let gps_sets: Vec<f32> = rx
+        .iter()
+        .filter_map(|r| match &r.msg {
+            AnyMessage::Apm(M::PARAM_SET(p))
+                if p.param_id
+                    .to_str()
+                    .is_ok_and(|s| s.starts_with("SIM_GPS1_ENABLE")) =>
+            {
+                Some(p.param_value)
+            }
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        gps_sets,
+        [1.0, 0.0, 1.0],
+        "set, off under water, on at the surface"
+    );
+    assert_eq!(
+        autopilot::count(&rx, 232),
+        0,
+        "no GPS_INPUT: reckon run is not attached"
+    );
+
+    // The flight, from the truth reckon sim recorded (SIM_STATE).
+    let truth = read_truth(&truth_csv);
+    let states = read_states(&truth_csv);
+    let deepest = truth.iter().map(|r| r.depth_m).fold(0.0, f64::max);
+    assert!((deepest - 2.5).abs() < 0.5, "deepest {deepest} m");
+    assert!(
+        states.iter().zip(&truth).any(|(s, t)| t.depth_m < 0.8
+            && (s.yaw_deg - 90.0).abs() < 5.0
+            && s.v_ned_m_s[1] > 0.8),
+        "the surface leg east at 1 m/s"
+    );
+    assert!(
+        states.iter().zip(&truth).any(|(s, t)| t.depth_m > 2.0
+            && (s.yaw_deg - 180.0).abs() < 5.0
+            && s.v_ned_m_s[0] < -0.8),
+        "the straight south under water"
+    );
+    assert!(truth.last().unwrap().depth_m < 0.8, "ends at the surface");
+
+    // The report: the autopilot's EKF (here the stand-in's truth) against
+    // SIM_STATE, and the switches.
+    let stdout = std::fs::read_to_string(&sim_out).unwrap();
+    assert!(
+        stdout.contains("the autopilot against SIM_STATE"),
+        "{stdout}"
+    );
+    let row = stdout
+        .lines()
+        .find(|l| l.starts_with("GLOBAL_POSITION_INT (EKF), GPS1 off"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    let f: Vec<&str> = row.split_whitespace().collect();
+    let (n, median): (usize, f64) = (
+        f[f.len() - 4].parse().unwrap(),
+        f[f.len() - 3].parse().unwrap(),
+    );
+    assert!(n > 20, "{row}");
+    assert!(median < 0.3, "{row}");
+    assert!(stdout.contains("no GPS2_RAW with a fix"), "{stdout}");
+    assert!(
+        stdout.contains("SIM_GPS1_ENABLE = 0 at") && stdout.contains("SIM_GPS1_ENABLE = 1 at"),
+        "{stdout}"
+    );
+    assert!(
+        stdout
+            .lines()
+            .any(|l| l.starts_with("SIM_GPS1_ENABLE = 1 at") && l.contains("GPS_RAW_INT 3D fix +")),
+        "{stdout}"
+    );
+}
