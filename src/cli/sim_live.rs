@@ -9,6 +9,10 @@
 //!   the same sensor models ([`Simulator::step_external`]); the SITL's
 //!   simulated GPS is switched off (`SIM_GPS1_ENABLE = 0`) below
 //!   `--gps-off-depth-m` and on again above `--gps-on-depth-m` and at exit.
+//!   A refused connection is retried with back-off; `--set-params` sets the
+//!   experiment's parameters (`params`), `--fly` flies the scenario's
+//!   mission on the SITL (`fly`), and the error of what the autopilot
+//!   received and estimated is printed at the end (`report`).
 //!
 //! The DVL and heading sensor write their wire formats to the masters of
 //! raw pseudo-terminals whose slave paths are printed (and written into

@@ -578,20 +578,33 @@ pub(super) async fn truth_from(
             break;
         }
     }
-    finish(s, &mut wr).await
+    finish(s, rd, wr).await
 }
 
-/// The GPS restored, the truth CSV flushed, the report printed.
-async fn finish(mut s: Session, wr: &mut tokio::net::tcp::OwnedWriteHalf) -> anyhow::Result<()> {
+/// The GPS restored, the connection closed gracefully (FIN, then what the
+/// SITL still sends read until it closes or 1 s: closing with unread data
+/// would reset the connection and could lose the last commands, the disarm
+/// among them), the truth CSV flushed, the report printed.
+async fn finish(
+    mut s: Session,
+    mut rd: tokio::net::tcp::OwnedReadHalf,
+    mut wr: tokio::net::tcp::OwnedWriteHalf,
+) -> anyhow::Result<()> {
     if s.gps_switched && !s.gps_enabled {
         if let Some(tg) = s.target {
             let _ = wr
                 .write_all(&s.mav.param_set(tg, "SIM_GPS1_ENABLE", 1.0))
                 .await;
-            let _ = wr.flush().await;
             tracing::info!("SIM_GPS1_ENABLE = 1 (restored at exit)");
         }
     }
+    let _ = wr.flush().await;
+    let _ = wr.shutdown().await;
+    let mut buf = vec![0u8; 65536];
+    let _ = tokio::time::timeout(Duration::from_secs(1), async {
+        while matches!(rd.read(&mut buf).await, Ok(n) if n > 0) {}
+    })
+    .await;
     if let Some(mut w) = s.out.csv.take() {
         w.flush()?;
     }
