@@ -6,8 +6,9 @@
 //! at `JS_GAIN_DEFAULT` 0.5 (`x`, `r` scaled by 0.4·gain around 1500;
 //! `z` 0..1000 with 500 neutral, scaled by 0.8·gain), the climb rate from
 //! the throttle with its dead band (`THR_DZ` 100 × gain) and
-//! `PILOT_SPEED_UP` 50 cm/s (`PILOT_SPEED_DN` 0: the same), the yaw rate
-//! `ACRO_YAW_P` 4.5 × the stick angle, the heading and depth held while the
+//! `PILOT_SPEED_UP` 50 cm/s (`PILOT_SPEED_DN` 0: the same; SITL's sub.parm
+//! sets 200), the yaw rate `ACRO_YAW_P` 4.5 × the stick angle past the
+//! `RC4_DZ` dead zone (40 µs × gain), the heading and depth held while the
 //! sticks are centred, nothing moving while disarmed, and the pilot-input
 //! failsafe (`FS_PILOT_TIMEOUT` 3 s: neutral sticks). What is not (the
 //! vectored frame's physics): forward speed = thrust fraction × 3 m/s
@@ -39,8 +40,8 @@ const GAIN: f64 = 0.5;
 const PILOT_SPEED_M_S: f64 = 0.5;
 const THROTTLE_DEADZONE: f64 = 100.0;
 const ACRO_YAW_P: f64 = 4.5;
-/// RC4 dead zone (µs) × gain.
-const YAW_DEADZONE_US: f64 = 10.0 * GAIN;
+/// `RC4_DZ` (ArduSub's default 40 µs, radio.cpp) × gain.
+const YAW_DEADZONE_US: f64 = 40.0 * GAIN;
 const FS_PILOT_TIMEOUT_S: f64 = 3.0;
 const FULL_THRUST_SPEED_M_S: f64 = 3.0;
 const SPEED_TAU_S: f64 = 1.5;
@@ -192,7 +193,8 @@ mod tests {
         // Full stick: control_in 750 (gain 0.5), 200 past the band of 450.
         assert!((climb_rate_m_s(1000) - 0.5 * 200.0 / 450.0).abs() < 1e-9);
         assert!((climb_rate_m_s(0) + 0.5 * 200.0 / 450.0).abs() < 1e-9);
-        assert_eq!(yaw_rate_deg_s(20), 0.0, "inside the RC4 dead zone");
+        assert_eq!(yaw_rate_deg_s(100), 0.0, "inside the RC4 dead zone");
+        assert!(yaw_rate_deg_s(-110) < 0.0);
         assert!((yaw_rate_deg_s(1000) - 0.5 * 45.0 * 4.5).abs() < 1e-9);
     }
 

@@ -209,8 +209,9 @@ impl Outputs {
                     reckon_url,
                     &dvl.slave_path,
                     &heading.slave_path,
-                    // ArduSub SITL floats at 0.48 m and its SCALED_PRESSURE2
-                    // reads ~0.68 m at rest (the fixture's README).
+                    // ArduSub SITL boots at 0.48 m, sits at ~0.19 m in
+                    // ALT_HOLD at the surface, and its SCALED_PRESSURE2 reads
+                    // up to 0.4 m there (docs/sitl.md).
                     if opts.truth_from.is_some() { 1.0 } else { 0.5 },
                 ),
             )

@@ -135,6 +135,10 @@ impl Sticks {
 const DEPTH_REACHED_M: f64 = 0.3;
 /// Heading error within which a turn counts as done (°).
 const HEADING_REACHED_DEG: f64 = 3.0;
+/// ArduSub's yaw dead zone as an `r` stick: `RC4_DZ` 40 µs (radio.cpp) ×
+/// `JS_GAIN_DEFAULT` 0.5 = 20 µs, and `r` moves the PWM by 0.4 × gain = 0.2
+/// µs per unit.
+const YAW_DEAD_ZONE_STICK: f64 = 100.0;
 
 #[derive(Debug, Clone, Copy)]
 struct LegState {
@@ -202,13 +206,16 @@ impl Pilot {
         clamp_stick(400.0 * err + self.x_integral, -1000.0, 1000.0)
     }
 
-    /// Yaw rate (r) by P on the heading error (20 per degree, ±500: 50 °/s).
+    /// Yaw rate (r) by P on the heading error (15 per degree, ±500: about
+    /// 50 °/s), starting at [`YAW_DEAD_ZONE_STICK`] + 10 so that a small
+    /// error still turns; centred within 1° (ALT_HOLD then holds it).
     fn heading_stick(target_deg: f64, o: &Observed) -> i16 {
-        clamp_stick(
-            20.0 * angle_diff_deg(target_deg, o.heading_deg),
-            -500.0,
-            500.0,
-        )
+        let e = angle_diff_deg(target_deg, o.heading_deg);
+        if e.abs() <= 1.0 {
+            return 0;
+        }
+        let r = e.signum() * (YAW_DEAD_ZONE_STICK + 10.0 + 15.0 * e.abs());
+        clamp_stick(r, -500.0, 500.0)
     }
 
     /// Climb rate (z) by P on the depth error (500 per metre).
