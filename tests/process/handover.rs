@@ -248,8 +248,10 @@ fn yield_hands_over_both_ways_in_every_switching_mode() {
             .find(|(t, p)| *t >= back && *p == Primary::Gps1)
             .unwrap_or_else(|| panic!("mode {mode}/{primary}: never GPS1 after resurfacing {ch:?}"))
             .0;
+        // docs/link.md: 2.24 s (modes 1, 4/1), 2.32 s (2), 0 (4/0): the
+        // 2 s handover_settle_s, then reckon's next GPS_INPUT.
         assert!(
-            to_gps1 - back <= 25_000,
+            to_gps1 - back <= 2_500,
             "mode {mode}/{primary}: GPS1 {} ms after resurfacing",
             to_gps1 - back
         );
@@ -382,8 +384,15 @@ async fn reckon_run_hands_over_with_the_simulated_ardusub() {
         .find(|(t, p)| *t >= m.dive_until_s && *p == Primary::Gps1)
         .unwrap()
         .0;
+    // docs/link.md: 2.2 s (handover_settle_s 2 s, then the next GPS_INPUT;
+    // a 3D GPS1 with 9 satellites against reckon's 3D with 10 can only win
+    // by reckon's yield); 4 s allows for a loaded machine.
+    eprintln!(
+        "GPS1 primary {:.2} s after resurfacing",
+        to_gps1 - m.dive_until_s
+    );
     assert!(
-        to_gps1 - m.dive_until_s <= 25.0,
+        to_gps1 - m.dive_until_s <= 4.0,
         "GPS1 {:.2} s after resurfacing",
         to_gps1 - m.dive_until_s
     );
