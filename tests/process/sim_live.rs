@@ -575,3 +575,45 @@ async fn truth_from_retries_a_refused_connection_then_flies_the_mission() {
         "{stdout}"
     );
 }
+
+/// `--write-parm` writes the parameters `--set-params` sets, one `NAME
+/// VALUE` a line as ArduPilot's `--defaults` reads them, and exits.
+#[test]
+fn write_parm_writes_the_experiments_parameters_for_defaults() {
+    let d = tempfile::tempdir().unwrap();
+    for (gps1, sim_type) in [("3d", "5"), ("rtk", "1")] {
+        let p = d.path().join(format!("{gps1}.parm"));
+        let out = reckon()
+            .args(["sim", "--write-parm"])
+            .arg(&p)
+            .args(["--gps1", gps1])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{out:?}");
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
+        assert!(lines.contains(&"GPS2_TYPE 14"), "{text}");
+        assert!(lines.contains(&"EK3_SRC1_POSXY 3"), "{text}");
+        assert!(
+            lines.contains(&format!("SIM_GPS1_TYPE {sim_type}").as_str()),
+            "{text}"
+        );
+        assert!(
+            lines.contains(&format!("GPS1_TYPE {sim_type}").as_str()),
+            "{text}"
+        );
+        assert!(
+            lines.iter().all(|l| l.split(' ').count() == 2
+                && l.split(' ').nth(1).unwrap().parse::<f32>().is_ok()),
+            "{text}"
+        );
+    }
+    // With --live it is refused (it would not run the live mode).
+    let out = reckon()
+        .args(["sim", "--live", "--write-parm", "x.parm"])
+        .current_dir(d.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!d.path().join("x.parm").exists());
+}
