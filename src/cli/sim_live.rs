@@ -9,6 +9,10 @@
 //!   the same sensor models ([`Simulator::step_external`]); the SITL's
 //!   simulated GPS is switched off (`SIM_GPS1_ENABLE = 0`) below
 //!   `--gps-off-depth-m` and on again above `--gps-on-depth-m` and at exit.
+//!   A refused connection is retried with back-off; `--set-params` sets the
+//!   experiment's parameters (`params`), `--fly` flies the scenario's
+//!   mission on the SITL (`fly`), and the error of what the autopilot
+//!   received and estimated is printed at the end (`report`).
 //!
 //! The DVL and heading sensor write their wire formats to the masters of
 //! raw pseudo-terminals whose slave paths are printed (and written into
@@ -29,7 +33,11 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+mod fly;
+mod params;
+mod report;
 mod sitl;
+pub use params::{parm_file, Gps1};
 use sitl::truth_from;
 pub use sitl::truth_from_sim_state;
 
@@ -47,6 +55,12 @@ pub struct LiveOptions {
     pub status_every_s: f64,
     /// With `truth_from`: the URL `reckon run` uses to reach the SITL (for `--write-config`).
     pub reckon_mavlink: String,
+    /// With `truth_from`: set the experiment's parameters first (`--set-params`, `--fly`).
+    pub set_params: bool,
+    /// With `truth_from`: fly the scenario's mission on the SITL (`--fly`).
+    pub fly: bool,
+    /// The SITL's simulated GPS1 that `set_params` selects (`--gps1`).
+    pub gps1: Gps1,
 }
 
 /// A simulated serial device: the master of a raw pseudo-terminal.
@@ -195,8 +209,9 @@ impl Outputs {
                     reckon_url,
                     &dvl.slave_path,
                     &heading.slave_path,
-                    // ArduSub SITL floats at 0.48 m and its SCALED_PRESSURE2
-                    // reads ~0.68 m at rest (the fixture's README).
+                    // ArduSub SITL boots at 0.48 m, sits at ~0.19 m in
+                    // ALT_HOLD at the surface, and its SCALED_PRESSURE2 reads
+                    // up to 0.4 m there (docs/sitl.md).
                     if opts.truth_from.is_some() { 1.0 } else { 0.5 },
                 ),
             )
