@@ -325,7 +325,8 @@ async fn own_vehicle(
         *shared.lock().unwrap_or_else(|p| p.into_inner()) = step.autopilot_truth(true);
         if let Some(w) = out.csv.as_mut() {
             if step.truth.time_us >= next_csv_us {
-                next_csv_us = step.truth.time_us + 50_000;
+                // A 20 Hz grid: a late tick must not stretch later intervals.
+                next_csv_us = (step.truth.time_us / 50_000 + 1) * 50_000;
                 let _ = w.write_all(truth_row(unix_now_us(), &step.truth, 0.0, 0.0).as_bytes());
             }
         }
